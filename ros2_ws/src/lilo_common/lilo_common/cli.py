@@ -1,0 +1,46 @@
+"""The `lilo` command line: one entry point for the offline tooling.
+
+Sub-commands are contributed by the packages through the ``lilo.commands`` entry-point group, so that
+lilo_common (at the bottom of the import graph) does not import the packages above it. Each entry point
+names a ``register(subparsers)`` function that adds one sub-parser and sets ``func`` on it; ``func(args)``
+returns the process exit code.
+
+Expected failures (bad input files, unknown tokens) raise :class:`LiloError`; the CLI prints its message
+and exits with status 2, without a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib.metadata import entry_points
+
+from lilo_common.errors import LiloError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='lilo', description='LiloDriver offline tooling: data, evaluation, training, benchmarks.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for ep in sorted(entry_points(group='lilo.commands'), key=lambda e: e.name):
+        ep.load()(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help()
+        return 0 if args.command is None else 2
+    try:
+        return int(args.func(args) or 0)
+    except LiloError as err:
+        print(f'lilo {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'lilo {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""The project's one set of planar geometry helpers (angles, frames, oriented boxes, polylines).
+
+Everything is vectorised over leading dimensions. Box corners follow nuPlan's ``OrientedBox.all_corners``
+order — front-left, rear-left, rear-right, front-right — so corners 0 and 3 form the front bumper and the
+ring is counter-clockwise.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+FRONT_LEFT, REAR_LEFT, REAR_RIGHT, FRONT_RIGHT = range(4)
+
+
+def normalize_angle(angle):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def rotation_matrix(heading):
+    """(..., 2, 2) rotation matrices for the given headings."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def to_local(points, origin):
+    """Express global (..., 2) points in the frame of ``origin`` = (x, y, heading)."""
+    ox, oy, oh = origin
+    c, s = np.cos(oh), np.sin(oh)
+    d = np.asarray(points, dtype=float) - np.array([ox, oy])
+    return np.stack([d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c], -1)
+
+
+def to_global(points, origin):
+    """Inverse of :func:`to_local`."""
+    ox, oy, oh = origin
+    c, s = np.cos(oh), np.sin(oh)
+    p = np.asarray(points, dtype=float)
+    return np.stack([ox + p[..., 0] * c - p[..., 1] * s, oy + p[..., 0] * s + p[..., 1] * c], -1)
+
+
+def translate_along_heading(x, y, heading, distance):
+    """Move points by ``distance`` along their heading (e.g. rear axle -> geometric centre)."""
+    return x + distance * np.cos(heading), y + distance * np.sin(heading)
+
+
+def box_corners(x, y, heading, length, width):
+    """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
+    x, y, heading, length, width = np.broadcast_arrays(*(np.asarray(v, dtype=float)
+                                                         for v in (x, y, heading, length, width)))
+    half_l, half_w = length / 2.0, width / 2.0
+    local = np.stack([np.stack([half_l, half_w], -1), np.stack([-half_l, half_w], -1),
+                      np.stack([-half_l, -half_w], -1), np.stack([half_l, -half_w], -1)], -2)
+    rot = rotation_matrix(heading)
+    return np.einsum('...ij,...kj->...ki', rot, local) + np.stack([x, y], -1)[..., None, :]
+
+
+def box_polygons(x, y, heading, length, width) -> np.ndarray:
+    """Shapely polygons (array) of oriented boxes; vectorised through shapely 2."""
+    corners = box_corners(x, y, heading, length, width)
+    return shapely.polygons(corners)
+
+
+def headings_from_xy(xy: np.ndarray) -> np.ndarray:
+    """Tangent headings of a polyline's points (the last point repeats the last segment's)."""
+    xy = np.asarray(xy, dtype=float)
+    d = np.diff(xy, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return np.append(h, h[-1]) if len(h) else np.zeros(len(xy))
+
+
+class Polyline:
+    """A discrete path with arc-length interpolation and projection (nuPlan baselines, PDM centerlines).
+
+    Zero-length segments (duplicated joint points of concatenated baselines) are dropped on construction,
+    which removes the NaN case that PDMPath guards against.
+    """
+
+    __slots__ = ('xy', 'heading', 's', 'length')
+
+    def __init__(self, xy, heading=None):
+        xy = np.asarray(xy, dtype=float)[:, :2]
+        if heading is None:
+            heading = headings_from_xy(xy)
+        heading = np.asarray(heading, dtype=float)
+        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        keep = np.concatenate([[True], seg > 1e-9])
+        self.xy = xy[keep]
+        self.heading = np.unwrap(heading[keep])
+        self.s = np.concatenate([[0.0], np.cumsum(seg[keep[1:]])])
+        self.length = float(self.s[-1])
+
+    def interpolate(self, s) -> np.ndarray:
+        """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        x = np.interp(s, self.s, self.xy[:, 0])
+        y = np.interp(s, self.s, self.xy[:, 1])
+        h = normalize_angle(np.interp(s, self.s, self.heading))
+        return np.stack([x, y, h], -1)
+
+    def project(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length of the closest path point and signed lateral offset (left positive) of each point."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))[..., :2]
+        a, b = self.xy[:-1], self.xy[1:]
+        ab = b - a
+        denom = np.maximum(np.einsum('ij,ij->i', ab, ab), 1e-12)
+        ap = p[:, None, :] - a[None]
+        t = np.clip(np.einsum('nij,ij->ni', ap, ab) / denom, 0.0, 1.0)
+        closest = a[None] + t[..., None] * ab[None]
+        dist2 = np.sum((p[:, None, :] - closest) ** 2, axis=-1)
+        idx = np.argmin(dist2, axis=1)
+        rows = np.arange(len(p))
+        s = self.s[idx] + t[rows, idx] * np.sqrt(denom[idx])
+        cross = ab[idx, 0] * ap[rows, idx, 1] - ab[idx, 1] * ap[rows, idx, 0]
+        lateral = np.sign(cross) * np.sqrt(dist2[rows, idx])
+        return s, lateral
+
+    def offset(self, lateral: float) -> 'Polyline':
+        """A parallel path shifted ``lateral`` metres to the left (negative: right), headings kept."""
+        n = np.stack([-np.sin(self.heading), np.cos(self.heading)], -1)
+        return Polyline(self.xy + lateral * n, self.heading)
+
+    def linestring(self) -> shapely.LineString:
+        return shapely.LineString(self.xy)

@@ -1,0 +1,1 @@
+"""nuPlan-format maps: the in-memory layer model, GeoPackage IO and the map API."""

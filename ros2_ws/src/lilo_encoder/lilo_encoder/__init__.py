@@ -1,0 +1,1 @@
+"""Scene encoder (LSTM + polyline MLP + Transformer), prototype-loss training and evaluation; encoder node."""

@@ -1,0 +1,1 @@
+"""Scenario memory bank, clustering and planner generation; memory node."""

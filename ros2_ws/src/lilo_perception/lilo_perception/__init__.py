@@ -1,0 +1,1 @@
+"""Scene context tensors and motion descriptions; perception node."""

@@ -1,0 +1,1 @@
+"""PDM-Closed behavior planner with behavior parameters; planner node."""

@@ -1,0 +1,26 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'lilo_planner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    package_data={package_name: ['*.yaml', '**/*.yaml']},
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='LiloDriver maintainers',
+    maintainer_email='maintainers@lilodriver.org',
+    description='PDM-Closed behavior planner with behavior parameters; planner node.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+    },
+)

@@ -1,0 +1,1 @@
+"""Prompt generation, LLM backends, decision parsing; reasoner node."""
