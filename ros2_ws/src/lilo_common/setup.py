@@ -25,5 +25,8 @@ setup(
         'console_scripts': [
             'lilo = lilo_common.cli:main',
         ],
+        'lilo.commands': [
+            'bench = lilo_common.bench_cmd:register',
+        ],
     },
 )

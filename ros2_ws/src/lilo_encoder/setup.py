@@ -22,5 +22,11 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
+        'console_scripts': [
+            'encoder_node = lilo_encoder.encoder_node:main',
+        ],
+        'lilo.commands': [
+            'encoder = lilo_encoder.cli:register',
+        ],
     },
 )

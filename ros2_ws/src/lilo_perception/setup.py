@@ -22,5 +22,8 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
+        'console_scripts': [
+            'perception_node = lilo_perception.perception_node:main',
+        ],
     },
 )

@@ -22,5 +22,8 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
+        'console_scripts': [
+            'planner_node = lilo_planner.planner_node:main',
+        ],
     },
 )

@@ -22,5 +22,12 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
+        'console_scripts': [
+            'sim_bridge_node = lilo_sim_bridge.sim_bridge_node:main',
+        ],
+        'lilo.commands': [
+            'data = lilo_sim_bridge.cli.data_cmd:register',
+            'eval = lilo_sim_bridge.cli.eval_cmd:register',
+        ],
     },
 )
