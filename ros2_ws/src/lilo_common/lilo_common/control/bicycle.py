@@ -1,0 +1,55 @@
+"""Kinematic bicycle model at the rear axle with first-order actuator lags (nuPlan's KinematicBicycleModel).
+
+One explicit-Euler step: the commanded acceleration and steering rate first pass through the lags
+(τ_a = 0.2 s, τ_δ = 0.05 s), then pose, speed and steering angle are integrated with the *pre-step* speed and
+steering angle, lateral velocity is forced to zero, and the yaw rate is recomputed from the new state.
+Compiled with numba: the controller is stepped 40 times per PDM planning step and once per simulator tick,
+and numpy's per-call overhead on 15-element arrays would dominate the planner's budget.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from lilo_common.state import StateIndex as S
+from lilo_common.vehicle import PACIFICA, VehicleParameters
+
+X, Y, H, VX, VY, AX, AY, STEER, STEER_RATE, YAW_RATE, YAW_ACCEL = (int(i) for i in S)
+
+
+@dataclass(frozen=True, slots=True)
+class BicycleParams:
+    max_steering_angle: float = np.pi / 3
+    accel_time_constant: float = 0.2
+    steering_angle_time_constant: float = 0.05
+    vehicle: VehicleParameters = PACIFICA
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.vehicle.wheel_base, self.max_steering_angle, self.accel_time_constant,
+                         self.steering_angle_time_constant])
+
+
+@numba.njit(cache=True)
+def propagate_state(state, accel_cmd, steering_rate_cmd, dt, params, out):
+    """Write into ``out`` (11,) the state (11,) advanced by ``dt`` under the tracker's ideal commands."""
+    wheel_base, max_steer, tau_a, tau_d = params[0], params[1], params[2], params[3]
+    accel, steer, v, heading = state[AX], state[STEER], state[VX], state[H]
+    accel_new = accel + dt / (dt + tau_a) * (accel_cmd - accel)
+    steer_filtered = steer + dt / (dt + tau_d) * (steer + dt * steering_rate_cmd - steer)
+    steer_rate = (steer_filtered - steer) / dt
+    out[X] = state[X] + dt * v * math.cos(heading)
+    out[Y] = state[Y] + dt * v * math.sin(heading)
+    h = heading + dt * v * math.tan(steer) / wheel_base
+    out[H] = (h + math.pi) % (2.0 * math.pi) - math.pi
+    out[VX] = v + dt * accel_new
+    out[VY] = 0.0
+    out[AX] = accel_new
+    out[AY] = 0.0
+    out[STEER] = min(max(steer + dt * steer_rate, -max_steer), max_steer)
+    out[STEER_RATE] = steer_rate
+    yaw_rate = out[VX] * math.tan(out[STEER]) / wheel_base
+    out[YAW_RATE] = yaw_rate
+    out[YAW_ACCEL] = (yaw_rate - state[YAW_RATE]) / dt
