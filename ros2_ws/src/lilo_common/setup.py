@@ -1,8 +1,27 @@
+import shutil
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
 
 package_name = 'lilo_common'
+MSGS_SRC = Path(__file__).resolve().parent.parent / 'lilo_msgs'
+
+
+class BuildPyWithInterfaces(build_py):
+    """Ship a copy of lilo_msgs' .msg/.srv files inside the built package (lilo_common/messages/interfaces),
+    so a pip- or colcon-installed lilo_common finds them without ROS. The repository holds one copy only."""
+
+    def run(self):
+        super().run()
+        target = Path(self.build_lib) / package_name / 'messages' / 'interfaces'
+        for kind in ('msg', 'srv'):
+            files = sorted((MSGS_SRC / kind).glob('*.' + kind))
+            if files:
+                (target / kind).mkdir(parents=True, exist_ok=True)
+            for f in files:
+                shutil.copy2(f, target / kind / f.name)
 
 setup(
     name=package_name,
@@ -16,6 +35,7 @@ setup(
     package_data={package_name: ['*.yaml', '**/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
+    cmdclass={'build_py': BuildPyWithInterfaces},
     maintainer='LiloDriver maintainers',
     maintainer_email='maintainers@lilodriver.org',
     description='ROS-free shared core of LiloDriver: state and geometry types, nuPlan map and log IO, message codecs, node runtime hosts.',

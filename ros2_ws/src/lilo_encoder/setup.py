@@ -13,7 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    package_data={package_name: ['*.yaml', '**/*.yaml']},
+    package_data={package_name: ['*.yaml', '**/*.yaml', 'checkpoints/*.pt']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='LiloDriver maintainers',

@@ -9,6 +9,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lilo_msgs</exec_depend>
   <exec_depend>lilo_common</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>lilo_planner</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

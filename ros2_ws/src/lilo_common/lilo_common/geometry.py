@@ -48,11 +48,14 @@ def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
     x, y, heading, length, width = np.broadcast_arrays(*(np.asarray(v, dtype=float)
                                                          for v in (x, y, heading, length, width)))
-    half_l, half_w = length / 2.0, width / 2.0
-    local = np.stack([np.stack([half_l, half_w], -1), np.stack([-half_l, half_w], -1),
-                      np.stack([-half_l, -half_w], -1), np.stack([half_l, -half_w], -1)], -2)
-    rot = rotation_matrix(heading)
-    return np.einsum('...ij,...kj->...ki', rot, local) + np.stack([x, y], -1)[..., None, :]
+    # local corner offsets (FL, RL, RR, FR) scaled by the half sizes, rotated by the heading
+    sl = np.array([1.0, -1.0, -1.0, 1.0]) * (length / 2.0)[..., None]
+    sw = np.array([1.0, 1.0, -1.0, -1.0]) * (width / 2.0)[..., None]
+    c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
+    out = np.empty(x.shape + (4, 2))
+    out[..., 0] = x[..., None] + c * sl - s * sw
+    out[..., 1] = y[..., None] + s * sl + c * sw
+    return out
 
 
 def box_polygons(x, y, heading, length, width) -> np.ndarray:

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Source ROS 2 Jazzy and the built workspace, then run the bringup script (arguments pass through).
+# `docker run ... lilodriver bash` (or any command that is not an option) runs that command instead.
+set -e
+source /opt/ros/jazzy/setup.bash
+source /lilodriver/install/setup.bash
+export PATH=/lilodriver/install/lilo_common/lib/lilo_common:$PATH   # the `lilo` command line
+cd /lilodriver
+if [[ $# -gt 0 && $1 != --* ]]; then
+  exec "$@"
+fi
+exec scripts/bringup.sh --ros "$@"

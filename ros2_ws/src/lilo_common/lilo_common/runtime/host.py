@@ -1,0 +1,101 @@
+"""The small host interface every LiloDriver node is written against, and the node base class.
+
+A node never touches rclpy: it asks its host for publishers, subscriptions, services and timers, reads
+its typed parameters and clock from it, and logs through it. Messages are always the rosbags typestore
+classes of :mod:`lilo_common.messages.typestore`; the rclpy host converts them to and from rclpy's classes
+through CDR, which both sides generate from the same ``.msg`` files.
+
+Two hosts implement it: :mod:`lilo_common.runtime.lockstep` (all nodes in one deterministic process) and
+:mod:`lilo_common.runtime.rclpy_host` (one real ``rclpy.node.Node`` per process).
+"""
+from __future__ import annotations
+
+import logging
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from lilo_common.runtime.parameters import ParamSpec, Parameters
+
+
+@dataclass(frozen=True)
+class QoS:
+    """The QoS policies the graph uses (a subset of rclpy's QoSProfile, with its names)."""
+    depth: int = 10
+    reliable: bool = True
+    transient_local: bool = False
+
+    def describe(self) -> str:
+        return (f'{"reliable" if self.reliable else "best_effort"}, '
+                f'{"transient_local" if self.transient_local else "volatile"}, keep_last({self.depth})')
+
+
+#: Per-tick data: every frame matters, so reliable with room for a burst (the history frames at start).
+STREAM = QoS(depth=50)
+#: Scenario-level data (route, map, behavior command): the last value, delivered to late joiners.
+LATCHED = QoS(depth=1, transient_local=True)
+#: /clock as rclpy's TimeSource subscribes to it.
+CLOCK_QOS = QoS(depth=1, reliable=False)
+
+
+class Publisher(ABC):
+    @abstractmethod
+    def publish(self, msg) -> None:
+        ...
+
+
+class NodeHost(ABC):
+    """What a node may use. ``params`` holds the node's validated parameters."""
+    name: str
+    params: Parameters
+    logger: logging.Logger
+
+    @abstractmethod
+    def create_publisher(self, topic: str, msgtype: str, qos: QoS) -> Publisher:
+        ...
+
+    @abstractmethod
+    def create_subscription(self, topic: str, msgtype: str, callback: Callable[[Any], None], qos: QoS) -> None:
+        ...
+
+    @abstractmethod
+    def create_service(self, name: str, srvtype: str, callback: Callable[[Any], Any]) -> None:
+        """``callback(request) -> response`` with ``<srvtype>_Request``/``_Response`` typestore messages."""
+
+    @abstractmethod
+    def create_timer(self, period_s: float, callback: Callable[[], None], *, steady: bool = False) -> None:
+        """A periodic timer on the node's clock (sim time when use_sim_time), or on steady time."""
+
+    @abstractmethod
+    def now_us(self) -> int:
+        """The node's ROS clock in microseconds (the /clock time when use_sim_time)."""
+
+    @abstractmethod
+    def steady_s(self) -> float:
+        """Monotonic seconds (timeouts)."""
+
+    @abstractmethod
+    def request_shutdown(self, reason: str) -> None:
+        """Ask the host to stop the graph (the last scenario is done, or a fatal error)."""
+
+
+class LiloNode:
+    """Base of the graph's nodes: its ROS name and package, its parameter schema, and the host it runs on.
+
+    Subclasses set ``NAME``, ``PACKAGE`` and ``PARAMETERS`` and create their endpoints in ``__init__``.
+    """
+    NAME: str = ''
+    PACKAGE: str = ''
+    PARAMETERS: tuple[ParamSpec, ...] = ()
+
+    def __init__(self, host: NodeHost):
+        self.host = host
+        self.params = host.params
+        self.log = host.logger
+
+    @classmethod
+    def param_file_name(cls) -> str:
+        return f'{cls.NAME}.param.yaml'
+
+    def close(self) -> None:
+        """Release what the node holds (files, models); called once when the host stops."""

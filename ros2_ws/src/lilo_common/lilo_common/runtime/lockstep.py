@@ -1,0 +1,284 @@
+"""The lockstep host: every node of a graph in one process, on simulated clocks, deterministic.
+
+Two virtual clocks, as on a ROS machine with ``use_sim_time``:
+
+- *steady* time, which only the clock source (sim_bridge, ``use_sim_time: false``) uses. The graph jumps
+  it straight to the next steady timer, so the simulation runs as fast as the nodes compute;
+- *ROS* time, set by whatever is published on ``/clock``; timers of ``use_sim_time`` nodes fire on it.
+
+Delivery rule: messages are delivered in publication order (FIFO, subscribers in creation order), and the
+queue is drained completely — including everything the callbacks publish in turn — before any timer fires.
+So a published message always reaches its subscribers before the next tick. Sim-time timers that are due
+fire after the queue is empty, then the queue is drained again, and so on until the graph is quiescent.
+
+Transient-local (latched) publications are kept and handed to later transient-local subscribers, QoS pairs
+that ROS would not match are refused, and the first exception in a node's callback stops the graph as
+:class:`NodeDied` naming the node.
+"""
+from __future__ import annotations
+
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from lilo_common.errors import ConfigError, LiloError
+from lilo_common.messages.codecs import time_us_of
+from lilo_common.messages.typestore import message_class
+from lilo_common.runtime.host import LiloNode, NodeHost, Publisher, QoS
+from lilo_common.runtime.parameters import load_param_file, package_config_file, resolve_parameters
+
+CLOCK_TOPIC = '/clock'
+
+
+class NodeDied(LiloError):
+    """A node's callback raised; the graph stops and names the node."""
+
+    def __init__(self, node: str, error: BaseException):
+        detail = str(error) if isinstance(error, LiloError) else f'{type(error).__name__}: {error}'
+        super().__init__(f'node {node} died: {detail}')
+        self.node = node
+        self.error = error
+
+
+@dataclass
+class _Subscription:
+    node: str
+    callback: Callable[[Any], None]
+    qos: QoS
+
+
+@dataclass
+class _Topic:
+    name: str
+    msgtype: str
+    subscriptions: list[_Subscription] = field(default_factory=list)
+    publisher_qos: list[QoS] = field(default_factory=list)
+    latched: deque = field(default_factory=deque)
+    latched_qos: QoS | None = None
+
+
+@dataclass
+class _Timer:
+    node: str
+    period_ns: int
+    callback: Callable[[], None]
+    on_sim_time: bool
+    next_ns: int
+    order: int
+
+
+def _compatible(pub: QoS, sub: QoS) -> bool:
+    """ROS's request/offer rule for the two policies we use."""
+    return (pub.reliable or not sub.reliable) and (pub.transient_local or not sub.transient_local)
+
+
+class _Publisher(Publisher):
+    def __init__(self, graph: 'LockstepGraph', topic: _Topic, qos: QoS, node: str):
+        self._graph, self._topic, self._qos, self._node = graph, topic, qos, node
+
+    def publish(self, msg) -> None:
+        self._graph._publish(self._topic, self._qos, msg, self._node)
+
+
+class LockstepHost(NodeHost):
+    """One node's view of the lockstep graph."""
+
+    def __init__(self, graph: 'LockstepGraph', name: str, params, use_sim_time: bool):
+        self._graph = graph
+        self.name = name
+        self.params = params
+        self.use_sim_time = use_sim_time
+        self.logger = logging.getLogger(f'lilo.{name}')
+
+    def create_publisher(self, topic, msgtype, qos):
+        t = self._graph._topic(topic, msgtype)
+        for sub in t.subscriptions:
+            self._graph._check_qos(t, qos, sub.qos)
+        t.publisher_qos.append(qos)
+        return _Publisher(self._graph, t, qos, self.name)
+
+    def create_subscription(self, topic, msgtype, callback, qos):
+        t = self._graph._topic(topic, msgtype)
+        for pub in t.publisher_qos:
+            self._graph._check_qos(t, pub, qos)
+        sub = _Subscription(self.name, callback, qos)
+        t.subscriptions.append(sub)
+        if qos.transient_local:
+            for msg in t.latched:
+                self._graph._queue.append((t, msg, [sub]))
+
+    def create_service(self, name, srvtype, callback):
+        message_class(srvtype + '_Request')
+        if name in self._graph._services:
+            raise ConfigError(f'service {name} is already offered by {self._graph._services[name][2]}')
+        self._graph._services[name] = (srvtype, callback, self.name)
+
+    def create_timer(self, period_s, callback, *, steady=False):
+        if period_s <= 0:
+            raise ConfigError(f'{self.name}: timer period must be positive, got {period_s}')
+        period_ns = int(round(period_s * 1e9))
+        on_sim = self.use_sim_time and not steady
+        start = self._graph.ros_time_ns if on_sim else self._graph.steady_ns
+        self._graph._timers.append(_Timer(self.name, period_ns, callback, on_sim, start + period_ns,
+                                          len(self._graph._timers)))
+
+    def now_us(self):
+        return (self._graph.ros_time_ns if self.use_sim_time else self._graph.steady_ns) // 1000
+
+    def steady_s(self):
+        return self._graph.steady_ns * 1e-9
+
+    def request_shutdown(self, reason):
+        self.logger.info('shutdown requested: %s', reason)
+        self._graph.shutdown_reason = reason
+
+
+class LockstepGraph:
+    """A deterministic in-process graph. Add nodes, then :meth:`spin` until a node requests shutdown."""
+
+    def __init__(self):
+        self.steady_ns = 0
+        self.ros_time_ns = 0
+        self.shutdown_reason: str | None = None
+        self.nodes: dict[str, LiloNode] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._services: dict[str, tuple[str, Callable, str]] = {}
+        self._timers: list[_Timer] = []
+        self._queue: deque = deque()
+        self._taps: list[Callable[[str, str, Any, int, QoS], None]] = []
+
+    # --- building ---------------------------------------------------------------------------------
+
+    def add_node(self, node_cls: type[LiloNode], overrides: dict[str, Any] | None = None,
+                 param_file: str | Path | None = None) -> LiloNode:
+        """Instantiate ``node_cls`` with its package's param file (or ``param_file``) plus ``overrides``.
+
+        ``use_sim_time`` comes from the same values, as on ROS (default false)."""
+        if node_cls.NAME in self.nodes:
+            raise ConfigError(f'node {node_cls.NAME} is already in the graph')
+        if param_file is None and not node_cls.PACKAGE:
+            values = {}  # a node outside any package (tests, tools) takes only its overrides
+        else:
+            path = Path(param_file or package_config_file(node_cls.PACKAGE, node_cls.param_file_name()))
+            values = load_param_file(path, node_cls.NAME)
+        values.update(overrides or {})
+        params = resolve_parameters(node_cls.PARAMETERS, values, node_cls.NAME)
+        host = LockstepHost(self, node_cls.NAME, params, bool(values.get('use_sim_time', False)))
+        try:
+            node = node_cls(host)
+        except Exception as err:
+            raise NodeDied(node_cls.NAME, err) from err
+        self.nodes[node_cls.NAME] = node
+        self._settle()
+        return node
+
+    def tap(self, callback: Callable[[str, str, Any, int, QoS], None]) -> None:
+        """Call ``callback(topic, msgtype, msg, steady_ns, qos)`` on every publication (the bag recorder).
+
+        Steady time plays the part of the receive (system) time ``ros2 bag record`` stamps messages with.
+        Like a transient-local subscriber, a new tap first receives the latched messages already published."""
+        self._taps.append(callback)
+        for topic in self._topics.values():
+            for msg in topic.latched:
+                callback(topic.name, topic.msgtype, msg, self.steady_ns, topic.latched_qos)
+
+    def topics(self) -> dict[str, str]:
+        return {name: t.msgtype for name, t in self._topics.items()}
+
+    # --- running ----------------------------------------------------------------------------------
+
+    def publish(self, topic: str, msgtype: str, msg, qos: QoS) -> None:
+        """Publish from outside any node (bag replay, tests)."""
+        self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep')
+        self._settle()
+
+    def call_service(self, name: str, request):
+        if name not in self._services:
+            raise ConfigError(f'no node offers service {name}; offered: {sorted(self._services)}')
+        srvtype, callback, node = self._services[name]
+        response = self._guard(node, callback, request)
+        self._settle()
+        return response
+
+    def spin_once(self) -> bool:
+        """Advance steady time to the next steady timer and fire it; False when nothing is scheduled."""
+        steady = [t for t in self._timers if not t.on_sim_time]
+        if not steady or self.shutdown_reason is not None:
+            return False
+        due_ns = min(t.next_ns for t in steady)
+        self.steady_ns = max(self.steady_ns, due_ns)
+        for timer in sorted((t for t in steady if t.next_ns <= self.steady_ns), key=lambda t: t.order):
+            timer.next_ns += timer.period_ns
+            self._guard(timer.node, timer.callback)
+            self._settle()
+        return True
+
+    def spin(self, max_steady_s: float | None = None) -> str | None:
+        """Run until a node requests shutdown (returns its reason) or ``max_steady_s`` of steady time."""
+        limit = None if max_steady_s is None else self.steady_ns + int(max_steady_s * 1e9)
+        while self.shutdown_reason is None and (limit is None or self.steady_ns < limit):
+            if not self.spin_once():
+                break
+        return self.shutdown_reason
+
+    def close(self) -> None:
+        for node in reversed(list(self.nodes.values())):
+            node.close()
+
+    # --- internals --------------------------------------------------------------------------------
+
+    def _topic(self, name: str, msgtype: str) -> _Topic:
+        message_class(msgtype)
+        topic = self._topics.setdefault(name, _Topic(name, msgtype))
+        if topic.msgtype != msgtype:
+            raise ConfigError(f'topic {name} has type {topic.msgtype}, not {msgtype}')
+        return topic
+
+    @staticmethod
+    def _check_qos(topic: _Topic, pub: QoS, sub: QoS) -> None:
+        if not _compatible(pub, sub):
+            raise ConfigError(f'topic {topic.name}: publisher QoS ({pub.describe()}) does not match '
+                              f'subscription QoS ({sub.describe()})')
+
+    def _publish(self, topic: _Topic, qos: QoS, msg, node: str) -> None:
+        if getattr(msg, '__msgtype__', None) != topic.msgtype:
+            raise ConfigError(f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
+                              f'on {topic.name}, which has type {topic.msgtype}')
+        if topic.name == CLOCK_TOPIC:
+            new_ns = time_us_of(msg.clock) * 1000
+            if new_ns < self.ros_time_ns:  # a backward jump (next scenario): restart sim-time timers
+                for timer in self._timers:
+                    if timer.on_sim_time:
+                        timer.next_ns = new_ns
+            self.ros_time_ns = new_ns
+        if qos.transient_local:
+            topic.latched_qos = qos
+            topic.latched.append(msg)
+            while len(topic.latched) > qos.depth:
+                topic.latched.popleft()
+        for tap in self._taps:
+            tap(topic.name, topic.msgtype, msg, self.steady_ns, qos)
+        self._queue.append((topic, msg, None))
+
+    def _guard(self, node: str, callback, *args):
+        try:
+            return callback(*args)
+        except NodeDied:
+            raise
+        except Exception as err:
+            raise NodeDied(node, err) from err
+
+    def _settle(self) -> None:
+        while True:
+            while self._queue:
+                topic, msg, only = self._queue.popleft()
+                for sub in only or list(topic.subscriptions):
+                    self._guard(sub.node, sub.callback, msg)
+            due = [t for t in self._timers if t.on_sim_time and t.next_ns <= self.ros_time_ns]
+            if not due:
+                return
+            timer = min(due, key=lambda t: (t.next_ns, t.order))
+            timer.next_ns += timer.period_ns * ((self.ros_time_ns - timer.next_ns) // timer.period_ns + 1)
+            self._guard(timer.node, timer.callback)

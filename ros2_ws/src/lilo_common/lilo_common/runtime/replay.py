@@ -1,0 +1,48 @@
+"""Feed a recorded bag back into nodes on the lockstep host (rosbag-replay regression tests).
+
+:func:`read_bag` decodes a rosbag2 with the shared typestore; :func:`replay` publishes the chosen input
+topics in their recorded order into a graph holding only the node(s) under test and collects what they
+publish on the output topics, for comparison with what the bag recorded on those topics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rosbags.rosbag2 import Reader
+
+from lilo_common.errors import DataError
+from lilo_common.messages.typestore import deserialize
+from lilo_common.runtime import topics
+from lilo_common.runtime.lockstep import LockstepGraph
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    topic: str
+    msgtype: str
+    time_ns: int
+    msg: Any
+
+
+def read_bag(path: str | Path) -> list[BagMessage]:
+    """Every message of the bag in recorded order."""
+    path = Path(path)
+    if not (path / 'metadata.yaml').is_file():
+        raise DataError(f'{path} is not a rosbag2 folder (no metadata.yaml)')
+    with Reader(path) as reader:
+        return [BagMessage(conn.topic, conn.msgtype, t, deserialize(raw, conn.msgtype))
+                for conn, t, raw in reader.messages()]
+
+
+def replay(graph: LockstepGraph, messages: list[BagMessage], inputs: set[str], outputs: set[str],
+           transform: Callable[[BagMessage], Any] | None = None) -> dict[str, list]:
+    """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``."""
+    qos = {t.name: t.qos for t in topics.TOPICS}
+    collected: dict[str, list] = {name: [] for name in outputs}
+    graph.tap(lambda topic, _type, msg, _t, _q: topic in collected and collected[topic].append(msg))
+    for item in messages:
+        if item.topic in inputs:
+            graph.publish(item.topic, item.msgtype, transform(item) if transform else item.msg, qos[item.topic])
+    return collected

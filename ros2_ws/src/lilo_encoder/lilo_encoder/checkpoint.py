@@ -1,0 +1,84 @@
+"""Encoder checkpoints: weights plus the configuration they were trained with, as plain tensors and dicts.
+
+Saved with ``torch.save`` of a dict of tensors, lists, strings and numbers (written to a temp file, then
+renamed) and loaded with ``torch.load(..., weights_only=True)``. Loading refuses, with a
+:class:`ConfigError`, a checkpoint whose schema version differs from the code's, whose stored config the
+code cannot parse, or whose weights do not fit the model that config describes.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import torch
+
+from lilo_common.errors import ConfigError, DataError
+from lilo_encoder.config import SCHEMA_VERSION, EncoderConfig
+from lilo_encoder.model import SceneEncoder
+from lilo_perception.config import PerceptionConfig
+
+#: The packaged default: pre-trained on the common types only (the lifelong protocol's starting point).
+DEFAULT_CHECKPOINT = 'scene_encoder_common.pt'
+
+
+def default_checkpoint_path() -> Path:
+    return Path(str(resources.files('lilo_encoder') / 'checkpoints' / DEFAULT_CHECKPOINT))
+
+
+@dataclass
+class EncoderCheckpoint:
+    model: SceneEncoder
+    config: EncoderConfig
+    perception: PerceptionConfig
+    classes: list[str]
+    excluded_types: list[str] = field(default_factory=list)
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+def save_checkpoint(path: Path, ckpt: EncoderCheckpoint) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {
+        'schema_version': SCHEMA_VERSION,
+        'config': ckpt.config.to_dict(),
+        'perception': ckpt.perception.to_dict(),
+        'classes': list(ckpt.classes),
+        'excluded_types': list(ckpt.excluded_types),
+        'metrics': {k: float(v) for k, v in ckpt.metrics.items()},
+        'state_dict': {k: v.detach().clone().contiguous() for k, v in ckpt.model.state_dict().items()},
+    }
+    tmp = path.with_name(path.name + '.tmp')
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
+    """Load a checkpoint (the packaged default when ``path`` is None) into an eval-mode model."""
+    path = Path(path) if path is not None else default_checkpoint_path()
+    if not path.is_file():
+        raise DataError(f'encoder checkpoint {path} does not exist'
+                        + (' (train one with `lilo encoder train`)' if path == default_checkpoint_path() else ''))
+    try:
+        blob = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as err:  # torch raises several types for corrupt or unsafe files
+        raise DataError(f'cannot read encoder checkpoint {path}: {err}') from err
+    if not isinstance(blob, dict) or 'state_dict' not in blob:
+        raise DataError(f'encoder checkpoint {path} is not a LiloDriver encoder checkpoint')
+    version = blob.get('schema_version')
+    if version != SCHEMA_VERSION:
+        raise ConfigError(f'encoder checkpoint {path} has schema_version {version!r}, the code expects '
+                          f'{SCHEMA_VERSION}; retrain it with `lilo encoder train`')
+    config = EncoderConfig.from_dict(blob.get('config'), source=f'encoder checkpoint {path}')
+    perception = PerceptionConfig.from_dict(blob.get('perception'), source=f'encoder checkpoint {path}')
+    classes = list(blob.get('classes') or [])
+    model = SceneEncoder(config.model, len(classes))
+    try:
+        model.load_state_dict(blob['state_dict'], strict=True)
+    except RuntimeError as err:
+        raise ConfigError(f'encoder checkpoint {path}: weights do not match the model its config describes: '
+                          f'{str(err).splitlines()[0]}') from err
+    model.eval()
+    return EncoderCheckpoint(model, config, perception, classes, list(blob.get('excluded_types') or []),
+                             dict(blob.get('metrics') or {}))

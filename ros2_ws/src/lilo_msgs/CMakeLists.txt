@@ -1,0 +1,23 @@
+cmake_minimum_required(VERSION 3.8)
+project(lilo_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+# Every interface file of the package; lilo_common's ROS-less typestore reads the same files.
+file(GLOB _msg_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg")
+file(GLOB _srv_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/srv/*.srv")
+list(SORT _msg_files)
+list(SORT _srv_files)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  ${_msg_files}
+  ${_srv_files}
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

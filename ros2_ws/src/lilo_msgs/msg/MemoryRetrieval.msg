@@ -1,0 +1,7 @@
+# What the memory knows about the current scene (memory -> reasoner).
+std_msgs/Header header
+string scenario_token
+MemoryNeighbor[] neighbors    # nearest first
+int32 cluster_id              # the scene's archetype, -1 when none
+BehaviorCommand proven_behavior  # the cluster's best behavior (empty name when none)
+float64 proven_score

@@ -1,0 +1,149 @@
+"""A plain-text motion description of a scene for the reasoner's prompts, derived from the scene tensors.
+
+Everything comes from :class:`~lilo_perception.scene_tensors.SceneTensors` (ego frame, nearest first), so
+the description always matches what the encoder saw. Sentences, in order: ego speed and acceleration; the
+lead agent in the ego lane; nearby agents by type and relative position; pedestrians at crosswalks; the
+traffic light ahead on the route; the route's next manoeuvre.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from lilo_common.geometry import Polyline
+from lilo_perception.config import PerceptionConfig
+from lilo_perception.scene_tensors import SceneTensors
+
+_TYPE_NAMES = ('vehicle', 'pedestrian', 'cyclist')
+_SECTORS = ('ahead', 'ahead-left', 'left', 'behind-left', 'behind', 'behind-right', 'right', 'ahead-right')
+_LIGHT_NAMES = ('green', 'yellow', 'red', 'unknown')
+_TURN_RAD = np.deg2rad(35.0)
+
+
+def _sector(x: float, y: float) -> str:
+    """One of eight 45-degree sectors around the ego (x forward, y left)."""
+    angle = np.arctan2(y, x)
+    return _SECTORS[int(np.round(angle / (np.pi / 4))) % 8]
+
+
+def _agent_motion(speed: float, rel_heading: float) -> str:
+    if speed < 0.3:
+        return 'stopped'
+    c = np.cos(rel_heading)
+    direction = 'same direction' if c > 0.7 else 'oncoming' if c < -0.7 else 'crossing'
+    return f'{speed:.1f} m/s, {direction}'
+
+
+def _ego_lane(st: SceneTensors) -> Polyline | None:
+    """The lane row whose centreline passes closest to the ego with a heading within 45 degrees of it."""
+    best, best_d = None, 3.0
+    for row in np.flatnonzero(st.lanes_mask[:, 0]):
+        pts = st.lanes[row, :, :3].astype(float)
+        i = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
+        d = float(np.hypot(pts[i, 0], pts[i, 1]))
+        if d < best_d and np.cos(pts[i, 2]) > np.cos(np.pi / 4):
+            best, best_d = row, d
+    if best is None:
+        return None
+    line = Polyline(st.lanes[best, :, :2])
+    return line if line.length > 0 else None
+
+
+def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
+    sentences = []
+    ego_now = st.ego[-1]
+    speed, accel = float(np.hypot(ego_now[3], ego_now[4])), float(ego_now[5])
+    state = 'stationary' if speed < 0.3 else f'driving at {speed:.1f} m/s ({speed * 3.6:.0f} km/h)'
+    trend = 'accelerating' if accel > 0.3 else 'braking' if accel < -0.3 else 'holding speed'
+    sentences.append(f'Ego is {state}, {trend} ({accel:+.1f} m/s^2).')
+
+    valid = np.flatnonzero(st.agents_mask[:, -1])
+    now = st.agents[valid, -1].astype(float)
+    types = np.argmax(now[:, 8:11], axis=1) if len(valid) else np.zeros(0, dtype=int)
+    dist = np.hypot(now[:, 0], now[:, 1])
+    agent_speed = np.hypot(now[:, 3], now[:, 4])
+
+    lane = _ego_lane(st)
+    if len(valid):
+        if lane is not None:
+            s_agents, lateral = lane.project(now[:, :2])
+            s_ego, _ = lane.project(np.zeros((1, 2)))
+            ahead = s_agents - s_ego[0]
+        else:
+            ahead, lateral = now[:, 0], now[:, 1]
+        in_lane = (np.abs(lateral) < cfg.lead_lateral_m) & (ahead > 0) & (ahead < cfg.lead_range_m)
+    else:
+        in_lane, ahead = np.zeros(0, dtype=bool), np.zeros(0)
+    lead = None
+    if in_lane.any():
+        lead = int(np.flatnonzero(in_lane)[np.argmin(ahead[in_lane])])
+        gap = float(ahead[lead])
+        sentences.append(f'Lead {_TYPE_NAMES[types[lead]]} {gap:.0f} m ahead in the ego lane, '
+                         f'{_agent_motion(agent_speed[lead], now[lead, 2])} '
+                         f'(closing at {speed - agent_speed[lead] * np.cos(now[lead, 2]):+.1f} m/s).')
+    else:
+        sentences.append('No lead agent in the ego lane.')
+
+    near = [i for i in np.flatnonzero(dist <= cfg.nearby_range_m) if i != lead][:cfg.max_nearby]
+    if near:
+        counts = {name: int(np.sum(types[near] == k)) for k, name in enumerate(_TYPE_NAMES)}
+        summary = ', '.join(f'{n} {name}{"s" if n > 1 else ""}' for name, n in counts.items() if n)
+        items = '; '.join(f'{_TYPE_NAMES[types[i]]} {dist[i]:.0f} m {_sector(*now[i, :2])} '
+                          f'({_agent_motion(agent_speed[i], now[i, 2])})' for i in near)
+        sentences.append(f'Nearby within {cfg.nearby_range_m:.0f} m: {summary} — {items}.')
+    else:
+        sentences.append(f'No other agents within {cfg.nearby_range_m:.0f} m.')
+
+    cw_rows = np.flatnonzero(st.crosswalks_mask[:, 0])
+    peds = np.flatnonzero(types == 1)
+    at_cw = np.zeros(0, dtype=int)
+    if len(cw_rows) and len(peds):
+        polys = shapely.polygons(st.crosswalks[cw_rows, :, :2].astype(float))
+        pts = shapely.points(now[peds, :2])
+        d = shapely.distance(pts[:, None], polys[None, :]).min(axis=1)
+        at_cw = peds[d <= cfg.crosswalk_near_m]
+        if len(at_cw):
+            items = '; '.join(f'{dist[i]:.0f} m {_sector(*now[i, :2])} '
+                              f'({"walking" if agent_speed[i] >= 0.3 else "standing"})' for i in at_cw)
+            sentences.append(f'{len(at_cw)} pedestrian{"s" if len(at_cw) > 1 else ""} at a crosswalk: {items}.')
+    if len(cw_rows) and not len(at_cw):
+        d_cw = float(np.min(np.hypot(st.crosswalks[cw_rows, :, 0], st.crosswalks[cw_rows, :, 1])))
+        sentences.append(f'Nearest crosswalk {d_cw:.0f} m away, no pedestrian on it.')
+
+    route_ids = set(st.route_lane_ids)
+    light = None
+    for row, eid in enumerate(st.lane_ids):
+        tl = st.lanes[row, :, 3:7]
+        if eid in route_ids and tl[0].any():
+            start = st.lanes[row, 0, :2].astype(float)
+            end = st.lanes[row, -1, :2].astype(float)
+            if end[0] > 0 and np.hypot(*start) <= cfg.light_range_m:
+                d = max(0.0, float(start[0]))
+                if light is None or d < light[1]:
+                    light = (_LIGHT_NAMES[int(np.argmax(tl[0]))], d)
+    if light is not None:
+        where = 'at the ego position' if light[1] < 1.0 else f'{light[1]:.0f} m ahead'
+        sentences.append(f'Traffic light on the route {where}: {light[0]}.')
+    else:
+        sentences.append('No traffic light on the route ahead.')
+
+    sentences.append(_next_manoeuvre(st, cfg.radius_m))
+    return ' '.join(sentences)
+
+
+def _next_manoeuvre(st: SceneTensors, lookahead_m: float) -> str:
+    rows = np.flatnonzero(st.route_lanes_mask[:, 0])
+    if not len(rows):
+        return 'Route: no route lane within range.'
+    pts = st.route_lanes[rows].reshape(-1, 3).astype(float)
+    near = pts[np.abs(pts[:, 0]) < 10.0]
+    if len(near) and np.min(np.abs(near[:, 1])) > 1.8 and np.min(np.hypot(near[:, 0], near[:, 1])) > 1.8:
+        side = 'left' if near[np.argmin(np.abs(near[:, 1])), 1] > 0 else 'right'
+        return f'Route: change lanes to the {side} to reach the route.'
+    ahead = pts[(pts[:, 0] > 0) & (np.hypot(pts[:, 0], pts[:, 1]) < lookahead_m)]
+    turning = ahead[np.abs(ahead[:, 2]) > _TURN_RAD]
+    if len(turning):
+        first = turning[np.argmin(np.hypot(turning[:, 0], turning[:, 1]))]
+        side = 'left' if first[2] > 0 else 'right'
+        return f'Route: turn {side} in about {np.hypot(first[0], first[1]):.0f} m.'
+    return 'Route: continue straight.'

@@ -1,0 +1,1 @@
+"""PDM-Closed, re-implemented vectorised: observation, proposals, simulation, scoring, emergency brake."""

@@ -1,0 +1,234 @@
+"""Compiled kernels of PDM-Closed: the IDM unroll with its lead-object search, and first box hits.
+
+Both replace per-pair shapely queries of upstream. In numpy they cost ~30 small array operations per lead
+update (41 per planning step) and a (proposals × steps × objects) candidate array in dense traffic; compiled,
+each is one pass. Boxes are (4, 2) corner arrays in lilo_common.geometry order (FL, RL, RR, FR); overlap is
+by separating axes with closed intervals (touching counts, as in shapely ``intersects``), distance is
+shapely's polygon-to-polygon distance. The IDM arithmetic mirrors :func:`lilo_planner.idm.idm_acceleration`
+(tested against it).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _interp_row(s_row, v_row, n_valid, q):
+    """Linear interpolation of columns of ``v_row`` (N, C) at arc length q on a row of s (PDM clip)."""
+    length = s_row[n_valid - 1]
+    q = min(max(q, 1e-5), length)
+    i = np.searchsorted(s_row[:n_valid], q, side='right') - 1
+    i = min(max(i, 0), n_valid - 2)
+    ds = s_row[i + 1] - s_row[i]
+    w = (q - s_row[i]) / ds if ds > 1e-12 else 0.0
+    return v_row[i] + w * (v_row[i + 1] - v_row[i])
+
+
+@numba.njit(cache=True)
+def _seg_dist(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    den = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / den if den > 1e-12 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    ex, ey = ax + t * dx - px, ay + t * dy - py
+    return math.sqrt(ex * ex + ey * ey)
+
+
+@numba.njit(cache=True)
+def _overlap(a, b):
+    for box in range(2):
+        c = a if box == 0 else b
+        for e in range(2):
+            nx = c[e + 1, 0] - c[e, 0]
+            ny = c[e + 1, 1] - c[e, 1]
+            amin, amax, bmin, bmax = 1e300, -1e300, 1e300, -1e300
+            for k in range(4):
+                pa = nx * a[k, 0] + ny * a[k, 1]
+                pb = nx * b[k, 0] + ny * b[k, 1]
+                amin, amax = min(amin, pa), max(amax, pa)
+                bmin, bmax = min(bmin, pb), max(bmax, pb)
+            if amax < bmin or bmax < amin:
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def _box_distance(a, b):
+    if _overlap(a, b):
+        return 0.0
+    best = 1e300
+    for i in range(4):
+        j = (i + 1) % 4
+        for k in range(4):
+            best = min(best, _seg_dist(a[k, 0], a[k, 1], b[i, 0], b[i, 1], b[j, 0], b[j, 1]))
+            best = min(best, _seg_dist(b[k, 0], b[k, 1], a[i, 0], a[i, 1], a[j, 0], a[j, 1]))
+    return best
+
+
+@numba.njit(cache=True)
+def unroll(rows, t_first, t_last, x, v, acc, lead, path_of, v0, path_s, path_v, path_n, path_len,
+           corridor, obj_s, obj_corners, obj_speed, obj_heading, obj_agent, obj_red, active, sample_res,
+           params, flags):
+    """Advance proposals ``rows`` from step t_first to t_last in place.
+
+    params: min_gap, headway, accel_max, decel_max, exponent, dt, ego length, ego width, rear-axle-to-centre,
+    the free-road rear length (stop point before the path end, from the rear axle).
+    flags: first_step_zero_lead, shared_lead_buffer, negative_speed, lead_update_rate.
+    """
+    s0, th, am, bm, expo, dt = params[0], params[1], params[2], params[3], params[4], params[5]
+    length, width, r2c, free_rear = params[6], params[7], params[8], params[9]
+    zero_first, shared, negative, rate = flags[0] != 0, flags[1] != 0, flags[2] != 0, flags[3]
+    n_maps, n_obj = obj_s.shape[0], obj_s.shape[1]
+    ego = np.empty((4, 2))
+    sqrt_ab = 2.0 * math.sqrt(am * bm)
+    for t in range(t_first, t_last + 1):
+        update = (t % rate == 0) or (t == 1 and not zero_first)
+        if update:
+            m = min(t // sample_res, n_maps - 1)
+            prev_path, carry_v, carry_l = -1, 0.0, 0.0
+            for r in rows:
+                l = path_of[r]
+                if l != prev_path:
+                    prev_path, carry_v, carry_l = l, 0.0, 0.0
+                n_valid = path_n[l]
+                pv = _interp_row(path_s[l], path_v[l], n_valid, x[r, t - 1])
+                ego_cs, hx = pv[3], pv[2]
+                cx, cy = pv[0] + r2c * math.cos(hx), pv[1] + r2c * math.sin(hx)
+                c, s_ = math.cos(hx), math.sin(hx)
+                hl, hw = 0.5 * length, 0.5 * width
+                for k in range(4):
+                    lx = hl if k == 0 or k == 3 else -hl          # FL, RL, RR, FR
+                    ly = hw if k < 2 else -hw
+                    ego[k, 0] = cx + c * lx - s_ * ly
+                    ego[k, 1] = cy + s_ * lx + c * ly
+                best, best_n = 1e300, -1
+                for n in range(n_obj):
+                    if not corridor[m, l, n] or not active[n] or obj_s[m, n] <= ego_cs:
+                        continue
+                    d = _box_distance(ego, obj_corners[m, n])
+                    if d < best:
+                        best, best_n = d, n
+                if best_n >= 0:
+                    lx_ = x[r, t - 1] + best
+                    if obj_red[best_n]:
+                        lv = carry_v if shared else 0.0
+                    else:
+                        lv = obj_speed[best_n] * math.cos(obj_heading[best_n] - hx) if obj_agent[best_n] else 0.0
+                        carry_v = lv
+                    lr = carry_l if shared else 0.0
+                else:
+                    lx_ = path_len[l]
+                    lr = free_rear
+                    carry_l = lr
+                    lv = carry_v if shared else 0.0
+                lead[r, t, 0], lead[r, t, 1], lead[r, t, 2] = lx_, lv, lr
+        elif not (t == 1 and zero_first):
+            for r in rows:
+                lead[r, t] = lead[r, t - 1]
+        for r in rows:
+            vv = v[r, t - 1]
+            dyn = vv * th + vv * (vv - lead[r, t, 1]) / sqrt_ab
+            s_star = s0 + dyn
+            gap = max(lead[r, t, 0] - x[r, t - 1] - lead[r, t, 2], s0)
+            free = (max(vv, 0.0) / v0[r]) ** expo
+            a = am * (1.0 - free - (s_star / gap) ** 2)
+            a = min(max(a, -bm), am)
+            nv = vv + dt * a
+            if not negative:
+                nv = max(nv, 0.0)
+            x[r, t] = x[r, t - 1] + dt * vv
+            v[r, t] = nv
+            acc[r, t - 1] = a
+
+
+@numba.njit(cache=True)
+def overlaps(a, b):
+    """(N,) bool: whether boxes a[i] and b[i] (N, 4, 2) intersect."""
+    out = np.zeros(a.shape[0], dtype=np.bool_)
+    for i in range(a.shape[0]):
+        out[i] = _overlap(a[i], b[i])
+    return out
+
+
+@numba.njit(cache=True)
+def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active):
+    """First step index (P, N) at which ego box (p, t) touches object n of map ``map_idx[t]``; -1 if never.
+
+    ego_corners (P, T, 4, 2), ego_centers (P, T, 2), obj_corners (M, N, 4, 2), obj_centers (M, N, 2),
+    obj_reach (N,) half-diagonals; ``valid`` (P, T) masks ego boxes that may count, ``active`` (N,) objects.
+    """
+    P, T = ego_centers.shape[0], ego_centers.shape[1]
+    N = obj_centers.shape[1]
+    out = np.full((P, N), -1, dtype=np.int64)
+    for p in range(P):
+        for n in range(N):
+            if not active[n]:
+                continue
+            r = ego_reach + obj_reach[n]
+            r2 = r * r
+            for t in range(T):
+                if not valid[p, t]:
+                    continue
+                m = map_idx[t]
+                dx = ego_centers[p, t, 0] - obj_centers[m, n, 0]
+                dy = ego_centers[p, t, 1] - obj_centers[m, n, 1]
+                if dx * dx + dy * dy > r2:
+                    continue
+                if _overlap(ego_corners[p, t], obj_corners[m, n]):
+                    out[p, n] = t
+                    break
+    return out
+
+
+@numba.njit(cache=True)
+def area_flags(corner_sets, center_sets, set_members, set_on_route):
+    """PDM's ego-area flags from polygon-set indices: corner_sets (B, 4), center_sets (B,) -> 3 × (B,) bool.
+
+    MULTIPLE_LANES: more than one polygon holds a corner and no polygon holds all four; NON_DRIVABLE_AREA:
+    a corner in no polygon (set 0 is the empty set); ONCOMING_TRAFFIC: the centre in no route lane.
+    """
+    B, K = corner_sets.shape[0], set_members.shape[1]
+    multiple = np.zeros(B, dtype=np.bool_)
+    off_road = np.zeros(B, dtype=np.bool_)
+    oncoming = np.zeros(B, dtype=np.bool_)
+    for b in range(B):
+        oncoming[b] = not set_on_route[center_sets[b]]
+        for c in range(4):
+            if corner_sets[b, c] == 0:
+                off_road[b] = True
+        # distinct polygons over the corners, and whether one of corner 0's polygons holds all four
+        first = set_members[corner_sets[b, 0]]
+        all_four = False
+        for i in range(K):
+            pid = first[i]
+            if pid < 0:
+                break
+            found = 0
+            for c in range(1, 4):
+                row = set_members[corner_sets[b, c]]
+                for j in range(K):
+                    if row[j] == pid:
+                        found += 1
+                        break
+            if found == 3:
+                all_four = True
+                break
+        if all_four:
+            continue
+        seen = -1
+        many = False
+        for c in range(4):
+            row = set_members[corner_sets[b, c]]
+            for j in range(K):
+                pid = row[j]
+                if pid < 0:
+                    break
+                if seen < 0:
+                    seen = pid
+                elif pid != seen:
+                    many = True
+        multiple[b] = many
+    return multiple, off_road, oncoming

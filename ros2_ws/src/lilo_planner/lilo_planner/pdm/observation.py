@@ -1,0 +1,168 @@
+"""PDM-Closed's observation: constant-velocity forecasts of the objects around the ego, as box arrays.
+
+Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manager.py``:
+
+* objects within 50 m of the ego centre, minus tokens already collided with, nearest first, capped per type
+  (50 vehicles, 25 pedestrians, 10 bicycles, 50 static objects);
+* forecast: rigid translation at |v| along the box heading (flipped by π for a reversing agent), no
+  rotation; static objects do not move; one map every ``sample_res`` × 0.1 s up to 8 s (41 maps at 0.2 s);
+  a 0.1 s step ``k`` reads map ``k // sample_res`` (:meth:`map_index`);
+* a red traffic light on a route lane connector is a static obstacle. PDM adds the whole connector polygon;
+  here it is the connector's first metre as a box across the lane (``RED_LIGHT_DEPTH``): the same stopping
+  point for the IDM (the entry), and every obstacle stays a rectangle, so all tests are vectorised;
+* after each update, tokens touching the ego footprint now are *collided* and ignored from then on; a red
+  light only once the ego box lies within its connector polygon (so a car inside the junction drives on).
+
+Instead of 41 STR-trees the maps are arrays: ``corners (M, N, 4, 2)`` and ``centers (M, N, 2)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from lilo_common.geometry import box_corners, normalize_angle
+from lilo_common.state import AgentType, EgoState, TrackedObjects, TrafficLights, TrafficLightStatus
+from lilo_common.vehicle import PACIFICA, VehicleParameters
+from lilo_planner.pdm.kernels import overlaps
+
+MAP_RADIUS = 50.0
+TYPE_CAPS = {AgentType.VEHICLE: 50, AgentType.PEDESTRIAN: 25, AgentType.BICYCLE: 10}
+STATIC_CAP = 50
+RED_LIGHT_DEPTH = 1.0
+RED_LIGHT_PREFIX = 'red_light_'
+#: nuPlan red-light "type": a static object that the scorers skip.
+RED_LIGHT_TYPE = -1
+
+
+@dataclass
+class RedLightGeometry:
+    """A route lane connector prepared once per scenario: its entry box and its polygon."""
+    token: str
+    corners: np.ndarray           # (4, 2) entry box
+    center: np.ndarray            # (2,)
+    heading: float
+    polygon: shapely.Polygon
+
+
+def red_light_geometry(connector) -> RedLightGeometry:
+    base = connector.baseline
+    depth = min(RED_LIGHT_DEPTH, base.length)
+    x, y, h = base.interpolate(0.5 * depth)
+    width = connector.polygon.area / max(base.length, 1e-3)
+    corners = box_corners(x, y, h, depth, width)
+    shapely.prepare(connector.polygon)
+    return RedLightGeometry(RED_LIGHT_PREFIX + str(connector.id), corners, np.array([x, y]), float(h),
+                            connector.polygon)
+
+
+class PDMObservation:
+    """Forecast occupancy of one planning step (arrays), plus the scenario-long collided-token set."""
+
+    def __init__(self, num_maps: int = 41, sample_res: int = 2, map_radius: float = MAP_RADIUS,
+                 vehicle: VehicleParameters = PACIFICA):
+        self.num_maps = num_maps
+        self.sample_res = sample_res
+        self.map_radius = map_radius
+        self.vehicle = vehicle
+        self.collided: set[str] = set()
+        self._clear()
+
+    def _clear(self) -> None:
+        self.tokens: list[str] = []
+        self.types = np.zeros(0, dtype=np.int16)
+        self.is_agent = np.zeros(0, dtype=bool)
+        self.is_red_light = np.zeros(0, dtype=bool)
+        self.headings = np.zeros(0)
+        self.speeds = np.zeros(0)
+        self.radius = np.zeros(0)
+        self.corners = np.zeros((self.num_maps, 0, 4, 2))
+        self.centers = np.zeros((self.num_maps, 0, 2))
+
+    def __len__(self) -> int:
+        return len(self.tokens)
+
+    def map_index(self, step):
+        """Forecast map of 0.1 s step(s) ``step`` (PDM: ``step // sample_res``), clamped to the horizon."""
+        return np.minimum(np.asarray(step) // self.sample_res, self.num_maps - 1)
+
+    def update(self, ego: EgoState, objects: TrackedObjects, lights: TrafficLights,
+               red_light_candidates: dict[str, RedLightGeometry]) -> None:
+        """Forecast the current objects; ``red_light_candidates`` are the route's lane connectors by id."""
+        cx, cy, _ = ego.center(self.vehicle)
+        keep = self._select(objects, np.array([cx, cy]))
+        sel = objects.select(keep)
+        n = len(sel)
+        headings = sel.pose[:, 2].astype(float)
+        speeds = sel.speed.astype(float)
+        agent = sel.is_agent.astype(bool)
+        vel_angle = np.arctan2(sel.velocity[:, 1], sel.velocity[:, 0])
+        reverse = np.abs(normalize_angle(headings - vel_angle)) >= np.pi / 2
+        direction = np.where(reverse, headings + np.pi, headings)
+        step_speed = np.where(agent, speeds, 0.0)
+        times = np.arange(self.num_maps) * 0.1 * self.sample_res
+        corners0 = box_corners(sel.pose[:, 0], sel.pose[:, 1], headings, sel.size[:, 0], sel.size[:, 1])
+        shift = (times[:, None, None] * step_speed[None, :, None]
+                 * np.stack([np.cos(direction), np.sin(direction)], -1)[None])          # (M, n, 2)
+        corners = corners0[None] + shift[:, :, None, :]
+        centers = sel.pose[None, :, :2] + shift
+
+        reds = [red_light_candidates[c] for c, status in lights.items()
+                if status == TrafficLightStatus.RED and str(c) in red_light_candidates]
+        reds = [r for r in reds if r.token not in self.collided]
+        if reds:
+            r_corners = np.stack([r.corners for r in reds])
+            corners = np.concatenate([corners, np.broadcast_to(r_corners, (self.num_maps,) + r_corners.shape)], 1)
+            r_centers = np.stack([r.center for r in reds])
+            centers = np.concatenate([centers, np.broadcast_to(r_centers, (self.num_maps,) + r_centers.shape)], 1)
+        k = len(reds)
+        self.tokens = list(sel.track_tokens) + [r.token for r in reds]
+        self.types = np.concatenate([sel.types.astype(np.int16), np.full(k, RED_LIGHT_TYPE, np.int16)])
+        self.is_agent = np.concatenate([agent, np.zeros(k, bool)])
+        self.is_red_light = np.concatenate([np.zeros(n, bool), np.ones(k, bool)])
+        self.headings = np.concatenate([headings, [r.heading for r in reds]])
+        self.speeds = np.concatenate([np.where(agent, speeds, 0.0), np.zeros(k)])
+        half = 0.5 * np.hypot(sel.size[:, 0], sel.size[:, 1])
+        r_half = [0.5 * np.hypot(*(r.corners[0] - r.corners[2])) for r in reds]
+        self.radius = np.concatenate([half, r_half])
+        self.corners = np.ascontiguousarray(corners)
+        self.centers = np.ascontiguousarray(centers)
+        self._mark_collided(ego, reds)
+
+    def _select(self, objects: TrackedObjects, center: np.ndarray) -> np.ndarray:
+        if len(objects) == 0:
+            return np.zeros(0, dtype=np.int64)
+        dist = np.hypot(objects.pose[:, 0] - center[0], objects.pose[:, 1] - center[1])
+        ok = dist <= self.map_radius
+        if self.collided:
+            ok &= np.array([t not in self.collided for t in objects.track_tokens])
+        idx = np.nonzero(ok)[0]
+        idx = idx[np.argsort(dist[idx], kind='stable')]
+        types = objects.types[idx]
+        chosen = []
+        for t, cap in TYPE_CAPS.items():
+            chosen.append(idx[types == t][:cap])
+        chosen.append(idx[types > AgentType.BICYCLE][:STATIC_CAP])
+        out = np.concatenate(chosen)
+        return out[np.argsort(dist[out], kind='stable')]
+
+    def _mark_collided(self, ego: EgoState, reds: list[RedLightGeometry]) -> None:
+        if not len(self.tokens):
+            return
+        ego_corners = ego.corners(self.vehicle)
+        n_obj = len(self.tokens) - len(reds)
+        hit = overlaps(np.broadcast_to(ego_corners, (n_obj, 4, 2)).copy(), self.corners[0, :n_obj].copy())
+        for i in np.nonzero(hit)[0]:
+            self.collided.add(self.tokens[i])
+        if reds:
+            ego_poly = shapely.Polygon(ego_corners)
+            for r in reds:
+                if r.polygon.contains(ego_poly):
+                    self.collided.add(r.token)
+
+    def active_mask(self) -> np.ndarray:
+        """Objects not yet collided with (the lead search and both scorers skip the others)."""
+        if not self.collided:
+            return np.ones(len(self.tokens), dtype=bool)
+        return np.array([t not in self.collided for t in self.tokens], dtype=bool)

@@ -1,0 +1,173 @@
+"""Runs one planner over scenarios on a local process pool (default) or on Ray, with a progress bar.
+
+Each task loads its scenario from the log, simulates, scores and returns a plain dict; the parent writes it
+to ``OUT/scenarios/<token>.json`` as soon as it arrives (atomically), so an interrupted run keeps every
+finished scenario and ``resume=True`` skips them. Results are keyed and sorted by token, so the summary is
+the same whatever the worker kind or the completion order.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from multiprocessing import get_all_start_methods, get_context
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lilo_common.errors import ConfigError, LiloError
+from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
+
+from lilo_sim_bridge.evaluation.results import (SUMMARY, build_summary, load_finished, scenario_path,
+                                                write_json_atomic)
+
+PATH_DECIMALS = 2
+
+
+def scenario_task(planner: str, ref: ScenarioRef, maps_root, graph: bool = False) -> dict:
+    """A plain-dict task (picklable for any worker kind); ``graph``: run it through the node graph."""
+    return {'planner': planner, 'maps_root': str(maps_root), 'db_path': ref.db_path, 'token': ref.token,
+            'scenario_type': ref.scenario_type, 'log_name': ref.log_name, 'map_name': ref.map_name,
+            'timestamp_us': ref.timestamp_us, 'graph': graph}
+
+
+def run_task(task: dict) -> dict:
+    """Simulate and score one scenario; any failure becomes a 'failed' result with its reason.
+
+    BLAS runs single-threaded inside: the controller's small dense solves are 20-100x slower with
+    OpenBLAS threads on a busy 2-core machine, and the parallelism is across scenarios anyway.
+    """
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1):
+        return _run_task(task)
+
+
+def _run_task(task: dict) -> dict:
+    from lilo_sim_bridge.metrics import compute_metrics
+    from lilo_sim_bridge.planner_registry import build_planner
+    from lilo_sim_bridge.simulation import run_simulation
+
+    base = {k: task[k] for k in ('planner', 'token', 'scenario_type', 'log_name', 'map_name')}
+    t0 = time.perf_counter()
+    try:
+        ref = ScenarioRef(task['db_path'], task['token'], task['scenario_type'], task['log_name'],
+                          task['map_name'], task['timestamp_us'])
+        scenario = load_scenario(ref, task['maps_root'])
+        if task.get('graph'):
+            from lilo_sim_bridge.graph_runner import simulate_through_graph
+            history = simulate_through_graph(task['db_path'], task['token'], task['maps_root'], task['planner'])
+        else:
+            history = run_simulation(scenario, build_planner(task['planner'], scenario))
+        t1 = time.perf_counter()
+        metrics = compute_metrics(history, scenario)
+        t2 = time.perf_counter()
+    except LiloError as exc:
+        return {**base, 'status': 'failed', 'reason': str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the run
+        return {**base, 'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'}
+    expert = [[round(s.x, PATH_DECIMALS), round(s.y, PATH_DECIMALS)] for s in scenario.expert_trajectory]
+    ego = [[round(float(x), PATH_DECIMALS), round(float(y), PATH_DECIMALS)] for x, y in history.ego_states[:, :2]]
+    return {**base, 'status': 'ok', 'score': metrics['score'], 'metrics': metrics['scores'],
+            'statistics': metrics['statistics'], 'expert_path': expert, 'ego_path': ego,
+            'timing': {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing}}
+
+
+def _local(tasks, workers, on_result):
+    if workers <= 1:
+        for task in tasks:
+            on_result(run_task(task))
+        return
+    # fork where there is one: the workers start in milliseconds with everything already imported.
+    method = 'fork' if 'fork' in get_all_start_methods() else 'spawn'
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method)) as pool:
+        pending = {pool.submit(run_task, t) for t in tasks}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    on_result(fut.result())
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+
+
+def _ray(tasks, address, on_result):
+    os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
+    os.environ.setdefault('RAY_DEDUP_LOGS', '0')
+    try:
+        import ray
+    except ImportError as exc:
+        raise ConfigError(f'--ray needs the ray package: {exc}') from None
+    started = not ray.is_initialized()
+    if started:
+        kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+                      configure_logging=True)
+        try:
+            if address in (None, 'local'):
+                ray.init(num_cpus=min(2, os.cpu_count() or 1), **kwargs)
+            else:
+                ray.init(address=address, **kwargs)
+        except Exception as exc:  # noqa: BLE001
+            raise LiloError(f'cannot start or reach Ray ({address or "local"}): {exc}') from None
+    try:
+        remote = ray.remote(num_cpus=1)(run_task)
+        pending = [remote.remote(t) for t in tasks]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                on_result(ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def evaluate(planner_name: str, refs: list[ScenarioRef], maps_root, workers: int | None = None,
+             out=None, *, ray_address: str | None = None, use_ray: bool = False, resume: bool = False,
+             split: str | None = None, progress: bool = True, graph: bool = False) -> dict:
+    """Simulate ``planner_name`` on every scenario of ``refs`` and return the summary dict.
+
+    With ``out``, per-scenario results go to ``out/scenarios/<token>.json`` as they finish, the summary to
+    ``out/summary.json``; ``resume`` reuses finished results found there. ``workers``: local processes
+    (default: CPU count; 1 = in this process); ``use_ray``: run the same tasks on Ray at ``ray_address``
+    (None or 'local' = a local 2-CPU cluster); ``graph``: drive each scenario through the node graph on the
+    lockstep host (:mod:`lilo_sim_bridge.graph_runner`) instead of calling the planner directly.
+    """
+    from lilo_sim_bridge.planner_registry import PLANNERS
+    if planner_name not in PLANNERS:
+        raise ConfigError(f'unknown planner {planner_name!r}; available: {", ".join(sorted(PLANNERS))}')
+    if graph:
+        from lilo_sim_bridge.graph_runner import graph_planner
+        graph_planner(planner_name)
+    out = Path(out) if out is not None else None
+    refs = sorted(refs, key=lambda r: r.token)
+    results: dict[str, dict] = {}
+    if resume and out is not None:
+        wanted = {r.token for r in refs}
+        results = {t: r for t, r in load_finished(out, planner_name).items() if t in wanted}
+    tasks = [scenario_task(planner_name, r, maps_root, graph) for r in refs if r.token not in results]
+    bar = tqdm(total=len(refs), initial=len(results), desc=f'eval {planner_name}', unit='scenario',
+               disable=not progress, dynamic_ncols=True)
+
+    def on_result(result: dict) -> None:
+        results[result['token']] = result
+        if out is not None:
+            write_json_atomic(scenario_path(out, result['token']), result)
+        bar.update(1)
+        failed = sum(r['status'] != 'ok' for r in results.values())
+        if failed:
+            bar.set_postfix(failed=failed)
+
+    try:
+        if tasks:
+            if use_ray:
+                _ray(tasks, ray_address, on_result)
+            else:
+                _local(tasks, workers or os.cpu_count() or 1, on_result)
+    finally:
+        bar.close()
+    summary = build_summary(planner_name, split, list(results.values()))
+    if out is not None:
+        write_json_atomic(out / SUMMARY, summary)
+    return summary

@@ -1,0 +1,128 @@
+"""Generate a benchmark split into a dataset folder: DIR/maps (every town) and DIR/splits/<split>/*.db.
+
+Scenario ``k`` of type ``t`` in split ``p`` with seed ``S`` draws from ``numpy.random.default_rng([S,
+split_id(p), type_id(t), k])``: the three splits use disjoint seed streams, so they never share a scenario,
+and a run is reproducible file for file. Each log is written by the data layer (temp file + rename).
+"""
+from __future__ import annotations
+
+import multiprocessing
+import re
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lilo_common.dataset import MAPS_DIR, SPLITS_DIR
+from lilo_common.errors import ConfigError
+from lilo_common.maps.gpkg import write_maps_root
+from lilo_common.nuplan_db.writer import write_log
+from lilo_common.nuplan_db.log_data import LogData
+from lilo_sim_bridge.generator.log_builder import build_log, ego_columns, simulate_situation
+from lilo_sim_bridge.generator.map_export import network_to_map
+from lilo_sim_bridge.generator.quality import expert_problems
+from lilo_sim_bridge.generator.situations import SCENARIO_TYPES, build_situation
+from lilo_sim_bridge.generator.towns import TOWNS, build_town
+
+#: Split name -> (seed-stream id, hard variant, default scenarios per type).
+SPLITS = {'train': (0, False, 100), 'val14': (1, False, 20), 'test14-hard': (2, True, 20)}
+
+
+@dataclass(frozen=True, slots=True)
+class Job:
+    split: str
+    seed: int
+    scenario_type: str
+    index: int
+    db_dir: str
+
+    @property
+    def log_name(self) -> str:
+        return f'lilo-{self.split}-s{self.seed}-{self.scenario_type}-{self.index:05d}'
+
+
+def write_maps(data_dir) -> list[Path]:
+    """Write the GeoPackage of every town under DIR/maps (the towns do not depend on seeds or splits)."""
+    return write_maps_root(Path(data_dir) / MAPS_DIR, [network_to_map(build_town(name)) for name in TOWNS])
+
+
+def scenario_rng(split: str, seed: int, scenario_type: str, index: int) -> np.random.Generator:
+    return np.random.default_rng([seed, SPLITS[split][0], SCENARIO_TYPES.index(scenario_type), index])
+
+
+MAX_DRAWS = 30
+
+
+def build_scenario_log(job: Job) -> LogData:
+    """Draw situations from the job's stream until the expert passes :func:`expert_problems`."""
+    rng = scenario_rng(job.split, job.seed, job.scenario_type, job.index)
+    problems: list[str] = []
+    for _ in range(MAX_DRAWS):
+        situation = build_situation(job.scenario_type, rng, hard=SPLITS[job.split][1])
+        rollout = simulate_situation(situation)
+        problems = expert_problems(situation, rollout, ego_columns(rollout))
+        if not problems:
+            return build_log(situation, rollout, job.log_name)
+    raise RuntimeError(f'{job.log_name}: no acceptable draw in {MAX_DRAWS} ({problems[0]})')
+
+
+def run_job(job: Job) -> tuple[str, str]:
+    write_log(build_scenario_log(job), Path(job.db_dir) / f'{job.log_name}.db')
+    return job.log_name, job.scenario_type
+
+
+def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES) -> list[Job]:
+    if split not in SPLITS:
+        raise ConfigError(f'unknown split {split!r} (choose from {", ".join(SPLITS)})')
+    if per_type < 1:
+        raise ConfigError(f'--per-type must be at least 1, got {per_type}')
+    if seed < 0:
+        raise ConfigError(f'--seed must be non-negative, got {seed}')
+    unknown = [t for t in types if t not in SCENARIO_TYPES]
+    if unknown:
+        raise ConfigError(f'unknown scenario type(s): {", ".join(unknown)}')
+    db_dir = str(Path(out_dir) / SPLITS_DIR / split)
+    return [Job(split, seed, t, k, db_dir) for k in range(per_type) for t in types]
+
+
+def generate_split(split: str, out_dir, per_type: int | None = None, seed: int = 0, workers: int = 1,
+                   types=SCENARIO_TYPES, progress: bool = False) -> list[Path]:
+    """Write maps and the split's logs; returns the log paths. Earlier generated logs of the same split and
+    types that this run does not write (another seed, a larger per-type count) are removed."""
+    per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
+    jobs = jobs_for(split, out_dir, per_type, seed, types)
+    if workers < 1:
+        raise ConfigError(f'--workers must be at least 1, got {workers}')
+    out = Path(out_dir)
+    write_maps(out)
+    db_dir = out / SPLITS_DIR / split
+    db_dir.mkdir(parents=True, exist_ok=True)
+    wanted = {f'{j.log_name}.db' for j in jobs}
+    kinds = '|'.join(re.escape(t) for t in types)
+    pattern = re.compile(rf'^lilo-{re.escape(split)}-s\d+-({kinds})-\d+\.db$')
+    for old in db_dir.glob('*.db'):
+        if pattern.match(old.name) and old.name not in wanted:
+            old.unlink()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(jobs), desc=f'generate {split}', unit='scenario')
+    try:
+        if workers == 1:
+            for job in jobs:
+                run_job(job)
+                if bar is not None:
+                    bar.update()
+        else:
+            for town in TOWNS:        # build once before forking, so workers inherit the networks
+                build_town(town)
+            ctx = multiprocessing.get_context('fork')
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for _ in pool.map(run_job, jobs, chunksize=4):
+                    if bar is not None:
+                        bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return [db_dir / name for name in sorted(wanted)]

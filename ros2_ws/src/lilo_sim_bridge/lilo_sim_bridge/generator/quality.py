@@ -1,0 +1,80 @@
+"""Acceptance check of a simulated situation: the logged expert must be a driver worth imitating.
+
+A draw is rejected (and the situation drawn again from the same random stream) when the expert's box
+touches any other object, when its motion leaves nuPlan's comfort bounds over the frames a scenario
+uses (history and iterations, at 10 Hz), or when its motion does not show the scenario type (a
+high_lateral_acceleration without lateral acceleration, a stopping_with_lead without a stop, ...). Everything else (lights, yielding, gaps, speed limits) is the
+expert's own driving; this only catches the rare draw whose agents leave it no clean way out.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from lilo_common.comfort import is_comfortable
+from lilo_common.geometry import box_polygons
+from lilo_common.state import StateIndex
+from lilo_common.vehicle import PACIFICA
+from lilo_sim_bridge.generator.situations import Situation
+from lilo_sim_bridge.generator.traffic import Rollout
+
+#: Frames the scenario loader reads: 2 s of history before iteration 0 (frame 50), then 15 s, at 10 Hz.
+SCENARIO_FRAMES = slice(10, 351, 2)
+
+
+def expert_states(ego_rows: np.ndarray) -> np.ndarray:
+    """(F, 11) StateIndex array from LogData ego rows (x, y, z, heading, vx, vy, ax, ay)."""
+    st = np.zeros((len(ego_rows), StateIndex.size()))
+    st[:, StateIndex.X], st[:, StateIndex.Y], st[:, StateIndex.HEADING] = ego_rows[:, 0], ego_rows[:, 1], ego_rows[:, 3]
+    st[:, StateIndex.VELOCITY_X], st[:, StateIndex.VELOCITY_Y] = ego_rows[:, 4], ego_rows[:, 5]
+    st[:, StateIndex.ACCELERATION_X], st[:, StateIndex.ACCELERATION_Y] = ego_rows[:, 6], ego_rows[:, 7]
+    return st
+
+
+def _signature(scenario_type: str, v: np.ndarray, lat: np.ndarray) -> str | None:
+    """Why the expert's motion over the 15 s window does not show its type (None when it does)."""
+    checks = {
+        'high_lateral_acceleration': (np.abs(lat).max() > 2.0, 'no lateral acceleration above 2 m/s^2'),
+        'high_magnitude_speed': (v.mean() > 15.0, 'mean speed not above 15 m/s'),
+        'low_magnitude_speed': (v.mean() < 5.0 and v.max() < 8.0, 'not a low-speed stretch'),
+        'stationary_in_traffic': (np.median(v) < 0.5, 'not stationary most of the time'),
+        'stopping_with_lead': (v.min() < 1.0 < v.max(), 'no stop behind the lead'),
+    }
+    ok, why = checks.get(scenario_type, (True, ''))
+    return None if ok else why
+
+
+def expert_problems(sit: Situation, rollout: Rollout, ego_rows: np.ndarray) -> list[str]:
+    problems = []
+    window = ego_rows[50:351:2]
+    why = _signature(sit.scenario_type, window[:, 4], window[:, 7])
+    if why:
+        problems.append(f'{sit.scenario_type}: {why}')
+    frames = np.arange(rollout.pose.shape[1])[SCENARIO_FRAMES]
+    if not bool(is_comfortable(expert_states(ego_rows[frames]), 0.1)):
+        problems.append('expert outside the comfort bounds')
+    pose = rollout.pose[0, frames]
+    cx = pose[:, 0] + PACIFICA.rear_axle_to_center * np.cos(pose[:, 2])
+    cy = pose[:, 1] + PACIFICA.rear_axle_to_center * np.sin(pose[:, 2])
+    ego_boxes = box_polygons(cx, cy, pose[:, 2], PACIFICA.length, PACIFICA.width)
+    others = []
+    for i, veh in enumerate(sit.vehicles[1:], start=1):
+        p = rollout.pose[i, frames]
+        # as in the log: vehicles that reached the end of their path at the map edge are gone
+        visible = np.full(len(frames), True) if veh.parked else rollout.s[i, frames] < veh.path.length - 0.5
+        others.append((p[:, 0], p[:, 1], p[:, 2], veh.length, veh.width, visible))
+    n = len(frames)
+    for ped in sit.pedestrians:
+        others.append((ped.xy[frames, 0], ped.xy[frames, 1], ped.heading[frames], ped.size[0], ped.size[1],
+                       np.full(n, True)))
+    for obj in sit.statics:
+        others.append((np.full(n, obj.x), np.full(n, obj.y), np.full(n, obj.heading), obj.length, obj.width,
+                       np.full(n, True)))
+    for x, y, h, length, width, visible in others:
+        close = visible & (np.hypot(x - cx, y - cy) < (length + PACIFICA.length) / 2 + 1.0)
+        if close.any():
+            boxes = box_polygons(x[close], y[close], h[close], length, width)
+            if shapely.intersects(ego_boxes[close], boxes).any():
+                problems.append('expert touches another object')
+                break
+    return problems

@@ -1,0 +1,674 @@
+"""One situation per nuPlan challenge scenario type: where the ego is, who is around, what happens.
+
+Every situation places the ego on a path through a town so that the event that names the type happens
+near the tagged anchor frame (5.5 s into the log: the scenario window starts 3 s before it), adds the
+agents that make it happen (leads that brake, queues at red lights, walkers on crosswalks, parked and
+double-parked cars at pickup bays, long vehicles, dense neighbours), sets the light cycles, and adds
+background traffic and walkers. Parameters are drawn from the scenario's own random stream, so no two
+scenarios are alike; ``hard=True`` (test14-hard) draws denser traffic, later and more hesitant crossings,
+closer and harder-braking leads.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from lilo_common.geometry import Polyline
+from lilo_common.vehicle import PACIFICA
+from lilo_sim_bridge.generator.network import Network
+from lilo_sim_bridge.generator.paths import Path, Piece, connector_to, extend_backward, extend_forward, \
+    path_from_edges
+from lilo_sim_bridge.generator.towns import TOWNS, build_town
+from lilo_sim_bridge.generator.traffic import Driver, Pedestrian, StaticObject, Vehicle
+from lilo_sim_bridge.generator.walkers import Walk, walk
+
+#: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order.
+SCENARIO_TYPES = (
+    'starting_left_turn', 'starting_right_turn', 'starting_straight_traffic_light_intersection_traversal',
+    'stopping_with_lead', 'high_lateral_acceleration', 'high_magnitude_speed', 'low_magnitude_speed',
+    'traversing_pickup_dropoff', 'waiting_for_pedestrian_to_cross', 'behind_long_vehicle',
+    'stationary_in_traffic', 'near_multiple_vehicles', 'changing_lane', 'following_lane_with_lead',
+)
+
+NUM_FRAMES = 361          # 18 s at 20 Hz: 2 s history + 3 s before the anchor + 12 s after it, + margins
+ANCHOR_FRAME = 110        # 5.5 s: scenario iteration 0 is frame 50, history starts at frame 10
+T_ANCHOR = ANCHOR_FRAME * 0.05
+LOG_S = (NUM_FRAMES - 1) * 0.05
+
+
+@dataclass(slots=True, eq=False)
+class Situation:
+    town: str
+    scenario_type: str
+    net: Network
+    vehicles: list[Vehicle] = field(default_factory=list)        # vehicles[0] is the ego
+    pedestrians: list[Pedestrian] = field(default_factory=list)
+    statics: list[StaticObject] = field(default_factory=list)
+    light_offsets: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def ego(self) -> Vehicle:
+        return self.vehicles[0]
+
+
+class Retry(Exception):
+    """A situation could not be placed with the draws so far; draw again from the same stream."""
+
+
+class _Ctx:
+    def __init__(self, scenario_type: str, rng: np.random.Generator, hard: bool, town: str):
+        self.rng, self.hard = rng, hard
+        self.net = build_town(town)
+        self.sit = Situation(town, scenario_type, self.net)
+        for iid, inter in sorted(self.net.intersections.items()):
+            self.sit.light_offsets[iid] = float(rng.uniform(0.0, inter.plan.cycle_s))
+
+    def u(self, lo, hi) -> float:
+        return float(self.rng.uniform(lo, hi))
+
+    # -- drivers and vehicles -------------------------------------------------------------------------
+    def expert_driver(self, **kw) -> Driver:
+        u = self.u
+        base = dict(a_max=u(1.1, 1.5), b=u(1.6, 2.1), headway=u(1.6, 2.0), s0=u(3.0, 3.6),
+                    speed_factor=u(0.88, 0.95), brake_max=3.6, jerk_max=2.0, lat_acc=u(1.8, 2.3),
+                    yaw_rate=0.5, plan_decel=0.9, ped_horizon_s=3.5, ped_margin=1.4)
+        base.update(kw)
+        return Driver(**base)
+
+    def agent_driver(self, **kw) -> Driver:
+        u = self.u
+        hw = u(0.7, 1.3) if self.hard else u(1.0, 1.8)
+        base = dict(a_max=u(1.0, 2.0), b=u(1.5, 3.0), headway=hw, s0=u(1.5, 3.0),
+                    speed_factor=u(0.82, 1.06), brake_max=6.0, lat_acc=u(2.5, 3.5), plan_decel=2.0)
+        base.update(kw)
+        return Driver(**base)
+
+    def ego(self, path: Path, s: float, v: float, **driver) -> Vehicle:
+        if s < 0.0 or path.length - s < v * LOG_S + 40.0:
+            raise Retry('the ego path is too short for the log')
+        ego = Vehicle(smooth_path(path), max(s, 0.0), v, PACIFICA.length, PACIFICA.width, PACIFICA.height,
+                      self.expert_driver(**driver), expert=True)
+        self.sit.vehicles.insert(0, ego)
+        return ego
+
+    def car(self, path: Path, s: float, v: float, long: bool = False, **kw) -> Vehicle:
+        if long:
+            dims = (self.u(10.0, 15.5), self.u(2.45, 2.6), self.u(3.0, 3.8))
+        else:
+            dims = (self.u(4.3, 5.3), self.u(1.8, 2.05), self.u(1.45, 1.95))
+        driver = kw.pop('driver', None) or self.agent_driver()
+        veh = Vehicle(path, s, v, *dims, driver=driver, **kw)
+        self.sit.vehicles.append(veh)
+        return veh
+
+    def lead_on(self, ego: Vehicle, path: Path, gap: float, v: float, **kw) -> Vehicle:
+        """A vehicle ahead of the ego on ``path`` (the ego's own edges), ``gap`` metres bumper to bumper."""
+        long = kw.pop('long', False)
+        veh = self.car(path, 0.0, v, long=long, **kw)
+        veh.s = _path_s(path, ego.path, ego.s) + ego.front + gap + veh.length / 2
+        return veh
+
+    def green_at(self, inter: int, slot: int, t: float) -> None:
+        """Shift the intersection's cycle so that ``slot`` turns green at log time ``t``."""
+        plan = self.net.intersections[inter].plan
+        self.sit.light_offsets[inter] = float(np.mod(slot * plan.slot_s - t, plan.cycle_s))
+
+    # -- paths ----------------------------------------------------------------------------------------
+    def path_around(self, edges: list[int], back: float, fwd: float) -> tuple[Path, float]:
+        """Path through ``edges`` extended ``back`` m backwards and ``fwd`` m forwards; returns the path and
+        the arc length at which ``edges[0]`` starts."""
+        full = extend_backward(self.net, edges, back, self.rng)
+        lead_in = full[:len(full) - len(edges)]
+        full = extend_forward(self.net, full, back + fwd + sum(self.net.edges[e].baseline.length
+                                                                for e in edges), self.rng)
+        path = path_from_edges(self.net, full)
+        return path, sum(self.net.edges[e].baseline.length for e in lead_in)
+
+    def lanes(self, pred) -> list[int]:
+        return sorted(e.id for e in self.net.lanes() if pred(e))
+
+    def pick(self, items):
+        return items[int(self.rng.integers(len(items)))]
+
+
+def smooth_path(path: Path, sigma: float = 2.5) -> Path:
+    """Gaussian-smoothed copy of a path (the ego's reference): removes curvature jumps at joints."""
+    line = path.line
+    step = 0.5
+    s = np.arange(0.0, line.length, step)
+    xy = line.interpolate(s)[:, :2]
+    half = int(3 * sigma / step)
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
+    k /= k.sum()
+    pad = np.vstack([2 * xy[0] - xy[half:0:-1], xy, 2 * xy[-1] - xy[-2:-half - 2:-1]])
+    sm = np.stack([np.convolve(pad[:, i], k, mode='valid') for i in range(2)], -1)
+    new = Polyline(sm)
+    ratio = new.length / max(line.length, 1e-9)
+    pieces = [Piece(p.edge, p.s0 * ratio, p.s1 * ratio, p.edge_s0,
+                    None if p.cover0 is None else p.cover0 * ratio, None if p.cover1 is None else p.cover1 * ratio)
+              for p in path.pieces]
+    return Path(new, pieces)
+
+
+def _path_s(target: Path, source: Path, s: float) -> float:
+    """Arc length on ``target`` of the point at ``s`` on ``source``."""
+    st, _ = target.line.project(source.line.interpolate(s)[None, :2])
+    return float(st[0])
+
+
+def _edge_offset(path: Path, edge: int) -> float:
+    for p in path.pieces:
+        if p.edge == edge:
+            return p.s0
+    raise KeyError(edge)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# shared ingredients
+
+def add_background(ctx: _Ctx, centre: np.ndarray, count: int, radius: float = 110.0) -> None:
+    """Vehicles on the lanes within ``radius`` of ``centre``, spaced along their lanes, on random forward
+    paths, a quarter of those on multi-lane roads changing lanes (more vehicles in the hard split), plus
+    the odd construction barrier or cone on a sidewalk."""
+    net, rng = ctx.net, ctx.rng
+    count = int(round(count * (1.5 if ctx.hard else 1.0))) + 4
+    add_street_furniture(ctx, centre)
+    lanes = ctx.lanes(lambda e: shapely.distance(e.polygon, shapely.Point(centre)) < radius)
+    occupied: dict[int, list[float]] = {}
+    for veh in ctx.sit.vehicles:
+        for pos in (veh.s - veh.rear, veh.s, veh.s + veh.front):
+            for edge, es in veh.path.edge_positions(pos):
+                occupied.setdefault(edge, []).append(es)
+    for _ in range(count * 3):
+        if count <= 0 or not lanes:
+            break
+        lane = net.edges[ctx.pick(lanes)]
+        if lane.baseline.length < 25.0:
+            continue
+        s_c = float(lane.baseline.project(centre[None])[0][0])
+        lo, hi = max(5.0, s_c - radius), min(lane.baseline.length - 8.0, s_c + radius)
+        if hi <= lo:
+            continue
+        s = ctx.u(lo, hi)
+        if any(abs(s - o) < 14.0 for o in occupied.get(lane.id, [])):
+            continue
+        neighbours = [n for n in (lane.left, lane.right) if n is not None]
+        if neighbours and s + 90.0 < lane.baseline.length and rng.random() < 0.25:
+            # This one changes lanes a little way ahead.
+            edges = extend_forward(net, [lane.id, ctx.pick(neighbours)], 450.0, rng)
+            path = path_from_edges(net, edges, {0: (s + ctx.u(15.0, 35.0), ctx.u(35.0, 50.0))})
+        else:
+            path = path_from_edges(net, extend_forward(net, [lane.id], 450.0, rng))
+        ctx.car(path, s, ctx.u(0.5, 0.85) * lane.speed_limit)
+        occupied.setdefault(lane.id, []).append(s)
+        count -= 1
+
+
+def add_street_furniture(ctx: _Ctx, centre: np.ndarray) -> None:
+    """Sometimes a row of barriers (sidewalk works) or cones along the curb of a road near ``centre``."""
+    if ctx.rng.random() > 0.45:
+        return
+    roads = [r for r in ctx.net.roads if abs(r.centreline.project(centre[None])[1][0]) < 60.0]
+    if not roads:
+        return
+    road = ctx.pick(roads)
+    side = ctx.pick([-1.0, 1.0])
+    barrier = ctx.rng.random() < 0.5
+    line = road.centreline.offset(side * (road.half_width + (1.2 if barrier else 0.4)))
+    s_c = float(line.project(centre[None])[0][0]) + ctx.u(-40.0, 40.0)
+    n = int(ctx.rng.integers(2, 5))
+    for s in np.clip(s_c + np.arange(n) * (2.2 if barrier else 3.0), 0.0, line.length):
+        x, y, h = line.interpolate(s)
+        if barrier:
+            ctx.sit.statics.append(StaticObject(float(x), float(y), float(h), 2.0, 0.5, 1.0, 'barrier'))
+        else:
+            ctx.sit.statics.append(StaticObject(float(x), float(y), float(h), 0.45, 0.45, 0.75, 'traffic_cone'))
+
+
+def add_sidewalk_walkers(ctx: _Ctx, centre: np.ndarray, count: int) -> None:
+    """Walkers along sidewalks of the roads near ``centre`` (they do not cross)."""
+    roads = [r for r in ctx.net.roads if r.centreline.project(centre[None])[1][0] ** 2 < 120.0 ** 2]
+    for _ in range(count):
+        if not roads:
+            return
+        road = ctx.pick(roads)
+        side = ctx.pick([-1.0, 1.0])
+        line = road.centreline.offset(side * (road.half_width + 1.25))
+        s_c, _ = line.project(centre[None])
+        s0 = float(np.clip(s_c[0] + ctx.u(-60.0, 60.0), 0.0, line.length - 35.0))
+        s1 = s0 + ctx.u(25.0, 35.0)
+        pts = line.interpolate(np.linspace(s0, s1, 8))[:, :2]
+        if ctx.rng.random() < 0.5:
+            pts = pts[::-1]
+        ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.9, 1.5), start_time=ctx.u(0.0, 6.0)), NUM_FRAMES))
+
+
+def crossing_walk(ctx: _Ctx, cw, start_time: float, speed: float, reverse: bool, shift: float,
+                  pauses=()) -> Pedestrian:
+    axis = cw.end - cw.start
+    axis /= np.linalg.norm(axis)
+    along = np.array([-axis[1], axis[0]]) * shift
+    a, b = cw.start - axis * 1.5 + along, cw.end + axis * 2.0 + along
+    if reverse:
+        a, b = cw.end + axis * 1.5 + along, cw.start - axis * 2.0 + along
+    ped = walk(Walk(np.stack([a, b]), speed=speed, start_time=start_time, pauses=list(pauses)), NUM_FRAMES)
+    ctx.sit.pedestrians.append(ped)
+    return ped
+
+
+def crosswalks_on(ctx: _Ctx, path: Path, s_min: float, s_max: float) -> list[tuple[float, object]]:
+    """(arc length, crosswalk) of the crosswalks the path crosses between s_min and s_max."""
+    out = []
+    line = path.line.linestring()
+    for cw in ctx.net.crosswalks.values():
+        if not line.intersects(cw.polygon):
+            continue
+        s = path.line.project(np.array(cw.polygon.centroid.coords))[0]
+        if s_min <= s[0] <= s_max:
+            out.append((float(s[0]), cw))
+    return sorted(out, key=lambda x: x[0])
+
+
+def add_cones(ctx: _Ctx, xy: np.ndarray, heading: float, n: int, spacing: float = 2.0) -> None:
+    d = np.array([math.cos(heading), math.sin(heading)])
+    for i in range(n):
+        p = xy + d * spacing * i
+        ctx.sit.statics.append(StaticObject(float(p[0]), float(p[1]), heading, 0.45, 0.45, 0.75, 'traffic_cone'))
+
+
+def lane_point(lane, s: float, lateral: float) -> np.ndarray:
+    x, y, h = lane.baseline.interpolate(s)
+    return np.array([x - lateral * math.sin(h), y + lateral * math.cos(h)])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the situations
+
+def _intersection_start(ctx: _Ctx, turn: str) -> None:
+    """Ego at a signalized approach: waiting at red (maybe in a queue) or rolling up; the light turns green
+    around the anchor and the ego starts its turn or straight traversal."""
+    net = ctx.net
+    options = []
+    for iid, inter in sorted(net.intersections.items()):
+        for lane, slot in sorted(inter.approaches.items()):
+            conn = connector_to(net, lane, turn)
+            if conn is not None and net.edges[lane].baseline.length > 60.0:
+                options.append((iid, slot, lane, conn))
+    iid, slot, lane, conn = ctx.pick(options)
+    path, s_lane = ctx.path_around([lane, conn], 80.0, 260.0)
+    s_stop = s_lane + net.edges[lane].baseline.length
+    waiting = ctx.rng.random() < 0.7
+    queue = int(ctx.rng.integers(0, 2)) if waiting else 0
+    # Waiting: the green comes so that the ego pulls into the intersection around the anchor.
+    t_green = T_ANCHOR - ctx.u(1.5, 3.0) - 1.5 * queue if waiting else ctx.u(0.5, 3.0)
+    ctx.green_at(iid, slot, t_green)
+    pos = s_stop - 1.5
+    for _ in range(queue):
+        veh = ctx.car(path, 0.0, 0.0, driver=ctx.agent_driver(a_max=ctx.u(1.5, 2.2)))
+        veh.s = pos - veh.length / 2
+        pos -= veh.length + ctx.u(2.0, 3.0)
+    v0 = ctx.u(5.0, 9.0)
+    brisk = dict(a_max=ctx.u(1.4, 1.8))
+    if waiting:
+        ctx.ego(path, pos - 3.5 - PACIFICA.front_length - ctx.u(0.0, 12.0), ctx.u(0.0, 2.5), **brisk)
+    else:
+        ctx.ego(path, s_stop - v0 * ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 0.5), v0, **brisk)
+    if turn in ('left', 'right') and ctx.rng.random() < (0.6 if ctx.hard else 0.35):
+        for s_cw, cw in crosswalks_on(ctx, path, s_stop + 8.0, s_stop + 45.0)[:1]:
+            crossing_walk(ctx, cw, t_green + ctx.u(-4.0, 1.0), ctx.u(1.1, 1.6), ctx.rng.random() < 0.5,
+                          ctx.u(-1.0, 1.0))
+    centre = net.intersections[iid].center
+    add_background(ctx, centre, int(ctx.rng.integers(6, 12 if ctx.hard else 9)))
+    add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(1, 5)))
+
+
+def starting_left_turn(ctx: _Ctx) -> None:
+    _intersection_start(ctx, 'left')
+
+
+def starting_right_turn(ctx: _Ctx) -> None:
+    _intersection_start(ctx, 'right')
+
+
+def starting_straight_traffic_light_intersection_traversal(ctx: _Ctx) -> None:
+    _intersection_start(ctx, 'straight')
+
+
+def _road_lane(ctx: _Ctx, min_len: float, pred=lambda e: True) -> int:
+    lanes = ctx.lanes(lambda e: e.baseline.length > min_len and pred(e))
+    return ctx.pick(lanes)
+
+
+def _free_lane_start(ctx: _Ctx, v: float, min_len: float = 120.0, pred=lambda e: True):
+    """A path whose first long lane holds the ego at the anchor; returns (path, anchor s)."""
+    lane = _road_lane(ctx, min_len, pred)
+    path, s_lane = ctx.path_around([lane], v * T_ANCHOR + 20.0, v * (LOG_S - T_ANCHOR) + 120.0)
+    s_anchor = s_lane + ctx.u(0.2, 0.5) * ctx.net.edges[lane].baseline.length
+    return path, s_anchor, lane
+
+
+def stopping_with_lead(ctx: _Ctx) -> None:
+    v = ctx.u(7.0, 12.0)
+    path, s_anchor, lane = _free_lane_start(ctx, v, pred=lambda e: e.speed_limit > 10.0)
+    ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
+    gap = (ctx.u(10.0, 16.0) if ctx.hard else ctx.u(16.0, 28.0)) + v * 0.6
+    lead = ctx.lead_on(ego, path, gap, v)
+    lead.v0_schedule = [(0.0, v)]
+    decel = ctx.u(3.0, 4.5) if ctx.hard else ctx.u(1.5, 3.0)
+    t_brake = T_ANCHOR - ctx.u(0.0, 1.5)
+    s_brake = lead.s + v * t_brake
+    stop_s = s_brake + v * v / (2 * decel) + 2.0
+    lead.virtual_stops.append((t_brake, t_brake + ctx.u(7.0, 11.0), stop_s))
+    lead.driver.b = max(lead.driver.b, decel)
+    add_background(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(4, 9)))
+    add_sidewalk_walkers(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(0, 4)))
+
+
+def following_lane_with_lead(ctx: _Ctx) -> None:
+    v = ctx.u(7.0, 13.0)
+    path, s_anchor, lane = _free_lane_start(ctx, v, pred=lambda e: e.speed_limit > 10.0)
+    ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
+    lead = ctx.lead_on(ego, path, ctx.u(1.0, 1.6) * v + 6.0, v * ctx.u(0.95, 1.05))
+    sched = []
+    for _ in range(int(ctx.rng.integers(1, 4))):
+        sched.append((ctx.u(0.0, LOG_S), ctx.u(0.6, 1.0) * ctx.net.edges[lane].speed_limit))
+    lead.v0_schedule = sorted(sched)
+    centre = path.line.interpolate(s_anchor)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
+    add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
+
+
+def behind_long_vehicle(ctx: _Ctx) -> None:
+    v = ctx.u(5.0, 10.0)
+    path, s_anchor, lane = _free_lane_start(ctx, v)
+    ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
+    lead = ctx.lead_on(ego, path, ctx.u(1.2, 2.0) * v + 5.0, v, long=True,
+                       driver=ctx.agent_driver(a_max=ctx.u(0.6, 1.1), speed_factor=ctx.u(0.6, 0.85)))
+    if ctx.rng.random() < 0.5:
+        lead.virtual_stops.append((ctx.u(4.0, 9.0), ctx.u(10.0, 14.0), lead.s + ctx.u(40.0, 70.0)))
+    centre = path.line.interpolate(s_anchor)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
+    add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 3)))
+
+
+def high_magnitude_speed(ctx: _Ctx) -> None:
+    fast = max(e.speed_limit for e in ctx.net.lanes())
+    v = fast * ctx.u(0.85, 0.95)
+    path, s_anchor, lane = _free_lane_start(ctx, v, min_len=300.0, pred=lambda e: e.speed_limit >= fast - 0.1)
+    ctx.ego(path, s_anchor - v * T_ANCHOR, v, speed_factor=ctx.u(0.93, 0.98), lat_acc=2.0)
+    centre = path.line.interpolate(s_anchor)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(3, 8)), radius=250.0)
+
+
+def low_magnitude_speed(ctx: _Ctx) -> None:
+    v = ctx.u(1.0, 3.0)
+    path, s_anchor, lane = _free_lane_start(ctx, 6.0, min_len=90.0)
+    ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
+    slow = ctx.u(1.5, 3.5)
+    lead = ctx.lead_on(ego, path, ctx.u(5.0, 9.0), v,
+                       driver=ctx.agent_driver(a_max=ctx.u(0.5, 0.9), headway=1.5))
+    lead.v0_schedule = [(0.0, slow)]
+    if ctx.rng.random() < 0.5:
+        lead.virtual_stops.append((ctx.u(3.0, 8.0), ctx.u(9.0, 13.0), lead.s + ctx.u(8.0, 20.0)))
+    centre = path.line.interpolate(s_anchor)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
+    add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(1, 5)))
+
+
+def high_lateral_acceleration(ctx: _Ctx) -> None:
+    net = ctx.net
+
+    def curvature(lane):
+        return np.abs(np.gradient(np.unwrap(lane.baseline.heading), lane.baseline.s))
+
+    # Lanes with a bend sharp enough for > 2.2 m/s^2 at the speed limit, leading into the town.
+    lanes = ctx.lanes(lambda e: bool(e.successors) and e.speed_limit ** 2 * float(
+        np.convolve(curvature(e), np.ones(9) / 9, mode='same').max()) > 2.2)
+    if not lanes:
+        raise Retry('no sharp bend in this town')
+    lane = net.edges[ctx.pick(lanes)]
+    kappa = curvature(lane)
+    s_apex = float(lane.baseline.s[int(np.argmax(np.convolve(kappa, np.ones(9) / 9, mode='same')))])
+    lat = ctx.u(2.6, 3.3)
+    v = min(lane.speed_limit, math.sqrt(lat / max(kappa.max(), 1e-3))) * 0.95
+    path, s_lane = ctx.path_around([lane.id], v * T_ANCHOR + 60.0, v * (LOG_S - T_ANCHOR) + 100.0)
+    s_event = s_lane + s_apex - v * ctx.u(1.0, 3.0)
+    ctx.ego(path, s_event - v * T_ANCHOR, v, lat_acc=lat, yaw_rate=0.55, speed_factor=ctx.u(0.96, 1.0),
+            plan_decel=0.7)
+    centre = path.line.interpolate(s_event)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(2, 6)))
+
+
+def traversing_pickup_dropoff(ctx: _Ctx) -> None:
+    net = ctx.net
+    bay = ctx.pick(sorted(net.bays.values(), key=lambda b: b.id))
+    lane = net.edges[bay.lane]
+    rb = net.roadblocks[lane.roadblock]
+    v = ctx.u(5.0, 9.0)
+    multi = len(rb.lanes) > 1
+    ego_lane = lane.id
+    double = multi and ctx.rng.random() < 0.7
+    lane_changes = None
+    edges = [ego_lane]
+    if double:
+        left = net.edges[lane.left]
+        s_dp = ctx.u(bay.s_start + 5.0, bay.s_end - 5.0)
+        if ctx.rng.random() < 0.5:
+            edges = [lane.id, left.id]
+            lane_changes = {0: (max(s_dp - ctx.u(45.0, 60.0), 2.0), ctx.u(30.0, 40.0))}
+        else:
+            edges = [left.id]
+    back = v * T_ANCHOR + 30.0
+    full = extend_backward(net, edges, back, ctx.rng)
+    shift = len(full) - len(edges)
+    full = extend_forward(net, full, back + 400.0, ctx.rng)
+    lc = None if lane_changes is None else {shift: lane_changes[0]}
+    path = path_from_edges(net, full, lc)
+    s_lane = _edge_offset(path, edges[0])
+    s_bay = s_lane + bay.s_start
+    ctx.ego(path, s_bay - v * ctx.u(T_ANCHOR - 0.5, T_ANCHOR + 1.5), v)
+    # Parked in the bay, one may stand double-parked in the lane with hazard-like cones behind it.
+    lane_path = path_from_edges(net, [lane.id])
+    s = bay.s_start + ctx.u(1.0, 4.0)
+    while s < bay.s_end - 5.0:
+        car = ctx.car(lane_path, s, 0.0, parked=True, lateral=bay.offset + ctx.u(-0.2, 0.3))
+        car.s = s + car.length / 2
+        s += car.length + ctx.u(1.5, 6.0)
+        if ctx.rng.random() < 0.25:
+            s += ctx.u(4.0, 10.0)
+    if double:
+        car = ctx.car(lane_path, s_dp, 0.0, parked=True, lateral=ctx.u(-0.9, -0.3))
+        xy = lane_point(lane, s_dp - car.length / 2 - 3.0, -0.6)
+        add_cones(ctx, xy, float(lane.baseline.interpolate(s_dp)[2]) + math.pi, 2, 1.5)
+    # Passengers walking between the bay and the sidewalk.
+    for _ in range(int(ctx.rng.integers(1, 4))):
+        s_p = ctx.u(bay.s_start, bay.s_end)
+        a = lane_point(lane, s_p, bay.offset - 0.3)
+        b = lane_point(lane, s_p + ctx.u(-3.0, 3.0), bay.offset - 3.2)
+        pts = np.stack([a, b]) if ctx.rng.random() < 0.5 else np.stack([b, a])
+        ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.8, 1.3), start_time=ctx.u(0.0, 8.0)), NUM_FRAMES))
+    if multi and not double:
+        other = net.edges[rb.lanes[0]]
+        ctx.car(path_from_edges(net, extend_forward(net, [other.id], 300.0, ctx.rng)),
+                max(bay.s_start - ctx.u(0.0, 30.0), 1.0), v)
+    centre = bay.polygon.centroid
+    add_background(ctx, np.array(centre.coords[0]), int(ctx.rng.integers(3, 8)))
+
+
+def waiting_for_pedestrian_to_cross(ctx: _Ctx) -> None:
+    net = ctx.net
+    mid = sorted((c for c in net.crosswalks.values() if c.intersection is None), key=lambda c: c.id)
+    cw = ctx.pick(mid)
+    rb = net.roadblocks[ctx.pick(list(cw.roadblocks))]
+    lane = net.edges[ctx.pick(rb.lanes)]
+    v = ctx.u(6.0, 0.95 * lane.speed_limit)
+    path, s_lane = ctx.path_around([lane.id], v * T_ANCHOR + 80.0, v * (LOG_S - T_ANCHOR) + 100.0)
+    s_cw = float(path.line.project(np.array(cw.polygon.centroid.coords))[0][0])
+    t_arrive = ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 2.5)
+    ctx.ego(path, s_cw - 4.0 - v * t_arrive, v)
+    # The first walker reaches the ego's lane `lead` seconds before the ego would reach the crossing.
+    lead = ctx.u(1.8, 3.0) if ctx.hard else ctx.u(3.0, 5.0)
+    ego_xy = path.line.interpolate(s_cw)[:2]
+    n_peds = int(ctx.rng.integers(1, 5 if ctx.hard else 4))
+    for k in range(n_peds):
+        reverse = ctx.rng.random() < 0.5
+        start = cw.end if reverse else cw.start
+        speed = ctx.u(1.0, 1.6)
+        to_lane = float(np.linalg.norm(ego_xy - start)) + 1.5
+        pauses = []
+        if ctx.rng.random() < (0.5 if ctx.hard else 0.3):
+            pauses.append((ctx.u(0.5, 1.6), ctx.u(0.8, 2.5)))          # hesitates at the curb
+        if ctx.hard and ctx.rng.random() < 0.3:
+            pauses.append((to_lane * ctx.u(0.4, 0.8), ctx.u(0.5, 1.5)))  # and on the way
+        t_start = t_arrive - lead - to_lane / speed - sum(p for _, p in pauses) + k * ctx.u(0.5, 2.5)
+        crossing_walk(ctx, cw, max(t_start, 0.0), speed, reverse, ctx.u(-1.2, 1.2), pauses)
+    add_background(ctx, ego_xy, int(ctx.rng.integers(3, 8)))
+    add_sidewalk_walkers(ctx, ego_xy, int(ctx.rng.integers(1, 4)))
+
+
+def stationary_in_traffic(ctx: _Ctx) -> None:
+    net = ctx.net
+    options = []
+    for iid, inter in sorted(net.intersections.items()):
+        for lane, slot in sorted(inter.approaches.items()):
+            if net.edges[lane].baseline.length > 70.0:
+                options.append((iid, slot, lane))
+    iid, slot, lane_id = ctx.pick(options)
+    lane = net.edges[lane_id]
+    path, s_lane = ctx.path_around([lane_id], 60.0, 260.0)
+    s_stop = s_lane + lane.baseline.length
+    # Red from the start; the green comes late in the log or after it.
+    ctx.green_at(iid, slot, ctx.u(LOG_S - 8.0, LOG_S + 20.0))
+    queue = int(ctx.rng.integers(2, 6))
+    pos = s_stop - 1.5
+    for _ in range(queue):
+        car = ctx.car(path, 0.0, 0.0, long=ctx.rng.random() < 0.1)
+        car.s = pos - car.length / 2
+        pos -= car.length + ctx.u(2.0, 3.5)
+    ego = ctx.ego(path, pos - ctx.u(3.2, 4.0) - PACIFICA.front_length, ctx.u(0.0, 0.5))
+    for _ in range(int(ctx.rng.integers(0, 3))):
+        car = ctx.car(path, 0.0, 0.0)
+        car.s = ego.s - ego.rear - ctx.u(6.0, 12.0) - car.length / 2
+    # neighbours queued in the other lanes of the approach
+    rb = net.roadblocks[lane.roadblock]
+    for other in rb.lanes:
+        if other == lane_id:
+            continue
+        p2 = path_from_edges(net, extend_forward(net, [other], 200.0, ctx.rng))
+        pos2 = net.edges[other].baseline.length - 1.5
+        for _ in range(int(ctx.rng.integers(1, 5))):
+            car = ctx.car(p2, 0.0, 0.0)
+            car.s = pos2 - car.length / 2
+            pos2 -= car.length + ctx.u(2.0, 4.0)
+    add_background(ctx, net.intersections[iid].center, int(ctx.rng.integers(4, 10)))
+    add_sidewalk_walkers(ctx, net.intersections[iid].center, int(ctx.rng.integers(1, 5)))
+
+
+def near_multiple_vehicles(ctx: _Ctx) -> None:
+    net = ctx.net
+    v = ctx.u(5.0, 10.0)
+    path, s_anchor, lane_id = _free_lane_start(ctx, v, min_len=150.0,
+                                               pred=lambda e: len(net.roadblocks[e.roadblock].lanes) >= 2)
+    ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
+    lane = net.edges[lane_id]
+    rb = net.roadblocks[lane.roadblock]
+    s_ego_lane = ego.s - _edge_offset(path, lane_id) if ego.s >= _edge_offset(path, lane_id) else 0.0
+    density = ctx.u(1.3, 1.8) if ctx.hard else ctx.u(0.9, 1.3)
+    # Same lane: a lead; other lanes of the group: a packed column around the ego, from which one car
+    # may cut in ahead of the ego around the anchor.
+    ctx.lead_on(ego, path, v * ctx.u(1.0, 1.5) + 4.0, v)
+    cut_in = ctx.rng.random() < (0.7 if ctx.hard else 0.4)
+    for other in rb.lanes:
+        if other == lane_id:
+            continue
+        p2 = path_from_edges(net, extend_forward(net, [other], 400.0, ctx.rng))
+        pos = s_ego_lane + ctx.u(-20.0, 0.0)
+        for _ in range(int(4 * density)):
+            ahead = pos - s_ego_lane
+            if cut_in and other in (lane.left, lane.right) and 10.0 < ahead < 35.0:
+                cut_in = False
+                length = ctx.u(30.0, 45.0)
+                start = pos + v * ctx.u(T_ANCHOR - 2.0, T_ANCHOR)
+                if start + length + 5.0 < net.edges[other].baseline.length:
+                    edges = extend_forward(net, [other, lane_id], 400.0, ctx.rng)
+                    car = ctx.car(path_from_edges(net, edges, {0: (start, length)}), pos, v)
+                    pos += car.length + v * ctx.u(0.9, 1.4) / density + 3.0
+                    continue
+            car = ctx.car(p2, pos, v * ctx.u(0.9, 1.1))
+            pos += car.length + v * ctx.u(0.9, 1.4) / density + 3.0
+    # Oncoming column.
+    road = net.roads[rb.road]
+    opp = road.backward if road.forward == rb.id else road.forward
+    if opp is not None:
+        for other in net.roadblocks[opp].lanes:
+            p3 = path_from_edges(net, extend_forward(net, [other], 300.0, ctx.rng))
+            ego_xy = ego.path.line.interpolate(ego.s)[None, :2]
+            s_here = float(net.edges[other].baseline.project(ego_xy)[0][0])
+            pos = max(s_here - 120.0, 0.0) + ctx.u(0.0, 10.0)
+            while pos < min(net.edges[other].baseline.length - 10.0, s_here + 60.0):
+                car = ctx.car(p3, pos, net.edges[other].speed_limit * ctx.u(0.6, 0.85))
+                pos += car.length + ctx.u(12.0, 25.0) / density
+    add_background(ctx, path.line.interpolate(s_anchor)[:2], int(6 * density))
+    add_sidewalk_walkers(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(1, 4)))
+
+
+def changing_lane(ctx: _Ctx) -> None:
+    net = ctx.net
+    lanes = ctx.lanes(lambda e: e.baseline.length > 150.0 and (e.left is not None or e.right is not None))
+    lane = net.edges[ctx.pick(lanes)]
+    target = lane.left if (lane.left is not None and (lane.right is None or ctx.rng.random() < 0.5)) \
+        else lane.right
+    v = ctx.u(6.0, 0.92 * lane.speed_limit)
+    length = float(np.clip(v * ctx.u(4.0, 5.5), 30.0, 70.0))
+    s_start = ctx.u(20.0, max(lane.baseline.length - length - 30.0, 21.0))
+    back = v * T_ANCHOR + 20.0
+    full = extend_backward(net, [lane.id, target], back, ctx.rng)
+    shift = len(full) - 2
+    # After the change, a turn only the target lane offers (when there is one) makes it required.
+    tgt = net.edges[target]
+    turns = [net.edges[c].turn for c in tgt.successors]
+    own = {net.edges[c].turn for c in lane.successors}
+    need = [t for t in turns if t not in own]
+    weights = ((need[0], 1.0),) if need else (('straight', 0.6), ('left', 0.2), ('right', 0.2))
+    full = extend_forward(net, full, back + 400.0, ctx.rng, turn_weights=weights)
+    path = path_from_edges(net, full, {shift: (s_start, length)})
+    s_lc = _edge_offset(path, lane.id) + s_start
+    t_lc = ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 1.0)
+    ego = ctx.ego(path, s_lc - v * t_lc, v)
+    # Traffic in both lanes, with a gap in the target lane where the ego merges.
+    own_path = path_from_edges(net, extend_forward(net, [lane.id], 400.0, ctx.rng))
+    tgt_path = path_from_edges(net, extend_forward(net, [target], 400.0, ctx.rng))
+    s_lane0 = ego.s - _edge_offset(path, lane.id)
+    ctx.car(own_path, s_lane0 + ctx.u(25.0, 45.0) + v * 1.0, v * ctx.u(0.85, 1.0))
+    gap_ahead = ctx.u(20.0, 30.0) if ctx.hard else ctx.u(30.0, 50.0)
+    ctx.car(tgt_path, s_start + gap_ahead + v * 0.3, v * ctx.u(0.95, 1.1))
+    s_behind = s_start - v * t_lc - ctx.u(25.0, 40.0)
+    if s_behind > 1.0:
+        behind = ctx.car(tgt_path, s_behind, v * ctx.u(0.85, 0.95))
+        behind.driver.speed_factor = min(behind.driver.speed_factor, 0.8)
+    centre = path.line.interpolate(s_lc)[:2]
+    add_background(ctx, centre, int(ctx.rng.integers(4, 10 if ctx.hard else 8)))
+    add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
+
+
+SITUATIONS = {name: globals()[name] for name in SCENARIO_TYPES}
+
+#: Towns each type may use (types that need a feature only some towns have are restricted to them).
+TOWN_CHOICES = {name: tuple(TOWNS) for name in SCENARIO_TYPES}
+TOWN_CHOICES['high_magnitude_speed'] = ('lilo-synth-arterial',)
+
+
+def build_situation(scenario_type: str, rng: np.random.Generator, hard: bool, attempts: int = 50) -> Situation:
+    """The situation of one scenario; deterministic given the state of ``rng``."""
+    for _ in range(attempts):
+        town = TOWN_CHOICES[scenario_type][int(rng.integers(len(TOWN_CHOICES[scenario_type])))]
+        ctx = _Ctx(scenario_type, rng, hard, town)
+        try:
+            SITUATIONS[scenario_type](ctx)
+        except Retry:
+            continue
+        return ctx.sit
+    raise RuntimeError(f'could not place a {scenario_type} situation in {attempts} attempts')

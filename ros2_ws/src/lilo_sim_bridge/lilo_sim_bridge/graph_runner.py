@@ -1,0 +1,153 @@
+"""Run the node graph (sim_bridge, perception, encoder, planner) on the lockstep host, in one process.
+
+This is the ROS-less path of ``scripts/bringup.sh --inprocess`` and of ``lilo eval --graph``: the same node
+classes ``ros2 run`` starts, with their packages' param files, on simulated clocks. ``--record DIR``
+writes every publication to a rosbag2 (MCAP). Prints each scenario's CLS-NR score as it finishes.
+
+    python -m lilo_sim_bridge.graph_runner --data DIR --split val14 --per-type 1 [--record BAG]
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from pathlib import Path
+from typing import Callable
+
+from lilo_common.errors import ConfigError, LiloError
+from lilo_common.messages import codecs
+from lilo_common.runtime import topics
+from lilo_common.runtime.lockstep import LockstepGraph
+from lilo_common.runtime.recorder import BagRecorder
+
+#: Nodes besides sim_bridge, in the order they are added (and so called back on a shared topic).
+OPTIONAL_NODES = ('perception', 'encoder', 'planner')
+
+
+def node_class(name: str) -> type:
+    """Imported on demand: the encoder pulls in torch, which a planner-only graph does not need."""
+    if name == 'perception':
+        from lilo_perception.perception_node import PerceptionNode
+        return PerceptionNode
+    if name == 'encoder':
+        from lilo_encoder.encoder_node import EncoderNode
+        return EncoderNode
+    if name == 'planner':
+        from lilo_planner.planner_node import PlannerNode
+        return PlannerNode
+    raise ConfigError(f'unknown node {name!r}; known: {", ".join(OPTIONAL_NODES)}')
+
+
+def build_graph(data_dir, split: str, *, per_type: int | None = None, types: list[str] | None = None,
+                tokens: list[str] | None = None, nodes=OPTIONAL_NODES, max_iterations: int = 0,
+                output_dir: str | Path | None = None, overrides: dict[str, dict] | None = None) -> LockstepGraph:
+    """A lockstep graph holding sim_bridge and ``nodes``; ``overrides`` maps a node name to parameter values."""
+    from lilo_sim_bridge.sim_bridge_node import SimBridgeNode
+    overrides = overrides or {}
+    graph = LockstepGraph()
+    for name in nodes:
+        cls = node_class(name)
+        graph.add_node(cls, overrides.get(cls.NAME))
+    bridge = {'data_dir': str(data_dir), 'split': split, 'per_type': int(per_type or 0),
+              'scenario_types': ','.join(types or []), 'scenario_tokens': ','.join(tokens or []),
+              'max_iterations': int(max_iterations), 'start_delay_s': 0.0, 'auto_advance': True,
+              'shutdown_when_done': True, 'output_dir': str(output_dir or '')}
+    bridge.update(overrides.get(SimBridgeNode.NAME, {}))
+    graph.add_node(SimBridgeNode, bridge)
+    return graph
+
+
+def run_graph(graph: LockstepGraph, record: str | Path | None = None,
+              on_result: Callable[[codecs.ScenarioResultData], None] | None = None) -> list[codecs.ScenarioResultData]:
+    """Spin ``graph`` until sim_bridge has run every scenario; the results in scenario order."""
+    recorder = BagRecorder(record) if record else None
+    if recorder is not None:
+        graph.tap(recorder.record)
+    if on_result is not None:
+        graph.tap(lambda topic, _type, msg, _t, _q: topic == topics.SCENARIO_RESULT.name
+                  and on_result(codecs.msg_to_scenario_result(msg)))
+    try:
+        graph.spin()
+    finally:
+        if recorder is not None:
+            recorder.close()
+        graph.close()
+    return list(graph.nodes['sim_bridge_node'].results)
+
+
+#: Planner names ``lilo eval --graph`` can drive through the planner node (its ``variant`` parameter).
+GRAPH_PLANNERS = ('pdm_closed', 'pdm_closed_faithful')
+
+
+def graph_planner(planner_name: str) -> tuple[str, str]:
+    """The planner node's (variant, behavior) for a ``lilo eval`` planner name; ConfigError if it has none."""
+    variant, _, preset = planner_name.partition(':')
+    if variant not in GRAPH_PLANNERS or (preset and variant != 'pdm_closed'):
+        raise ConfigError(f'--graph drives the planner node, which runs {", ".join(GRAPH_PLANNERS)} and '
+                          f'pdm_closed:<preset>; not {planner_name!r}')
+    return variant, preset or 'default'
+
+
+def simulate_through_graph(db_path: str | Path, token: str, maps_root: str | Path, planner_name: str,
+                           nodes=('planner',)):
+    """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
+    scores exactly as it scores ``run_simulation``'s."""
+    variant, behavior = graph_planner(planner_name)
+    graph = build_graph('', str(Path(db_path).parent), tokens=[token], nodes=nodes,
+                        overrides={'sim_bridge_node': {'maps_root': str(maps_root)},
+                                   'planner_node': {'variant': variant, 'behavior': behavior}})
+    run_graph(graph)
+    history = graph.nodes['sim_bridge_node'].last_history
+    if history is None:
+        raise LiloError(f'scenario {token} did not finish in the graph')
+    return history
+
+
+def print_result(result: codecs.ScenarioResultData) -> None:
+    extra = f'  ({result.fallback_ticks} braking ticks)' if result.fallback_ticks else ''
+    print(f'{result.scenario_token}  {result.scenario_type:<40s} score {result.score:6.2f}{extra}', flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='graph_runner', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--data', required=True, help='dataset folder (DIR/maps, DIR/splits/<split>)')
+    parser.add_argument('--split', required=True)
+    parser.add_argument('--per-type', type=int, default=None, help='at most N scenarios per type')
+    parser.add_argument('--types', nargs='+', default=None)
+    parser.add_argument('--tokens', nargs='+', default=None)
+    parser.add_argument('--max-iterations', type=int, default=0, help='ticks per scenario (0: all)')
+    parser.add_argument('--record', default=None, metavar='BAGDIR', help='write every topic to a rosbag2 (MCAP)')
+    parser.add_argument('--out', default=None, help='write OUT/scenarios/<token>.json')
+    parser.add_argument('--without', nargs='+', default=[], choices=OPTIONAL_NODES, help='leave these nodes out')
+    parser.add_argument('--checkpoint', default=None, help='encoder checkpoint (default: the packaged one)')
+    parser.add_argument('--behavior', default=None, help='planner behavior preset or file')
+    parser.add_argument('-v', '--verbose', action='store_true', help='log every node message')
+    args = parser.parse_args(argv)
+    # Ctrl-C and `kill` stop the graph cleanly (bag closed, nodes closed), even when a script started us in
+    # the background, where SIGINT arrives ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format='[%(name)s] %(levelname)s: %(message)s')
+    overrides = {'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
+                 'planner_node': {'behavior': args.behavior} if args.behavior else {}}
+    nodes = [n for n in OPTIONAL_NODES if n not in args.without]
+    try:
+        graph = build_graph(args.data, args.split, per_type=args.per_type, types=args.types, tokens=args.tokens,
+                            nodes=nodes, max_iterations=args.max_iterations, output_dir=args.out, overrides=overrides)
+        results = run_graph(graph, args.record, on_result=print_result)
+    except LiloError as err:
+        print(f'graph_runner: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('graph_runner: interrupted; nodes stopped', file=sys.stderr)
+        return 130
+    if results:
+        mean = sum(r.score for r in results) / len(results)
+        print(f'{len(results)} scenario(s), mean score {mean:.2f}' + (f'; bag: {args.record}' if args.record else ''))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

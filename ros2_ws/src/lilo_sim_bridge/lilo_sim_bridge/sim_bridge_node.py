@@ -1,0 +1,229 @@
+"""sim_bridge node: the closed-loop simulator as the graph's clock source.
+
+A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop ``run_simulation`` uses):
+
+- a scenario starts by publishing the map reference and the route (latched), the logged history frames
+  (ego state, tracked objects, traffic lights; they fill the planner's 2 s buffer), then iteration 0;
+- each published iteration is ``/clock`` + ego state (lilo_msgs/EgoState and nav_msgs/Odometry) + tracked
+  objects + traffic lights, all stamped with the iteration's log time;
+- a steady-time poll waits for the planner's trajectory stamped with that time. When it comes and is valid,
+  the loop steps with it; when none comes within ``trajectory_timeout_s`` or it is invalid, the loop brakes
+  (holds the pose at zero speed through the same controller) and the reason is logged;
+- at the end the scenario's metrics (:func:`lilo_sim_bridge.metrics.compute_metrics`) are published on the
+  scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<token>.json``;
+- the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one the node
+  requests shutdown when ``shutdown_when_done``.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from lilo_common.dataset import load_split, maps_root
+from lilo_common.errors import ConfigError, DataError, LiloError
+from lilo_common.messages import codecs
+from lilo_common.messages.typestore import make
+from lilo_common.nuplan_db.scenario_builder import load_scenario
+from lilo_common.runtime import topics
+from lilo_common.runtime.host import LiloNode
+from lilo_common.runtime.parameters import ParamSpec
+from lilo_sim_bridge.metrics import compute_metrics
+from lilo_sim_bridge.simulation import ClosedLoop
+
+SCORE_SCALE = 100.0  # CLS-NR is reported 0-100
+
+
+def _csv(text: str) -> list[str] | None:
+    items = [t.strip() for t in text.split(',') if t.strip()]
+    return items or None
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + '\n')
+    os.replace(tmp, path)
+
+
+class SimBridgeNode(LiloNode):
+    NAME = 'sim_bridge_node'
+    PACKAGE = 'lilo_sim_bridge'
+    PARAMETERS = (
+        ParamSpec('data_dir', str, 'dataset folder (DIR/maps, DIR/splits/<split>/*.db)'),
+        ParamSpec('split', str, 'split name, e.g. val14 (or the folder of its .db logs)'),
+        ParamSpec('maps_root', str, 'nuPlan maps root; empty: <data_dir>/maps'),
+        ParamSpec('per_type', int, 'at most this many scenarios per type; 0: all', minimum=0),
+        ParamSpec('scenario_types', str, 'comma-separated scenario types; empty: all'),
+        ParamSpec('scenario_tokens', str, 'comma-separated anchor tokens; empty: all'),
+        ParamSpec('max_iterations', int, 'stop each scenario after this many ticks; 0: the whole scenario',
+                  minimum=0),
+        ParamSpec('poll_period_s', float, 'steady-time period of the trajectory poll', minimum=0.001, maximum=1.0),
+        ParamSpec('trajectory_timeout_s', float, 'brake when no trajectory came within this time',
+                  minimum=0.001, maximum=60.0),
+        ParamSpec('start_delay_s', float, 'steady seconds before the first scenario (let nodes connect)',
+                  minimum=0.0, maximum=600.0),
+        ParamSpec('auto_advance', bool, 'start the next scenario when one ends (else wait for the service)'),
+        ParamSpec('shutdown_when_done', bool, 'request shutdown after the last scenario'),
+        ParamSpec('output_dir', str, 'write <output_dir>/scenarios/<token>.json; empty: do not write'),
+    )
+
+    def __init__(self, host):
+        super().__init__(host)
+        p = self.params
+        if not p.split or not (p.data_dir or p.maps_root):
+            raise ConfigError(f'{self.NAME}: set the data_dir (or maps_root) and split parameters')
+        if p.max_iterations == 1:
+            raise ConfigError(f'{self.NAME}: parameter max_iterations must be 0 (whole scenarios) or at least 2 '
+                              f'(the metrics need two samples), got 1')
+        self.maps_root = maps_root(p.data_dir, p.maps_root or None)
+        self.refs = load_split(p.data_dir, p.split, _csv(p.scenario_types), p.per_type or None,
+                               _csv(p.scenario_tokens))
+        if not self.refs:
+            raise DataError(f'{self.NAME}: no scenarios in split {p.split!r} of {p.data_dir} match the filter')
+        self.next_index = 0
+        self.loop: ClosedLoop | None = None
+        self.trajectory = None
+        self.trajectory_meta = ('', '', '')
+        self.published_at = 0.0
+        self.start_at = host.steady_s() + p.start_delay_s
+        self.waiting_for_trigger = not p.auto_advance
+        self.results: list[codecs.ScenarioResultData] = []
+        self.last_history = None  # the SimulationHistory of the last finished scenario (lilo eval --graph)
+        pub = host.create_publisher
+        self.pubs = {t.name: pub(t.name, t.msgtype, t.qos) for t in (
+            topics.CLOCK, topics.EGO_STATE, topics.EGO_ODOMETRY, topics.TRACKED_OBJECTS, topics.TRAFFIC_LIGHTS,
+            topics.ROUTE, topics.MAP, topics.SCENARIO_RESULT)}
+        host.create_subscription(topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, self.on_trajectory,
+                                 topics.TRAJECTORY.qos)
+        host.create_service(topics.NEXT_SCENARIO.name, topics.NEXT_SCENARIO.srvtype, self.on_next_scenario)
+        host.create_timer(p.poll_period_s, self.on_poll, steady=True)
+        self.log.info('%d scenario(s) from %s/%s', len(self.refs), p.data_dir, p.split)
+
+    def _publish(self, topic, msg) -> None:
+        self.pubs[topic.name].publish(msg)
+
+    # --- scenario lifecycle -----------------------------------------------------------------------
+
+    def on_next_scenario(self, request):
+        response = 'std_srvs/srv/Trigger_Response'
+        if self.loop is not None:
+            return make(response, success=False, message=f'scenario {self.loop.scenario.token} is still running')
+        if self.next_index >= len(self.refs):
+            return make(response, success=False, message='no scenarios left')
+        self.waiting_for_trigger = False
+        self.start_next()
+        if self.loop is None:
+            return make(response, success=False, message='none of the remaining scenarios loads (see the log)')
+        return make(response, success=True, message=f'started scenario {self.loop.scenario.token}')
+
+    def start_next(self) -> None:
+        """Start the next scenario that loads; a scenario that does not is logged and skipped."""
+        while self.loop is None:
+            if self.next_index >= len(self.refs):
+                self.waiting_for_trigger = True
+                if self.params.shutdown_when_done:
+                    self.host.request_shutdown(f'all {len(self.refs)} scenario(s) done')
+                return
+            ref = self.refs[self.next_index]
+            self.next_index += 1
+            try:
+                self.loop = ClosedLoop(load_scenario(ref, self.maps_root))
+            except LiloError as err:
+                self.log.error('scenario %s skipped: %s', ref.token, err)
+        scenario = self.loop.scenario
+        t0 = scenario.time_us_at(0)
+        self.log.info('scenario %d/%d: %s (%s)', self.next_index, len(self.refs), scenario.token,
+                      scenario.scenario_type)
+        self._publish(topics.MAP, codecs.map_reference_to_msg(scenario.token, str(self.maps_root),
+                                                              scenario.map_name, t0))
+        self._publish(topics.ROUTE, codecs.route_to_msg(codecs.RouteInfo(
+            scenario.token, scenario.scenario_type, scenario.log_name, list(scenario.route_roadblock_ids),
+            scenario.mission_goal, self._iterations(), t0)))
+        for k in range(scenario.history_len):
+            t = int(scenario.timestamps_us[k])
+            self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(scenario.ego_states[k].with_time(t)))
+            self._publish(topics.TRACKED_OBJECTS, codecs.tracked_objects_to_msg(scenario.tracked_objects[k], t))
+            self._publish(topics.TRAFFIC_LIGHTS, codecs.traffic_lights_to_msg(scenario.traffic_lights[k], t))
+        self.publish_iteration()
+
+    def _iterations(self) -> int:
+        total = self.loop.scenario.num_iterations - 1
+        return min(total, self.params.max_iterations) if self.params.max_iterations else total
+
+    def publish_iteration(self) -> None:
+        loop = self.loop
+        t = loop.now_us
+        ego = loop.ego.with_time(t)
+        self.trajectory = None
+        self._publish(topics.CLOCK, codecs.clock_msg(t))
+        self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(ego))
+        self._publish(topics.EGO_ODOMETRY, codecs.ego_state_to_odometry(ego))
+        self._publish(topics.TRACKED_OBJECTS, codecs.tracked_objects_to_msg(loop.scenario.objects_at(loop.iteration), t))
+        self._publish(topics.TRAFFIC_LIGHTS, codecs.traffic_lights_to_msg(loop.scenario.lights_at(loop.iteration), t))
+        self.published_at = self.host.steady_s()
+
+    # --- ticking ----------------------------------------------------------------------------------
+
+    def on_trajectory(self, msg) -> None:
+        if self.loop is not None and codecs.stamp_us(msg) == self.loop.now_us:
+            self.trajectory = codecs.msg_to_trajectory(msg)
+            self.trajectory_meta = (msg.planner_name, msg.behavior_name, msg.behavior_hash)
+
+    def on_poll(self) -> None:
+        now = self.host.steady_s()
+        if self.loop is None:
+            if not self.waiting_for_trigger and now >= self.start_at:
+                self.start_next()
+            return
+        loop = self.loop
+        if self.trajectory is None:
+            if now - self.published_at < self.params.trajectory_timeout_s:
+                return
+            self.log.warning('iteration %d: no trajectory within %.3f s; braking', loop.iteration,
+                             self.params.trajectory_timeout_s)
+            loop.brake()
+        else:
+            try:
+                loop.check(self.trajectory)
+            except LiloError as err:
+                self.log.warning('iteration %d: invalid trajectory (%s); braking', loop.iteration, err)
+                loop.brake()
+            else:
+                loop.step(self.trajectory)
+        if loop.iteration >= self._iterations():
+            self.finish()
+        else:
+            self.publish_iteration()
+
+    def finish(self) -> None:
+        loop, self.loop = self.loop, None
+        scenario = loop.scenario
+        planner_name, behavior_name, behavior_hash = self.trajectory_meta
+        self.last_history = loop.history(planner_name or 'unknown')
+        metrics = compute_metrics(self.last_history, scenario)
+        result = codecs.ScenarioResultData(
+            scenario.token, scenario.scenario_type, scenario.log_name, planner_name,
+            SCORE_SCALE * float(metrics['score']), {k: float(v) for k, v in metrics['scores'].items() if v is not None},
+            loop.iteration, loop.fallback_ticks, behavior_name, behavior_hash, scenario.time_us_at(loop.iteration))
+        self.results.append(result)
+        self._publish(topics.SCENARIO_RESULT, codecs.scenario_result_to_msg(result))
+        self.log.info('scenario %s (%s): score %.2f%s', scenario.token, scenario.scenario_type, result.score,
+                      f', {loop.fallback_ticks} braking tick(s)' if loop.fallback_ticks else '')
+        if self.params.output_dir:
+            write_json(Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
+                       {'token': scenario.token, 'scenario_type': scenario.scenario_type, 'log_name': scenario.log_name,
+                        'planner': planner_name, 'behavior': f'{behavior_name}@{behavior_hash}',
+                        'score': result.score, 'metrics': metrics, 'iterations': loop.iteration,
+                        'fallback_ticks': loop.fallback_ticks})
+        if self.params.auto_advance:
+            self.start_next()
+        else:
+            self.waiting_for_trigger = True
+            if self.next_index >= len(self.refs) and self.params.shutdown_when_done:
+                self.host.request_shutdown(f'all {len(self.refs)} scenario(s) done')
+
+
+def main(args=None) -> int:
+    from lilo_common.runtime.rclpy_host import main_for
+    return main_for(SimBridgeNode, args)

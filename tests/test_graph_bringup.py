@@ -1,0 +1,106 @@
+"""scripts/bringup.sh: the in-process path prints scores; the ROS path (exercised with a stand-in `ros2` on
+PATH) starts one `ros2 run ... --params-file` process per node, reports a node that dies by name, and stops
+every node cleanly on Ctrl-C."""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BRINGUP = REPO / 'scripts' / 'bringup.sh'
+NODES = ('perception_node', 'encoder_node', 'planner_node', 'sim_bridge_node')
+
+
+@pytest.fixture()
+def fake_ros(tmp_path):
+    node = tmp_path / 'fake_node.py'
+    node.write_text(textwrap.dedent('''
+        import os, sys, time
+        name = sys.argv[1]
+        print(f"{name} up {' '.join(sys.argv[2:])}", flush=True)
+        start = time.time()
+        try:
+            while True:
+                time.sleep(0.05)
+                if os.environ.get("FAKE_DIE") == name and time.time() - start > 1.0:
+                    sys.exit(3)
+                if name == "sim_bridge_node" and os.environ.get("FAKE_FINISH") and time.time() - start > 1.0:
+                    print("scenario done", flush=True)
+                    sys.exit(0)
+        except KeyboardInterrupt:
+            print(f"{name} stopped cleanly", flush=True)
+    '''))
+    bin_dir = tmp_path / 'bin'
+    bin_dir.mkdir()
+    ros2 = bin_dir / 'ros2'
+    ros2.write_text(textwrap.dedent(f'''\
+        #!/usr/bin/env bash
+        case "$1" in
+          pkg) echo "{tmp_path}/prefix/$3" ;;
+          run) exe=$3; shift 3; exec "{sys.executable}" "{node}" "$exe" "$@" ;;
+          bag) shift; exec "{sys.executable}" "{node}" rosbag "$@" ;;
+        esac
+    '''))
+    ros2.chmod(0o755)
+    return {**os.environ, 'PATH': f'{bin_dir}:{os.environ["PATH"]}'}
+
+
+def start(env, *extra):
+    return subprocess.Popen(['bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2',
+                             *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def wait_for_nodes(proc, count):
+    lines = []
+    while sum(' up ' in line for line in lines) < count:
+        lines.append(proc.stdout.readline())
+    return lines
+
+
+def test_every_node_gets_its_own_process_and_param_file(fake_ros):
+    proc = start({**fake_ros, 'FAKE_FINISH': '1'}, '--record', '/tmp/x')
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    for exe in NODES:
+        pkg = {'perception_node': 'lilo_perception', 'encoder_node': 'lilo_encoder', 'planner_node': 'lilo_planner',
+               'sim_bridge_node': 'lilo_sim_bridge'}[exe]
+        assert f'[{exe}] {exe} up --ros-args --params-file ' in out
+        assert f'/prefix/{pkg}/share/{pkg}/config/{exe}.param.yaml' in out
+    assert 'data_dir:=/data' in out and 'per_type:=2' in out and '[rosbag] rosbag up record -s mcap -o /tmp/x' in out
+    assert 'sim_bridge finished every scenario' in out
+    assert all(f'[{exe}] {exe} stopped cleanly' in out for exe in NODES if exe != 'sim_bridge_node')
+
+
+def test_a_dying_node_is_reported_by_name(fake_ros):
+    proc = start({**fake_ros, 'FAKE_DIE': 'planner_node'})
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert 'bringup: node planner_node died (exit code 3)' in out
+    assert '[sim_bridge_node] sim_bridge_node stopped cleanly' in out
+
+
+def test_ctrl_c_stops_every_node(fake_ros):
+    proc = start(fake_ros, '--without', 'encoder')
+    wait_for_nodes(proc, 3)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert 'Ctrl-C, stopping every node' in out
+    for exe in ('perception_node', 'planner_node', 'sim_bridge_node'):
+        assert f'[{exe}] {exe} stopped cleanly' in out
+    assert 'encoder_node up' not in out
+
+
+def test_inprocess_run_prints_each_score(small_dataset):
+    proc = subprocess.run(['bash', str(BRINGUP), '--inprocess', '--data', str(small_dataset), '--split', 'val14',
+                           '--per-type', '1', '--types', 'stopping_with_lead', '--max-iterations', '5',
+                           '--without', 'encoder', 'perception'], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert 'stopping_with_lead' in proc.stdout and ' score ' in proc.stdout
+    assert '1 scenario(s), mean score' in proc.stdout
