@@ -7,13 +7,13 @@ code cannot parse, or whose weights do not fit the model that config describes.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import torch
 
+from lilo_common.atomic import atomic_path
 from lilo_common.errors import ConfigError, DataError
 from lilo_encoder.config import SCHEMA_VERSION, EncoderConfig
 from lilo_encoder.model import SceneEncoder
@@ -49,9 +49,8 @@ def save_checkpoint(path: Path, ckpt: EncoderCheckpoint) -> None:
         'metrics': {k: float(v) for k, v in ckpt.metrics.items()},
         'state_dict': {k: v.detach().clone().contiguous() for k, v in ckpt.model.state_dict().items()},
     }
-    tmp = path.with_name(path.name + '.tmp')
-    torch.save(blob, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(blob, tmp)
 
 
 def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:

@@ -16,7 +16,6 @@ Definitions (also in docs/encoder.md):
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from sklearn.cluster import DBSCAN
 from sklearn.metrics import adjusted_rand_score, silhouette_samples
 from sklearn.neighbors import NearestNeighbors
 
+from lilo_common.atomic import atomic_path
 from lilo_common.errors import DataError
 from lilo_encoder.checkpoint import EncoderCheckpoint, load_checkpoint
 from lilo_encoder.features import FeatureSet, load_or_extract
@@ -179,16 +179,13 @@ def projection_plot(arrays: dict, path: Path, method: str = 'pca', title: str = 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + '.tmp.png')
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def format_report(metrics: dict, ckpt_path: str, data: str) -> str:
-    lines = [f'# Scene-encoder evaluation', '', f'- checkpoint: `{ckpt_path}`', f'- data: `{data}`',
+    lines = ['# Scene-encoder evaluation', '', f'- checkpoint: `{ckpt_path}`', f'- data: `{data}`',
              f'- frames: {metrics["n_frames"]} from {metrics["n_scenarios"]} scenarios', '',
              '| measure | value |', '|---|---|']
     for k in ('accuracy', 'knn_accuracy', 'dbscan_ari', 'dbscan_purity', 'noise_fraction', 'n_clusters',

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -19,6 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from lilo_common.atomic import atomic_path
 from lilo_common.errors import DataError
 from lilo_perception.config import PerceptionConfig
 from lilo_perception.scene_tensors import ARRAY_KEYS, SceneTensors, scenario_tensors
@@ -47,12 +47,9 @@ class FeatureSet:
         return {k: torch.from_numpy(np.ascontiguousarray(v[sel])) for k, v in self.arrays.items()}
 
     def save(self, path: Path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + '.tmp.npz')
-        np.savez_compressed(tmp, labels=self.labels.astype(str), tokens=self.tokens.astype(str),
-                            iterations=self.iterations, **self.arrays)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, labels=self.labels.astype(str), tokens=self.tokens.astype(str),
+                                iterations=self.iterations, **self.arrays)
 
     @classmethod
     def load(cls, path: Path) -> 'FeatureSet':

@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from lilo_common.atomic import write_text_atomic
 from lilo_common.errors import ConfigError
 
 PRESETS_FILE = Path(__file__).with_name('presets.yaml')
@@ -143,9 +144,7 @@ class BehaviorParameters:
         path = Path(path)
         text = (json.dumps(self.to_dict(), indent=2) + '\n' if path.suffix == '.json'
                 else yaml.safe_dump(self.to_dict(), sort_keys=False))
-        tmp = path.with_name(path.name + '.tmp')
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        write_text_atomic(path, text)
 
 
 def _as_float(name: str, value) -> float:

@@ -11,9 +11,9 @@ maps store lon/lat in EPSG:4326) with pyproj, which is then required.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-import os
 import re
 import sqlite3
 import struct
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from lilo_common.atomic import atomic_path, write_text_atomic
 from lilo_common.errors import DataError
 from lilo_common.maps.map_api import MAPS_JSON, clear_map_cache
 from lilo_common.maps.map_data import LAYER_COLUMNS, LAYER_GEOMETRY, Feature, MapData
@@ -205,19 +206,11 @@ def _create_core_tables(con: sqlite3.Connection) -> None:
                 'CONSTRAINT fk_gc_srs FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys (srs_id))')
 
 
-def _tmp_path(path: Path) -> Path:
-    return path.with_name(f'.{path.name}.{os.getpid()}.tmp')
-
-
 def write_gpkg(map_data: MapData, path) -> Path:
     """Write ``map_data`` as a GeoPackage at ``path`` (temp file + rename; same map -> same bytes)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_path(path)
-    tmp.unlink(missing_ok=True)
     srs_id, srs_rows = _srs_rows(map_data.meta.get('projectedCoordSystem'))
-    con = sqlite3.connect(tmp)
-    try:
+    with atomic_path(path) as tmp, contextlib.closing(sqlite3.connect(tmp)) as con:
         # A map is written once and then only read: no journal is needed while writing (an interrupted
         # write leaves only the temp file), and rollback-journal mode keeps the result one self-contained
         # file that read-only readers (GDAL, ours) open without -wal/-shm files.
@@ -235,12 +228,6 @@ def write_gpkg(map_data: MapData, path) -> Path:
                             [(str(k), str(v)) for k, v in map_data.meta.items()])
             con.execute('INSERT INTO gpkg_contents (table_name, data_type, identifier, description, last_change)'
                         ' VALUES (?, ?, ?, ?, ?)', ('meta', 'attributes', 'meta', '', LAST_CHANGE))
-        con.close()
-        os.replace(tmp, path)
-    except BaseException:
-        con.close()
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -261,9 +248,7 @@ def write_maps_root(maps_root, maps) -> list[Path]:
     for m in maps:
         entry = index.get(m.name) if isinstance(index.get(m.name), dict) else {}
         index[m.name] = {**entry, 'version': m.version}
-    tmp = _tmp_path(json_path)
-    tmp.write_text(json.dumps(index, indent=2, sort_keys=True) + '\n')
-    os.replace(tmp, json_path)
+    write_text_atomic(json_path, json.dumps(index, indent=2, sort_keys=True) + '\n')
     clear_map_cache()
     return written
 

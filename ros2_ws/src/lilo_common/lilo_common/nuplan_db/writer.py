@@ -7,13 +7,14 @@ always gives the same file and tokens of different logs do not collide in practi
 from __future__ import annotations
 
 import hashlib
+import contextlib
 import json
-import os
 import sqlite3
 from pathlib import Path
 
 import numpy as np
 
+from lilo_common.atomic import atomic_path
 from lilo_common.errors import DataError
 from lilo_common.nuplan_db.log_data import BOX_COLUMNS, EGO_COLUMNS, LogData
 from lilo_common.nuplan_db.schema import CATEGORIES, LIDAR_CHANNEL, TABLES, create_indices, create_tables
@@ -144,11 +145,7 @@ def write_log(log_data: LogData, path) -> Path:
     """Write ``log_data`` to the nuPlan log database ``path`` (temp file, then rename)."""
     _check(log_data)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
-    tmp.unlink(missing_ok=True)
-    con = sqlite3.connect(tmp)
-    try:
+    with atomic_path(path) as tmp, contextlib.closing(sqlite3.connect(tmp)) as con:
         # A log is written once, then only read. While writing it is a temp file that is deleted on
         # failure, so no journal is needed; and the finished file stays in rollback-journal mode, never
         # WAL, so it is one self-contained file that read-only readers (and read-only media) can open
@@ -160,10 +157,4 @@ def write_log(log_data: LogData, path) -> Path:
             create_tables(con)
             _write_rows(con, log_data)
             create_indices(con)
-        con.close()
-        os.replace(tmp, path)
-    except BaseException:
-        con.close()
-        tmp.unlink(missing_ok=True)
-        raise
     return path

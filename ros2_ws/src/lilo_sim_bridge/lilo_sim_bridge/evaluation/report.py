@@ -3,12 +3,11 @@ expert's and the planner's paths (PNG, matplotlib Agg)."""
 from __future__ import annotations
 
 import importlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from lilo_common.atomic import atomic_path, write_text_atomic
 from lilo_sim_bridge.metrics import METRIC_NAMES
 
 SHORT = {'no_ego_at_fault_collisions': 'collisions', 'drivable_area_compliance': 'drivable',
@@ -25,10 +24,8 @@ def _plt():
 
 
 def _save(fig, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.png')
-    os.close(fd)
-    fig.savefig(tmp, dpi=110, bbox_inches='tight')
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches='tight')
 
 
 def type_chart(summary: dict, path: Path) -> None:
@@ -125,9 +122,4 @@ def write_report(out: Path, summary: dict, results: list[dict], maps_root=None, 
                       '', f'  ![{r["token"]}](figures/{name})', '']
     if summary['failed']:
         lines += ['## Failed scenarios', ''] + [f'- `{t}`: {why}' for t, why in summary['failed'].items()] + ['']
-    path = out / 'report.md'
-    fd, tmp = tempfile.mkstemp(dir=out, prefix='.report.md.', suffix='.tmp')
-    with os.fdopen(fd, 'w') as fh:
-        fh.write('\n'.join(lines))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(out / 'report.md', '\n'.join(lines))

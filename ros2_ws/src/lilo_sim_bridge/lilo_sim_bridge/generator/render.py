@@ -6,7 +6,6 @@ the evaluation report reuses :func:`render_scenario`.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +17,7 @@ import shapely  # noqa: E402
 from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
+from lilo_common.atomic import atomic_path
 from lilo_common.geometry import box_corners  # noqa: E402
 from lilo_common.state import AgentType, TrafficLightStatus  # noqa: E402
 from lilo_common.vehicle import PACIFICA  # noqa: E402
@@ -117,11 +117,9 @@ def render_scenario(scenario, out_png, planner_path=None, title: str | None = No
                  fontsize=10)
     fig.tight_layout()
     out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f'.{out.stem}.{os.getpid()}.tmp.png')
-    fig.savefig(tmp, dpi=dpi, facecolor=_COLORS['background'])
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=dpi, facecolor=_COLORS['background'])
     plt.close(fig)
-    os.replace(tmp, out)
     return out
 
 
