@@ -6,7 +6,7 @@ a half-written log, map, checkpoint or report that later reads as valid.
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -17,9 +17,8 @@ def atomic_path(path):
     rename it onto ``path`` when the block succeeds, delete it when the block raises."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix=path.suffix)
-    os.close(fd)
-    tmp = Path(tmp)
+    # The writer creates the file itself (not mkstemp), so it gets the usual permissions under the umask.
+    tmp = path.with_name(f'.{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}')
     try:
         yield tmp
         os.replace(tmp, path)

@@ -11,6 +11,7 @@ from lilo_common.dataset import load_split, maps_root, split_db_paths
 from lilo_common.maps.map_api import get_map_api
 from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_sim_bridge.generator.generate import generate_split, scenario_rng
+from lilo_sim_bridge.generator.log_builder import BOX_RANGE_M
 from lilo_sim_bridge.generator.map_export import network_to_map
 from lilo_sim_bridge.generator.towns import TOWNS, build_town
 
@@ -90,19 +91,23 @@ def test_log_structure_follows_nuplan(small_dataset):
                                     'JOIN scene s ON s.token = p.scene_token').fetchall()
         names = [s[0] for s in scenes]
         assert 2 <= names.index(tag_scene) < len(names) - 2
-        n_connectors = con.execute('SELECT COUNT(DISTINCT lane_connector_id) FROM traffic_light_status').fetchone()[0]
-        per_frame = con.execute('SELECT COUNT(*) FROM traffic_light_status GROUP BY lidar_pc_token').fetchall()
-        assert n_connectors > 0 and {n for (n,) in per_frame} == {n_connectors}
     finally:
         con.close()
 
 
-def test_lights_cover_every_signalized_connector_of_the_map(small_dataset):
+def test_lights_cover_the_signalized_connectors_in_sensor_range(small_dataset):
     ref = load_split(small_dataset, 'val14', types=['starting_straight_traffic_light_intersection_traversal'])[0]
     sc = load_scenario(ref, maps_root(small_dataset))
-    signalized = {c.id for c in sc.map_api.lane_connectors.values() if c.stop_line_ids}
-    for k in (0, sc.num_iterations - 1):
-        assert set(sc.lights_at(k)) == signalized
+    api = sc.map_api
+    signalized = [c for c in api.lane_connectors.values() if c.stop_line_ids]
+    for k in range(0, sc.num_iterations, 10):
+        ego = shapely.Point(sc.ego_at(k).x, sc.ego_at(k).y)
+        distance = {c.id: api.intersections[c.intersection_id].polygon.centroid.distance(ego) for c in signalized}
+        reported = set(sc.lights_at(k))
+        assert {c for c, d in distance.items() if d < BOX_RANGE_M - 5} <= reported
+        assert all(distance[c] < BOX_RANGE_M + 5 for c in reported)
+        if k == 0:  # the scenario starts at the intersection it traverses: its lights are reported
+            assert any(distance[c] < 60 for c in reported)
 
 
 def test_splits_never_share_a_scenario(small_dataset, tmp_path):

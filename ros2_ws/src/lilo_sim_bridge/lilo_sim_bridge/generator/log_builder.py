@@ -3,7 +3,8 @@
 A log holds 361 frames at 20 Hz and five scenes: nuPlan never uses the first two and the last two scenes of
 a log, so the tagged anchor frame lies in the third. Every scene carries the ego's route (roadblock fids
 in driving order, from the one under the ego at the first frame to the end of its path) and the last frame
-as its goal. Boxes are kept for objects within :data:`BOX_RANGE_M` of the ego, as a lidar would see them.
+as its goal. Boxes are kept for objects within :data:`BOX_RANGE_M` of the ego, as a lidar would see them,
+and traffic-light statuses for the intersections within the same range.
 """
 from __future__ import annotations
 
@@ -88,11 +89,13 @@ def build_log(sit: Situation, rollout: Rollout, log_name: str) -> LogData:
     boxes = np.vstack(rows) if rows else np.zeros((0, len(BOX_COLUMNS)))
     boxes = boxes[np.lexsort((boxes[:, 1], boxes[:, 0]))]
 
-    lights = []
+    # Like a perception stack, the log reports the lights of intersections within sensor range only; writing
+    # every signal of the town at every frame made the lights 90 % of a log's size.
     connectors = sorted(sit.net.signalized_connectors(), key=lambda e: e.id)
-    for frame in range(NUM_FRAMES):
-        for conn in connectors:
-            lights.append((frame, conn.id, str(status[(conn.intersection, conn.signal_slot)][frame])))
+    in_range = {iid: np.linalg.norm(ego_xy - inter.center[:2], axis=1) < BOX_RANGE_M
+                for iid, inter in sit.net.intersections.items()}
+    lights = [(frame, conn.id, str(status[(conn.intersection, conn.signal_slot)][frame]))
+              for frame in range(NUM_FRAMES) for conn in connectors if in_range[conn.intersection][frame]]
 
     route = route_roadblocks(sit, float(rollout.s[0, 0]))
     last = NUM_FRAMES - 1
