@@ -4,7 +4,8 @@
 #  1. generate the default benchmark (val14, PER_TYPE scenarios of each of the 14 nuPlan types) in nuPlan's
 #     formats, unless it is already there;
 #  2. drive every scenario closed-loop through the node graph (sim_bridge -> perception -> encoder ->
-#     planner -> sim_bridge) on the lockstep host, recording every topic to an MCAP rosbag, and print scores;
+#     planner -> sim_bridge) on the lockstep host and print their scores (add `--record BAGDIR` to the
+#     bringup line to keep every topic in an MCAP rosbag: about 15 MB per scenario, mostly scene tensors);
 #  3. score the expert (log replay), nuPlan's IDM baseline and PDM-Closed on the same scenarios with
 #     `lilo eval` and print the CLS-NR table; each run writes a markdown report with pictures.
 #
@@ -23,10 +24,9 @@ fi
 $LILO data info "$DATA"
 
 echo
-echo "== closed loop through the node graph (lockstep host), recording to $OUT/bag"
-rm -rf "$OUT/bag"
+echo "== closed loop through the node graph (lockstep host)"
 mkdir -p "$OUT"
-scripts/bringup.sh --inprocess --data "$DATA" --split val14 --per-type "$PER_TYPE" --record "$OUT/bag"
+scripts/bringup.sh --inprocess --data "$DATA" --split val14 --per-type "$PER_TYPE"
 
 echo
 echo "== CLS-NR of the baselines and PDM-Closed on the same scenarios"
