@@ -16,8 +16,8 @@ from lilo_common.geometry import Polyline
 
 
 @dataclass(slots=True, eq=False)
-class Lane:
-    """A lane of a roadblock; ``left/right_neighbor_id`` are the lanes with lane_index -1/+1 in its group."""
+class Edge:
+    """What lanes and lane connectors share: the nodes of the lane graph that a route and a path run on."""
     id: str
     roadblock_id: str
     polygon: shapely.Polygon
@@ -27,36 +27,27 @@ class Lane:
     outgoing_ids: list[str] = field(default_factory=list)
     left_neighbor_id: str | None = None
     right_neighbor_id: str | None = None
-    lane_index: int | None = None
     left_boundary: Polyline | None = None
     right_boundary: Polyline | None = None
+
+
+@dataclass(slots=True, eq=False)
+class Lane(Edge):
+    """A lane of a roadblock; ``left/right_neighbor_id`` are the lanes with lane_index -1/+1 in its group."""
+    lane_index: int | None = None
     is_connector: ClassVar[bool] = False
 
 
 @dataclass(slots=True, eq=False)
-class LaneConnector:
+class LaneConnector(Edge):
     """A lane connector through an intersection or a merge; it has no neighbours (as in nuPlan).
 
     ``stop_line_ids`` are the stop_polygons its traffic light governs; ``intersection_id`` may be None.
     """
-    id: str
-    roadblock_id: str
-    polygon: shapely.Polygon
-    baseline: Polyline
-    speed_limit_mps: float | None
-    incoming_ids: list[str] = field(default_factory=list)
-    outgoing_ids: list[str] = field(default_factory=list)
-    left_neighbor_id: str | None = None
-    right_neighbor_id: str | None = None
     stop_line_ids: list[str] = field(default_factory=list)
     intersection_id: str | None = None
-    left_boundary: Polyline | None = None
-    right_boundary: Polyline | None = None
     is_connector: ClassVar[bool] = True
 
-
-#: Either kind of lane-graph edge.
-Edge = Lane | LaneConnector
 
 
 @dataclass(slots=True, eq=False)
