@@ -1,6 +1,7 @@
 """Encoder configuration: model, loss, features, training and evaluation sections of ``encoder.yaml``.
 
-Each section is a frozen dataclass; unknown or missing keys and bad values raise :class:`ConfigError`.
+Each section is a frozen dataclass; unknown or missing keys and bad values raise :class:`ConfigError`
+(a section's ``OPTIONAL_KEYS``, added after checkpoints existed, may be missing: they default to off).
 ``SCHEMA_VERSION`` is the version of the checkpoint layout and of the model section's meaning; bump it
 whenever the model code changes in a way that old weights no longer fit.
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import yaml
 
@@ -21,7 +23,8 @@ def _section(cls, data, name: str, source: str):
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: section {name!r} must be a mapping, got {type(data).__name__}')
     known = {f.name for f in fields(cls)}
-    unknown, missing = sorted(set(data) - known), sorted(known - set(data))
+    optional = getattr(cls, 'OPTIONAL_KEYS', frozenset())
+    unknown, missing = sorted(set(data) - known), sorted(known - set(data) - optional)
     if unknown:
         raise ConfigError(f'{source}: unknown key(s) in {name!r}: {", ".join(unknown)}')
     if missing:
@@ -61,14 +64,24 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class LossConfig:
+    #: Keys added after the first checkpoints; absent (older checkpoint or YAML) means the default, i.e. off.
+    OPTIONAL_KEYS: ClassVar[frozenset] = frozenset({'contrastive_weight', 'contrastive_temperature',
+                                                    'contrastive_drop'})
     lambda_cls: float = 0.5
     margin_pos: float = 0.1
     margin_neg: float = 1.0
     aux_weight: float = 0.0
+    contrastive_weight: float = 0.0
+    contrastive_temperature: float = 0.2
+    contrastive_drop: float = 0.2
 
     def __post_init__(self):
-        if self.lambda_cls < 0 or self.aux_weight < 0:
-            raise ValueError(f'lambda_cls and aux_weight must be >= 0, got {self.lambda_cls}, {self.aux_weight}')
+        if self.lambda_cls < 0 or self.aux_weight < 0 or self.contrastive_weight < 0:
+            raise ValueError(f'lambda_cls, aux_weight and contrastive_weight must be >= 0, got '
+                             f'{self.lambda_cls}, {self.aux_weight}, {self.contrastive_weight}')
+        _positive(self, 'contrastive_temperature')
+        if not 0.0 <= self.contrastive_drop < 1.0:
+            raise ValueError(f'contrastive_drop must be in [0, 1), got {self.contrastive_drop}')
         if not 0.0 <= self.margin_pos < self.margin_neg <= 2.0:
             raise ValueError(f'need 0 <= margin_pos < margin_neg <= 2, got {self.margin_pos}, {self.margin_neg}')
 

@@ -17,6 +17,7 @@ from tqdm import tqdm
 from lilo_common.errors import DataError
 from lilo_encoder.checkpoint import EncoderCheckpoint, save_checkpoint
 from lilo_encoder.config import EncoderConfig, load_config
+from lilo_encoder.contrastive import drop_rows, nt_xent
 from lilo_encoder.features import FeatureSet, load_or_extract
 from lilo_encoder.loss import total_loss
 from lilo_encoder.model import SceneEncoder
@@ -55,13 +56,21 @@ def batch_loss(model: SceneEncoder, batch: dict, labels: torch.Tensor, config: E
     if config.loss.aux_weight > 0:
         aux = (model.aux_head(F.normalize(z, dim=-1)), scene_statistics(batch))
     loss, parts = total_loss(z, logits, model.prototypes, labels, config.loss, aux)
-    return loss, parts, logits
+    return loss, parts, logits, z
 
 
 def train_step(model: SceneEncoder, batch: dict, labels: torch.Tensor, optimizer, config: EncoderConfig) -> dict:
+    """One optimiser step. The contrastive term (when on) is a training-only regulariser: its augmented
+    views are random, so the validation loss that early stopping watches leaves it out."""
     model.train()
     optimizer.zero_grad(set_to_none=True)
-    loss, parts, _ = batch_loss(model, batch, labels, config)
+    loss, parts, _, z = batch_loss(model, batch, labels, config)
+    lc = config.loss
+    if lc.contrastive_weight > 0:
+        z_view = model.embed(drop_rows(batch, lc.contrastive_drop))
+        l_con = nt_xent(z, z_view, lc.contrastive_temperature)
+        loss = loss + lc.contrastive_weight * l_con
+        parts = {**parts, 'l_con': float(l_con.detach()), 'loss': float(loss.detach())}
     loss.backward()
     optimizer.step()
     return parts
@@ -75,7 +84,7 @@ def evaluate_loss(model: SceneEncoder, features: FeatureSet, labels: np.ndarray,
     for start in range(0, n, batch_size):
         idx = np.arange(start, min(n, start + batch_size))
         y = torch.from_numpy(labels[idx])
-        loss, _, logits = batch_loss(model, features.batch(idx), y, config)
+        loss, _, logits, _ = batch_loss(model, features.batch(idx), y, config)
         total += float(loss) * len(idx)
         correct += int((logits.argmax(dim=1) == y).sum())
     return {'loss': total / max(n, 1), 'accuracy': correct / max(n, 1)}

@@ -230,11 +230,11 @@ def test_aux_loss_is_added_when_weighted():
     model = SceneEncoder(TINY, 3)
     fs = _features()
     y = torch.from_numpy(np.repeat(np.arange(3), 6))
-    loss, parts, _ = batch_loss(model, fs.batch(), y, cfg)
+    loss, parts, _, _ = batch_loss(model, fs.batch(), y, cfg)
     assert parts['l_aux'] > 0
     expected = parts['l_pro'] + cfg.loss.lambda_cls * parts['l_cls'] + 2.0 * parts['l_aux']
     assert float(loss.detach()) == pytest.approx(expected, rel=1e-5)
-    _, plain, _ = batch_loss(model, fs.batch(), y, _config())
+    _, plain, _, _ = batch_loss(model, fs.batch(), y, _config())
     assert 'l_aux' not in plain
 
 
@@ -256,3 +256,64 @@ def test_packaged_checkpoints_load_and_embed():
     emb, probs = SceneEmbedder(common, threads=1).embed_batch(batch)
     assert emb.shape == (1, cfg.model.embed_dim) and probs.shape == (1, 10)
     assert np.isclose(np.linalg.norm(emb), 1.0, atol=1e-5) and np.isclose(probs.sum(), 1.0, atol=1e-5)
+
+
+def test_drop_rows_masks_and_zeroes_whole_rows_and_keeps_the_ego():
+    from lilo_encoder.contrastive import drop_rows
+    torch.manual_seed(0)
+    batch = _features().batch()
+    out = drop_rows(batch, 0.5)
+    for key, mkey in (('agents', 'agents_mask'), ('lanes', 'lanes_mask')):
+        kept, was = out[mkey].any(dim=-1), batch[mkey].any(dim=-1)
+        assert (kept <= was).all() and 0 < int(kept.sum()) < int(was.sum())
+        # a dropped row is exactly padding (mask off, values zero); a kept row keeps its mask
+        assert not out[mkey][~kept].any() and not out[key][~kept].any()
+        assert torch.equal(out[mkey][kept], batch[mkey][kept])
+    assert torch.equal(out['ego'], batch['ego']) and torch.equal(out['ego_mask'], batch['ego_mask'])
+    same = drop_rows(batch, 0.0)
+    assert torch.equal(same['lanes_mask'], batch['lanes_mask']) and torch.equal(same['lanes'], batch['lanes'])
+
+
+def test_nt_xent_by_hand():
+    from lilo_encoder.contrastive import nt_xent
+    z = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    t = 0.5
+    # view 0 sees cosine (view 1, view 2, view 3) = (0, 1, 0), divided by t; its positive is view 2
+    expected = -np.log(np.exp(2.0) / (np.exp(0.0) + np.exp(2.0) + np.exp(0.0)))
+    assert float(nt_xent(z, z.clone(), t)) == pytest.approx(expected, abs=1e-6)
+    assert float(nt_xent(z, z.flip(0), t)) > float(nt_xent(z, z, t))     # swapped views score worse
+
+
+def test_contrastive_term_enters_the_train_step_only_when_weighted():
+    fs = _features()
+    y = torch.from_numpy(np.repeat(np.arange(3), 6))
+    cfg = _config()
+    on = replace(cfg, loss=replace(cfg.loss, contrastive_weight=0.5))
+    torch.manual_seed(0)
+    model = SceneEncoder(TINY, 3)
+    opt = torch.optim.SGD(model.parameters(), lr=0.0)
+    parts = train_step(model, fs.batch(), y, opt, on)
+    assert parts['l_con'] > 0
+    assert parts['loss'] == pytest.approx(parts['l_pro'] + cfg.loss.lambda_cls * parts['l_cls']
+                                          + 0.5 * parts['l_con'], rel=1e-5)
+    assert 'l_con' not in train_step(model, fs.batch(), y, opt, cfg)
+
+
+@pytest.mark.parametrize('bad', [{'contrastive_weight': -1.0}, {'contrastive_temperature': 0.0},
+                                 {'contrastive_drop': 1.0}])
+def test_contrastive_config_is_validated(bad):
+    data = load_config().to_dict()
+    data['loss'].update(bad)
+    with pytest.raises(ConfigError, match='loss'):
+        type(load_config()).from_dict(data)
+
+
+def test_config_without_the_contrastive_keys_means_the_term_is_off():
+    """Checkpoints written before the contrastive term existed still load, with the term off."""
+    data = load_config().to_dict()
+    for k in ('contrastive_weight', 'contrastive_temperature', 'contrastive_drop'):
+        del data['loss'][k]
+    assert type(load_config()).from_dict(data).loss.contrastive_weight == 0.0
+    del data['loss']['margin_pos']                       # the original keys stay required
+    with pytest.raises(ConfigError, match='margin_pos'):
+        type(load_config()).from_dict(data)

@@ -37,6 +37,9 @@ loss:
   margin_pos: 0.1        # m_p: a sample may sit this far (cosine distance) from its own prototype for free
   margin_neg: 1.0        # m_n: other prototypes are pushed at least this far (1.0 = orthogonal)
   aux_weight: 0.0        # optional scene-statistics read-back (0 = the paper's loss; see docs/encoder.md)
+  contrastive_weight: 0.0        # optional instance-contrastive term on augmented views (0 = the paper's loss)
+  contrastive_temperature: 0.2   # NT-Xent temperature
+  contrastive_drop: 0.2          # share of agent / map rows dropped in the augmented view
 
 features:
   iterations: [0, 10, 20, 30]   # scenario iterations sampled per scenario (30 = the tagged frame)
