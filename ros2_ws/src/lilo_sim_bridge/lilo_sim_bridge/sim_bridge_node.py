@@ -16,8 +16,6 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
 """
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 from lilo_common.dataset import load_split, maps_root
@@ -28,6 +26,7 @@ from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_sim_bridge.evaluation.results import write_json_atomic
 from lilo_sim_bridge.metrics import compute_metrics
 from lilo_sim_bridge.simulation import ClosedLoop
 
@@ -37,13 +36,6 @@ SCORE_SCALE = 100.0  # CLS-NR is reported 0-100
 def _csv(text: str) -> list[str] | None:
     items = [t.strip() for t in text.split(',') if t.strip()]
     return items or None
-
-
-def write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + '.tmp')
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + '\n')
-    os.replace(tmp, path)
 
 
 class SimBridgeNode(LiloNode):
@@ -211,7 +203,7 @@ class SimBridgeNode(LiloNode):
         self.log.info('scenario %s (%s): score %.2f%s', scenario.token, scenario.scenario_type, result.score,
                       f', {loop.fallback_ticks} braking tick(s)' if loop.fallback_ticks else '')
         if self.params.output_dir:
-            write_json(Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
+            write_json_atomic(Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
                        {'token': scenario.token, 'scenario_type': scenario.scenario_type, 'log_name': scenario.log_name,
                         'planner': planner_name, 'behavior': f'{behavior_name}@{behavior_hash}',
                         'score': result.score, 'metrics': metrics, 'iterations': loop.iteration,

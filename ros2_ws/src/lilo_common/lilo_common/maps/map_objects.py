@@ -49,26 +49,27 @@ class LaneConnector(Edge):
     is_connector: ClassVar[bool] = True
 
 
-
 @dataclass(slots=True, eq=False)
-class Roadblock:
-    """A lane group: ``edge_ids`` are its lanes ordered by lane_index (leftmost first)."""
+class RoadblockLike:
+    """What roadblocks and roadblock connectors share: the nodes of the roadblock graph a route lists."""
     id: str
     polygon: shapely.Polygon
     edge_ids: list[str] = field(default_factory=list)
-    incoming_ids: list[str] = field(default_factory=list)   # roadblock connectors ending here
-    outgoing_ids: list[str] = field(default_factory=list)   # roadblock connectors starting here
+    incoming_ids: list[str] = field(default_factory=list)
+    outgoing_ids: list[str] = field(default_factory=list)
+
+
+@dataclass(slots=True, eq=False)
+class Roadblock(RoadblockLike):
+    """A lane group: ``edge_ids`` are its lanes ordered by lane_index (leftmost first); incoming and
+    outgoing are the roadblock connectors ending and starting here."""
     is_connector: ClassVar[bool] = False
 
 
 @dataclass(slots=True, eq=False)
-class RoadblockConnector:
-    """A lane group connector: ``edge_ids`` are its lane connectors; it joins one roadblock to another."""
-    id: str
-    polygon: shapely.Polygon
-    edge_ids: list[str] = field(default_factory=list)
-    incoming_ids: list[str] = field(default_factory=list)   # [from_lane_group_fid]
-    outgoing_ids: list[str] = field(default_factory=list)   # [to_lane_group_fid]
+class RoadblockConnector(RoadblockLike):
+    """A lane group connector: ``edge_ids`` are its lane connectors; incoming = [from_lane_group_fid],
+    outgoing = [to_lane_group_fid]."""
     intersection_id: str | None = None
     is_connector: ClassVar[bool] = True
 
