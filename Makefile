@@ -22,6 +22,8 @@ demo: venv
 	bash scripts/demo.sh
 
 test: venv
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 	$(PY) -m pytest
 
 # Optional: the reasoner's llama.cpp backend (compiles for ~5 min). AMX kernels crash here, so no native build.

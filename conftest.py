@@ -3,6 +3,7 @@
 ``small_dataset``: a synthetic benchmark folder (``DIR/maps``, ``DIR/splits/val14/*.db``) with one val14
 scenario of each of the 14 types, generated once per test session (a few seconds). Treat it as read-only.
 """
+
 from __future__ import annotations
 
 import pytest

@@ -3,6 +3,7 @@
 `lilo bench datalayer [--frames F] [--agents A] [--repeats R]`; the last line is one JSON object with
 seconds per operation (medians) and rates.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,29 +27,80 @@ def _log(frames: int, agents: int, seed: int = 0) -> LogData:
     rng = np.random.default_rng(seed)
     t = np.arange(frames) * 50_000 + 1_600_000_000_000_000
     s = np.arange(frames) * 0.05 * 10.0
-    ego = np.stack([s, np.zeros(frames), np.zeros(frames), np.zeros(frames), np.full(frames, 10.0),
-                    np.zeros(frames), np.zeros(frames), np.zeros(frames)], -1)
+    ego = np.stack(
+        [
+            s,
+            np.zeros(frames),
+            np.zeros(frames),
+            np.zeros(frames),
+            np.full(frames, 10.0),
+            np.zeros(frames),
+            np.zeros(frames),
+            np.zeros(frames),
+        ],
+        -1,
+    )
     tracks = [Track(f'{i + 1:016x}', 'vehicle', 4.5, 2.0, 1.6) for i in range(agents)]
     f, a = np.meshgrid(np.arange(frames), np.arange(agents), indexing='ij')
     f, a = f.ravel(), a.ravel()
-    boxes = np.stack([f, a, rng.normal(size=f.size) * 50, rng.normal(size=f.size) * 50, np.zeros(f.size),
-                      rng.uniform(-3, 3, f.size), rng.normal(size=f.size), rng.normal(size=f.size),
-                      np.full(f.size, 4.5), np.full(f.size, 2.0), np.full(f.size, 1.6)], -1)
+    boxes = np.stack(
+        [
+            f,
+            a,
+            rng.normal(size=f.size) * 50,
+            rng.normal(size=f.size) * 50,
+            np.zeros(f.size),
+            rng.uniform(-3, 3, f.size),
+            rng.normal(size=f.size),
+            rng.normal(size=f.size),
+            np.full(f.size, 4.5),
+            np.full(f.size, 2.0),
+            np.full(f.size, 1.6),
+        ],
+        -1,
+    )
     lights = [(k, c, 'green') for k in range(frames) for c in range(8)]
     per_scene = frames // 5
-    scenes = [Scene(f'scene-{i}', i * per_scene, (i + 1) * per_scene - 1, ['1', '2'], (i + 1) * per_scene - 1)
-              for i in range(5)]
+    scenes = [
+        Scene(f'scene-{i}', i * per_scene, (i + 1) * per_scene - 1, ['1', '2'], (i + 1) * per_scene - 1)
+        for i in range(5)
+    ]
     tags = [ScenarioTag(2 * per_scene + per_scene // 2, 'changing_lane')]
-    return LogData('bench-log', 'bench-town', 'bench-town', timestamps_us=t, ego=ego, tracks=tracks, boxes=boxes,
-                   traffic_lights=lights, scenes=scenes, tags=tags)
+    return LogData(
+        'bench-log',
+        'bench-town',
+        'bench-town',
+        timestamps_us=t,
+        ego=ego,
+        tracks=tracks,
+        boxes=boxes,
+        traffic_lights=lights,
+        scenes=scenes,
+        tags=tags,
+    )
 
 
 def _grid_map(n_roads: int) -> MapData:
     """n_roads parallel 2-lane roads of 200 m, each with its baselines: a map of a few thousand features."""
-    layers = {k: [] for k in ('lanes_polygons', 'lane_connectors', 'gen_lane_connectors_scaled_width_polygons',
-                              'baseline_paths', 'boundaries', 'lane_groups_polygons', 'lane_group_connectors',
-                              'stop_polygons', 'crosswalks', 'intersections', 'walkways', 'carpark_areas',
-                              'generic_drivable_areas', 'road_segments')}
+    layers = {
+        k: []
+        for k in (
+            'lanes_polygons',
+            'lane_connectors',
+            'gen_lane_connectors_scaled_width_polygons',
+            'baseline_paths',
+            'boundaries',
+            'lane_groups_polygons',
+            'lane_group_connectors',
+            'stop_polygons',
+            'crosswalks',
+            'intersections',
+            'walkways',
+            'carpark_areas',
+            'generic_drivable_areas',
+            'road_segments',
+        )
+    }
     fid = 1
     for r in range(n_roads):
         y0 = 20.0 * r
@@ -58,12 +110,27 @@ def _grid_map(n_roads: int) -> MapData:
         fid += 2
         for k in range(2):
             yc = y0 + 1.75 + 3.5 * k
-            layers['lanes_polygons'].append(Feature(str(fid), shapely.box(0, yc - 1.75, 200, yc + 1.75), {
-                'lane_fid': fid, 'lane_group_fid': group, 'lane_index': 1 - k, 'left_boundary_fid': None,
-                'right_boundary_fid': None, 'speed_limit_mps': 15.0}))
-            layers['baseline_paths'].append(Feature(str(fid + 1), shapely.LineString(
-                np.stack([np.linspace(0, 200, 41), np.full(41, yc)], -1)),
-                {'lane_fid': fid, 'lane_connector_fid': None}))
+            layers['lanes_polygons'].append(
+                Feature(
+                    str(fid),
+                    shapely.box(0, yc - 1.75, 200, yc + 1.75),
+                    {
+                        'lane_fid': fid,
+                        'lane_group_fid': group,
+                        'lane_index': 1 - k,
+                        'left_boundary_fid': None,
+                        'right_boundary_fid': None,
+                        'speed_limit_mps': 15.0,
+                    },
+                )
+            )
+            layers['baseline_paths'].append(
+                Feature(
+                    str(fid + 1),
+                    shapely.LineString(np.stack([np.linspace(0, 200, 41), np.full(41, yc)], -1)),
+                    {'lane_fid': fid, 'lane_connector_fid': None},
+                )
+            )
             fid += 2
     return MapData('bench-town', '1.0', layers, {'projectedCoordSystem': 'EPSG:32619'})
 
@@ -102,13 +169,20 @@ def main(argv=None) -> int:
         drivable_s = _median_time(lambda: api.is_in_layer(pts, 'drivable_area'), args.repeats)
         db_mb = db.stat().st_size / 1e6
     result = {
-        'log_frames': args.frames, 'log_boxes': int(len(log.boxes)), 'log_mb': round(db_mb, 2),
-        'write_log_s': round(write_s, 4), 'logs_per_s': round(1.0 / write_s, 2),
-        'discover_s': round(discover_s, 5), 'load_scenario_s': round(load_s, 4),
+        'log_frames': args.frames,
+        'log_boxes': int(len(log.boxes)),
+        'log_mb': round(db_mb, 2),
+        'write_log_s': round(write_s, 4),
+        'logs_per_s': round(1.0 / write_s, 2),
+        'discover_s': round(discover_s, 5),
+        'load_scenario_s': round(load_s, 4),
         'scenarios_loaded_per_s': round(1.0 / load_s, 1),
-        'map_features': sum(len(v) for v in m.layers.values()), 'write_gpkg_s': round(write_gpkg_s, 4),
-        'read_gpkg_s': round(read_gpkg_s, 4), 'map_api_build_s': round(build_s, 4),
-        'edges_containing_10k_points_s': round(contain_s, 4), 'is_in_drivable_10k_points_s': round(drivable_s, 5),
+        'map_features': sum(len(v) for v in m.layers.values()),
+        'write_gpkg_s': round(write_gpkg_s, 4),
+        'read_gpkg_s': round(read_gpkg_s, 4),
+        'map_api_build_s': round(build_s, 4),
+        'edges_containing_10k_points_s': round(contain_s, 4),
+        'is_in_drivable_10k_points_s': round(drivable_s, 5),
     }
     print(json.dumps(result))
     return 0

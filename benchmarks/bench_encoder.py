@@ -5,6 +5,7 @@
 Inputs are full-size perception tensors with every mask True (the worst case: no padded tokens). Without
 a checkpoint file, a freshly initialised model of the packaged config is timed (same cost).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,9 +40,13 @@ def main(argv=None) -> int:
         cfg = load_config()
         model, pcfg, weights = SceneEncoder(cfg.model, len(cfg.scenario_types)).eval(), load_perception(), 'random'
     rng = np.random.default_rng(0)
-    shapes = {'lanes': (pcfg.max_lanes, pcfg.lane_points, 7), 'crosswalks': (pcfg.max_crosswalks, pcfg.crosswalk_points, 3),
-              'route_lanes': (pcfg.max_route_lanes, pcfg.route_lane_points, 3),
-              'agents': (pcfg.max_agents, pcfg.history_steps, 11), 'ego': (pcfg.history_steps, 8)}
+    shapes = {
+        'lanes': (pcfg.max_lanes, pcfg.lane_points, 7),
+        'crosswalks': (pcfg.max_crosswalks, pcfg.crosswalk_points, 3),
+        'route_lanes': (pcfg.max_route_lanes, pcfg.route_lane_points, 3),
+        'agents': (pcfg.max_agents, pcfg.history_steps, 11),
+        'ego': (pcfg.history_steps, 8),
+    }
     batch = {}
     for k in ARRAY_KEYS:
         if k.endswith('_mask'):
@@ -59,6 +64,16 @@ def main(argv=None) -> int:
     t = np.array(times)
     params = sum(p.numel() for p in model.parameters())
     print(f'encoder: {params} parameters, {args.threads} thread(s), weights {weights}')
-    print(json.dumps({'median_ms': round(float(np.median(t)), 3), 'p90_ms': round(float(np.percentile(t, 90)), 3),
-                      'runs': args.runs, 'threads': args.threads, 'batch': 1, 'parameters': int(params)}))
+    print(
+        json.dumps(
+            {
+                'median_ms': round(float(np.median(t)), 3),
+                'p90_ms': round(float(np.percentile(t, 90)), 3),
+                'runs': args.runs,
+                'threads': args.threads,
+                'batch': 1,
+                'parameters': int(params),
+            }
+        )
+    )
     return 0

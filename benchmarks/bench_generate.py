@@ -4,6 +4,7 @@
 ``scenarios_per_s`` (whole pipeline: situation, traffic simulation, log writing; maps included once) and
 the time a full 12,000-scenario train split would take at that rate.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,9 +30,16 @@ def main(argv=None) -> int:
         size = sum(p.stat().st_size for p in paths)
     n = len(paths)
     rate = n / elapsed
-    result = {'split': 'train', 'scenarios': n, 'types': len(SCENARIO_TYPES), 'workers': args.workers,
-              'seconds': round(elapsed, 2), 'scenarios_per_s': round(rate, 3),
-              'mean_db_kib': round(size / n / 1024, 1), 'train_12000_minutes': round(12000 / rate / 60, 1)}
+    result = {
+        'split': 'train',
+        'scenarios': n,
+        'types': len(SCENARIO_TYPES),
+        'workers': args.workers,
+        'seconds': round(elapsed, 2),
+        'scenarios_per_s': round(rate, 3),
+        'mean_db_kib': round(size / n / 1024, 1),
+        'train_12000_minutes': round(12000 / rate / 60, 1),
+    }
     print(f'generated {n} train scenarios in {elapsed:.1f} s with {args.workers} worker(s)')
     print(json.dumps(result))
     return 0

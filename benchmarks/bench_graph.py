@@ -4,6 +4,7 @@ lockstep host. Reports seconds per tick for each and checks that the scores agre
 
     .venv/bin/lilo bench graph [--data DIR] [--split val14] [--scenarios 3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,8 +33,9 @@ def main(argv: list[str] | None = None) -> int:
         data = Path(args.data) if args.data else Path(tmp) / 'data'
         if args.data is None:
             from lilo_sim_bridge.generator.generate import generate_split
+
             generate_split(args.split, data, per_type=1, seed=0, workers=1)
-        refs = load_split(data, args.split)[:args.scenarios]
+        refs = load_split(data, args.split)[: args.scenarios]
         tokens = [r.token for r in refs]
 
         t0 = time.perf_counter()
@@ -48,20 +50,28 @@ def main(argv: list[str] | None = None) -> int:
         def graph_run(nodes, overrides=None):
             start = time.perf_counter()
             results = run_graph(build_graph(data, args.split, tokens=tokens, nodes=nodes, overrides=overrides))
-            return [r.score for r in sorted(results, key=lambda r: tokens.index(r.scenario_token))], \
-                time.perf_counter() - start
+            return [
+                r.score for r in sorted(results, key=lambda r: tokens.index(r.scenario_token))
+            ], time.perf_counter() - start
 
         planner_scores, t_planner = graph_run(('planner',))
         ckpt = seeded_checkpoint(Path(tmp) / 'seeded.pt')
-        full_scores, t_full = graph_run(('perception', 'encoder', 'planner'),
-                                        {'encoder_node': {'checkpoint': str(ckpt)}})
+        full_scores, t_full = graph_run(
+            ('perception', 'encoder', 'planner'), {'encoder_node': {'checkpoint': str(ckpt)}}
+        )
 
-    row = {'scenarios': len(refs), 'ticks': ticks,
-           'direct_s_per_tick': round(t_direct / ticks, 5),
-           'graph_planner_s_per_tick': round(t_planner / ticks, 5),
-           'graph_full_s_per_tick': round(t_full / ticks, 5),
-           'scores_equal': direct == planner_scores == full_scores, 'scores': direct}
-    print(f'direct {t_direct:.1f} s, sim_bridge+planner nodes {t_planner:.1f} s, '
-          f'full graph {t_full:.1f} s for {ticks} ticks')
+    row = {
+        'scenarios': len(refs),
+        'ticks': ticks,
+        'direct_s_per_tick': round(t_direct / ticks, 5),
+        'graph_planner_s_per_tick': round(t_planner / ticks, 5),
+        'graph_full_s_per_tick': round(t_full / ticks, 5),
+        'scores_equal': direct == planner_scores == full_scores,
+        'scores': direct,
+    }
+    print(
+        f'direct {t_direct:.1f} s, sim_bridge+planner nodes {t_planner:.1f} s, '
+        f'full graph {t_full:.1f} s for {ticks} ticks'
+    )
     print(json.dumps(row))
     return 0 if row['scores_equal'] else 1

@@ -6,6 +6,7 @@ Without ``--data`` a small val14 set (1 scenario per type) is generated into a t
 The per-map index is built before timing (it is built once per map in a run); every timed frame is a full
 ``scenario_tensors`` call at an iteration spread over the scenario.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,8 +38,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else Path(tmp) / 'data'
         if args.data is None:
-            rc = lilo_main(['data', 'generate', '--split', args.split, '--out', str(data),
-                            '--per-type', str(args.per_type)])
+            rc = lilo_main(
+                ['data', 'generate', '--split', args.split, '--out', str(data), '--per-type', str(args.per_type)]
+            )
             if rc:
                 raise LiloError('lilo data generate failed')
         refs = load_split(data, args.split, per_type=args.per_type)
@@ -58,7 +60,15 @@ def main(argv=None) -> int:
                 text_ms.append((t2 - t1) * 1e3)
     t, d = np.array(tensor_ms), np.array(text_ms)
     print(f'perception: {len(t)} frames from {len(refs)} scenarios (largest map: {edges} lanes/connectors)')
-    print(json.dumps({'median_ms': round(float(np.median(t)), 3), 'p90_ms': round(float(np.percentile(t, 90)), 3),
-                      'describe_median_ms': round(float(np.median(d)), 3), 'frames': int(len(t)),
-                      'max_map_edges': int(edges)}))
+    print(
+        json.dumps(
+            {
+                'median_ms': round(float(np.median(t)), 3),
+                'p90_ms': round(float(np.percentile(t, 90)), 3),
+                'describe_median_ms': round(float(np.median(d)), 3),
+                'frames': int(len(t)),
+                'max_map_edges': int(edges),
+            }
+        )
+    )
     return 0

@@ -9,6 +9,7 @@ latter is what one core spends, also when other processes share the machine); th
 one CPU with BLAS threads limited to 1. Prints the per-stage breakdown (mean ms per step) and, last, one JSON line with
 ``median_ms`` and ``p95_ms``. Target (issue 4): median <= 5 ms, p95 <= 10 ms; upstream PDM-Closed: 91 ms.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -57,15 +58,15 @@ def main(argv=None) -> int:
             rc = lilo_main(['data', 'generate', '--split', args.split, '--out', str(data), '--per-type', '1'])
             if rc:
                 raise LiloError('lilo data generate failed')
-        refs = load_split(data, args.split)[:args.scenarios]
+        refs = load_split(data, args.split)[: args.scenarios]
         if not refs:
             raise LiloError(f'no {args.split} scenarios in {data}')
         root = maps_root(data)
-        warm = PDMClosedPlanner(behavior, options)          # compile the numba kernels outside the timing
+        warm = PDMClosedPlanner(behavior, options)  # compile the numba kernels outside the timing
         _run(warm, ClosedLoop(load_scenario(refs[0], root)), [], [], max_steps=2)
         for ref in tqdm(refs, desc='bench planner', unit='scenario'):
             scenario = load_scenario(ref, root)
-            scenario.map_api                                 # map loading is not planning
+            _ = scenario.map_api  # map loading is not planning
             planner = PDMClosedPlanner(behavior, options)
             times: list[float] = []
             _run(planner, ClosedLoop(scenario), times, cpu_ms)
@@ -79,14 +80,24 @@ def main(argv=None) -> int:
     print(f'planner {options.name} preset {behavior.identity}: {n} steps over {len(refs)} scenarios, one core')
     print('stage breakdown (mean ms per step): ' + ', '.join(f'{k} {v / n:.3f}' for k, v in stages.items()))
     print(f'first step of a scenario: mean {np.mean(first_ms):.1f} ms (route repair, raster)')
-    print(f'thread CPU time per step: median {np.median(c):.3f} ms, p95 {np.percentile(c, 95):.3f} ms '
-          f'(wall-clock is inflated when the machine is shared: 1-min load average {load:.1f})')
-    result = {'planner': options.name, 'preset': behavior.identity, 'steps': n, 'scenarios': len(refs),
-              'median_ms': round(float(np.median(t)), 3), 'p95_ms': round(float(np.percentile(t, 95)), 3),
-              'mean_ms': round(float(t.mean()), 3), 'max_ms': round(float(t.max()), 3),
-              'cpu_median_ms': round(float(np.median(c)), 3), 'cpu_p95_ms': round(float(np.percentile(c, 95)), 3),
-              'load_average': round(load, 2),
-              'stages_ms': {k: round(v / n, 3) for k, v in stages.items()}}
+    print(
+        f'thread CPU time per step: median {np.median(c):.3f} ms, p95 {np.percentile(c, 95):.3f} ms '
+        f'(wall-clock is inflated when the machine is shared: 1-min load average {load:.1f})'
+    )
+    result = {
+        'planner': options.name,
+        'preset': behavior.identity,
+        'steps': n,
+        'scenarios': len(refs),
+        'median_ms': round(float(np.median(t)), 3),
+        'p95_ms': round(float(np.percentile(t, 95)), 3),
+        'mean_ms': round(float(t.mean()), 3),
+        'max_ms': round(float(t.max()), 3),
+        'cpu_median_ms': round(float(np.median(c)), 3),
+        'cpu_p95_ms': round(float(np.percentile(c, 95)), 3),
+        'load_average': round(load, 2),
+        'stages_ms': {k: round(v / n, 3) for k, v in stages.items()},
+    }
     if args.plot:
         _plot(Path(args.plot), t, c, {k: v / n for k, v in stages.items()}, result)
     print(json.dumps(result))
@@ -95,8 +106,10 @@ def main(argv=None) -> int:
 
 def _plot(path: Path, wall: np.ndarray, cpu: np.ndarray, stages: dict, result: dict) -> None:
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     top = float(np.percentile(wall, 99.5))
     bins = np.linspace(0.0, max(top, 1.0), 60)
@@ -106,7 +119,7 @@ def _plot(path: Path, wall: np.ndarray, cpu: np.ndarray, stages: dict, result: d
         a.axvline(x, color='k', linestyle=style, linewidth=0.8)
     a.set_xlabel('ms per planning step')
     a.set_ylabel('steps')
-    a.set_title(f"PDM-Closed: median {result['median_ms']} ms, p95 {result['p95_ms']} ms (wall)")
+    a.set_title(f'PDM-Closed: median {result["median_ms"]} ms, p95 {result["p95_ms"]} ms (wall)')
     a.legend()
     names = list(stages)
     b.barh(names, [stages[k] for k in names])

@@ -8,6 +8,7 @@
 Without ``--data`` a small synthetic val14 dataset is generated into a temp folder first.
 Last printed line: one JSON object.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,15 +41,30 @@ def main(argv=None) -> int:
     if data is None:
         tmp = tempfile.TemporaryDirectory(prefix='lilo_bench_sim_')
         data = tmp.name
-        subprocess.run([sys.executable, '-m', 'lilo_common.cli', 'data', 'generate', '--split', args.split,
-                        '--per-type', '1', '--out', data], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [
+                sys.executable,
+                '-m',
+                'lilo_common.cli',
+                'data',
+                'generate',
+                '--split',
+                args.split,
+                '--per-type',
+                '1',
+                '--out',
+                data,
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
     refs = load_split(data, args.split)
     roots = maps_root(data)
 
     step_ms, metric_ms = [], []
     with threadpool_limits(limits=1):
         warm = load_scenario(refs[0], roots)
-        run_simulation(warm, build_planner('log_replay', warm))          # JIT and map cache warm-up
+        run_simulation(warm, build_planner('log_replay', warm))  # JIT and map cache warm-up
         for ref in refs[:5]:
             sc = load_scenario(ref, roots)
             hist = run_simulation(sc, build_planner('log_replay', sc))
@@ -57,7 +73,7 @@ def main(argv=None) -> int:
             compute_metrics(hist, sc)
             metric_ms.append(1e3 * (time.perf_counter() - t0))
 
-    sel = (refs * ((args.scenarios // len(refs)) + 1))[:args.scenarios] if refs else []
+    sel = (refs * ((args.scenarios // len(refs)) + 1))[: args.scenarios] if refs else []
     # Distinct tokens only (the runner keys results by token); cycle through the split as needed.
     sel = list({r.token: r for r in sel}.values())
     t0 = time.perf_counter()
@@ -67,7 +83,9 @@ def main(argv=None) -> int:
         'sim_step_ms': round(sorted(step_ms)[len(step_ms) // 2], 3),
         'metrics_ms_per_scenario': round(sorted(metric_ms)[len(metric_ms) // 2], 2),
         'scenarios_per_min': round(60.0 * len(sel) / wall, 2),
-        'idm_scenarios': len(sel), 'idm_wall_s': round(wall, 1), 'idm_score': summary['final_score'],
+        'idm_scenarios': len(sel),
+        'idm_wall_s': round(wall, 1),
+        'idm_score': summary['final_score'],
         'data': str(Path(data)),
     }
     if tmp is not None:

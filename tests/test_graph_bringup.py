@@ -1,6 +1,7 @@
 """scripts/bringup.sh: the in-process path prints scores; the ROS path (exercised with a stand-in `ros2` on
 PATH) starts one `ros2 run ... --params-file` process per node, reports a node that dies by name, and stops
 every node cleanly on Ctrl-C."""
+
 import os
 import signal
 import subprocess
@@ -19,7 +20,8 @@ NODES = ('perception_node', 'encoder_node', 'planner_node', 'sim_bridge_node')
 @pytest.fixture()
 def fake_ros(tmp_path):
     node = tmp_path / 'fake_node.py'
-    node.write_text(textwrap.dedent('''
+    node.write_text(
+        textwrap.dedent("""
         import os, sys, time
         name = sys.argv[1]
         print(f"{name} up {' '.join(sys.argv[2:])}", flush=True)
@@ -34,25 +36,33 @@ def fake_ros(tmp_path):
                     sys.exit(0)
         except KeyboardInterrupt:
             print(f"{name} stopped cleanly", flush=True)
-    '''))
+    """)
+    )
     bin_dir = tmp_path / 'bin'
     bin_dir.mkdir()
     ros2 = bin_dir / 'ros2'
-    ros2.write_text(textwrap.dedent(f'''\
+    ros2.write_text(
+        textwrap.dedent(f'''\
         #!/usr/bin/env bash
         case "$1" in
           pkg) echo "{tmp_path}/prefix/$3" ;;
           run) exe=$3; shift 3; exec "{sys.executable}" "{node}" "$exe" "$@" ;;
           bag) shift; exec "{sys.executable}" "{node}" rosbag "$@" ;;
         esac
-    '''))
+    ''')
+    )
     ros2.chmod(0o755)
     return {**os.environ, 'PATH': f'{bin_dir}:{os.environ["PATH"]}'}
 
 
 def start(env, *extra):
-    return subprocess.Popen(['bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2',
-                             *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        ['bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2', *extra],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def wait_for_nodes(proc, count):
@@ -67,8 +77,12 @@ def test_every_node_gets_its_own_process_and_param_file(fake_ros):
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out
     for exe in NODES:
-        pkg = {'perception_node': 'lilo_perception', 'encoder_node': 'lilo_encoder', 'planner_node': 'lilo_planner',
-               'sim_bridge_node': 'lilo_sim_bridge'}[exe]
+        pkg = {
+            'perception_node': 'lilo_perception',
+            'encoder_node': 'lilo_encoder',
+            'planner_node': 'lilo_planner',
+            'sim_bridge_node': 'lilo_sim_bridge',
+        }[exe]
         assert f'[{exe}] {exe} up --ros-args --params-file ' in out
         assert f'/prefix/{pkg}/share/{pkg}/config/{exe}.param.yaml' in out
     assert 'data_dir:=/data' in out and 'per_type:=2' in out and '[rosbag] rosbag up record -s mcap -o /tmp/x' in out
@@ -98,9 +112,29 @@ def test_ctrl_c_stops_every_node(fake_ros):
 
 
 def test_inprocess_run_prints_each_score(small_dataset):
-    proc = subprocess.run(['bash', str(BRINGUP), '--inprocess', '--data', str(small_dataset), '--split', 'val14',
-                           '--per-type', '1', '--types', 'stopping_with_lead', '--max-iterations', '5',
-                           '--without', 'encoder', 'perception'], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            'bash',
+            str(BRINGUP),
+            '--inprocess',
+            '--data',
+            str(small_dataset),
+            '--split',
+            'val14',
+            '--per-type',
+            '1',
+            '--types',
+            'stopping_with_lead',
+            '--max-iterations',
+            '5',
+            '--without',
+            'encoder',
+            'perception',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert 'stopping_with_lead' in proc.stdout and ' score ' in proc.stdout
     assert '1 scenario(s), mean score' in proc.stdout

@@ -1,5 +1,6 @@
 """colcon (colcon-core + colcon-ros from PyPI) builds the ament_python packages on a ROS-less machine and
 installs each node's console script where ``ros2 run`` looks for it (lib/<pkg>/<exe>)."""
+
 import os
 import shutil
 import subprocess
@@ -10,24 +11,44 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name('colcon')
-NODES = {'lilo_sim_bridge': 'sim_bridge_node', 'lilo_perception': 'perception_node',
-         'lilo_encoder': 'encoder_node', 'lilo_planner': 'planner_node'}
+NODES = {
+    'lilo_sim_bridge': 'sim_bridge_node',
+    'lilo_perception': 'perception_node',
+    'lilo_encoder': 'encoder_node',
+    'lilo_planner': 'planner_node',
+}
 
 
 @pytest.mark.skipif(not COLCON.exists(), reason='colcon is not installed in this environment')
 def test_colcon_build_installs_every_node_script(tmp_path):
     # Build from a copy so that setup.py's build folders never land in the repository tree.
     src = tmp_path / 'src'
-    shutil.copytree(REPO / 'ros2_ws' / 'src', src,
-                    ignore=shutil.ignore_patterns('build', 'install', 'log', '__pycache__', '*.egg-info', '*.pt'))
+    shutil.copytree(
+        REPO / 'ros2_ws' / 'src',
+        src,
+        ignore=shutil.ignore_patterns('build', 'install', 'log', '__pycache__', '*.egg-info', '*.pt'),
+    )
     env = {**os.environ, 'PYTHONDONTWRITEBYTECODE': '1'}
     proc = subprocess.run(
         # lilo_msgs (ament_cmake + rosidl) needs ROS; the PyPI colcon has no --packages-skip, so list the rest.
-        [str(COLCON), '--log-base', str(tmp_path / 'log'), 'build', '--paths',
-         *sorted(str(p) for p in src.glob('lilo_*') if (p / 'setup.py').is_file()),
-         '--build-base', str(tmp_path / 'build'),
-         '--install-base', str(tmp_path / 'install')],
-        cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+        [
+            str(COLCON),
+            '--log-base',
+            str(tmp_path / 'log'),
+            'build',
+            '--paths',
+            *sorted(str(p) for p in src.glob('lilo_*') if (p / 'setup.py').is_file()),
+            '--build-base',
+            str(tmp_path / 'build'),
+            '--install-base',
+            str(tmp_path / 'install'),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     install = tmp_path / 'install'
     for pkg, exe in NODES.items():
@@ -41,9 +62,21 @@ def test_colcon_build_installs_every_node_script(tmp_path):
     # ... and the installed module finds that copy (outside the repository, with the source tree gone).
     shutil.rmtree(src)
     site = copies[0].parents[4]
-    probe = subprocess.run([sys.executable, '-S', '-c', 'import sys; sys.path[:0] = sys.argv[1:]; '
-                            'from lilo_common.messages.interfaces import interface_dir; print(interface_dir())',
-                            str(site), *[p for p in sys.path if 'site-packages' in p]],
-                           cwd=tmp_path, capture_output=True, text=True, timeout=60, env=env)
+    probe = subprocess.run(
+        [
+            sys.executable,
+            '-S',
+            '-c',
+            'import sys; sys.path[:0] = sys.argv[1:]; '
+            'from lilo_common.messages.interfaces import interface_dir; print(interface_dir())',
+            str(site),
+            *[p for p in sys.path if 'site-packages' in p],
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert probe.returncode == 0, probe.stderr
     assert Path(probe.stdout.strip()) == copies[0].parents[1]

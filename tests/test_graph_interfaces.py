@@ -1,5 +1,6 @@
 """docs/interfaces.md, lilo_common.runtime.topics and a recorded bag agree; the bag decodes with the
 independent mcap library and its ROS 2 decoder."""
+
 import re
 from pathlib import Path
 
@@ -18,7 +19,7 @@ def doc_rows(header_first: str) -> list[list[str]]:
     lines = DOC.read_text().splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith(f'| {header_first} |'))
     rows = []
-    for line in lines[start + 2:]:
+    for line in lines[start + 2 :]:
         if not line.startswith('|'):
             break
         rows.append([cell.strip().strip('`') for cell in line.strip('|').split('|')])
@@ -32,7 +33,7 @@ def test_doc_lists_exactly_the_topics_and_services_in_code():
         assert rows[t.name][1] == t.msgtype, t.name
         assert (rows[t.name][7] == 'slot') == (t.name in topics.SLOT_TOPICS), t.name
         qos = rows[t.name][3]
-        expected = {LATCHED: 'latched', STREAM: "stream", CLOCK_QOS: 'clock'}.get(t.qos)
+        expected = {LATCHED: 'latched', STREAM: 'stream', CLOCK_QOS: 'clock'}.get(t.qos)
         assert qos == (expected or t.qos.describe()), t.name
     services = {r[0]: r for r in doc_rows('service')}
     assert set(services) == {s.name for s in topics.SERVICES}
@@ -42,8 +43,14 @@ def test_doc_lists_exactly_the_topics_and_services_in_code():
 
 def test_recorded_bag_decodes_with_mcap_and_holds_every_live_topic(small_dataset, tmp_path):
     checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
-    graph = build_graph(small_dataset, 'val14', per_type=1, types=['stopping_with_lead'], max_iterations=3,
-                        overrides={'encoder_node': {'checkpoint': str(checkpoint)}})
+    graph = build_graph(
+        small_dataset,
+        'val14',
+        per_type=1,
+        types=['stopping_with_lead'],
+        max_iterations=3,
+        overrides={'encoder_node': {'checkpoint': str(checkpoint)}},
+    )
     bag = tmp_path / 'run'
     results = run_graph(graph, record=bag)
     assert len(results) == 1 and results[0].iterations == 3
@@ -64,8 +71,12 @@ def test_recorded_bag_decodes_with_mcap_and_holds_every_live_topic(small_dataset
     # Every node ran at its rate: one clock, tensor set, embedding and trajectory per tick, same stamps.
     ticks = stamps['/clock']
     assert len(ticks) == 3 and ticks == sorted(ticks)
-    for topic in ('/lilo/planner/trajectory', '/lilo/perception/scene_tensors', '/lilo/encoder/embedding',
-                  '/lilo/ego/odometry'):
+    for topic in (
+        '/lilo/planner/trajectory',
+        '/lilo/perception/scene_tensors',
+        '/lilo/encoder/embedding',
+        '/lilo/ego/odometry',
+    ):
         assert stamps[topic] == ticks, topic
     live = {r[0]: r[1] for r in doc_rows('topic') if r[7] == 'live'}
     assert set(seen) == set(live)

@@ -1,4 +1,5 @@
 """lilo_msgs in the rosbags typestore, and the codecs between core types and messages (exact round trips)."""
+
 import numpy as np
 import pytest
 
@@ -29,8 +30,10 @@ def test_every_interface_file_is_registered_with_a_hash():
 
 def test_common_interface_hash_matches_the_reference():
     # ros2-jazzy.md section 4: std_msgs/String's RIHS01 hash as rosbags and ros2_pyterfaces compute it.
-    assert typestore().hash_rihs01('std_msgs/msg/String') == \
-        'RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18'
+    assert (
+        typestore().hash_rihs01('std_msgs/msg/String')
+        == 'RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18'
+    )
 
 
 def test_bad_service_definition_is_refused_with_its_name():
@@ -52,14 +55,21 @@ def test_ego_state_round_trip_is_exact():
 
 def test_tracked_objects_and_lights_round_trip_exactly():
     rng = np.random.default_rng(0)
-    objs = TrackedObjects(['a1', 'b2', 'c3'], ['ta', 'tb', 'tc'], np.array([0, 1, 4], dtype=np.int8),
-                          rng.normal(size=(3, 3)), rng.uniform(1, 5, size=(3, 3)), rng.normal(size=(3, 2)))
+    objs = TrackedObjects(
+        ['a1', 'b2', 'c3'],
+        ['ta', 'tb', 'tc'],
+        np.array([0, 1, 4], dtype=np.int8),
+        rng.normal(size=(3, 3)),
+        rng.uniform(1, 5, size=(3, 3)),
+        rng.normal(size=(3, 2)),
+    )
     back = codecs.msg_to_tracked_objects(roundtrip(codecs.tracked_objects_to_msg(objs, 7), codecs.TRACKED_OBJECTS))
     assert back.tokens == objs.tokens and back.track_tokens == objs.track_tokens
     for attr in ('types', 'pose', 'size', 'velocity'):
         np.testing.assert_array_equal(getattr(back, attr), getattr(objs, attr))
-    empty = codecs.msg_to_tracked_objects(roundtrip(codecs.tracked_objects_to_msg(TrackedObjects(), 1),
-                                                    codecs.TRACKED_OBJECTS))
+    empty = codecs.msg_to_tracked_objects(
+        roundtrip(codecs.tracked_objects_to_msg(TrackedObjects(), 1), codecs.TRACKED_OBJECTS)
+    )
     assert len(empty) == 0 and empty.pose.shape == (0, 3)
     lights = {'101': TrafficLightStatus.RED, '7': TrafficLightStatus.GREEN}
     msg = roundtrip(codecs.traffic_lights_to_msg(lights, 9), codecs.TRAFFIC_LIGHTS)
@@ -69,8 +79,9 @@ def test_tracked_objects_and_lights_round_trip_exactly():
 def test_trajectory_route_and_result_round_trip():
     t = 1_000_000 + np.arange(81, dtype=np.int64) * 100_000
     states = np.random.default_rng(1).normal(size=(81, 11))
-    back = codecs.msg_to_trajectory(roundtrip(codecs.trajectory_to_msg(Trajectory(t, states), int(t[0]), 'pdm'),
-                                              codecs.TRAJECTORY))
+    back = codecs.msg_to_trajectory(
+        roundtrip(codecs.trajectory_to_msg(Trajectory(t, states), int(t[0]), 'pdm'), codecs.TRAJECTORY)
+    )
     np.testing.assert_array_equal(back.time_us, t)
     np.testing.assert_array_equal(back.states, states)
     route = codecs.RouteInfo('tok', 'starting_left_turn', 'log', ['1', '22'], (1.5, -2.0, 0.25), 150, 42)
@@ -78,15 +89,20 @@ def test_trajectory_route_and_result_round_trip():
     no_goal = codecs.RouteInfo('tok', 't', 'log', [], None, 3, 5)
     assert codecs.msg_to_route(roundtrip(codecs.route_to_msg(no_goal), codecs.ROUTE)).mission_goal is None
     result = codecs.ScenarioResultData('tok', 'type', 'log', 'pdm_closed', 87.5, {'progress': 0.9, 'comfort': 1.0}, 150)
-    assert codecs.msg_to_scenario_result(roundtrip(codecs.scenario_result_to_msg(result), codecs.SCENARIO_RESULT)) \
+    assert (
+        codecs.msg_to_scenario_result(roundtrip(codecs.scenario_result_to_msg(result), codecs.SCENARIO_RESULT))
         == result
+    )
 
 
 def test_scene_tensors_embedding_and_behavior_round_trip():
     rng = np.random.default_rng(2)
-    data = codecs.SceneTensorsData('tok', 5, {'lanes': rng.normal(size=(4, 3, 7)).astype(np.float32),
-                                              'ego': rng.normal(size=(21, 8)).astype(np.float32)},
-                                   {'lanes': rng.uniform(size=(4, 3)) > 0.5})
+    data = codecs.SceneTensorsData(
+        'tok',
+        5,
+        {'lanes': rng.normal(size=(4, 3, 7)).astype(np.float32), 'ego': rng.normal(size=(21, 8)).astype(np.float32)},
+        {'lanes': rng.uniform(size=(4, 3)) > 0.5},
+    )
     back = codecs.msg_to_scene_tensors(roundtrip(codecs.scene_tensors_to_msg(data), codecs.SCENE_TENSORS))
     np.testing.assert_array_equal(back.tensors['lanes'], data.tensors['lanes'])
     np.testing.assert_array_equal(back.masks['lanes'], data.masks['lanes'])
@@ -98,16 +114,19 @@ def test_scene_tensors_embedding_and_behavior_round_trip():
     with pytest.raises(DataError, match="'lanes'"):
         codecs.msg_to_scene_tensors(bad)
 
-    emb = codecs.EmbeddingData('tok', 5, rng.normal(size=16).astype(np.float32), ['a', 'b'],
-                               np.array([0.25, 0.75], dtype=np.float32), 'abc')
+    emb = codecs.EmbeddingData(
+        'tok', 5, rng.normal(size=16).astype(np.float32), ['a', 'b'], np.array([0.25, 0.75], dtype=np.float32), 'abc'
+    )
     e2 = codecs.msg_to_embedding(roundtrip(codecs.embedding_to_msg(emb), codecs.SCENE_EMBEDDING))
     np.testing.assert_array_equal(e2.embedding, emb.embedding)
     assert e2.class_names == ['a', 'b'] and e2.checkpoint_hash == 'abc'
 
-    cmd = codecs.BehaviorCommandData('cautious', 'deadbeef', {'min_gap': 2.0, 'lateral_offsets': [-1.0, 1.0]},
-                                     'reasoner', 'pedestrians ahead', 11)
-    assert codecs.msg_to_behavior_command(roundtrip(codecs.behavior_command_to_msg(cmd), codecs.BEHAVIOR_COMMAND)) \
-        == cmd
+    cmd = codecs.BehaviorCommandData(
+        'cautious', 'deadbeef', {'min_gap': 2.0, 'lateral_offsets': [-1.0, 1.0]}, 'reasoner', 'pedestrians ahead', 11
+    )
+    assert (
+        codecs.msg_to_behavior_command(roundtrip(codecs.behavior_command_to_msg(cmd), codecs.BEHAVIOR_COMMAND)) == cmd
+    )
     broken = codecs.behavior_command_to_msg(cmd)
     broken.parameters_json = '{not json'
     with pytest.raises(DataError, match='cautious'):
@@ -125,6 +144,7 @@ def test_lilo_msgs_depends_on_every_package_its_files_use():
     # rosidl on a ROS machine fails when a field uses a package CMakeLists/package.xml do not name.
     import re
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'src' / 'lilo_msgs'
     used = set()
     for path in list((root / 'msg').glob('*.msg')) + list((root / 'srv').glob('*.srv')):

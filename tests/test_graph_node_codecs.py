@@ -1,5 +1,6 @@
 """Each node's own adapters: the planner's behavior command (hash-checked), perception's scene tensors to and
 from messages, and the frame assembler that rebuilds the simulator's PlannerInput from the stream."""
+
 import logging
 
 import numpy as np
@@ -17,6 +18,7 @@ from lilo_common.state import EgoState, TrackedObjects, TrafficLightStatus
 def test_behavior_command_round_trip_and_hash_check():
     from lilo_planner.behavior import get_preset
     from lilo_planner.planner_node import behavior_to_command, command_to_behavior
+
     cautious = get_preset('cautious')
     data = behavior_to_command(cautious, 'reasoner', 'pedestrians ahead', 5)
     msg = deserialize(serialize(codecs.behavior_command_to_msg(data), codecs.BEHAVIOR_COMMAND), codecs.BEHAVIOR_COMMAND)
@@ -30,19 +32,28 @@ def test_behavior_command_round_trip_and_hash_check():
 def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
     from lilo_planner.behavior import get_preset
     from lilo_planner.planner_node import PlannerNode, behavior_to_command
+
     graph = LockstepGraph()
     active = []
     graph.tap(lambda topic, _t, msg, _s, _q: topic == topics.ACTIVE_BEHAVIOR.name and active.append(msg.name))
     node = graph.add_node(PlannerNode)
     assert node.behavior.name == 'default' and active == ['default']
     good = behavior_to_command(get_preset('assertive'), 'reasoner')
-    graph.publish(topics.BEHAVIOR_COMMAND.name, codecs.BEHAVIOR_COMMAND, codecs.behavior_command_to_msg(good),
-                  topics.BEHAVIOR_COMMAND.qos)
+    graph.publish(
+        topics.BEHAVIOR_COMMAND.name,
+        codecs.BEHAVIOR_COMMAND,
+        codecs.behavior_command_to_msg(good),
+        topics.BEHAVIOR_COMMAND.qos,
+    )
     assert node.behavior == get_preset('assertive') and node.behavior_source == 'reasoner'
     bad = codecs.BehaviorCommandData('odd', 'deadbeef', {'min_gap': -1.0}, 'reasoner')
     with caplog.at_level(logging.ERROR, logger='lilo.planner_node'):
-        graph.publish(topics.BEHAVIOR_COMMAND.name, codecs.BEHAVIOR_COMMAND, codecs.behavior_command_to_msg(bad),
-                      topics.BEHAVIOR_COMMAND.qos)
+        graph.publish(
+            topics.BEHAVIOR_COMMAND.name,
+            codecs.BEHAVIOR_COMMAND,
+            codecs.behavior_command_to_msg(bad),
+            topics.BEHAVIOR_COMMAND.qos,
+        )
     assert 'refused behavior command' in caplog.text and node.behavior.name == 'assertive'
     assert active == ['default', 'assertive']
 
@@ -50,17 +61,24 @@ def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
 def test_scene_tensors_round_trip_through_the_perception_adapters():
     from lilo_perception.perception_node import data_to_scene, scene_to_data
     from lilo_perception.scene_tensors import ARRAY_KEYS, SceneTensors
+
     rng = np.random.default_rng(0)
-    shapes = {'lanes': (4, 5, 7), 'crosswalks': (2, 3, 3), 'route_lanes': (2, 5, 3), 'agents': (3, 21, 11),
-              'ego': (21, 8)}
+    shapes = {
+        'lanes': (4, 5, 7),
+        'crosswalks': (2, 3, 3),
+        'route_lanes': (2, 5, 3),
+        'agents': (3, 21, 11),
+        'ego': (21, 8),
+    }
     arrays = {}
     for name, shape in shapes.items():
         arrays[name] = rng.normal(size=shape).astype(np.float32)
         arrays[name + '_mask'] = rng.uniform(size=shape[:-1]) > 0.3
     scene = SceneTensors(**arrays)
     msg = codecs.scene_tensors_to_msg(scene_to_data(scene, 'tok', 42))
-    back = data_to_scene(codecs.msg_to_scene_tensors(deserialize(serialize(msg, codecs.SCENE_TENSORS),
-                                                                 codecs.SCENE_TENSORS)))
+    back = data_to_scene(
+        codecs.msg_to_scene_tensors(deserialize(serialize(msg, codecs.SCENE_TENSORS), codecs.SCENE_TENSORS))
+    )
     for key in ARRAY_KEYS:
         np.testing.assert_array_equal(getattr(back, key), getattr(scene, key), err_msg=key)
         assert getattr(back, key).dtype == getattr(scene, key).dtype, key
@@ -68,8 +86,12 @@ def test_scene_tensors_round_trip_through_the_perception_adapters():
 
 def frame_msgs(t, x):
     ego = codecs.ego_state_to_msg(EgoState(t, x, 0.0, 0.0, vx=1.0))
-    objs = codecs.tracked_objects_to_msg(TrackedObjects(['a'], ['ta'], np.zeros(1, np.int8), np.array([[x, 3.0, 0.0]]),
-                                                        np.ones((1, 3)), np.zeros((1, 2))), t)
+    objs = codecs.tracked_objects_to_msg(
+        TrackedObjects(
+            ['a'], ['ta'], np.zeros(1, np.int8), np.array([[x, 3.0, 0.0]]), np.ones((1, 3)), np.zeros((1, 2))
+        ),
+        t,
+    )
     lights = codecs.traffic_lights_to_msg({'5': TrafficLightStatus.RED}, t)
     return ego, objs, lights
 
@@ -80,7 +102,7 @@ def test_frame_assembler_rebuilds_the_planner_buffer():
     ego, objs, lights = frame_msgs(0, 0.0)
     assert frames.add_ego(ego) is None and frames.planner_input() is None  # nothing before the route
     frames.reset(route)
-    for k in range(21):                       # 20 history frames + iteration 0, parts in mixed order
+    for k in range(21):  # 20 history frames + iteration 0, parts in mixed order
         ego, objs, lights = frame_msgs(k * 100_000, float(k))
         assert frames.add_lights(lights) is None and frames.add_ego(ego) is None
         assert frames.add_objects(objs) is not None
@@ -89,8 +111,14 @@ def test_frame_assembler_rebuilds_the_planner_buffer():
     assert first.traffic_lights == {'5': TrafficLightStatus.RED}
     for k in (21, 22):
         for m in frame_msgs(k * 100_000, float(k)):
-            getattr(frames, {'lilo_msgs/msg/EgoState': 'add_ego', 'lilo_msgs/msg/TrackedObjectArray': 'add_objects',
-                             'lilo_msgs/msg/TrafficLightStateArray': 'add_lights'}[m.__msgtype__])(m)
+            getattr(
+                frames,
+                {
+                    'lilo_msgs/msg/EgoState': 'add_ego',
+                    'lilo_msgs/msg/TrackedObjectArray': 'add_objects',
+                    'lilo_msgs/msg/TrafficLightStateArray': 'add_lights',
+                }[m.__msgtype__],
+            )(m)
     later = frames.planner_input()
     assert later.iteration == 2 and len(later.ego_history) == 22
     assert [e.x for e in later.ego_history] == [float(k) for k in range(1, 23)]
@@ -117,13 +145,13 @@ def test_frames_that_overtake_their_route_are_kept():
     frames.reset(codecs.RouteInfo('s1', 'type', 'log', ['1'], None, 2, time_us=2_000_000))
     first = frames.planner_input()
     assert first.iteration == 0 and [e.x for e in first.ego_history] == [0.0, 1.0, 2.0]
-    assert add_frame(frames, 2_100_000, 3.0) is not None and frames.iteration == 1   # the last of 2 iterations
+    assert add_frame(frames, 2_100_000, 3.0) is not None and frames.iteration == 1  # the last of 2 iterations
     # The next scenario's history arrives before its route, with earlier stamps (another log).
     for k in range(2):
         assert add_frame(frames, 500_000 + k * 100_000, 10.0 + k) is None
-    assert frames.planner_input().iteration == 1                 # still the finished scenario's view
+    assert frames.planner_input().iteration == 1  # still the finished scenario's view
     frames.reset(codecs.RouteInfo('s2', 'type', 'log2', ['1'], None, 5, time_us=700_000))
-    assert frames.planner_input() is None                         # history only, iteration 0 not here yet
+    assert frames.planner_input() is None  # history only, iteration 0 not here yet
     assert add_frame(frames, 700_000, 12.0) is not None
     second = frames.planner_input()
     assert second.iteration == 0 and [e.x for e in second.ego_history] == [10.0, 11.0, 12.0]
@@ -138,8 +166,16 @@ def test_perception_node_matches_offline_tensors_at_the_first_iteration(small_da
     from lilo_perception.perception_node import data_to_scene
     from lilo_perception.scene_tensors import ARRAY_KEYS, scenario_tensors
     from lilo_sim_bridge.graph_runner import build_graph, run_graph
-    graph = build_graph(small_dataset, 'val14', per_type=1, types=['traversing_pickup_dropoff'], nodes=('perception',),
-                        max_iterations=2, overrides={'sim_bridge_node': {'trajectory_timeout_s': 0.01}})
+
+    graph = build_graph(
+        small_dataset,
+        'val14',
+        per_type=1,
+        types=['traversing_pickup_dropoff'],
+        nodes=('perception',),
+        max_iterations=2,
+        overrides={'sim_bridge_node': {'trajectory_timeout_s': 0.01}},
+    )
     got = []
     graph.tap(lambda topic, _t, msg, _s, _q: topic == topics.SCENE_TENSORS.name and got.append(msg))
     run_graph(graph)

@@ -1,4 +1,5 @@
 """Only lilo_common/runtime/rclpy_host.py and the *_node.py mains may import rclpy (and only lazily)."""
+
 import ast
 import subprocess
 import sys
@@ -52,7 +53,7 @@ def test_the_rule_detects_an_import(tmp_path):
 
 
 def test_node_mains_explain_the_lockstep_way_without_ros():
-    code = ('import sys; from lilo_planner.planner_node import main; sys.exit(main([]))')
+    code = 'import sys; from lilo_planner.planner_node import main; sys.exit(main([]))'
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert 'rclpy is not importable' in proc.stderr and 'bringup.sh --inprocess' in proc.stderr

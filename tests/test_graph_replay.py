@@ -6,6 +6,7 @@ Tolerances: trajectories 1e-6 (m, rad, m/s; the planner is deterministic, this o
 differences between machines), scene tensors 1e-5 (float32 values), embeddings and class probabilities
 1e-4 (torch CPU kernels), motion descriptions exactly.
 """
+
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,8 +23,14 @@ TRAJECTORY_ATOL = 1e-6
 TENSOR_ATOL = 1e-5
 EMBEDDING_ATOL = 1e-4
 
-FRAME_INPUTS = {topics.CLOCK.name, topics.ROUTE.name, topics.MAP.name, topics.EGO_STATE.name,
-                topics.TRACKED_OBJECTS.name, topics.TRAFFIC_LIGHTS.name}
+FRAME_INPUTS = {
+    topics.CLOCK.name,
+    topics.ROUTE.name,
+    topics.MAP.name,
+    topics.EGO_STATE.name,
+    topics.TRACKED_OBJECTS.name,
+    topics.TRAFFIC_LIGHTS.name,
+}
 BAGS = [BAGS_DIR / bag_name(t) for t in SCENARIO_TYPES]
 
 
@@ -35,10 +42,12 @@ def bag(request):
 
 def remap_maps(maps_root: Path):
     """The bag names the maps root it was recorded with; point it at this session's generated copy."""
+
     def transform(item):
         if item.topic == topics.MAP.name:
             return replace(item.msg, map_root=str(maps_root))
         return item.msg
+
     return transform
 
 
@@ -63,8 +72,10 @@ def assert_trajectories_match(replayed, expected):
 
 def test_planner_reproduces_its_recorded_trajectories(bag, small_dataset):
     from lilo_planner.planner_node import PlannerNode
-    out = run_node(PlannerNode, bag, FRAME_INPUTS | {topics.BEHAVIOR_COMMAND.name}, {topics.TRAJECTORY.name},
-                   small_dataset)
+
+    out = run_node(
+        PlannerNode, bag, FRAME_INPUTS | {topics.BEHAVIOR_COMMAND.name}, {topics.TRAJECTORY.name}, small_dataset
+    )
     assert_trajectories_match(out[topics.TRAJECTORY.name], recorded(bag, topics.TRAJECTORY.name))
 
 
@@ -82,8 +93,10 @@ def test_the_planner_check_fails_when_the_output_changes(bag, small_dataset):
 
 def test_perception_reproduces_its_recorded_tensors_and_descriptions(bag, small_dataset):
     from lilo_perception.perception_node import PerceptionNode
-    out = run_node(PerceptionNode, bag, FRAME_INPUTS, {topics.SCENE_TENSORS.name, topics.MOTION_DESCRIPTION.name},
-                   small_dataset)
+
+    out = run_node(
+        PerceptionNode, bag, FRAME_INPUTS, {topics.SCENE_TENSORS.name, topics.MOTION_DESCRIPTION.name}, small_dataset
+    )
     got, want = out[topics.SCENE_TENSORS.name], recorded(bag, topics.SCENE_TENSORS.name)
     assert len(got) == len(want) > 0
     for g, w in zip(got, want):
@@ -93,12 +106,14 @@ def test_perception_reproduces_its_recorded_tensors_and_descriptions(bag, small_
             np.testing.assert_allclose(a.tensors[name], b.tensors[name], rtol=0, atol=TENSOR_ATOL, err_msg=name)
         for name in a.masks:
             np.testing.assert_array_equal(a.masks[name], b.masks[name], err_msg=name)
-    assert [m.text for m in out[topics.MOTION_DESCRIPTION.name]] == \
-        [m.text for m in recorded(bag, topics.MOTION_DESCRIPTION.name)]
+    assert [m.text for m in out[topics.MOTION_DESCRIPTION.name]] == [
+        m.text for m in recorded(bag, topics.MOTION_DESCRIPTION.name)
+    ]
 
 
 def test_encoder_reproduces_its_recorded_embeddings(bag, tmp_path):
     from lilo_encoder.encoder_node import EncoderNode
+
     checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
     graph = LockstepGraph()
     graph.add_node(EncoderNode, {'checkpoint': str(checkpoint)})

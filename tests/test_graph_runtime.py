@@ -1,11 +1,12 @@
 """The lockstep host's delivery and timer rules, typed parameters, and the bag recorder."""
+
 import pytest
 import yaml
 
 from lilo_common.errors import ConfigError
 from lilo_common.messages import codecs
 from lilo_common.messages.typestore import make
-from lilo_common.runtime.host import LATCHED, STREAM, QoS, LiloNode
+from lilo_common.runtime.host import LATCHED, STREAM, LiloNode, QoS
 from lilo_common.runtime.lockstep import LockstepGraph, NodeDied
 from lilo_common.runtime.parameters import ParamSpec, load_param_file, resolve_parameters
 
@@ -20,6 +21,7 @@ def write_params(tmp_path, name, values):
 
 class Source(LiloNode):
     """The clock source: each steady tick publishes /clock (+0.1 s) and a stamped message."""
+
     NAME = 'source'
     PARAMETERS = (ParamSpec('period_s', float, 'tick', minimum=0.001),)
 
@@ -44,6 +46,7 @@ class Source(LiloNode):
 
 class Echo(LiloNode):
     """Replies to each /data message and counts its sim-time timer firings."""
+
     NAME = 'echo'
     PARAMETERS = (ParamSpec('rate_hz', float, 'timer', minimum=0.1, maximum=100.0),)
 
@@ -60,8 +63,7 @@ class Echo(LiloNode):
 def build(tmp_path, echo_rate=10.0):
     graph = LockstepGraph()
     src = graph.add_node(Source, param_file=write_params(tmp_path, 'source', {'period_s': 0.01}))
-    echo = graph.add_node(Echo, param_file=write_params(tmp_path, 'echo', {'use_sim_time': True,
-                                                                            'rate_hz': echo_rate}))
+    echo = graph.add_node(Echo, param_file=write_params(tmp_path, 'echo', {'use_sim_time': True, 'rate_hz': echo_rate}))
     return graph, src, echo
 
 
@@ -110,16 +112,28 @@ def test_a_failing_callback_names_its_node(tmp_path):
 
 
 def test_parameters_are_typed_bounded_and_required(tmp_path):
-    specs = (ParamSpec('rate_hz', float, 'r', minimum=1.0, maximum=20.0), ParamSpec('name', str, 'n', choices=('a', 'b')),
-             ParamSpec('count', int, 'c', minimum=0), ParamSpec('flag', bool, 'f'))
-    ok = resolve_parameters(specs, {'rate_hz': 10.0, 'name': 'a', 'count': 3, 'flag': False, 'use_sim_time': True}, 'n1')
+    specs = (
+        ParamSpec('rate_hz', float, 'r', minimum=1.0, maximum=20.0),
+        ParamSpec('name', str, 'n', choices=('a', 'b')),
+        ParamSpec('count', int, 'c', minimum=0),
+        ParamSpec('flag', bool, 'f'),
+    )
+    ok = resolve_parameters(
+        specs, {'rate_hz': 10.0, 'name': 'a', 'count': 3, 'flag': False, 'use_sim_time': True}, 'n1'
+    )
     assert ok.rate_hz == 10.0 and ok.count == 3 and ok.name == 'a' and ok.flag is False
     with pytest.raises(AttributeError):
         ok.rate_hz = 3.0
-    cases = [({'rate_hz': 30.0}, "'rate_hz' = 30.0 is above"), ({'rate_hz': 0.5}, 'below'),
-             ({'name': 'c'}, "'name' = 'c' is not one of"), ({'count': 1.5}, "'count' must be an integer"),
-             ({'flag': 1}, "'flag' must be true or false"), ({'rate_hz': 10}, r"must be a floating-point number \(write 10.0\)"), ({'rate_hz': 'fast'}, "'rate_hz' must be a finite number"),
-             ({'extra': 1}, r"unknown parameter\(s\) \['extra'\]")]
+    cases = [
+        ({'rate_hz': 30.0}, "'rate_hz' = 30.0 is above"),
+        ({'rate_hz': 0.5}, 'below'),
+        ({'name': 'c'}, "'name' = 'c' is not one of"),
+        ({'count': 1.5}, "'count' must be an integer"),
+        ({'flag': 1}, "'flag' must be true or false"),
+        ({'rate_hz': 10}, r'must be a floating-point number \(write 10.0\)'),
+        ({'rate_hz': 'fast'}, "'rate_hz' must be a finite number"),
+        ({'extra': 1}, r"unknown parameter\(s\) \['extra'\]"),
+    ]
     base = {'rate_hz': 10.0, 'name': 'a', 'count': 0, 'flag': True}
     for change, message in cases:
         with pytest.raises(ConfigError, match=message):
@@ -128,8 +142,9 @@ def test_parameters_are_typed_bounded_and_required(tmp_path):
         resolve_parameters(specs, {k: v for k, v in base.items() if k != 'count'}, 'n1')
 
     path = tmp_path / 'p.yaml'
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'flag': True}},
-                                    'n1': {'ros__parameters': {'count': 2}}}))
+    path.write_text(
+        yaml.safe_dump({'/**': {'ros__parameters': {'flag': True}}, 'n1': {'ros__parameters': {'count': 2}}})
+    )
     assert load_param_file(path, 'n1') == {'flag': True, 'count': 2}
     with pytest.raises(ConfigError, match='no ros__parameters for node'):
         path.write_text(yaml.safe_dump({'other': {'ros__parameters': {'a': 1}}}))

@@ -1,5 +1,6 @@
 """sim_bridge node: braking fallback (missing / invalid trajectory), the next-scenario service, and the
 graph giving exactly the scores of a direct run (lilo eval --graph)."""
+
 import logging
 
 import numpy as np
@@ -19,6 +20,7 @@ TYPE = 'stopping_with_lead'
 
 class ShortPlanner(LiloNode):
     """Answers every ego state with a 1 s trajectory (invalid: 8 s are required)."""
+
     NAME = 'short_planner'
 
     def __init__(self, host):
@@ -34,8 +36,16 @@ class ShortPlanner(LiloNode):
 
 
 def bridge(graph, small_dataset, **overrides):
-    values = {'data_dir': str(small_dataset), 'split': 'val14', 'per_type': 1, 'scenario_types': TYPE,
-              'max_iterations': 5, 'start_delay_s': 0.0, 'trajectory_timeout_s': 0.05, **overrides}
+    values = {
+        'data_dir': str(small_dataset),
+        'split': 'val14',
+        'per_type': 1,
+        'scenario_types': TYPE,
+        'max_iterations': 5,
+        'start_delay_s': 0.0,
+        'trajectory_timeout_s': 0.05,
+        **overrides,
+    }
     return graph.add_node(SimBridgeNode, values)
 
 
@@ -63,11 +73,17 @@ def test_invalid_trajectory_brakes_and_names_the_problem(small_dataset, caplog):
 
 def test_next_scenario_service_starts_each_scenario(small_dataset):
     graph = LockstepGraph()
-    node = bridge(graph, small_dataset, auto_advance=False, shutdown_when_done=False, max_iterations=2,
-                  scenario_types=f'{TYPE},starting_left_turn')
+    node = bridge(
+        graph,
+        small_dataset,
+        auto_advance=False,
+        shutdown_when_done=False,
+        max_iterations=2,
+        scenario_types=f'{TYPE},starting_left_turn',
+    )
     request = make('std_srvs/srv/Trigger_Request')
     graph.spin(max_steady_s=1.0)
-    assert node.results == [] and node.loop is None          # nothing starts by itself
+    assert node.results == [] and node.loop is None  # nothing starts by itself
     first = graph.call_service(topics.NEXT_SCENARIO.name, request)
     assert first.success and 'started scenario' in first.message
     busy = graph.call_service(topics.NEXT_SCENARIO.name, request)

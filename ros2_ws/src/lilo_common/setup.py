@@ -23,6 +23,7 @@ class BuildPyWithInterfaces(build_py):
             for f in files:
                 shutil.copy2(f, target / kind / f.name)
 
+
 setup(
     name=package_name,
     version='0.1.0',

@@ -21,6 +21,5 @@ setup(
     description='Scenario memory bank, clustering and planner generation; memory node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={
-    },
+    entry_points={},
 )

@@ -21,6 +21,5 @@ setup(
     description='Prompt generation, LLM backends, decision parsing; reasoner node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={
-    },
+    entry_points={},
 )

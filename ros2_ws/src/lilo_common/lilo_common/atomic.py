@@ -3,6 +3,7 @@
 An interrupted run (Ctrl-C, a crash, a full disk) leaves at most a hidden temp file beside the target, never
 a half-written log, map, checkpoint or report that later reads as valid.
 """
+
 from __future__ import annotations
 
 import os

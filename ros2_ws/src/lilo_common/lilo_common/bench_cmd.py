@@ -3,6 +3,7 @@
 Benchmarks live outside the packages (they are measurements, not library code); each one is a script with a
 ``main(argv) -> int`` function whose last printed line is one JSON object.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,7 +27,7 @@ def benchmarks_dir() -> Path:
 
 def available() -> list[str]:
     try:
-        return sorted(p.stem[len('bench_'):] for p in benchmarks_dir().glob('bench_*.py'))
+        return sorted(p.stem[len('bench_') :] for p in benchmarks_dir().glob('bench_*.py'))
     except LiloError:
         return []
 
@@ -43,8 +44,11 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     names = available()
-    p = subparsers.add_parser('bench', help='run a benchmark from benchmarks/ (prints one JSON line last)',
-                              description='Benchmarks: ' + (', '.join(names) or 'none found'))
+    p = subparsers.add_parser(
+        'bench',
+        help='run a benchmark from benchmarks/ (prints one JSON line last)',
+        description='Benchmarks: ' + (', '.join(names) or 'none found'),
+    )
     p.add_argument('name', help='benchmark name: ' + ('|'.join(names) or '?'))
     p.add_argument('args', nargs=argparse.REMAINDER, help='arguments passed to the benchmark')
     p.set_defaults(func=run)

@@ -8,6 +8,7 @@ returns the process exit code.
 Expected failures (bad input files, unknown tokens) raise :class:`LiloError`; the CLI prints its message
 and exits with status 2, without a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,7 +20,8 @@ from lilo_common.errors import LiloError
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog='lilo', description='LiloDriver offline tooling: data, evaluation, training, benchmarks.')
+        prog='lilo', description='LiloDriver offline tooling: data, evaluation, training, benchmarks.'
+    )
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     for ep in sorted(entry_points(group='lilo.commands'), key=lambda e: e.name):
         ep.load()(sub)

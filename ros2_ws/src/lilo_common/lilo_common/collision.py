@@ -21,6 +21,7 @@ connected lane objects at that time (lane change, off the lane graph). STOPPED_E
 Every function broadcasts over leading dimensions, so a caller may pass one ego against N tracks, or
 (proposals x tracks) pairs.
 """
+
 from __future__ import annotations
 
 from enum import IntEnum
@@ -44,6 +45,7 @@ AGENT_MASS_KG = 2000.0
 
 class CollisionType(IntEnum):
     """nuPlan's CollisionType values."""
+
     STOPPED_EGO = 0
     STOPPED_TRACK = 1
     ACTIVE_FRONT = 2
@@ -114,15 +116,23 @@ def boxes_overlap(corners_a, corners_b) -> np.ndarray:
     b = np.broadcast_to(b, shape + (4, 2))
     # Edge directions 0-1 and 1-2 of each rectangle; their normals are the candidate separating axes.
     edges = np.concatenate([a[..., 1:3, :] - a[..., 0:2, :], b[..., 1:3, :] - b[..., 0:2, :]], -2)
-    axes = np.stack([-edges[..., 1], edges[..., 0]], -1)                       # (..., 4, 2)
-    pa = np.einsum('...kd,...cd->...kc', axes, a)                                # (..., 4 axes, 4 corners)
+    axes = np.stack([-edges[..., 1], edges[..., 0]], -1)  # (..., 4, 2)
+    pa = np.einsum('...kd,...cd->...kc', axes, a)  # (..., 4 axes, 4 corners)
     pb = np.einsum('...kd,...cd->...kc', axes, b)
     separated = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))
     return ~np.any(separated, axis=-1)
 
 
-def classify_collisions(ego_pose, ego_speed, ego_corners, track_xy, track_speed, track_is_agent,
-                        track_corners, stopped_speed_threshold: float = STOPPED_SPEED_THRESHOLD) -> np.ndarray:
+def classify_collisions(
+    ego_pose,
+    ego_speed,
+    ego_corners,
+    track_xy,
+    track_speed,
+    track_is_agent,
+    track_corners,
+    stopped_speed_threshold: float = STOPPED_SPEED_THRESHOLD,
+) -> np.ndarray:
     """CollisionType (int8 array) of each (ego, track) pair that is known to be in collision.
 
     ``ego_pose`` (..., 3) rear axle, ``ego_speed`` (...,), ``ego_corners`` (..., 4, 2) footprint (FL, RL, RR,
@@ -150,15 +160,22 @@ def is_at_fault(collision_types, ego_in_common_or_connected_lanes) -> np.ndarray
     return (t == CollisionType.ACTIVE_FRONT) | (t == CollisionType.STOPPED_TRACK) | lateral_fault
 
 
-def collision_delta_v(ego_speed, ego_heading, track_speed, track_heading, track_is_agent,
-                      ego_mass: float = EGO_MASS_KG, agent_mass: float = AGENT_MASS_KG) -> np.ndarray:
+def collision_delta_v(
+    ego_speed,
+    ego_heading,
+    track_speed,
+    track_heading,
+    track_is_agent,
+    ego_mass: float = EGO_MASS_KG,
+    agent_mass: float = AGENT_MASS_KG,
+) -> np.ndarray:
     """The devkit's collision energy: m_a/(m_a+m_e)·sqrt(v_e² + v_a² − 2·v_e·v_a·cos(ψ_e − ψ_a)).
 
     Static objects have speed 0. Reporting only; the score uses the counts.
     """
     v_e = np.asarray(ego_speed, dtype=float)
     v_a = np.where(np.asarray(track_is_agent, dtype=bool), np.asarray(track_speed, dtype=float), 0.0)
-    rel2 = v_e ** 2 + v_a ** 2 - 2.0 * v_e * v_a * np.cos(np.asarray(ego_heading) - np.asarray(track_heading))
+    rel2 = v_e**2 + v_a**2 - 2.0 * v_e * v_a * np.cos(np.asarray(ego_heading) - np.asarray(track_heading))
     return agent_mass / (agent_mass + ego_mass) * np.sqrt(np.maximum(rel2, 0.0))
 
 

@@ -16,6 +16,7 @@ passes its own :class:`FilterSettings`). Signals, as the devkit's ``state_extrac
 A trajectory is comfortable when every signal lies strictly inside its bounds at every step.
 The even window 8 is what the devkit passes; SciPy accepts it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ SIGNALS = ('lon_accel', 'lat_accel', 'jerk', 'lon_jerk', 'yaw_rate', 'yaw_accel'
 @dataclass(frozen=True)
 class ComfortBounds:
     """The devkit's yaml bounds (``ego_*_statistics.yaml``); all checks are strict."""
+
     min_lon_accel: float = -4.05
     max_lon_accel: float = 2.40
     max_abs_lat_accel: float = 4.89
@@ -44,15 +46,20 @@ class ComfortBounds:
         """(min, max) open interval of one signal."""
         if signal == 'lon_accel':
             return self.min_lon_accel, self.max_lon_accel
-        bound = {'lat_accel': self.max_abs_lat_accel, 'jerk': self.max_abs_jerk,
-                 'lon_jerk': self.max_abs_lon_jerk, 'yaw_rate': self.max_abs_yaw_rate,
-                 'yaw_accel': self.max_abs_yaw_accel}[signal]
+        bound = {
+            'lat_accel': self.max_abs_lat_accel,
+            'jerk': self.max_abs_jerk,
+            'lon_jerk': self.max_abs_lon_jerk,
+            'yaw_rate': self.max_abs_yaw_rate,
+            'yaw_accel': self.max_abs_yaw_accel,
+        }[signal]
         return -bound, bound
 
 
 @dataclass(frozen=True)
 class FilterSettings:
     """Savitzky–Golay windows and polynomial orders of each signal."""
+
     accel_window: int = 8
     accel_order: int = 2
     jerk_window: int = 15
@@ -89,8 +96,9 @@ def _round(x: np.ndarray, decimals: int | None) -> np.ndarray:
     return x if decimals is None else np.round(x, decimals)
 
 
-def comfort_signals(states, dt: float, vehicle: VehicleParameters = PACIFICA,
-                    settings: FilterSettings = DEVKIT_FILTER) -> dict[str, np.ndarray]:
+def comfort_signals(
+    states, dt: float, vehicle: VehicleParameters = PACIFICA, settings: FilterSettings = DEVKIT_FILTER
+) -> dict[str, np.ndarray]:
     """The six signals of ``states`` (..., T, 11) (StateIndex layout, rear axle) sampled every ``dt`` s.
 
     Returns name -> (..., T) arrays.
@@ -107,7 +115,7 @@ def comfort_signals(states, dt: float, vehicle: VehicleParameters = PACIFICA,
     def derivative(a, window, order, deriv=1):
         return _round(_savgol(a, window, order, deriv=deriv, delta=dt), f.decimals)
 
-    lon = smooth(ax + d * (omega ** 2 + alpha))
+    lon = smooth(ax + d * (omega**2 + alpha))
     lat = smooth(ay)
     magnitude = smooth(np.hypot(ax, ay))
     heading = phase_unwrap(states[..., S.HEADING])
@@ -131,8 +139,13 @@ def within_bounds(signals: dict[str, np.ndarray], bounds: ComfortBounds = DEVKIT
     return out
 
 
-def is_comfortable(states, dt: float, vehicle: VehicleParameters = PACIFICA,
-                   settings: FilterSettings = DEVKIT_FILTER, bounds: ComfortBounds = DEVKIT_BOUNDS) -> np.ndarray:
+def is_comfortable(
+    states,
+    dt: float,
+    vehicle: VehicleParameters = PACIFICA,
+    settings: FilterSettings = DEVKIT_FILTER,
+    bounds: ComfortBounds = DEVKIT_BOUNDS,
+) -> np.ndarray:
     """(...,) bool: all six signals within bounds over the whole trajectory."""
     ok = within_bounds(comfort_signals(states, dt, vehicle, settings), bounds)
     return np.logical_and.reduce([ok[name] for name in SIGNALS])

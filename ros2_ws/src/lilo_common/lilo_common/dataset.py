@@ -5,6 +5,7 @@ nuPlan download works too: pass ``$NUPLAN_DATA_ROOT/nuplan-v1.1`` as the data di
 ``mini``, ``trainval``, ``test``, ...) and give the maps root separately — as the ``maps`` argument, or in
 ``$NUPLAN_MAPS_ROOT`` when the data dir has no ``maps/``. A split may also be a path to any folder of .db files.
 """
+
 from __future__ import annotations
 
 import os
@@ -48,8 +49,10 @@ def maps_root(data_dir, maps=None) -> Path:
     for root in candidates:
         if root.is_dir():
             return root
-    raise DataError(f'no maps root: {" nor ".join(str(c) for c in candidates)} is a folder'
-                    + ('' if maps is not None else f' (set ${MAPS_ROOT_ENV} for a separate nuPlan maps root)'))
+    raise DataError(
+        f'no maps root: {" nor ".join(str(c) for c in candidates)} is a folder'
+        + ('' if maps is not None else f' (set ${MAPS_ROOT_ENV} for a separate nuPlan maps root)')
+    )
 
 
 def load_split(data_dir, split: str, types=None, per_type=None, tokens=None) -> list[ScenarioRef]:

@@ -4,6 +4,7 @@ Everything is vectorised over leading dimensions. Box corners follow nuPlan's ``
 order — front-left, rear-left, rear-right, front-right — so corners 0 and 3 form the front bumper and the
 ring is counter-clockwise.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -46,8 +47,9 @@ def translate_along_heading(x, y, heading, distance):
 
 def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
-    x, y, heading, length, width = np.broadcast_arrays(*(np.asarray(v, dtype=float)
-                                                         for v in (x, y, heading, length, width)))
+    x, y, heading, length, width = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (x, y, heading, length, width))
+    )
     # local corner offsets (FL, RL, RR, FR) scaled by the half sizes, rotated by the heading
     sl = np.array([1.0, -1.0, -1.0, 1.0]) * (length / 2.0)[..., None]
     sw = np.array([1.0, 1.0, -1.0, -1.0]) * (width / 2.0)[..., None]
@@ -79,7 +81,7 @@ class Polyline:
     which removes the NaN case that PDMPath guards against.
     """
 
-    __slots__ = ('xy', 'heading', 's', 'length')
+    __slots__ = ('heading', 'length', 's', 'xy')
 
     def __init__(self, xy, heading=None):
         xy = np.asarray(xy, dtype=float)[:, :2]
@@ -118,7 +120,7 @@ class Polyline:
         lateral = np.sign(cross) * np.sqrt(dist2[rows, idx])
         return s, lateral
 
-    def offset(self, lateral: float) -> 'Polyline':
+    def offset(self, lateral: float) -> Polyline:
         """A parallel path shifted ``lateral`` metres to the left (negative: right), headings kept."""
         n = np.stack([-np.sin(self.heading), np.cos(self.heading)], -1)
         return Polyline(self.xy + lateral * n, self.heading)

@@ -4,6 +4,7 @@ A planner is initialised once per scenario with the map, the route roadblocks an
 called every 0.1 s with the 2 s history buffer (22 samples) and the current traffic lights, and returns a
 trajectory of rear-axle states at 0.1 s spacing covering at least 8 s.
 """
+
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
@@ -30,14 +31,14 @@ class InvalidTrajectory(LiloError):
 class PlannerInitialization:
     route_roadblock_ids: list[str]
     mission_goal: tuple[float, float, float] | None
-    map_api: 'MapAPI'
+    map_api: MapAPI
 
 
 @dataclass(frozen=True)
 class PlannerInput:
     iteration: int
     time_us: int
-    ego_history: list[EgoState]               # oldest first; the last one is the current state
+    ego_history: list[EgoState]  # oldest first; the last one is the current state
     observation_history: list[TrackedObjects]  # aligned with ego_history
     traffic_lights: TrafficLights
 
@@ -53,6 +54,7 @@ class PlannerInput:
 @dataclass(frozen=True)
 class Trajectory:
     """Rear-axle states: ``time_us`` (T,) int64 and ``states`` (T, 11) laid out by StateIndex."""
+
     time_us: np.ndarray
     states: np.ndarray
 
@@ -71,16 +73,16 @@ class Trajectory:
         if np.any(np.diff(self.time_us) <= 0):
             raise InvalidTrajectory('trajectory times are not strictly increasing')
         if self.duration_s < min_horizon_s - 1e-6:
-            raise InvalidTrajectory(f'trajectory covers {self.duration_s:.2f} s, at least {min_horizon_s:.1f} s is required')
+            raise InvalidTrajectory(
+                f'trajectory covers {self.duration_s:.2f} s, at least {min_horizon_s:.1f} s is required'
+            )
 
 
 class AbstractPlanner(ABC):
     name: str = 'planner'
 
     @abstractmethod
-    def initialize(self, initialization: PlannerInitialization) -> None:
-        ...
+    def initialize(self, initialization: PlannerInitialization) -> None: ...
 
     @abstractmethod
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
-        ...
+    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory: ...

@@ -4,6 +4,7 @@ Built by :mod:`lilo_common.nuplan_db.scenario_builder` from a log (anchor frame 
 iteration 0 = 3 s before it), or directly in tests. Index ``k`` of the per-frame lists is history for
 ``k < history_len`` and iteration ``k - history_len`` after that.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -25,11 +26,11 @@ HISTORY_S = 2.0
 
 @dataclass(slots=False)
 class Scenario:
-    token: str                                  # the anchor lidar_pc token (16 hex chars)
+    token: str  # the anchor lidar_pc token (16 hex chars)
     log_name: str
     scenario_type: str
     map_name: str
-    timestamps_us: np.ndarray                   # (history_len + num_iterations,)
+    timestamps_us: np.ndarray  # (history_len + num_iterations,)
     ego_states: list[EgoState]
     tracked_objects: list[TrackedObjects]
     traffic_lights: list[TrafficLights]
@@ -38,7 +39,7 @@ class Scenario:
     history_len: int = 20
     map_root: str | None = None
     db_path: str | None = None
-    _map_api: 'MapAPI | None' = field(default=None, repr=False)
+    _map_api: MapAPI | None = field(default=None, repr=False)
 
     @property
     def num_iterations(self) -> int:
@@ -63,11 +64,12 @@ class Scenario:
     @cached_property
     def expert_trajectory(self) -> list[EgoState]:
         """The logged ego state at every iteration (what the metrics compare against)."""
-        return self.ego_states[self.history_len:]
+        return self.ego_states[self.history_len :]
 
     @property
-    def map_api(self) -> 'MapAPI':
+    def map_api(self) -> MapAPI:
         if self._map_api is None:
             from lilo_common.maps.map_api import get_map_api
+
             self._map_api = get_map_api(self.map_root, self.map_name)
         return self._map_api

@@ -7,6 +7,7 @@ velocity; time is integer microseconds.
 Batched ego states (controller, simulator, planner proposals) are float arrays whose last axis follows
 :class:`StateIndex` — the 11 fields PDM-Closed's simulator uses.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -20,6 +21,7 @@ from lilo_common.vehicle import PACIFICA, VehicleParameters
 
 class AgentType(IntEnum):
     """nuPlan's TrackedObjectType values."""
+
     VEHICLE = 0
     PEDESTRIAN = 1
     BICYCLE = 2
@@ -37,22 +39,27 @@ class AgentType(IntEnum):
 
 #: nuPlan category table names -> types (nuplan/database/utils/label/utils.py).
 CATEGORY_TO_TYPE = {
-    'vehicle': AgentType.VEHICLE, 'pedestrian': AgentType.PEDESTRIAN, 'bicycle': AgentType.BICYCLE,
-    'traffic_cone': AgentType.TRAFFIC_CONE, 'barrier': AgentType.BARRIER,
-    'czone_sign': AgentType.CZONE_SIGN, 'generic_object': AgentType.GENERIC_OBJECT,
+    'vehicle': AgentType.VEHICLE,
+    'pedestrian': AgentType.PEDESTRIAN,
+    'bicycle': AgentType.BICYCLE,
+    'traffic_cone': AgentType.TRAFFIC_CONE,
+    'barrier': AgentType.BARRIER,
+    'czone_sign': AgentType.CZONE_SIGN,
+    'generic_object': AgentType.GENERIC_OBJECT,
 }
 TYPE_TO_CATEGORY = {v: k for k, v in CATEGORY_TO_TYPE.items()}
 
 
 class TrafficLightStatus(IntEnum):
     """nuPlan's TrafficLightStatusType; the log stores 'green'/'yellow'/'red', anything else is UNKNOWN."""
+
     GREEN = 0
     YELLOW = 1
     RED = 2
     UNKNOWN = 3
 
     @classmethod
-    def from_string(cls, text: str) -> 'TrafficLightStatus':
+    def from_string(cls, text: str) -> TrafficLightStatus:
         return {'green': cls.GREEN, 'yellow': cls.YELLOW, 'red': cls.RED}.get(str(text).lower(), cls.UNKNOWN)
 
     def to_string(self) -> str:
@@ -61,6 +68,7 @@ class TrafficLightStatus(IntEnum):
 
 class StateIndex(IntEnum):
     """Last-axis layout of batched ego-state arrays (rear axle, body-frame velocity/acceleration)."""
+
     X = 0
     Y = 1
     HEADING = 2
@@ -81,6 +89,7 @@ class StateIndex(IntEnum):
 @dataclass(frozen=True, slots=True)
 class EgoState:
     """One ego state at the rear axle."""
+
     time_us: int
     x: float
     y: float
@@ -108,14 +117,27 @@ class EgoState:
         return box_corners(cx, cy, h, vehicle.length, vehicle.width)
 
     def to_array(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.heading, self.vx, self.vy, self.ax, self.ay,
-                         self.steering_angle, self.steering_rate, self.yaw_rate, self.yaw_accel])
+        return np.array(
+            [
+                self.x,
+                self.y,
+                self.heading,
+                self.vx,
+                self.vy,
+                self.ax,
+                self.ay,
+                self.steering_angle,
+                self.steering_rate,
+                self.yaw_rate,
+                self.yaw_accel,
+            ]
+        )
 
     @classmethod
-    def from_array(cls, time_us: int, a) -> 'EgoState':
-        return cls(int(time_us), *(float(v) for v in np.asarray(a)[:StateIndex.size()]))
+    def from_array(cls, time_us: int, a) -> EgoState:
+        return cls(int(time_us), *(float(v) for v in np.asarray(a)[: StateIndex.size()]))
 
-    def with_time(self, time_us: int) -> 'EgoState':
+    def with_time(self, time_us: int) -> EgoState:
         return replace(self, time_us=int(time_us))
 
 
@@ -126,6 +148,7 @@ class TrackedObjects:
     ``tokens`` are the lidar_box tokens, ``track_tokens`` identify the object across frames.
     ``pose`` is (N, 3) centre x, y, heading; ``size`` (N, 3) length, width, height; ``velocity`` (N, 2) global.
     """
+
     tokens: list[str] = field(default_factory=list)
     track_tokens: list[str] = field(default_factory=list)
     types: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
@@ -148,10 +171,16 @@ class TrackedObjects:
         """(N, 4, 2) box corners."""
         return box_corners(self.pose[:, 0], self.pose[:, 1], self.pose[:, 2], self.size[:, 0], self.size[:, 1])
 
-    def select(self, mask_or_index) -> 'TrackedObjects':
+    def select(self, mask_or_index) -> TrackedObjects:
         idx = np.arange(len(self))[mask_or_index]
-        return TrackedObjects([self.tokens[i] for i in idx], [self.track_tokens[i] for i in idx],
-                              self.types[idx], self.pose[idx], self.size[idx], self.velocity[idx])
+        return TrackedObjects(
+            [self.tokens[i] for i in idx],
+            [self.track_tokens[i] for i in idx],
+            self.types[idx],
+            self.pose[idx],
+            self.size[idx],
+            self.velocity[idx],
+        )
 
 
 #: Traffic-light status of one frame: lane-connector id (map fid, as str) -> status.

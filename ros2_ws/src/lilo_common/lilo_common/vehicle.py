@@ -1,4 +1,5 @@
 """Ego vehicle geometry: nuPlan's Chrysler Pacifica parameters (nuplan get_pacifica_parameters)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

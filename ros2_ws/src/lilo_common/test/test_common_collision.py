@@ -1,22 +1,32 @@
 """Collision classification (every CollisionType), fault rules, energy and the {0, 0.5, 1} score."""
+
 import numpy as np
 import pytest
 
-from lilo_common.collision import (CollisionType, at_fault_collision_score, classify_collisions,
-                                   collision_delta_v, collision_group, is_ahead, is_at_fault, is_behind)
+from lilo_common.collision import (
+    CollisionType,
+    at_fault_collision_score,
+    classify_collisions,
+    collision_delta_v,
+    collision_group,
+    is_ahead,
+    is_at_fault,
+    is_behind,
+)
 from lilo_common.geometry import box_corners
 from lilo_common.state import AgentType
 from lilo_common.vehicle import PACIFICA
 
 D = PACIFICA.rear_axle_to_center
-EGO = np.array([0.0, 0.0, 0.0])                      # rear axle at the origin, heading +x
+EGO = np.array([0.0, 0.0, 0.0])  # rear axle at the origin, heading +x
 EGO_CORNERS = box_corners(D, 0.0, 0.0, PACIFICA.length, PACIFICA.width)
 
 
 def classify(track_xy, ego_speed=5.0, track_speed=3.0, agent=True, size=(4.0, 2.0), heading=0.0):
     corners = box_corners(track_xy[0], track_xy[1], heading, *size)
-    return CollisionType(int(classify_collisions(EGO, ego_speed, EGO_CORNERS, np.asarray(track_xy, float),
-                                                 track_speed, agent, corners)))
+    return CollisionType(
+        int(classify_collisions(EGO, ego_speed, EGO_CORNERS, np.asarray(track_xy, float), track_speed, agent, corners))
+    )
 
 
 def test_stopped_ego_wins_over_everything():
@@ -83,7 +93,9 @@ def test_score_groups():
 
 def test_boxes_overlap_matches_shapely():
     import shapely
+
     from lilo_common.collision import boxes_overlap
+
     rng = np.random.default_rng(0)
     a = box_corners(0.0, 0.0, 0.3, 4.0, 2.0)
     xy = rng.uniform(-6, 6, (400, 2))

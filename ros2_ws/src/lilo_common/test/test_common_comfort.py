@@ -1,9 +1,17 @@
 """Comfort signals and each of the six bounds, violated just beyond and kept just inside."""
+
 import numpy as np
 import pytest
 
-from lilo_common.comfort import (DEVKIT_BOUNDS, FilterSettings, SIGNALS, comfort_signals, is_comfortable,
-                                 phase_unwrap, within_bounds)
+from lilo_common.comfort import (
+    DEVKIT_BOUNDS,
+    SIGNALS,
+    FilterSettings,
+    comfort_signals,
+    is_comfortable,
+    phase_unwrap,
+    within_bounds,
+)
 from lilo_common.state import StateIndex as S
 
 DT = 0.1

@@ -1,9 +1,16 @@
 """The two-stage controller against nuPlan's formulation written out the slow way, and its closed-loop behavior."""
+
 import numpy as np
 import pytest
 
-from lilo_common.control import BicycleParams, LQRParams, fit_reference_profiles, lqr_commands, propagate_state, \
-    simulate_tracking
+from lilo_common.control import (
+    BicycleParams,
+    LQRParams,
+    fit_reference_profiles,
+    lqr_commands,
+    propagate_state,
+    simulate_tracking,
+)
 from lilo_common.geometry import normalize_angle
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA
@@ -28,9 +35,9 @@ def _nuplan_fit(poses, p=LQRParams()):
     n = len(d)
     A = np.zeros((2 * n, n))
     for k, h in enumerate(heading[:-1]):
-        A[2 * k:2 * k + 2, 0] = [np.cos(h) * dt, np.sin(h) * dt]
+        A[2 * k : 2 * k + 2, 0] = [np.cos(h) * dt, np.sin(h) * dt]
         if k:
-            A[2 * k:2 * k + 2, 1:k + 1] = np.array([[np.cos(h) * dt ** 2], [np.sin(h) * dt ** 2]])
+            A[2 * k : 2 * k + 2, 1 : k + 1] = np.array([[np.cos(h) * dt**2], [np.sin(h) * dt**2]])
     band = -np.eye(n - 2, n - 1) + np.eye(n - 2, n - 1, k=1)
     R = np.hstack([np.zeros((n - 2, 1)), band])
     x = np.linalg.pinv(A.T @ A + p.jerk_penalty * R.T @ R) @ A.T @ d.reshape(-1)
@@ -38,7 +45,7 @@ def _nuplan_fit(poses, p=LQRParams()):
     Ak = np.tril(np.ones((n, n)))
     Ak[:, 0] = v * dt
     for k in range(1, n):
-        Ak[k, 1:] *= v[k] * dt ** 2
+        Ak[k, 1:] *= v[k] * dt**2
     Q = p.curvature_rate_penalty * np.eye(n)
     Q[0, 0] = p.initial_curvature_penalty
     c = np.linalg.pinv(Ak.T @ Ak + Q) @ Ak.T @ np.diff(heading)
@@ -94,8 +101,7 @@ def test_closed_form_lateral_lqr_matches_loop():
 def test_stopping_controller_below_stopping_velocity():
     state = np.zeros((1, S.size()))
     state[0, S.VELOCITY_X] = 0.1
-    accel, rate = lqr_commands(state[0], np.zeros(3), 0.0, np.zeros(10), LQRParams().as_array(),
-                               PACIFICA.wheel_base)
+    accel, rate = lqr_commands(state[0], np.zeros(3), 0.0, np.zeros(10), LQRParams().as_array(), PACIFICA.wheel_base)
     assert accel == pytest.approx(-0.05) and rate == 0.0
 
 
@@ -120,16 +126,16 @@ def test_tracks_straight_and_converges_to_offset_path():
     state = np.zeros((1, S.size()))
     state[0, S.VELOCITY_X] = 8.0
     out = simulate_tracking(state, poses, 60)
-    assert abs(out[0, -1, S.Y] - 1.0) < 0.1          # lateral error of 1 m removed
+    assert abs(out[0, -1, S.Y] - 1.0) < 0.1  # lateral error of 1 m removed
     assert abs(out[0, -1, S.VELOCITY_X] - 8.0) < 0.2
     assert np.all(np.abs(out[0, :, S.STEERING_ANGLE]) <= np.pi / 3)
 
 
 def test_batch_equals_individual_rollouts():
     t = np.arange(41) * DT
-    refs = np.stack([np.stack([v * t, 0.05 * v * t ** 2, 0.1 * v * t], -1) for v in (2.0, 6.0, 11.0)])
+    refs = np.stack([np.stack([v * t, 0.05 * v * t**2, 0.1 * v * t], -1) for v in (2.0, 6.0, 11.0)])
     states = np.zeros((3, S.size()))
     states[:, S.VELOCITY_X] = [1.0, 6.0, 12.0]
     batch = simulate_tracking(states, refs, 40)
     for i in range(3):
-        np.testing.assert_allclose(batch[i], simulate_tracking(states[i:i + 1], refs[i:i + 1], 40)[0])
+        np.testing.assert_allclose(batch[i], simulate_tracking(states[i : i + 1], refs[i : i + 1], 40)[0])

@@ -1,4 +1,5 @@
 """Dataset folders: our layout, nuPlan's layout with a separate maps root, and bad folders."""
+
 import pytest
 
 from lilo_common.dataset import load_split, maps_root, split_db_paths
@@ -25,8 +26,11 @@ def test_common_dataset_layout_and_scenario_map(dataset):
     assert [p.name for p in paths] == ['2021.06.01.10.00.00_log.db', '2021.06.01.11.00.00_log.db']
     refs = load_split(dataset, 'val14')
     assert [(r.scenario_type, r.log_name[-10:]) for r in refs] == [
-        ('changing_lane', '.00.00_log'), ('changing_lane', '.00.00_log'),
-        ('following_lane_with_lead', '.00.00_log'), ('following_lane_with_lead', '.00.00_log')]
+        ('changing_lane', '.00.00_log'),
+        ('changing_lane', '.00.00_log'),
+        ('following_lane_with_lead', '.00.00_log'),
+        ('following_lane_with_lead', '.00.00_log'),
+    ]
     assert len(load_split(dataset, 'val14', types=['changing_lane'], per_type=1)) == 1
     assert len(load_split(dataset, 'test14-hard', per_type=5)) == 2
     sc = load_scenario(refs[0], maps_root(dataset))
@@ -53,7 +57,7 @@ def test_common_dataset_bad_folders(dataset, tmp_path):
     with pytest.raises(DataError, match=r'splits/train: no such split folder.*test14-hard, val14'):
         split_db_paths(dataset, 'train')
     (dataset / 'splits' / 'empty').mkdir()
-    with pytest.raises(DataError, match='holds no .db'):
+    with pytest.raises(DataError, match=r'holds no \.db'):
         load_split(dataset, 'empty')
     with pytest.raises(DataError, match='no maps root'):
         maps_root(tmp_path, maps=tmp_path / 'nope')

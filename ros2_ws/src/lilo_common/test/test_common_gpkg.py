@@ -1,4 +1,5 @@
 """GeoPackage writer/reader: round trip, GDAL (pyogrio) reads our files, maps root + map loading, bad input."""
+
 import json
 import sqlite3
 import struct
@@ -18,7 +19,8 @@ from lilo_common.maps.map_data import LAYER_COLUMNS, Feature
 
 def test_common_gpkg_round_trip_identical(tmp_path, two_lane_map):
     two_lane_map.layers['crosswalks'].append(
-        Feature('41', shapely.MultiPolygon([shapely.box(0, 0, 1, 1), shapely.box(2, 2, 3, 3)]), {'note': 'x'}))
+        Feature('41', shapely.MultiPolygon([shapely.box(0, 0, 1, 1), shapely.box(2, 2, 3, 3)]), {'note': 'x'})
+    )
     path = write_gpkg(two_lane_map, tmp_path / 'us-test-town' / '1.0.0' / 'map.gpkg')
     back = read_gpkg(path)
     assert (back.name, back.version, back.meta) == ('us-test-town', '1.0.0', two_lane_map.meta)
@@ -43,8 +45,12 @@ def test_common_gpkg_round_trip_identical(tmp_path, two_lane_map):
 def test_common_gpkg_read_by_pyogrio(tmp_path, two_lane_map):
     path = write_gpkg(two_lane_map, tmp_path / 'map.gpkg')
     listed = {name: kind for name, kind in pyogrio.list_layers(path)}
-    for name, geom_type in (('lanes_polygons', 'Polygon'), ('baseline_paths', 'LineString'),
-                            ('lane_connectors', 'LineString'), ('lane_group_connectors', 'Polygon')):
+    for name, geom_type in (
+        ('lanes_polygons', 'Polygon'),
+        ('baseline_paths', 'LineString'),
+        ('lane_connectors', 'LineString'),
+        ('lane_group_connectors', 'Polygon'),
+    ):
         assert listed[name] == geom_type
     assert set(LAYER_COLUMNS) | {'meta'} <= set(listed)
     info = pyogrio.read_info(path, layer='lanes_polygons')
@@ -74,11 +80,11 @@ def test_common_gpkg_maps_root_and_cached_loading(tmp_path, two_lane_map):
     index = json.loads((root / MAPS_JSON).read_text())
     assert index == {'other-town': {'version': '2.0', 'layers': {}}, 'us-test-town': {'version': '1.0.0'}}
     api = get_map_api(root, 'us-test-town')
-    assert get_map_api(str(root), 'us-test-town') is api          # loaded once per process
+    assert get_map_api(str(root), 'us-test-town') is api  # loaded once per process
     assert api.edges_containing([[55, 1]]) == [['10']]
     with pytest.raises(DataError, match=r"unknown map 'us-nowhere'.*other-town, us-test-town"):
         get_map_api(root, 'us-nowhere')
-    with pytest.raises(DataError, match='map file not found'):   # listed in the json, no file on disk
+    with pytest.raises(DataError, match='map file not found'):  # listed in the json, no file on disk
         get_map_api(root, 'other-town')
 
 
@@ -136,6 +142,6 @@ def test_common_gpkg_layer_in_other_crs(tmp_path, two_lane_map, monkeypatch):
     x, y = to_utm.transform(-71.0 + 52e-5, 42.0 - 4.5e-5)
     assert np.min(np.hypot(*(shapely.get_coordinates(poly) - [x, y]).T)) < 1e-6
     assert shapely.equals_exact(back.layers['walkways'][0].geometry, two_lane_map.layers['walkways'][0].geometry, 0)
-    monkeypatch.setitem(sys.modules, 'pyproj', None)      # as on a machine without pyproj
+    monkeypatch.setitem(sys.modules, 'pyproj', None)  # as on a machine without pyproj
     with pytest.raises(DataError, match=f'{path}: layer crosswalks .*EPSG:4326.*needs pyproj'):
         read_gpkg(path)

@@ -1,4 +1,5 @@
 """MapAPI on the hand-built two-lane map of conftest.py: objects, lane graph and every spatial query."""
+
 import numpy as np
 import pytest
 
@@ -70,12 +71,10 @@ def test_common_map_api_is_in_layer_and_distance(api):
     np.testing.assert_array_equal(api.is_in_layer(pts, 'crosswalks'), [False, False, False, True, False])
     np.testing.assert_array_equal(api.is_in_layer(pts, 'intersections'), [False, False, False, True, True])
     np.testing.assert_array_equal(api.is_in_layer(pts, 'carpark_areas'), [False, True, False, False, False])
-    np.testing.assert_array_equal(api.is_in_layer(pts, 'roadblock_connectors'),
-                                  [False, False, False, True, False])
+    np.testing.assert_array_equal(api.is_in_layer(pts, 'roadblock_connectors'), [False, False, False, True, False])
     np.testing.assert_allclose(api.distance_to_layer(pts, 'drivable_area'), [0, 0, 16.5, 0, 0])
     np.testing.assert_allclose(api.distance_to_layer([[30, 0]], 'walkways'), [5.5])
-    np.testing.assert_allclose(api.distance_to_layer([[30, 0], [0, 0]], 'crosswalks'),
-                               [22.0, 52.0])
+    np.testing.assert_allclose(api.distance_to_layer([[30, 0], [0, 0]], 'crosswalks'), [22.0, 52.0])
     with pytest.raises(ValueError, match='unknown map layer'):
         api.is_in_layer(pts, 'lakes')
 

@@ -1,4 +1,5 @@
 """Log database: schema as in the reference, write -> discover -> load round trip, nuPlan's rules, bad input."""
+
 import sqlite3
 
 import numpy as np
@@ -14,38 +15,101 @@ from lilo_common.state import AgentType, TrafficLightStatus
 
 # Reference section 1.4 (nuPlan's minimal_db_test_utils DDL): table -> {column: declared type}.
 REFERENCE_SCHEMA = {
-    'log': {'token': 'BLOB', 'vehicle_name': 'VARCHAR(64)', 'date': 'VARCHAR(64)', 'timestamp': 'INTEGER',
-            'logfile': 'VARCHAR(64)', 'location': 'VARCHAR(64)', 'map_version': 'VARCHAR(64)'},
-    'ego_pose': {'token': 'BLOB', 'timestamp': 'INTEGER', **{c: 'FLOAT' for c in (
-        'x', 'y', 'z', 'qw', 'qx', 'qy', 'qz', 'vx', 'vy', 'vz', 'acceleration_x', 'acceleration_y',
-        'acceleration_z', 'angular_rate_x', 'angular_rate_y', 'angular_rate_z')}, 'epsg': 'INTEGER',
-        'log_token': 'BLOB'},
-    'lidar': {'token': 'BLOB', 'log_token': 'BLOB', 'channel': 'VARCHAR(64)', 'model': 'VARCHAR(64)',
-              'translation': 'BLOB', 'rotation': 'BLOB'},
-    'lidar_pc': {'token': 'BLOB', 'next_token': 'BLOB', 'prev_token': 'BLOB', 'ego_pose_token': 'BLOB',
-                 'lidar_token': 'BLOB', 'scene_token': 'BLOB', 'filename': 'VARCHAR(128)', 'timestamp': 'INTEGER'},
-    'lidar_box': {'token': 'BLOB', 'lidar_pc_token': 'BLOB', 'track_token': 'BLOB', 'next_token': 'BLOB',
-                  'prev_token': 'BLOB', **{c: 'FLOAT' for c in (
-                      'x', 'y', 'z', 'width', 'length', 'height', 'vx', 'vy', 'vz', 'yaw', 'confidence')}},
+    'log': {
+        'token': 'BLOB',
+        'vehicle_name': 'VARCHAR(64)',
+        'date': 'VARCHAR(64)',
+        'timestamp': 'INTEGER',
+        'logfile': 'VARCHAR(64)',
+        'location': 'VARCHAR(64)',
+        'map_version': 'VARCHAR(64)',
+    },
+    'ego_pose': {
+        'token': 'BLOB',
+        'timestamp': 'INTEGER',
+        **{
+            c: 'FLOAT'
+            for c in (
+                'x',
+                'y',
+                'z',
+                'qw',
+                'qx',
+                'qy',
+                'qz',
+                'vx',
+                'vy',
+                'vz',
+                'acceleration_x',
+                'acceleration_y',
+                'acceleration_z',
+                'angular_rate_x',
+                'angular_rate_y',
+                'angular_rate_z',
+            )
+        },
+        'epsg': 'INTEGER',
+        'log_token': 'BLOB',
+    },
+    'lidar': {
+        'token': 'BLOB',
+        'log_token': 'BLOB',
+        'channel': 'VARCHAR(64)',
+        'model': 'VARCHAR(64)',
+        'translation': 'BLOB',
+        'rotation': 'BLOB',
+    },
+    'lidar_pc': {
+        'token': 'BLOB',
+        'next_token': 'BLOB',
+        'prev_token': 'BLOB',
+        'ego_pose_token': 'BLOB',
+        'lidar_token': 'BLOB',
+        'scene_token': 'BLOB',
+        'filename': 'VARCHAR(128)',
+        'timestamp': 'INTEGER',
+    },
+    'lidar_box': {
+        'token': 'BLOB',
+        'lidar_pc_token': 'BLOB',
+        'track_token': 'BLOB',
+        'next_token': 'BLOB',
+        'prev_token': 'BLOB',
+        **{c: 'FLOAT' for c in ('x', 'y', 'z', 'width', 'length', 'height', 'vx', 'vy', 'vz', 'yaw', 'confidence')},
+    },
     'track': {'token': 'BLOB', 'category_token': 'BLOB', 'width': 'FLOAT', 'length': 'FLOAT', 'height': 'FLOAT'},
     'category': {'token': 'BLOB', 'name': 'VARCHAR(64)', 'description': 'TEXT'},
-    'scene': {'token': 'BLOB', 'log_token': 'BLOB', 'name': 'TEXT', 'goal_ego_pose_token': 'BLOB',
-              'roadblock_ids': 'TEXT'},
+    'scene': {
+        'token': 'BLOB',
+        'log_token': 'BLOB',
+        'name': 'TEXT',
+        'goal_ego_pose_token': 'BLOB',
+        'roadblock_ids': 'TEXT',
+    },
     'scenario_tag': {'token': 'BLOB', 'lidar_pc_token': 'BLOB', 'type': 'TEXT', 'agent_track_token': 'BLOB'},
-    'traffic_light_status': {'token': 'BLOB', 'lidar_pc_token': 'BLOB', 'lane_connector_id': 'INTEGER',
-                             'status': 'VARCHAR(8)'},
+    'traffic_light_status': {
+        'token': 'BLOB',
+        'lidar_pc_token': 'BLOB',
+        'lane_connector_id': 'INTEGER',
+        'status': 'VARCHAR(8)',
+    },
 }
 
-SCENE = 400       # frames per scene (20 s at 20 Hz)
+SCENE = 400  # frames per scene (20 s at 20 Hz)
 
 
 @pytest.fixture
 def log_db(tmp_path, make_small_log):
     """A 5-scene log; tags in every scene, only the middle scene (scene-0002, frames 800..1199) is valid."""
     log = make_small_log(tag_frames=(1000,))
-    log.tags += [ScenarioTag(1100, 'changing_lane'), ScenarioTag(1000, 'near_multiple_vehicles'),
-                 ScenarioTag(100, 'changing_lane'), ScenarioTag(500, 'changing_lane'),
-                 ScenarioTag(1300, 'changing_lane'), ScenarioTag(1700, 'changing_lane')]
+    log.tags += [
+        ScenarioTag(1100, 'changing_lane'),
+        ScenarioTag(1000, 'near_multiple_vehicles'),
+        ScenarioTag(100, 'changing_lane'),
+        ScenarioTag(500, 'changing_lane'),
+        ScenarioTag(1300, 'changing_lane'),
+        ScenarioTag(1700, 'changing_lane'),
+    ]
     return log, write_log(log, tmp_path / f'{log.log_name}.db')
 
 
@@ -55,16 +119,18 @@ def test_common_nuplan_db_schema_matches_reference(log_db):
     for table, columns in REFERENCE_SCHEMA.items():
         info = con.execute(f'PRAGMA table_info({table})').fetchall()
         assert {r[1]: r[2] for r in info} == columns, table
-        assert [r[1] for r in info if r[5]] == ['token'], table          # token is the primary key
-    assert con.execute("SELECT channel FROM lidar").fetchall() == [('MergedPointCloud',)]
+        assert [r[1] for r in info if r[5]] == ['token'], table  # token is the primary key
+    assert con.execute('SELECT channel FROM lidar').fetchall() == [('MergedPointCloud',)]
     tokens = con.execute('SELECT token FROM lidar_pc').fetchall()
     assert all(isinstance(t, bytes) and len(t) == 8 for (t,) in tokens)
     assert len({t for (t,) in tokens}) == len(tokens) == 5 * SCENE
     translation, rotation = con.execute('SELECT translation, rotation FROM lidar').fetchone()
-    assert translation.startswith(b'[') and rotation.startswith(b'[')     # JSON, not pickle
-    assert con.execute('PRAGMA journal_mode').fetchone() == ('delete',)   # one self-contained file
-    assert con.execute("SELECT COUNT(*) FROM sqlite_master WHERE type = 'index' AND tbl_name = 'lidar_box' "
-                       "AND sql LIKE '%lidar_pc_token%'").fetchone() == (1,)
+    assert translation.startswith(b'[') and rotation.startswith(b'[')  # JSON, not pickle
+    assert con.execute('PRAGMA journal_mode').fetchone() == ('delete',)  # one self-contained file
+    assert con.execute(
+        "SELECT COUNT(*) FROM sqlite_master WHERE type = 'index' AND tbl_name = 'lidar_box' "
+        "AND sql LIKE '%lidar_pc_token%'"
+    ).fetchone() == (1,)
     con.close()
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]
 
@@ -80,13 +146,15 @@ def test_common_nuplan_db_discovery_valid_scenes_and_filters(log_db, tmp_path, m
     refs = discover_scenarios([path])
     # tags outside scene-0002 (the first two and last two scenes) are no candidates
     assert [(r.scenario_type, r.timestamp_us) for r in refs] == [
-        ('changing_lane', int(log.timestamps_us[1100])), ('following_lane_with_lead', int(log.timestamps_us[1000])),
-        ('near_multiple_vehicles', int(log.timestamps_us[1000]))]
+        ('changing_lane', int(log.timestamps_us[1100])),
+        ('following_lane_with_lead', int(log.timestamps_us[1000])),
+        ('near_multiple_vehicles', int(log.timestamps_us[1000])),
+    ]
     assert all(r.log_name == log.log_name and r.map_name == 'us-test-town' and r.db_path == str(path) for r in refs)
     assert refs[1].token == refs[2].token
     assert [r.scenario_type for r in discover_scenarios([path], types=['changing_lane'])] == ['changing_lane']
     assert discover_scenarios([path], tokens=[refs[0].token]) == [refs[0]]
-    many = [refs[0].token] + [f'{i:016x}' for i in range(40_000)]    # more than SQLite's parameter limit
+    many = [refs[0].token] + [f'{i:016x}' for i in range(40_000)]  # more than SQLite's parameter limit
     assert discover_scenarios([path], tokens=many) == [refs[0]]
     assert discover_scenarios([path], types=[]) == []
     # per_type caps each type, keeping the first in the deterministic order
@@ -112,7 +180,11 @@ def test_common_nuplan_db_load_scenario_round_trip(log_db):
     np.testing.assert_array_equal(sc.timestamps_us, log.timestamps_us[frames])
     assert sc.time_us_at(0) == log.timestamps_us[940] and sc.token == ref.token
     assert (sc.scenario_type, sc.log_name, sc.map_name, sc.db_path) == (
-        'following_lane_with_lead', log.log_name, 'us-test-town', str(path))
+        'following_lane_with_lead',
+        log.log_name,
+        'us-test-town',
+        str(path),
+    )
     ego = np.array([[e.x, e.y, e.heading, e.vx, e.vy, e.ax, e.ay] for e in sc.ego_states])
     expected = log.ego[frames][:, [0, 1, 3, 4, 5, 6, 7]]
     np.testing.assert_array_equal(ego[:, [0, 1, 3, 4, 5, 6]], expected[:, [0, 1, 3, 4, 5, 6]])
@@ -128,8 +200,9 @@ def test_common_nuplan_db_load_scenario_round_trip(log_db):
         is_cone = rows[:, 1] == 2
         np.testing.assert_array_equal(objs.velocity[~is_cone], rows[~is_cone][:, [6, 7]])
         assert np.all(objs.velocity[is_cone] == 0.0)
-        assert list(objs.types) == [[AgentType.VEHICLE, AgentType.PEDESTRIAN, AgentType.TRAFFIC_CONE][int(t)]
-                                    for t in rows[:, 1]]
+        assert list(objs.types) == [
+            [AgentType.VEHICLE, AgentType.PEDESTRIAN, AgentType.TRAFFIC_CONE][int(t)] for t in rows[:, 1]
+        ]
         assert len(set(objs.tokens)) == len(objs)
         lights = {str(c): TrafficLightStatus.from_string(s) for fr, c, s in log.traffic_lights if fr == f}
         assert sc.traffic_lights[k] == lights
@@ -161,7 +234,7 @@ def test_common_nuplan_db_bad_inputs(tmp_path, log_db):
     with pytest.raises(DataError, match=f'{garbage}: not a SQLite log database'):
         LogReader(garbage)
     truncated = tmp_path / 'truncated.db'
-    truncated.write_bytes(good.read_bytes()[:len(good.read_bytes()) // 3])
+    truncated.write_bytes(good.read_bytes()[: len(good.read_bytes()) // 3])
     with pytest.raises(DataError, match=f'{truncated}'):
         load_scenario(discover_scenarios([truncated])[0], None)
     no_table = tmp_path / 'no_table.db'

@@ -5,6 +5,7 @@ renamed) and loaded with ``torch.load(..., weights_only=True)``. Loading refuses
 :class:`ConfigError`, a checkpoint whose schema version differs from the code's, whose stored config the
 code cannot parse, or whose weights do not fit the model that config describes.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -57,8 +58,10 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
     """Load a checkpoint (the packaged default when ``path`` is None) into an eval-mode model."""
     path = Path(path) if path is not None else default_checkpoint_path()
     if not path.is_file():
-        raise DataError(f'encoder checkpoint {path} does not exist'
-                        + (' (train one with `lilo encoder train`)' if path == default_checkpoint_path() else ''))
+        raise DataError(
+            f'encoder checkpoint {path} does not exist'
+            + (' (train one with `lilo encoder train`)' if path == default_checkpoint_path() else '')
+        )
     try:
         blob = torch.load(path, map_location='cpu', weights_only=True)
     except Exception as err:  # torch raises several types for corrupt or unsafe files
@@ -67,8 +70,10 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
         raise DataError(f'encoder checkpoint {path} is not a LiloDriver encoder checkpoint')
     version = blob.get('schema_version')
     if version != SCHEMA_VERSION:
-        raise ConfigError(f'encoder checkpoint {path} has schema_version {version!r}, the code expects '
-                          f'{SCHEMA_VERSION}; retrain it with `lilo encoder train`')
+        raise ConfigError(
+            f'encoder checkpoint {path} has schema_version {version!r}, the code expects '
+            f'{SCHEMA_VERSION}; retrain it with `lilo encoder train`'
+        )
     config = EncoderConfig.from_dict(blob.get('config'), source=f'encoder checkpoint {path}')
     perception = PerceptionConfig.from_dict(blob.get('perception'), source=f'encoder checkpoint {path}')
     classes = list(blob.get('classes') or [])
@@ -76,8 +81,11 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
     try:
         model.load_state_dict(blob['state_dict'], strict=True)
     except RuntimeError as err:
-        raise ConfigError(f'encoder checkpoint {path}: weights do not match the model its config describes: '
-                          f'{str(err).splitlines()[0]}') from err
+        raise ConfigError(
+            f'encoder checkpoint {path}: weights do not match the model its config describes: '
+            f'{str(err).splitlines()[0]}'
+        ) from err
     model.eval()
-    return EncoderCheckpoint(model, config, perception, classes, list(blob.get('excluded_types') or []),
-                             dict(blob.get('metrics') or {}))
+    return EncoderCheckpoint(
+        model, config, perception, classes, list(blob.get('excluded_types') or []), dict(blob.get('metrics') or {})
+    )

@@ -5,6 +5,7 @@ Each section is a frozen dataclass; unknown or missing keys and bad values raise
 ``SCHEMA_VERSION`` is the version of the checkpoint layout and of the model section's meaning; bump it
 whenever the model code changes in a way that old weights no longer fit.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
@@ -54,8 +55,7 @@ class ModelConfig:
     dropout: float = 0.1
 
     def __post_init__(self):
-        _positive(self, 'd_model', 'embed_dim', 'lstm_hidden', 'polyline_hidden', 'num_layers', 'num_heads',
-                  'ff_dim')
+        _positive(self, 'd_model', 'embed_dim', 'lstm_hidden', 'polyline_hidden', 'num_layers', 'num_heads', 'ff_dim')
         if self.d_model % self.num_heads:
             raise ValueError(f'd_model ({self.d_model}) must be divisible by num_heads ({self.num_heads})')
         if not 0.0 <= self.dropout < 1.0:
@@ -65,8 +65,9 @@ class ModelConfig:
 @dataclass(frozen=True)
 class LossConfig:
     #: Keys added after the first checkpoints; absent (older checkpoint or YAML) means the default, i.e. off.
-    OPTIONAL_KEYS: ClassVar[frozenset] = frozenset({'contrastive_weight', 'contrastive_temperature',
-                                                    'contrastive_drop'})
+    OPTIONAL_KEYS: ClassVar[frozenset] = frozenset(
+        {'contrastive_weight', 'contrastive_temperature', 'contrastive_drop'}
+    )
     lambda_cls: float = 0.5
     margin_pos: float = 0.1
     margin_neg: float = 1.0
@@ -77,8 +78,10 @@ class LossConfig:
 
     def __post_init__(self):
         if self.lambda_cls < 0 or self.aux_weight < 0 or self.contrastive_weight < 0:
-            raise ValueError(f'lambda_cls, aux_weight and contrastive_weight must be >= 0, got '
-                             f'{self.lambda_cls}, {self.aux_weight}, {self.contrastive_weight}')
+            raise ValueError(
+                f'lambda_cls, aux_weight and contrastive_weight must be >= 0, got '
+                f'{self.lambda_cls}, {self.aux_weight}, {self.contrastive_weight}'
+            )
         _positive(self, 'contrastive_temperature')
         if not 0.0 <= self.contrastive_drop < 1.0:
             raise ValueError(f'contrastive_drop must be in [0, 1), got {self.contrastive_drop}')
@@ -148,19 +151,25 @@ class EncoderConfig:
         return d
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = 'encoder config') -> 'EncoderConfig':
+    def from_dict(cls, data: dict, source: str = 'encoder config') -> EncoderConfig:
         if not isinstance(data, dict):
             raise ConfigError(f'{source}: expected a mapping, got {type(data).__name__}')
-        sections = {'model': ModelConfig, 'loss': LossConfig, 'features': FeatureConfig,
-                    'training': TrainingConfig, 'evaluation': EvaluationConfig}
+        sections = {
+            'model': ModelConfig,
+            'loss': LossConfig,
+            'features': FeatureConfig,
+            'training': TrainingConfig,
+            'evaluation': EvaluationConfig,
+        }
         known = set(sections) | {'scenario_types', 'lifelong_types', 'schema_version'}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(f'{source}: unknown key(s) {", ".join(unknown)}')
         version = data.get('schema_version')
         if version != SCHEMA_VERSION:
-            raise ConfigError(f'{source}: schema_version {version!r} does not match the code '
-                              f'(expected {SCHEMA_VERSION})')
+            raise ConfigError(
+                f'{source}: schema_version {version!r} does not match the code (expected {SCHEMA_VERSION})'
+            )
         types = data.get('scenario_types')
         if not isinstance(types, list) or not types or len(set(types)) != len(types):
             raise ConfigError(f'{source}: scenario_types must be a non-empty list of distinct names')

@@ -11,14 +11,19 @@ The augmented view drops a random share of the valid agent and map rows (whole r
 zeroed, exactly like padding) and runs with a fresh dropout draw; the ego history is never dropped.
 Randomness comes from torch's global generator, which training seeds.
 """
+
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 
 #: Row-masked tensors of the augmented view: (array key, mask key).
-DROPPABLE = (('agents', 'agents_mask'), ('lanes', 'lanes_mask'), ('crosswalks', 'crosswalks_mask'),
-             ('route_lanes', 'route_lanes_mask'))
+DROPPABLE = (
+    ('agents', 'agents_mask'),
+    ('lanes', 'lanes_mask'),
+    ('crosswalks', 'crosswalks_mask'),
+    ('route_lanes', 'route_lanes_mask'),
+)
 
 
 def drop_rows(batch: dict[str, torch.Tensor], rate: float) -> dict[str, torch.Tensor]:
@@ -26,7 +31,7 @@ def drop_rows(batch: dict[str, torch.Tensor], rate: float) -> dict[str, torch.Te
     out = dict(batch)
     for key, mkey in DROPPABLE:
         mask = batch[mkey]
-        keep = torch.rand(mask.shape[:2]) >= rate                       # (B, rows)
+        keep = torch.rand(mask.shape[:2]) >= rate  # (B, rows)
         new_mask = mask & keep[:, :, None]
         out[mkey] = new_mask
         out[key] = batch[key] * new_mask[..., None].to(batch[key].dtype)

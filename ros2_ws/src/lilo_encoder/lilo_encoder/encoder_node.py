@@ -3,6 +3,7 @@
 A thin adapter around :class:`lilo_encoder.inference.SceneEmbedder`, loaded from the ``checkpoint``
 parameter. The checkpoint's perception config must match the tensors it receives (shapes are checked).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -35,12 +36,15 @@ class EncoderNode(LiloNode):
         path = Path(self.params.checkpoint) if self.params.checkpoint else default_checkpoint_path()
         self.embedder = SceneEmbedder(path, threads=self.params.threads)
         self.checkpoint_hash = file_hash(path)
-        self.pub = host.create_publisher(topics.SCENE_EMBEDDING.name, topics.SCENE_EMBEDDING.msgtype,
-                                         topics.SCENE_EMBEDDING.qos)
-        host.create_subscription(topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype, self.on_tensors,
-                                 topics.SCENE_TENSORS.qos)
-        self.log.info('encoder checkpoint %s (%s), %d classes', path, self.checkpoint_hash,
-                      len(self.embedder.ckpt.classes))
+        self.pub = host.create_publisher(
+            topics.SCENE_EMBEDDING.name, topics.SCENE_EMBEDDING.msgtype, topics.SCENE_EMBEDDING.qos
+        )
+        host.create_subscription(
+            topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype, self.on_tensors, topics.SCENE_TENSORS.qos
+        )
+        self.log.info(
+            'encoder checkpoint %s (%s), %d classes', path, self.checkpoint_hash, len(self.embedder.ckpt.classes)
+        )
 
     def on_tensors(self, msg) -> None:
         data = codecs.msg_to_scene_tensors(msg)
@@ -49,11 +53,21 @@ class EncoderNode(LiloNode):
             embedding, probs = self.embedder.embed_batch(batch)
         except (RuntimeError, TypeError, ValueError) as err:
             raise DataError(f'scene tensors at {data.time_us} do not fit the encoder checkpoint: {err}') from err
-        self.pub.publish(codecs.embedding_to_msg(codecs.EmbeddingData(
-            data.scenario_token, data.time_us, embedding[0], list(self.embedder.ckpt.classes), probs[0],
-            self.checkpoint_hash)))
+        self.pub.publish(
+            codecs.embedding_to_msg(
+                codecs.EmbeddingData(
+                    data.scenario_token,
+                    data.time_us,
+                    embedding[0],
+                    list(self.embedder.ckpt.classes),
+                    probs[0],
+                    self.checkpoint_hash,
+                )
+            )
+        )
 
 
 def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
+
     return main_for(EncoderNode, args)

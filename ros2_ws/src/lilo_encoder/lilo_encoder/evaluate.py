@@ -13,6 +13,7 @@ Definitions (also in docs/encoder.md):
   frames that fall in a cluster it dominates (own_cluster_fraction), its cosine silhouette, and the ARI
   over the focus frames alone.
 """
+
 from __future__ import annotations
 
 import json
@@ -86,9 +87,12 @@ def cluster_scores(labels: np.ndarray, clusters: np.ndarray) -> tuple[dict, dict
         names, counts = np.unique(labels[clusters == c], return_counts=True)
         majority[c] = names[np.argmax(counts)]
     own = np.array([not n and majority[c] == t for t, c, n in zip(labels, clusters, noise)])
-    scores = {'dbscan_ari': float(adjusted_rand_score(labels, clusters)), 'noise_fraction': float(noise.mean()),
-              'n_clusters': len(majority),
-              'dbscan_purity': float(own[~noise].mean()) if (~noise).any() else 0.0}
+    scores = {
+        'dbscan_ari': float(adjusted_rand_score(labels, clusters)),
+        'noise_fraction': float(noise.mean()),
+        'n_clusters': len(majority),
+        'dbscan_purity': float(own[~noise].mean()) if (~noise).any() else 0.0,
+    }
     return scores, majority
 
 
@@ -101,19 +105,22 @@ def evaluate(ckpt: EncoderCheckpoint, features: FeatureSet, focus_types=()) -> t
     pred = np.array(ckpt.classes)[np.argmax(probs, axis=1)]
     per_type = {t: float(np.mean(pred[labels == t] == t)) for t in ckpt.classes if (labels == t).any()}
     metrics: dict = {
-        'n_frames': int(len(labels)), 'n_scenarios': int(len(set(features.tokens.tolist()))),
+        'n_frames': int(len(labels)),
+        'n_scenarios': int(len(set(features.tokens.tolist()))),
         'accuracy': float(np.mean(pred[known] == labels[known])) if known.any() else float('nan'),
         'per_type_accuracy': per_type,
     }
     its = sorted(set(features.iterations.tolist()))
     metrics['accuracy_by_iteration'] = {
         str(i): float(np.mean(pred[known & (features.iterations == i)] == labels[known & (features.iterations == i)]))
-        for i in its if (known & (features.iterations == i)).any()}
+        for i in its
+        if (known & (features.iterations == i)).any()
+    }
     knn = knn_predict(emb, labels, features.tokens.astype(str), ev.knn_k)
     metrics['knn_accuracy'] = float(np.mean(knn == labels))
     clusters, eps = cluster(emb, ev.dbscan_eps, ev.dbscan_min_samples)
     scores, majority = cluster_scores(labels, clusters)
-    metrics.update(scores, dbscan_eps=eps, dbscan_eps_cosine=eps ** 2 / 2.0)
+    metrics.update(scores, dbscan_eps=eps, dbscan_eps_cosine=eps**2 / 2.0)
     sil = silhouette_samples(emb, labels, metric='cosine') if len(set(labels.tolist())) > 1 else np.zeros(len(labels))
     focus = [t for t in (focus_types or ckpt.excluded_types) if (labels == t).any()]
     if focus:
@@ -123,10 +130,14 @@ def evaluate(ckpt: EncoderCheckpoint, features: FeatureSet, focus_types=()) -> t
         for t in focus:
             m = labels == t
             own = np.array([not n and majority.get(c) == t for c, n in zip(clusters[m], noise[m])])
-            rows[t] = {'frames': int(m.sum()), 'knn_accuracy': float(np.mean(knn[m] == t)),
-                       'own_cluster_fraction': float(own.mean()), 'noise_fraction': float(noise[m].mean()),
-                       'silhouette': float(sil[m].mean()),
-                       'predicted_as': _top_counts(pred[m])}
+            rows[t] = {
+                'frames': int(m.sum()),
+                'knn_accuracy': float(np.mean(knn[m] == t)),
+                'own_cluster_fraction': float(own.mean()),
+                'noise_fraction': float(noise[m].mean()),
+                'silhouette': float(sil[m].mean()),
+                'predicted_as': _top_counts(pred[m]),
+            }
         metrics['focus'] = {
             'types': focus,
             'knn_accuracy': float(np.mean(knn[fmask] == labels[fmask])),
@@ -148,16 +159,20 @@ def _top_counts(values: np.ndarray, n: int = 3) -> dict:
 def projection_plot(arrays: dict, path: Path, method: str = 'pca', title: str = '', seed: int = 0) -> None:
     """2-D projection of the embeddings coloured by type (focus types as stars), and the DBSCAN clusters."""
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     emb, labels, clusters, focus = arrays['emb'], arrays['labels'], arrays['clusters'], arrays['focus']
     if method == 'tsne':
         from sklearn.manifold import TSNE
-        xy = TSNE(n_components=2, init='pca', random_state=seed,
-                  perplexity=min(30.0, max(5.0, len(emb) / 10))).fit_transform(emb)
+
+        xy = TSNE(
+            n_components=2, init='pca', random_state=seed, perplexity=min(30.0, max(5.0, len(emb) / 10))
+        ).fit_transform(emb)
     else:
         from sklearn.decomposition import PCA
+
         xy = PCA(n_components=2, random_state=seed).fit_transform(emb)
     fig, axes = plt.subplots(1, 2, figsize=(16, 7))
     types = sorted(set(labels.tolist()))
@@ -165,9 +180,17 @@ def projection_plot(arrays: dict, path: Path, method: str = 'pca', title: str = 
     for i, t in enumerate(types):
         m = labels == t
         star = t in focus
-        axes[0].scatter(xy[m, 0], xy[m, 1], s=40 if star else 10, marker='*' if star else 'o',
-                        color=cmap(i % 20), label=t + (' (unseen)' if star else ''), alpha=0.8,
-                        edgecolors='k' if star else 'none', linewidths=0.3)
+        axes[0].scatter(
+            xy[m, 0],
+            xy[m, 1],
+            s=40 if star else 10,
+            marker='*' if star else 'o',
+            color=cmap(i % 20),
+            label=t + (' (unseen)' if star else ''),
+            alpha=0.8,
+            edgecolors='k' if star else 'none',
+            linewidths=0.3,
+        )
     axes[0].legend(fontsize=7, loc='best', markerscale=1.5)
     axes[0].set_title(f'embeddings by scenario type ({method.upper()})')
     noise = clusters < 0
@@ -185,37 +208,67 @@ def projection_plot(arrays: dict, path: Path, method: str = 'pca', title: str = 
 
 
 def format_report(metrics: dict, ckpt_path: str, data: str) -> str:
-    lines = ['# Scene-encoder evaluation', '', f'- checkpoint: `{ckpt_path}`', f'- data: `{data}`',
-             f'- frames: {metrics["n_frames"]} from {metrics["n_scenarios"]} scenarios', '',
-             '| measure | value |', '|---|---|']
-    for k in ('accuracy', 'knn_accuracy', 'dbscan_ari', 'dbscan_purity', 'noise_fraction', 'n_clusters',
-              'dbscan_eps', 'silhouette'):
+    lines = [
+        '# Scene-encoder evaluation',
+        '',
+        f'- checkpoint: `{ckpt_path}`',
+        f'- data: `{data}`',
+        f'- frames: {metrics["n_frames"]} from {metrics["n_scenarios"]} scenarios',
+        '',
+        '| measure | value |',
+        '|---|---|',
+    ]
+    for k in (
+        'accuracy',
+        'knn_accuracy',
+        'dbscan_ari',
+        'dbscan_purity',
+        'noise_fraction',
+        'n_clusters',
+        'dbscan_eps',
+        'silhouette',
+    ):
         v = metrics[k]
         lines.append(f'| {k} | {v:.3f} |' if isinstance(v, float) else f'| {k} | {v} |')
     lines += ['', '| type | top-1 accuracy |', '|---|---|']
     lines += [f'| {t} | {a:.3f} |' for t, a in metrics['per_type_accuracy'].items()]
     if 'focus' in metrics:
         f = metrics['focus']
-        lines += ['', f'## Types not trained on: {", ".join(f["types"])}', '',
-                  f'kNN accuracy {f["knn_accuracy"]:.3f}, ARI among them {f["dbscan_ari"]:.3f}, '
-                  f'own-cluster fraction {f["own_cluster_fraction"]:.3f}, silhouette {f["silhouette"]:.3f}', '',
-                  '| type | frames | kNN acc | own cluster | noise | silhouette | head predicts |',
-                  '|---|---|---|---|---|---|---|']
+        lines += [
+            '',
+            f'## Types not trained on: {", ".join(f["types"])}',
+            '',
+            f'kNN accuracy {f["knn_accuracy"]:.3f}, ARI among them {f["dbscan_ari"]:.3f}, '
+            f'own-cluster fraction {f["own_cluster_fraction"]:.3f}, silhouette {f["silhouette"]:.3f}',
+            '',
+            '| type | frames | kNN acc | own cluster | noise | silhouette | head predicts |',
+            '|---|---|---|---|---|---|---|',
+        ]
         for t, r in f['per_type'].items():
-            lines.append(f'| {t} | {r["frames"]} | {r["knn_accuracy"]:.3f} | {r["own_cluster_fraction"]:.3f} | '
-                         f'{r["noise_fraction"]:.3f} | {r["silhouette"]:.3f} | '
-                         f'{", ".join(f"{k} ({v})" for k, v in r["predicted_as"].items())} |')
+            lines.append(
+                f'| {t} | {r["frames"]} | {r["knn_accuracy"]:.3f} | {r["own_cluster_fraction"]:.3f} | '
+                f'{r["noise_fraction"]:.3f} | {r["silhouette"]:.3f} | '
+                f'{", ".join(f"{k} ({v})" for k, v in r["predicted_as"].items())} |'
+            )
     return '\n'.join(lines) + '\n'
 
 
-def evaluate_from_dataset(data_dir: Path, ckpt: Path | None = None, split: str = 'val14',
-                          per_type: int | None = None, report_dir: Path | None = None, as_json: bool = False,
-                          cache_dir: Path | None = None, focus_types=()) -> dict:
+def evaluate_from_dataset(
+    data_dir: Path,
+    ckpt: Path | None = None,
+    split: str = 'val14',
+    per_type: int | None = None,
+    report_dir: Path | None = None,
+    as_json: bool = False,
+    cache_dir: Path | None = None,
+    focus_types=(),
+) -> dict:
     """`lilo encoder eval`: embed a split, print (and write) the report; the JSON line comes last."""
     loaded = load_checkpoint(ckpt)
     torch.set_num_threads(loaded.config.training.threads)
-    features = load_or_extract(data_dir, split, loaded.perception, loaded.config.features.iterations,
-                               per_type=per_type, cache_dir=cache_dir)
+    features = load_or_extract(
+        data_dir, split, loaded.perception, loaded.config.features.iterations, per_type=per_type, cache_dir=cache_dir
+    )
     if len(features) < 2:
         raise DataError(f'{data_dir} split {split}: need at least 2 frames to evaluate, got {len(features)}')
     metrics, arrays = evaluate(loaded, features, focus_types)
@@ -226,8 +279,13 @@ def evaluate_from_dataset(data_dir: Path, ckpt: Path | None = None, split: str =
         report_dir.mkdir(parents=True, exist_ok=True)
         (report_dir / 'report.md').write_text(report)
         (report_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
-        projection_plot(arrays, report_dir / 'embeddings.png', loaded.config.evaluation.projection,
-                        title=f'{ckpt_name} on {split}', seed=loaded.config.training.seed)
+        projection_plot(
+            arrays,
+            report_dir / 'embeddings.png',
+            loaded.config.evaluation.projection,
+            title=f'{ckpt_name} on {split}',
+            seed=loaded.config.training.seed,
+        )
     print(report)
     if as_json:
         print(json.dumps(metrics, sort_keys=True))

@@ -2,6 +2,7 @@
 
 This is what the encoder node wraps: ``SceneEmbedder(path).embed(scene_tensors)``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -14,6 +14,7 @@ Optional (``aux_weight > 0``, off in the paper's loss): a mean-squared error tha
 the normalised z to read back label-free scene statistics (:mod:`lilo_encoder.scene_statistics`), so
 that factors no trained class needs stay in the embedding for types it has not seen.
 """
+
 from __future__ import annotations
 
 import torch
@@ -27,8 +28,9 @@ def prototype_distances(z: torch.Tensor, prototypes: torch.Tensor) -> torch.Tens
     return 1.0 - F.normalize(z, dim=-1) @ F.normalize(prototypes, dim=-1).T
 
 
-def prototype_loss(z: torch.Tensor, prototypes: torch.Tensor, labels: torch.Tensor, margin_pos: float,
-                   margin_neg: float) -> torch.Tensor:
+def prototype_loss(
+    z: torch.Tensor, prototypes: torch.Tensor, labels: torch.Tensor, margin_pos: float, margin_neg: float
+) -> torch.Tensor:
     d = prototype_distances(z, prototypes)
     y = F.one_hot(labels, prototypes.shape[0]).to(d.dtype)
     pos = (y * torch.clamp(d - margin_pos, min=0.0)).sum(dim=1)
@@ -36,9 +38,14 @@ def prototype_loss(z: torch.Tensor, prototypes: torch.Tensor, labels: torch.Tens
     return (pos + neg).mean()
 
 
-def total_loss(z: torch.Tensor, logits: torch.Tensor, prototypes: torch.Tensor, labels: torch.Tensor,
-               cfg: LossConfig, aux: tuple[torch.Tensor, torch.Tensor] | None = None
-               ) -> tuple[torch.Tensor, dict[str, float]]:
+def total_loss(
+    z: torch.Tensor,
+    logits: torch.Tensor,
+    prototypes: torch.Tensor,
+    labels: torch.Tensor,
+    cfg: LossConfig,
+    aux: tuple[torch.Tensor, torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, dict[str, float]]:
     """L = L_PRO + lambda * L_CLS (+ aux_weight * MSE(aux prediction, scene statistics) when ``aux`` is given)."""
     l_pro = prototype_loss(z, prototypes, labels, cfg.margin_pos, cfg.margin_neg)
     l_cls = F.cross_entropy(logits, labels)

@@ -7,14 +7,29 @@ small head to read these generic factors back from the normalised embedding keep
 using any label. Every statistic is computed from the perception tensors of the batch itself and scaled
 to order one.
 """
+
 from __future__ import annotations
 
 import torch
 
 #: Names of the columns of :func:`scene_statistics` (documented in docs/encoder.md).
-STATISTICS = ('ego_speed', 'ego_accel', 'ego_lat_accel', 'ego_yaw_rate', 'ego_lateral_shift',
-              'vehicles_30m', 'pedestrians_30m', 'stopped_vehicles_30m', 'pedestrian_crosswalk_gap',
-              'lead_gap', 'lead_speed_delta', 'route_offset', 'longest_vehicle', 'crosswalks', 'red_lanes')
+STATISTICS = (
+    'ego_speed',
+    'ego_accel',
+    'ego_lat_accel',
+    'ego_yaw_rate',
+    'ego_lateral_shift',
+    'vehicles_30m',
+    'pedestrians_30m',
+    'stopped_vehicles_30m',
+    'pedestrian_crosswalk_gap',
+    'lead_gap',
+    'lead_speed_delta',
+    'route_offset',
+    'longest_vehicle',
+    'crosswalks',
+    'red_lanes',
+)
 
 
 @torch.no_grad()
@@ -22,7 +37,7 @@ def scene_statistics(batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """(B, len(STATISTICS)) statistics of each scene, from the ego-frame perception tensors."""
     ego = batch['ego'][:, -1]
     speed = torch.hypot(ego[:, 3], ego[:, 4])
-    now = batch['agents'][:, :, -1]                             # (B, N, 11)
+    now = batch['agents'][:, :, -1]  # (B, N, 11)
     valid = batch['agents_mask'][:, :, -1]
     dist = torch.hypot(now[..., 0], now[..., 1])
     near = valid & (dist <= 30.0)
@@ -32,9 +47,9 @@ def scene_statistics(batch: dict[str, torch.Tensor]) -> torch.Tensor:
     def count(m: torch.Tensor) -> torch.Tensor:
         return torch.log1p(m.float().sum(dim=1))
 
-    cw = batch['crosswalks'][..., :2].flatten(1, 2)             # (B, K*P, 2)
+    cw = batch['crosswalks'][..., :2].flatten(1, 2)  # (B, K*P, 2)
     cw_ok = batch['crosswalks_mask'].flatten(1, 2)
-    gap = torch.cdist(now[..., :2], cw)                          # (B, N, K*P)
+    gap = torch.cdist(now[..., :2], cw)  # (B, N, K*P)
     gap = gap.masked_fill(~(valid & ped)[..., None] | ~cw_ok[:, None, :], 20.0)
     ped_cw = gap.flatten(1).amin(dim=1).clamp(max=20.0) / 20.0
 
@@ -52,9 +67,23 @@ def scene_statistics(batch: dict[str, torch.Tensor]) -> torch.Tensor:
     length = (now[..., 6] * (near & veh)).amax(dim=1)
     lane_rows = batch['lanes_mask'].any(dim=-1)
     red = (batch['lanes'][:, :, 0, 5] > 0.5) & lane_rows
-    return torch.stack([
-        speed / 10.0, ego[:, 5] / 3.0, ego[:, 6] / 3.0, ego[:, 7], batch['ego'][:, 0, 1] / 5.0,
-        count(near & veh), count(near & ped), count(near & veh & (a_speed < 0.5)), ped_cw,
-        lead_gap / 60.0, lead_dv / 10.0, offset / 5.0, length / 10.0,
-        batch['crosswalks_mask'].any(dim=-1).float().sum(dim=1) / 5.0, red.float().sum(dim=1) / 10.0,
-    ], dim=1)
+    return torch.stack(
+        [
+            speed / 10.0,
+            ego[:, 5] / 3.0,
+            ego[:, 6] / 3.0,
+            ego[:, 7],
+            batch['ego'][:, 0, 1] / 5.0,
+            count(near & veh),
+            count(near & ped),
+            count(near & veh & (a_speed < 0.5)),
+            ped_cw,
+            lead_gap / 60.0,
+            lead_dv / 10.0,
+            offset / 5.0,
+            length / 10.0,
+            batch['crosswalks_mask'].any(dim=-1).float().sum(dim=1) / 5.0,
+            red.float().sum(dim=1) / 10.0,
+        ],
+        dim=1,
+    )

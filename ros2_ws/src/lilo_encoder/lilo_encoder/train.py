@@ -3,6 +3,7 @@
 The validation split holds out whole scenarios (all frames of a scenario on one side), stratified by type,
 so that early stopping never sees a near-copy of a training frame.
 """
+
 from __future__ import annotations
 
 import copy
@@ -22,7 +23,8 @@ from lilo_encoder.features import FeatureSet, load_or_extract
 from lilo_encoder.loss import total_loss
 from lilo_encoder.model import SceneEncoder
 from lilo_encoder.scene_statistics import scene_statistics
-from lilo_perception.config import PerceptionConfig, load_config as load_perception_config
+from lilo_perception.config import PerceptionConfig
+from lilo_perception.config import load_config as load_perception_config
 
 
 def seed_everything(seed: int) -> np.random.Generator:
@@ -30,8 +32,9 @@ def seed_everything(seed: int) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-def split_by_scenario(tokens: np.ndarray, labels: np.ndarray, fraction: float,
-                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def split_by_scenario(
+    tokens: np.ndarray, labels: np.ndarray, fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Row indices (train, held out): per type, ``fraction`` of its scenarios (at least one if it has two)."""
     held = []
     for t in sorted(set(labels.tolist())):
@@ -77,8 +80,9 @@ def train_step(model: SceneEncoder, batch: dict, labels: torch.Tensor, optimizer
 
 
 @torch.inference_mode()
-def evaluate_loss(model: SceneEncoder, features: FeatureSet, labels: np.ndarray, config: EncoderConfig,
-                  batch_size: int = 256) -> dict:
+def evaluate_loss(
+    model: SceneEncoder, features: FeatureSet, labels: np.ndarray, config: EncoderConfig, batch_size: int = 256
+) -> dict:
     model.eval()
     total, correct, n = 0.0, 0, len(features)
     for start in range(0, n, batch_size):
@@ -90,8 +94,9 @@ def evaluate_loss(model: SceneEncoder, features: FeatureSet, labels: np.ndarray,
     return {'loss': total / max(n, 1), 'accuracy': correct / max(n, 1)}
 
 
-def train_model(features: FeatureSet, classes: list[str], config: EncoderConfig,
-                progress: bool = True) -> tuple[SceneEncoder, dict]:
+def train_model(
+    features: FeatureSet, classes: list[str], config: EncoderConfig, progress: bool = True
+) -> tuple[SceneEncoder, dict]:
     """Train on ``features`` (all rows' labels must be in ``classes``); returns the best model by val loss."""
     tc = config.training
     torch.set_num_threads(tc.threads)
@@ -111,7 +116,7 @@ def train_model(features: FeatureSet, classes: list[str], config: EncoderConfig,
         order = train_idx[rng.permutation(len(train_idx))]
         sums: dict[str, float] = {}
         for start in range(0, len(order), tc.batch_size):
-            idx = np.sort(order[start:start + tc.batch_size])
+            idx = np.sort(order[start : start + tc.batch_size])
             parts = train_step(model, features.batch(idx), torch.from_numpy(y_all[idx]), optimizer, config)
             for k, v in parts.items():
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
@@ -122,8 +127,11 @@ def train_model(features: FeatureSet, classes: list[str], config: EncoderConfig,
             row.update(val_loss=v['loss'], val_accuracy=v['accuracy'])
         history.append(row)
         score = row.get('val_loss', row['loss'])
-        bar.set_postfix(loss=f'{row["loss"]:.3f}', val_loss=f'{row.get("val_loss", float("nan")):.3f}',
-                        val_acc=f'{row.get("val_accuracy", float("nan")):.3f}')
+        bar.set_postfix(
+            loss=f'{row["loss"]:.3f}',
+            val_loss=f'{row.get("val_loss", float("nan")):.3f}',
+            val_acc=f'{row.get("val_accuracy", float("nan")):.3f}',
+        )
         if score < best - 1e-4:
             best, best_state, stale = score, copy.deepcopy(model.state_dict()), 0
         else:
@@ -133,13 +141,26 @@ def train_model(features: FeatureSet, classes: list[str], config: EncoderConfig,
     model.load_state_dict(best_state)
     model.eval()
     best_row = min(history, key=lambda r: r.get('val_loss', r['loss']))
-    return model, {'history': history, 'best': best_row, 'train_rows': int(len(train_idx)),
-                   'val_rows': int(len(val_idx))}
+    return model, {
+        'history': history,
+        'best': best_row,
+        'train_rows': int(len(train_idx)),
+        'val_rows': int(len(val_idx)),
+    }
 
 
-def train_from_dataset(data_dir: Path, out: Path, split: str = 'train', exclude_types=(), epochs: int | None = None,
-                       per_type: int | None = None, config_path: Path | None = None, seed: int | None = None,
-                       cache_dir: Path | None = None, perception: PerceptionConfig | None = None) -> dict:
+def train_from_dataset(
+    data_dir: Path,
+    out: Path,
+    split: str = 'train',
+    exclude_types=(),
+    epochs: int | None = None,
+    per_type: int | None = None,
+    config_path: Path | None = None,
+    seed: int | None = None,
+    cache_dir: Path | None = None,
+    perception: PerceptionConfig | None = None,
+) -> dict:
     """`lilo encoder train`: extract (or reuse) features of a split, train, write the checkpoint."""
     config = load_config(config_path)
     overrides = {k: v for k, v in (('epochs', epochs), ('seed', seed)) if v is not None}
@@ -149,10 +170,13 @@ def train_from_dataset(data_dir: Path, out: Path, split: str = 'train', exclude_
     exclude = set(exclude_types)
     unknown = sorted(exclude - set(config.scenario_types))
     if unknown:
-        raise DataError(f'--exclude-types: unknown scenario type(s) {", ".join(unknown)} '
-                        f'(known: {", ".join(config.scenario_types)})')
-    features = load_or_extract(data_dir, split, perception, config.features.iterations, per_type=per_type,
-                               cache_dir=cache_dir)
+        raise DataError(
+            f'--exclude-types: unknown scenario type(s) {", ".join(unknown)} '
+            f'(known: {", ".join(config.scenario_types)})'
+        )
+    features = load_or_extract(
+        data_dir, split, perception, config.features.iterations, per_type=per_type, cache_dir=cache_dir
+    )
     if exclude:
         features = features.subset(np.flatnonzero(~np.isin(features.labels, sorted(exclude))))
     if len(features) == 0:
@@ -160,11 +184,18 @@ def train_from_dataset(data_dir: Path, out: Path, split: str = 'train', exclude_
     classes = class_list(features.labels, config)
     model, info = train_model(features, classes, config)
     best = info['best']
-    metrics = {'epochs_run': len(info['history']), 'best_epoch': best['epoch'], 'train_rows': info['train_rows'],
-               'val_rows': info['val_rows'], 'val_loss': best.get('val_loss', float('nan')),
-               'val_accuracy': best.get('val_accuracy', float('nan'))}
+    metrics = {
+        'epochs_run': len(info['history']),
+        'best_epoch': best['epoch'],
+        'train_rows': info['train_rows'],
+        'val_rows': info['val_rows'],
+        'val_loss': best.get('val_loss', float('nan')),
+        'val_accuracy': best.get('val_accuracy', float('nan')),
+    }
     save_checkpoint(out, EncoderCheckpoint(model, config, perception, classes, sorted(exclude), metrics))
-    print(f'encoder: trained on {info["train_rows"]} frames of {len(classes)} types '
-          f'({len(info["history"])} epochs, best {best["epoch"]}); validation accuracy '
-          f'{metrics["val_accuracy"]:.3f} on {info["val_rows"]} frames; wrote {out}')
+    print(
+        f'encoder: trained on {info["train_rows"]} frames of {len(classes)} types '
+        f'({len(info["history"])} epochs, best {best["epoch"]}); validation accuracy '
+        f'{metrics["val_accuracy"]:.3f} on {info["val_rows"]} frames; wrote {out}'
+    )
     return metrics

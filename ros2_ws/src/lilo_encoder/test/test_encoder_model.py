@@ -1,5 +1,6 @@
 """Scene encoder: the loss on a hand-made case, training lowers the loss, checkpoints round-trip and refuse
 mismatches, evaluation measures on known clusterings."""
+
 from dataclasses import replace
 
 import numpy as np
@@ -17,10 +18,19 @@ from lilo_encoder.model import SceneEncoder
 from lilo_encoder.train import split_by_scenario, train_model, train_step
 from lilo_perception.config import PerceptionConfig
 
-TINY = ModelConfig(d_model=16, embed_dim=8, lstm_hidden=16, polyline_hidden=16, num_layers=1, num_heads=2,
-                   ff_dim=32, dropout=0.0)
-PCFG = PerceptionConfig(max_lanes=6, lane_points=5, max_crosswalks=2, crosswalk_points=4, max_route_lanes=3,
-                        route_lane_points=5, max_agents=4, history_steps=5)
+TINY = ModelConfig(
+    d_model=16, embed_dim=8, lstm_hidden=16, polyline_hidden=16, num_layers=1, num_heads=2, ff_dim=32, dropout=0.0
+)
+PCFG = PerceptionConfig(
+    max_lanes=6,
+    lane_points=5,
+    max_crosswalks=2,
+    crosswalk_points=4,
+    max_route_lanes=3,
+    route_lane_points=5,
+    max_agents=4,
+    history_steps=5,
+)
 
 
 def _config(**training):
@@ -41,14 +51,16 @@ def _features(n_per_class=6, classes=('a', 'b', 'c'), seed=0):
         lanes[m, :, :, 0] += 20.0 * k
         ego[m, :, 3] += 10.0 * k
     arrays = {
-        'lanes': lanes, 'lanes_mask': np.ones(lanes.shape[:3], bool),
+        'lanes': lanes,
+        'lanes_mask': np.ones(lanes.shape[:3], bool),
         'crosswalks': rng.normal(size=(rows, p.max_crosswalks, p.crosswalk_points, 3)).astype(np.float32),
         'crosswalks_mask': np.zeros((rows, p.max_crosswalks, p.crosswalk_points), bool),
         'route_lanes': rng.normal(size=(rows, p.max_route_lanes, p.route_lane_points, 3)).astype(np.float32),
         'route_lanes_mask': np.ones((rows, p.max_route_lanes, p.route_lane_points), bool),
         'agents': rng.normal(size=(rows, p.max_agents, p.history_steps, 11)).astype(np.float32),
         'agents_mask': rng.random((rows, p.max_agents, p.history_steps)) < 0.7,
-        'ego': ego, 'ego_mask': np.ones((rows, p.history_steps), bool),
+        'ego': ego,
+        'ego_mask': np.ones((rows, p.history_steps), bool),
     }
     tokens = np.array([f'{c}{i // 2}' for c, i in zip(labels, np.tile(np.arange(n_per_class), len(classes)))])
     return FeatureSet(arrays, labels, tokens, np.zeros(rows, dtype=np.int64))
@@ -57,11 +69,15 @@ def _features(n_per_class=6, classes=('a', 'b', 'c'), seed=0):
 def test_prototype_loss_by_hand():
     # 2-D embeddings, 2 prototypes: P0 = (1, 0), P1 = (0, 1).
     protos = torch.tensor([[1.0, 0.0], [0.0, 2.0]])
-    z = torch.tensor([[1.0, 1.0],     # D to P0 = 1 - 1/sqrt2 = 0.2929, to P1 = 0.2929
-                      [0.0, -3.0]])   # D to P0 = 1, to P1 = 2
+    z = torch.tensor(
+        [
+            [1.0, 1.0],  # D to P0 = 1 - 1/sqrt2 = 0.2929, to P1 = 0.2929
+            [0.0, -3.0],
+        ]
+    )  # D to P0 = 1, to P1 = 2
     labels = torch.tensor([0, 1])
     d = prototype_distances(z, protos)
-    np.testing.assert_allclose(d.numpy(), [[1 - 2 ** -0.5, 1 - 2 ** -0.5], [1.0, 2.0]], atol=1e-6)
+    np.testing.assert_allclose(d.numpy(), [[1 - 2**-0.5, 1 - 2**-0.5], [1.0, 2.0]], atol=1e-6)
     # m_p = 0.1, m_n = 0.8, C - 1 = 1 negative per sample:
     # sample 0: pos max(0.2929 - 0.1, 0) = 0.1929, neg max(0.8 - 0.2929, 0) = 0.5071 -> 0.7
     # sample 1: pos max(2 - 0.1, 0) = 1.9,          neg max(0.8 - 1, 0) = 0         -> 1.9
@@ -71,7 +87,7 @@ def test_prototype_loss_by_hand():
 
 def test_negative_terms_are_averaged_over_the_other_classes():
     protos = torch.eye(3)
-    z = torch.tensor([[1.0, 0.0, 0.0]])           # on its own prototype, orthogonal (D = 1) to the others
+    z = torch.tensor([[1.0, 0.0, 0.0]])  # on its own prototype, orthogonal (D = 1) to the others
     assert float(prototype_loss(z, protos, torch.tensor([0]), 0.1, 1.5)) == pytest.approx(0.5, abs=1e-6)
 
 
@@ -129,7 +145,7 @@ def test_train_model_is_deterministic_and_learns():
     m1, info1 = train_model(fs, ['a', 'b', 'c'], cfg, progress=False)
     m2, info2 = train_model(fs, ['a', 'b', 'c'], cfg, progress=False)
     assert info1['history'] == info2['history']
-    assert info1['best']['val_accuracy'] > 0.5           # chance is 1/3
+    assert info1['best']['val_accuracy'] > 0.5  # chance is 1/3
     assert info1['history'][-1]['loss'] < 0.6 * info1['history'][0]['loss']
 
 
@@ -194,21 +210,29 @@ def test_knn_leaves_out_the_own_scenario_and_cluster_scores():
     assert cluster_scores(labels, np.array([0, 0, 0, 1, 1, 1]))[0]['dbscan_ari'] == pytest.approx(1.0)
     assert cluster_scores(labels, np.array([0, 0, 0, 0, 1, 1]))[0]['dbscan_purity'] == pytest.approx(5 / 6)
     # two tight groups far apart: the knee eps lies between the within- and between-group distances
-    pts = np.concatenate([np.random.default_rng(0).normal(0, 0.01, (20, 2)) + [1, 0],
-                          np.random.default_rng(1).normal(0, 0.01, (20, 2)) + [0, 1]])
+    pts = np.concatenate(
+        [
+            np.random.default_rng(0).normal(0, 0.01, (20, 2)) + [1, 0],
+            np.random.default_rng(1).normal(0, 0.01, (20, 2)) + [0, 1],
+        ]
+    )
     assert 0.0 < knee_eps(pts, 3) < 0.5
 
 
 def test_scene_statistics_by_hand():
     from lilo_encoder.scene_statistics import STATISTICS, scene_statistics
+
     fs = _features(n_per_class=1, classes=('a',))
     b = {k: torch.zeros_like(v) for k, v in fs.batch().items()}
-    b['ego'][0, -1, 3] = 8.0                                   # 8 m/s
-    b['ego'][0, 0, 1] = 2.5                                    # 2.5 m to the left 2 s ago
+    b['ego'][0, -1, 3] = 8.0  # 8 m/s
+    b['ego'][0, 0, 1] = 2.5  # 2.5 m to the left 2 s ago
     b['ego_mask'][:] = True
     # a vehicle 12 m ahead at 5 m/s, a stopped 9 m bus to the left, a pedestrian 1 m from a crosswalk point
-    rows = [[12, 0.5, 0, 5, 0, 0, 4.5, 2, 1, 0, 0], [5, 6, 0, 0, 0, 0, 9, 2.5, 1, 0, 0],
-            [20, -3, 0, 0, 1, 0, 0.6, 0.6, 0, 1, 0]]
+    rows = [
+        [12, 0.5, 0, 5, 0, 0, 4.5, 2, 1, 0, 0],
+        [5, 6, 0, 0, 0, 0, 9, 2.5, 1, 0, 0],
+        [20, -3, 0, 0, 1, 0, 0.6, 0.6, 0, 1, 0],
+    ]
     b['agents'][0, :3, -1] = torch.tensor(rows)
     b['agents_mask'][0, :3, -1] = True
     b['crosswalks'][0, 0, :, :2] = torch.tensor([21.0, -3.0])
@@ -226,6 +250,7 @@ def test_aux_loss_is_added_when_weighted():
     cfg = _config()
     cfg = replace(cfg, loss=replace(cfg.loss, aux_weight=2.0))
     from lilo_encoder.train import batch_loss
+
     torch.manual_seed(0)
     model = SceneEncoder(TINY, 3)
     fs = _features()
@@ -241,6 +266,7 @@ def test_aux_loss_is_added_when_weighted():
 def test_packaged_checkpoints_load_and_embed():
     """The committed checkpoints: the default one is pre-trained on the common types only."""
     from lilo_encoder.checkpoint import default_checkpoint_path
+
     cfg = load_config()
     common = load_checkpoint()
     assert sorted(common.excluded_types) == sorted(cfg.lifelong_types)
@@ -248,9 +274,13 @@ def test_packaged_checkpoints_load_and_embed():
     full = load_checkpoint(default_checkpoint_path().with_name('scene_encoder_all.pt'))
     assert full.classes == list(cfg.scenario_types) and not full.excluded_types
     p = common.perception
-    zeros = {'lanes': (p.max_lanes, p.lane_points, 7), 'crosswalks': (p.max_crosswalks, p.crosswalk_points, 3),
-             'route_lanes': (p.max_route_lanes, p.route_lane_points, 3), 'agents': (p.max_agents, p.history_steps, 11),
-             'ego': (p.history_steps, 8)}
+    zeros = {
+        'lanes': (p.max_lanes, p.lane_points, 7),
+        'crosswalks': (p.max_crosswalks, p.crosswalk_points, 3),
+        'route_lanes': (p.max_route_lanes, p.route_lane_points, 3),
+        'agents': (p.max_agents, p.history_steps, 11),
+        'ego': (p.history_steps, 8),
+    }
     batch = {k: torch.zeros((1, *s)) for k, s in zeros.items()}
     batch.update({f'{k}_mask': torch.ones((1, *s[:-1]), dtype=torch.bool) for k, s in zeros.items()})
     emb, probs = SceneEmbedder(common, threads=1).embed_batch(batch)
@@ -260,6 +290,7 @@ def test_packaged_checkpoints_load_and_embed():
 
 def test_drop_rows_masks_and_zeroes_whole_rows_and_keeps_the_ego():
     from lilo_encoder.contrastive import drop_rows
+
     torch.manual_seed(0)
     batch = _features().batch()
     out = drop_rows(batch, 0.5)
@@ -276,12 +307,13 @@ def test_drop_rows_masks_and_zeroes_whole_rows_and_keeps_the_ego():
 
 def test_nt_xent_by_hand():
     from lilo_encoder.contrastive import nt_xent
+
     z = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
     t = 0.5
     # view 0 sees cosine (view 1, view 2, view 3) = (0, 1, 0), divided by t; its positive is view 2
     expected = -np.log(np.exp(2.0) / (np.exp(0.0) + np.exp(2.0) + np.exp(0.0)))
     assert float(nt_xent(z, z.clone(), t)) == pytest.approx(expected, abs=1e-6)
-    assert float(nt_xent(z, z.flip(0), t)) > float(nt_xent(z, z, t))     # swapped views score worse
+    assert float(nt_xent(z, z.flip(0), t)) > float(nt_xent(z, z, t))  # swapped views score worse
 
 
 def test_contrastive_term_enters_the_train_step_only_when_weighted():
@@ -294,13 +326,15 @@ def test_contrastive_term_enters_the_train_step_only_when_weighted():
     opt = torch.optim.SGD(model.parameters(), lr=0.0)
     parts = train_step(model, fs.batch(), y, opt, on)
     assert parts['l_con'] > 0
-    assert parts['loss'] == pytest.approx(parts['l_pro'] + cfg.loss.lambda_cls * parts['l_cls']
-                                          + 0.5 * parts['l_con'], rel=1e-5)
+    assert parts['loss'] == pytest.approx(
+        parts['l_pro'] + cfg.loss.lambda_cls * parts['l_cls'] + 0.5 * parts['l_con'], rel=1e-5
+    )
     assert 'l_con' not in train_step(model, fs.batch(), y, opt, cfg)
 
 
-@pytest.mark.parametrize('bad', [{'contrastive_weight': -1.0}, {'contrastive_temperature': 0.0},
-                                 {'contrastive_drop': 1.0}])
+@pytest.mark.parametrize(
+    'bad', [{'contrastive_weight': -1.0}, {'contrastive_temperature': 0.0}, {'contrastive_drop': 1.0}]
+)
 def test_contrastive_config_is_validated(bad):
     data = load_config().to_dict()
     data['loss'].update(bad)
@@ -314,6 +348,6 @@ def test_config_without_the_contrastive_keys_means_the_term_is_off():
     for k in ('contrastive_weight', 'contrastive_temperature', 'contrastive_drop'):
         del data['loss'][k]
     assert type(load_config()).from_dict(data).loss.contrastive_weight == 0.0
-    del data['loss']['margin_pos']                       # the original keys stay required
+    del data['loss']['margin_pos']  # the original keys stay required
     with pytest.raises(ConfigError, match='margin_pos'):
         type(load_config()).from_dict(data)

@@ -3,6 +3,7 @@
 Defaults live in ``config/perception.yaml`` (the paper's shapes); :func:`load_config` reads that file or an
 override and rejects unknown keys and out-of-range values with a :class:`ConfigError`.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
@@ -16,8 +17,19 @@ from lilo_common.errors import ConfigError
 #: Channels of each tensor's last axis (documented in docs/encoder.md).
 LANE_CHANNELS = ('x', 'y', 'heading', 'tl_green', 'tl_yellow', 'tl_red', 'tl_unknown')
 POLYLINE_CHANNELS = ('x', 'y', 'heading')
-AGENT_CHANNELS = ('x', 'y', 'heading', 'vx', 'vy', 'yaw_rate', 'length', 'width',
-                  'is_vehicle', 'is_pedestrian', 'is_bicycle')
+AGENT_CHANNELS = (
+    'x',
+    'y',
+    'heading',
+    'vx',
+    'vy',
+    'yaw_rate',
+    'length',
+    'width',
+    'is_vehicle',
+    'is_pedestrian',
+    'is_bicycle',
+)
 EGO_CHANNELS = ('x', 'y', 'heading', 'vx', 'vy', 'ax', 'ay', 'yaw_rate')
 
 
@@ -44,8 +56,11 @@ class PerceptionConfig:
         for f in fields(self):
             value = getattr(self, f.name)
             kind = int if f.type in ('int', int) else float
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    (kind is int and not float(value).is_integer()):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or (kind is int and not float(value).is_integer())
+            ):
                 raise ConfigError(f'perception config: {f.name} must be a {kind.__name__}, got {value!r}')
             if value <= 0:
                 raise ConfigError(f'perception config: {f.name} must be positive, got {value!r}')
@@ -57,7 +72,7 @@ class PerceptionConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = 'perception config') -> 'PerceptionConfig':
+    def from_dict(cls, data: dict, source: str = 'perception config') -> PerceptionConfig:
         if not isinstance(data, dict):
             raise ConfigError(f'{source}: expected a mapping of keys, got {type(data).__name__}')
         known = {f.name for f in fields(cls)}

@@ -9,6 +9,7 @@ interpolation — no Python loop over map objects.
 The index is built from plain geometry (:meth:`MapIndex.from_geometry`, used by tests and by any map source)
 or from the project's map API (:func:`map_index_for`, cached per map API object).
 """
+
 from __future__ import annotations
 
 import weakref
@@ -24,6 +25,7 @@ from lilo_common.geometry import Polyline
 @dataclass(frozen=True)
 class EdgeGeometry:
     """One lane or lane connector: its id, centreline (N, 2), roadblock id and successors."""
+
     id: str
     xy: np.ndarray
     roadblock_id: str = ''
@@ -34,8 +36,13 @@ class EdgeGeometry:
 class MapIndex:
     """Flat, resampled centrelines of every edge and outlines of every crosswalk of one map."""
 
-    def __init__(self, edges: list[EdgeGeometry], crosswalks: list[tuple[str, np.ndarray]],
-                 spacing_m: float = 1.0, crosswalk_points: int = 30):
+    def __init__(
+        self,
+        edges: list[EdgeGeometry],
+        crosswalks: list[tuple[str, np.ndarray]],
+        spacing_m: float = 1.0,
+        crosswalk_points: int = 30,
+    ):
         if spacing_m <= 0:
             raise DataError(f'map index: spacing must be positive, got {spacing_m}')
         self.spacing_m = float(spacing_m)
@@ -79,14 +86,13 @@ class MapIndex:
 
         self.crosswalk_ids = [cid for cid, _ in crosswalks]
         outlines = [_resample_ring(ring, self.crosswalk_points) for _, ring in crosswalks]
-        self.crosswalk_xy = np.stack([o[0] for o in outlines]) if outlines else \
-            np.zeros((0, self.crosswalk_points, 2))
-        self.crosswalk_heading = np.stack([o[1] for o in outlines]) if outlines else \
-            np.zeros((0, self.crosswalk_points))
+        self.crosswalk_xy = np.stack([o[0] for o in outlines]) if outlines else np.zeros((0, self.crosswalk_points, 2))
+        self.crosswalk_heading = (
+            np.stack([o[1] for o in outlines]) if outlines else np.zeros((0, self.crosswalk_points))
+        )
 
     @classmethod
-    def from_geometry(cls, edges, crosswalks=(), spacing_m: float = 1.0,
-                      crosswalk_points: int = 30) -> 'MapIndex':
+    def from_geometry(cls, edges, crosswalks=(), spacing_m: float = 1.0, crosswalk_points: int = 30) -> MapIndex:
         """Build from :class:`EdgeGeometry` items and (id, polygon or outline (N, 2)) crosswalks."""
         rings = []
         for cid, geom in crosswalks:
@@ -127,7 +133,7 @@ def _resample_ring(ring: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return states[:, :2], states[:, 2]
 
 
-_CACHE: 'weakref.WeakKeyDictionary' = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def map_index_for(map_api, spacing_m: float = 1.0, crosswalk_points: int = 30) -> MapIndex:
@@ -138,8 +144,15 @@ def map_index_for(map_api, spacing_m: float = 1.0, crosswalk_points: int = 30) -
         edges = []
         for table, is_conn in ((map_api.lanes, False), (map_api.lane_connectors, True)):
             for eid, edge in table.items():
-                edges.append(EdgeGeometry(str(eid), np.asarray(edge.baseline.xy), str(edge.roadblock_id),
-                                          is_conn, tuple(str(o) for o in edge.outgoing_ids)))
+                edges.append(
+                    EdgeGeometry(
+                        str(eid),
+                        np.asarray(edge.baseline.xy),
+                        str(edge.roadblock_id),
+                        is_conn,
+                        tuple(str(o) for o in edge.outgoing_ids),
+                    )
+                )
         crosswalks = [(str(cid), obj.polygon) for cid, obj in map_api.crosswalks.items()]
         per_map[key] = MapIndex.from_geometry(edges, crosswalks, spacing_m, crosswalk_points)
     return per_map[key]

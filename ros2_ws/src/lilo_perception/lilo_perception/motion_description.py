@@ -5,6 +5,7 @@ the description always matches what the encoder saw. Sentences, in order: ego sp
 lead agent in the ego lane; nearby agents by type and relative position; pedestrians at crosswalks; the
 traffic light ahead on the route; the route's next manoeuvre.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -78,18 +79,23 @@ def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
     if in_lane.any():
         lead = int(np.flatnonzero(in_lane)[np.argmin(ahead[in_lane])])
         gap = float(ahead[lead])
-        sentences.append(f'Lead {_TYPE_NAMES[types[lead]]} {gap:.0f} m ahead in the ego lane, '
-                         f'{_agent_motion(agent_speed[lead], now[lead, 2])} '
-                         f'(closing at {speed - agent_speed[lead] * np.cos(now[lead, 2]):+.1f} m/s).')
+        sentences.append(
+            f'Lead {_TYPE_NAMES[types[lead]]} {gap:.0f} m ahead in the ego lane, '
+            f'{_agent_motion(agent_speed[lead], now[lead, 2])} '
+            f'(closing at {speed - agent_speed[lead] * np.cos(now[lead, 2]):+.1f} m/s).'
+        )
     else:
         sentences.append('No lead agent in the ego lane.')
 
-    near = [i for i in np.flatnonzero(dist <= cfg.nearby_range_m) if i != lead][:cfg.max_nearby]
+    near = [i for i in np.flatnonzero(dist <= cfg.nearby_range_m) if i != lead][: cfg.max_nearby]
     if near:
         counts = {name: int(np.sum(types[near] == k)) for k, name in enumerate(_TYPE_NAMES)}
         summary = ', '.join(f'{n} {name}{"s" if n > 1 else ""}' for name, n in counts.items() if n)
-        items = '; '.join(f'{_TYPE_NAMES[types[i]]} {dist[i]:.0f} m {_sector(*now[i, :2])} '
-                          f'({_agent_motion(agent_speed[i], now[i, 2])})' for i in near)
+        items = '; '.join(
+            f'{_TYPE_NAMES[types[i]]} {dist[i]:.0f} m {_sector(*now[i, :2])} '
+            f'({_agent_motion(agent_speed[i], now[i, 2])})'
+            for i in near
+        )
         sentences.append(f'Nearby within {cfg.nearby_range_m:.0f} m: {summary} — {items}.')
     else:
         sentences.append(f'No other agents within {cfg.nearby_range_m:.0f} m.')
@@ -103,8 +109,10 @@ def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
         d = shapely.distance(pts[:, None], polys[None, :]).min(axis=1)
         at_cw = peds[d <= cfg.crosswalk_near_m]
         if len(at_cw):
-            items = '; '.join(f'{dist[i]:.0f} m {_sector(*now[i, :2])} '
-                              f'({"walking" if agent_speed[i] >= 0.3 else "standing"})' for i in at_cw)
+            items = '; '.join(
+                f'{dist[i]:.0f} m {_sector(*now[i, :2])} ({"walking" if agent_speed[i] >= 0.3 else "standing"})'
+                for i in at_cw
+            )
             sentences.append(f'{len(at_cw)} pedestrian{"s" if len(at_cw) > 1 else ""} at a crosswalk: {items}.')
     if len(cw_rows) and not len(at_cw):
         d_cw = float(np.min(np.hypot(st.crosswalks[cw_rows, :, 0], st.crosswalks[cw_rows, :, 1])))

@@ -4,6 +4,7 @@ A thin adapter: frames from the sim_bridge stream (:class:`FrameAssembler`) go t
 :func:`lilo_perception.scene_tensors.build_scene_tensors` and
 :func:`lilo_perception.motion_description.describe_scene`; nothing is computed here.
 """
+
 from __future__ import annotations
 
 from lilo_common.maps.map_api import get_map_api
@@ -23,7 +24,7 @@ MASK_SUFFIX = '_mask'
 def scene_to_data(scene: SceneTensors, scenario_token: str, time_us: int) -> codecs.SceneTensorsData:
     arrays = scene.arrays()
     tensors = {k: v for k, v in arrays.items() if not k.endswith(MASK_SUFFIX)}
-    masks = {k[:-len(MASK_SUFFIX)]: v for k, v in arrays.items() if k.endswith(MASK_SUFFIX)}
+    masks = {k[: -len(MASK_SUFFIX)]: v for k, v in arrays.items() if k.endswith(MASK_SUFFIX)}
     return codecs.SceneTensorsData(scenario_token, time_us, tensors, masks)
 
 
@@ -48,13 +49,19 @@ class PerceptionNode(LiloNode):
         self.frames = FrameAssembler(window=self.config.history_steps)
         self.map_ref = None
         self.index = None
-        self.tensors_pub = host.create_publisher(topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype,
-                                                 topics.SCENE_TENSORS.qos)
-        self.description_pub = host.create_publisher(topics.MOTION_DESCRIPTION.name,
-                                                     topics.MOTION_DESCRIPTION.msgtype, topics.MOTION_DESCRIPTION.qos)
-        for topic, handler in ((topics.ROUTE, self.on_route), (topics.MAP, self.on_map),
-                               (topics.EGO_STATE, self.frames.add_ego), (topics.TRACKED_OBJECTS, self.frames.add_objects),
-                               (topics.TRAFFIC_LIGHTS, self.frames.add_lights)):
+        self.tensors_pub = host.create_publisher(
+            topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype, topics.SCENE_TENSORS.qos
+        )
+        self.description_pub = host.create_publisher(
+            topics.MOTION_DESCRIPTION.name, topics.MOTION_DESCRIPTION.msgtype, topics.MOTION_DESCRIPTION.qos
+        )
+        for topic, handler in (
+            (topics.ROUTE, self.on_route),
+            (topics.MAP, self.on_map),
+            (topics.EGO_STATE, self.frames.add_ego),
+            (topics.TRACKED_OBJECTS, self.frames.add_objects),
+            (topics.TRAFFIC_LIGHTS, self.frames.add_lights),
+        ):
             host.create_subscription(topic.name, topic.msgtype, self._wrap(handler), topic.qos)
 
     def _wrap(self, handler):
@@ -62,6 +69,7 @@ class PerceptionNode(LiloNode):
             frame = handler(msg)
             if frame is not None and self.frames.iteration >= 0:
                 self.process(frame)
+
         return callback
 
     def on_route(self, msg):
@@ -71,8 +79,9 @@ class PerceptionNode(LiloNode):
         ref = (msg.map_root, msg.map_name)
         if ref != self.map_ref:
             self.map_ref = ref
-            self.index = map_index_for(get_map_api(msg.map_root, msg.map_name), self.config.dense_spacing_m,
-                                       self.config.crosswalk_points)
+            self.index = map_index_for(
+                get_map_api(msg.map_root, msg.map_name), self.config.dense_spacing_m, self.config.crosswalk_points
+            )
 
     def process(self, frame) -> None:
         if self.index is None:
@@ -80,14 +89,19 @@ class PerceptionNode(LiloNode):
             return
         route = self.frames.route
         window = self.frames.planner_input()
-        scene = build_scene_tensors(self.index, window.ego_history, window.observation_history, frame.lights,
-                                    route.roadblock_ids, self.config)
+        scene = build_scene_tensors(
+            self.index, window.ego_history, window.observation_history, frame.lights, route.roadblock_ids, self.config
+        )
         self.tensors_pub.publish(codecs.scene_tensors_to_msg(scene_to_data(scene, route.scenario_token, frame.time_us)))
         if self.params.publish_description:
-            self.description_pub.publish(codecs.motion_description_to_msg(
-                route.scenario_token, frame.time_us, describe_scene(scene, self.config)))
+            self.description_pub.publish(
+                codecs.motion_description_to_msg(
+                    route.scenario_token, frame.time_us, describe_scene(scene, self.config)
+                )
+            )
 
 
 def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
+
     return main_for(PerceptionNode, args)

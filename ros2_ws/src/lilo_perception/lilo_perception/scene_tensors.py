@@ -9,6 +9,7 @@ first and the last of its points inside the radius, resampled to ``lane_points``
 Channel layouts: :data:`lilo_perception.config.LANE_CHANNELS`, ``POLYLINE_CHANNELS``, ``AGENT_CHANNELS``,
 ``EGO_CHANNELS``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,30 +19,43 @@ import numpy as np
 from lilo_common.geometry import normalize_angle, to_local
 from lilo_common.scenario import INTERVAL_S, Scenario
 from lilo_common.state import AgentType, EgoState, TrackedObjects, TrafficLights, TrafficLightStatus
-from lilo_perception.config import (AGENT_CHANNELS, EGO_CHANNELS, LANE_CHANNELS, POLYLINE_CHANNELS,
-                                    PerceptionConfig)
+from lilo_perception.config import AGENT_CHANNELS, EGO_CHANNELS, LANE_CHANNELS, POLYLINE_CHANNELS, PerceptionConfig
 from lilo_perception.map_index import MapIndex, map_index_for
 
 #: Keys of :meth:`SceneTensors.arrays` (the encoder's inputs and the feature cache's columns).
-ARRAY_KEYS = ('lanes', 'lanes_mask', 'crosswalks', 'crosswalks_mask', 'route_lanes', 'route_lanes_mask',
-              'agents', 'agents_mask', 'ego', 'ego_mask')
+ARRAY_KEYS = (
+    'lanes',
+    'lanes_mask',
+    'crosswalks',
+    'crosswalks_mask',
+    'route_lanes',
+    'route_lanes_mask',
+    'agents',
+    'agents_mask',
+    'ego',
+    'ego_mask',
+)
 
-_TL_CHANNEL = {TrafficLightStatus.GREEN: 3, TrafficLightStatus.YELLOW: 4, TrafficLightStatus.RED: 5,
-               TrafficLightStatus.UNKNOWN: 6}
+_TL_CHANNEL = {
+    TrafficLightStatus.GREEN: 3,
+    TrafficLightStatus.YELLOW: 4,
+    TrafficLightStatus.RED: 5,
+    TrafficLightStatus.UNKNOWN: 6,
+}
 
 
 @dataclass
 class SceneTensors:
-    lanes: np.ndarray             # (max_lanes, lane_points, 7)
-    lanes_mask: np.ndarray        # (max_lanes, lane_points) bool
-    crosswalks: np.ndarray        # (max_crosswalks, crosswalk_points, 3)
+    lanes: np.ndarray  # (max_lanes, lane_points, 7)
+    lanes_mask: np.ndarray  # (max_lanes, lane_points) bool
+    crosswalks: np.ndarray  # (max_crosswalks, crosswalk_points, 3)
     crosswalks_mask: np.ndarray
-    route_lanes: np.ndarray       # (max_route_lanes, route_lane_points, 3)
+    route_lanes: np.ndarray  # (max_route_lanes, route_lane_points, 3)
     route_lanes_mask: np.ndarray
-    agents: np.ndarray            # (max_agents, history_steps, 11), last step = now
-    agents_mask: np.ndarray       # (max_agents, history_steps) bool
-    ego: np.ndarray               # (history_steps, 8)
-    ego_mask: np.ndarray          # (history_steps,) bool
+    agents: np.ndarray  # (max_agents, history_steps, 11), last step = now
+    agents_mask: np.ndarray  # (max_agents, history_steps) bool
+    ego: np.ndarray  # (history_steps, 8)
+    ego_mask: np.ndarray  # (history_steps,) bool
     lane_ids: list[str] = field(default_factory=list)
     crosswalk_ids: list[str] = field(default_factory=list)
     route_lane_ids: list[str] = field(default_factory=list)
@@ -72,8 +86,9 @@ def _circle_crossing(index: MapIndex, flat, inner, outer, bound, origin, radius)
     return np.where(at_end, s_in, s_in + t * (s_out - s_in))
 
 
-def _select_polylines(index: MapIndex, candidates: np.ndarray, origin, radius: float, k: int,
-                      points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _select_polylines(
+    index: MapIndex, candidates: np.ndarray, origin, radius: float, k: int, points: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nearest ``k`` candidate edges reaching into the radius: (edge idx, global xy (k,P,2), heading (k,P))."""
     if len(candidates) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros((0, points, 2)), np.zeros((0, points))
@@ -99,13 +114,11 @@ def _select_polylines(index: MapIndex, candidates: np.ndarray, origin, radius: f
     return chosen, xy, h
 
 
-def _map_tensors(index: MapIndex, origin, lights: TrafficLights, route_roadblock_ids,
-                 cfg: PerceptionConfig) -> dict:
+def _map_tensors(index: MapIndex, origin, lights: TrafficLights, route_roadblock_ids, cfg: PerceptionConfig) -> dict:
     ox, oy, oh = origin
     r = cfg.radius_m
     box = index.bbox
-    near = np.flatnonzero((box[:, 0] <= ox + r) & (box[:, 2] >= ox - r) & (box[:, 1] <= oy + r)
-                          & (box[:, 3] >= oy - r))
+    near = np.flatnonzero((box[:, 0] <= ox + r) & (box[:, 2] >= ox - r) & (box[:, 1] <= oy + r) & (box[:, 3] >= oy - r))
     out = {}
 
     idx, xy, h = _select_polylines(index, near, origin, r, cfg.max_lanes, cfg.lane_points)
@@ -139,7 +152,7 @@ def _map_tensors(index: MapIndex, origin, lights: TrafficLights, route_roadblock
     if len(index.crosswalk_ids):
         d = np.sqrt(np.min(np.sum((index.crosswalk_xy - np.array([ox, oy])) ** 2, axis=-1), axis=1))
         keep = np.flatnonzero(d <= r)
-        keep = keep[np.argsort(d[keep], kind='stable')][:cfg.max_crosswalks]
+        keep = keep[np.argsort(d[keep], kind='stable')][: cfg.max_crosswalks]
         n = len(keep)
         cw[:n, :, :2] = to_local(index.crosswalk_xy[keep], origin)
         cw[:n, :, 2] = normalize_angle(index.crosswalk_heading[keep] - oh)
@@ -187,12 +200,18 @@ def _agent_tensors(objects: list[TrackedObjects], origin, cfg: PerceptionConfig)
     yaw_rate = np.zeros((n, T))
     both = mask[:n, 1:] & mask[:n, :-1]
     yaw_rate[:, 1:] = np.where(both, normalize_angle(np.diff(pose[..., 2], axis=1)) / INTERVAL_S, 0.0)
-    feats = np.concatenate([
-        to_local(pose[..., :2], origin), local_h[..., None],
-        (vel[..., 0] * c + vel[..., 1] * s)[..., None], (-vel[..., 0] * s + vel[..., 1] * c)[..., None],
-        yaw_rate[..., None], size,
-        np.broadcast_to((types[:, None, None] == np.arange(3)).astype(float), (n, T, 3)),
-    ], axis=-1)
+    feats = np.concatenate(
+        [
+            to_local(pose[..., :2], origin),
+            local_h[..., None],
+            (vel[..., 0] * c + vel[..., 1] * s)[..., None],
+            (-vel[..., 0] * s + vel[..., 1] * c)[..., None],
+            yaw_rate[..., None],
+            size,
+            np.broadcast_to((types[:, None, None] == np.arange(3)).astype(float), (n, T, 3)),
+        ],
+        axis=-1,
+    )
     agents[:n] = np.where(mask[:n, :, None], feats, 0.0)
     return dict(agents=agents, agents_mask=mask, agent_tokens=tokens, agent_types=types.tolist())
 
@@ -203,16 +222,21 @@ def _ego_tensor(ego_history: list[EgoState], origin, cfg: PerceptionConfig) -> d
     mask = np.zeros(T, dtype=bool)
     arr = np.array([[e.x, e.y, e.heading, e.vx, e.vy, e.ax, e.ay, e.yaw_rate] for e in ego_history])
     n = len(arr)
-    ego[T - n:, :2] = to_local(arr[:, :2], origin)
-    ego[T - n:, 2] = normalize_angle(arr[:, 2] - origin[2])
-    ego[T - n:, 3:] = arr[:, 3:]
-    mask[T - n:] = True
+    ego[T - n :, :2] = to_local(arr[:, :2], origin)
+    ego[T - n :, 2] = normalize_angle(arr[:, 2] - origin[2])
+    ego[T - n :, 3:] = arr[:, 3:]
+    mask[T - n :] = True
     return dict(ego=ego, ego_mask=mask)
 
 
-def build_scene_tensors(index: MapIndex, ego_history: list[EgoState], object_history: list[TrackedObjects],
-                        traffic_lights: TrafficLights, route_roadblock_ids, cfg: PerceptionConfig
-                        ) -> SceneTensors:
+def build_scene_tensors(
+    index: MapIndex,
+    ego_history: list[EgoState],
+    object_history: list[TrackedObjects],
+    traffic_lights: TrafficLights,
+    route_roadblock_ids,
+    cfg: PerceptionConfig,
+) -> SceneTensors:
     """Scene tensors of the last state of the histories (oldest first; at most ``history_steps`` used)."""
     T = cfg.history_steps
     ego_history = list(ego_history)[-T:]
@@ -226,15 +250,24 @@ def build_scene_tensors(index: MapIndex, ego_history: list[EgoState], object_his
     return SceneTensors(**parts)
 
 
-def scenario_tensors(scenario: Scenario, iteration: int, cfg: PerceptionConfig,
-                     index: MapIndex | None = None) -> SceneTensors:
+def scenario_tensors(
+    scenario: Scenario, iteration: int, cfg: PerceptionConfig, index: MapIndex | None = None
+) -> SceneTensors:
     """Scene tensors of a scenario at ``iteration`` (0 = the first simulated step; history is before it)."""
     if index is None:
         index = map_index_for(scenario.map_api, cfg.dense_spacing_m, cfg.crosswalk_points)
     k = scenario.history_len + int(iteration)
     if not 0 <= k < len(scenario.ego_states):
-        raise IndexError(f'scenario {scenario.token}: iteration {iteration} outside '
-                         f'[{-scenario.history_len}, {scenario.num_iterations - 1}]')
+        raise IndexError(
+            f'scenario {scenario.token}: iteration {iteration} outside '
+            f'[{-scenario.history_len}, {scenario.num_iterations - 1}]'
+        )
     lo = max(0, k - cfg.history_steps + 1)
-    return build_scene_tensors(index, scenario.ego_states[lo:k + 1], scenario.tracked_objects[lo:k + 1],
-                               scenario.traffic_lights[k], scenario.route_roadblock_ids, cfg)
+    return build_scene_tensors(
+        index,
+        scenario.ego_states[lo : k + 1],
+        scenario.tracked_objects[lo : k + 1],
+        scenario.traffic_lights[k],
+        scenario.route_roadblock_ids,
+        cfg,
+    )

@@ -9,6 +9,7 @@ It is frozen and validated on construction (a bad value raises :class:`ConfigErr
 value), and it has a stable identity ``name@hash`` where the hash covers the values only, so two presets
 with the same values but different names still compare equal by :attr:`value_hash`.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -47,17 +48,18 @@ _MAX_FRACTIONS = 8
 @dataclass(frozen=True)
 class BehaviorParameters:
     """One behavior planner. Defaults are PDM-Closed's upstream config (pdm_closed_planner.yaml)."""
+
     name: str = 'default'
-    lateral_offsets: tuple[float, ...] = (-1.0, 1.0)                   # lo [m], besides the centerline
-    min_gap: float = 1.0                                              # s0 [m]
-    accel_max: float = 1.5                                            # a_m [m/s^2]
-    decel_max: float = 3.0                                            # b [m/s^2]
-    ttc_brake_time: float = 2.0                                       # th [s]: emergency brake trigger
-    emergency_brake_speed: float = 5.0                                # brake only at or below [m/s]
-    headway_time: float = 1.5                                         # T [s]
-    target_speed_scale: float = 1.0                                   # v0 = scale * fraction * limit
+    lateral_offsets: tuple[float, ...] = (-1.0, 1.0)  # lo [m], besides the centerline
+    min_gap: float = 1.0  # s0 [m]
+    accel_max: float = 1.5  # a_m [m/s^2]
+    decel_max: float = 3.0  # b [m/s^2]
+    ttc_brake_time: float = 2.0  # th [s]: emergency brake trigger
+    emergency_brake_speed: float = 5.0  # brake only at or below [m/s]
+    headway_time: float = 1.5  # T [s]
+    target_speed_scale: float = 1.0  # v0 = scale * fraction * limit
     speed_limit_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
-    fallback_target_velocity: float = 15.0                            # when a lane has no limit [m/s]
+    fallback_target_velocity: float = 15.0  # when a lane has no limit [m/s]
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -78,8 +80,10 @@ class BehaviorParameters:
                 if len(set(items)) != len(items):
                     raise ConfigError(f'behavior parameter {f.name} has duplicate values: {list(items)}')
                 if f.name == 'lateral_offsets' and 0.0 in items:
-                    raise ConfigError('behavior parameter lateral_offsets must not contain 0 '
-                                      '(the centerline is always proposal path 0)')
+                    raise ConfigError(
+                        'behavior parameter lateral_offsets must not contain 0 '
+                        '(the centerline is always proposal path 0)'
+                    )
                 for item in items:
                     if not low <= item <= high:
                         raise ConfigError(f'behavior parameter {f.name} value {item} is outside [{low}, {high}]')
@@ -115,7 +119,7 @@ class BehaviorParameters:
         """Offsets of the proposal paths, centerline first (upstream order: 0, then ``lateral_offsets``)."""
         return (0.0,) + self.lateral_offsets
 
-    def with_values(self, **changes) -> 'BehaviorParameters':
+    def with_values(self, **changes) -> BehaviorParameters:
         return replace(self, **changes)
 
     # -- serialisation ----------------------------------------------------------------------------------
@@ -123,18 +127,19 @@ class BehaviorParameters:
         return {'name': self.name, **self.values()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str = 'behavior parameters') -> 'BehaviorParameters':
+    def from_dict(cls, data: dict[str, Any], *, source: str = 'behavior parameters') -> BehaviorParameters:
         if not isinstance(data, dict):
             raise ConfigError(f'{source}: expected a mapping of behavior parameters, got {type(data).__name__}')
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ConfigError(f'{source}: unknown behavior parameter(s) {", ".join(unknown)} '
-                              f'(known: {", ".join(sorted(known))})')
+            raise ConfigError(
+                f'{source}: unknown behavior parameter(s) {", ".join(unknown)} (known: {", ".join(sorted(known))})'
+            )
         return cls(**data)
 
     @classmethod
-    def from_file(cls, path: str | os.PathLike) -> 'BehaviorParameters':
+    def from_file(cls, path: str | os.PathLike) -> BehaviorParameters:
         """Load one parameter set from a YAML or JSON file (JSON is valid YAML)."""
         data = _read_mapping(Path(path))
         return cls.from_dict(data, source=str(path))
@@ -142,8 +147,11 @@ class BehaviorParameters:
     def to_file(self, path: str | os.PathLike) -> None:
         """Write as YAML (or JSON for a ``.json`` suffix), atomically."""
         path = Path(path)
-        text = (json.dumps(self.to_dict(), indent=2) + '\n' if path.suffix == '.json'
-                else yaml.safe_dump(self.to_dict(), sort_keys=False))
+        text = (
+            json.dumps(self.to_dict(), indent=2) + '\n'
+            if path.suffix == '.json'
+            else yaml.safe_dump(self.to_dict(), sort_keys=False)
+        )
         write_text_atomic(path, text)
 
 

@@ -8,13 +8,25 @@ nuPlan's IDM planner uses δ = 4 and PDM-Closed hard-codes δ = 10. Both omit th
 the dynamic part of s* (so a faster lead shrinks the desired gap below s0); ``nonnegative_dynamic_gap=True``
 selects the textbook form of DESIGN.md instead.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def idm_acceleration(v, v_lead, gap, target_velocity, *, min_gap, headway_time, accel_max, decel_max,
-                     exponent=4.0, nonnegative_dynamic_gap=False):
+def idm_acceleration(
+    v,
+    v_lead,
+    gap,
+    target_velocity,
+    *,
+    min_gap,
+    headway_time,
+    accel_max,
+    decel_max,
+    exponent=4.0,
+    nonnegative_dynamic_gap=False,
+):
     """IDM acceleration for speeds ``v`` behind a lead at ``gap`` metres moving at ``v_lead``.
 
     ``gap`` is the bumper-to-bumper distance; it is floored at ``min_gap`` as in nuPlan and PDM-Closed.

@@ -11,6 +11,7 @@
 - Output: the 17 centre states converted to the rear axle and resampled every 0.1 s (the simulator and
   nuPlan's InterpolatedTrajectory interpolate the same way).
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -22,7 +23,8 @@ import shapely
 from lilo_common.errors import DataError
 from lilo_common.geometry import Polyline, box_corners, normalize_angle
 from lilo_common.planning import AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
-from lilo_common.state import StateIndex as S, TrafficLightStatus
+from lilo_common.state import StateIndex as S
+from lilo_common.state import TrafficLightStatus
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.idm import idm_acceleration
 
@@ -32,6 +34,7 @@ OUTPUT_STEP_US = 100_000
 @dataclass(frozen=True)
 class IDMPlannerParams:
     """idm_planner.yaml."""
+
     target_velocity: float = 10.0
     min_gap_to_lead_agent: float = 1.0
     headway_time: float = 1.5
@@ -87,7 +90,9 @@ class IDMPlanner(AbstractPlanner):
 
     def _route_plan(self, start: str) -> list[str]:
         """BFS through candidate edges towards the last route roadblock at the expected depth."""
-        offset = 1 if len(self.route_blocks) > 1 and self.map_api.edge(start).roadblock_id == self.route_blocks[1].id else 0
+        offset = (
+            1 if len(self.route_blocks) > 1 and self.map_api.edge(start).roadblock_id == self.route_blocks[1].id else 0
+        )
         target_block = self.route_blocks[-1].id
         target_depth = len(self.route_blocks[offset:])
         queue = deque([[start]])
@@ -167,13 +172,20 @@ class IDMPlanner(AbstractPlanner):
                     d = shapely.distance(ego_fp, geoms_arr[hits])
                     k = int(np.argmin(d))
                     lead_gap, lead_v = float(d[k]), velocities[hits[k]]
-            if lead_gap is None:                       # free road: stop at the path end
+            if lead_gap is None:  # free road: stop at the path end
                 lead_gap = self.path.length - progress - self.vehicle.length / 2
                 lead_v = 0.0
-            accel = idm_acceleration(velocity, lead_v, lead_gap, self.target_velocity,
-                                     min_gap=self.params.min_gap_to_lead_agent,
-                                     headway_time=self.params.headway_time, accel_max=self.params.accel_max,
-                                     decel_max=self.params.decel_max, exponent=self.params.exponent)
+            accel = idm_acceleration(
+                velocity,
+                lead_v,
+                lead_gap,
+                self.target_velocity,
+                min_gap=self.params.min_gap_to_lead_agent,
+                headway_time=self.params.headway_time,
+                accel_max=self.params.accel_max,
+                decel_max=self.params.decel_max,
+                exponent=self.params.exponent,
+            )
             progress += velocity * dt
             velocity = max(velocity + float(accel) * dt, 0.0)
             progresses.append(progress)

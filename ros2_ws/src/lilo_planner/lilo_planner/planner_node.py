@@ -10,6 +10,7 @@ Behavior: the ``behavior`` parameter (a preset name or a parameters file) until 
 the behavior-command topic; a command whose parameters do not hash to its ``hash`` is refused and logged.
 The behavior in use is republished (latched) on the active-behavior topic.
 """
+
 from __future__ import annotations
 
 from lilo_common.errors import ConfigError, LiloError
@@ -26,19 +27,23 @@ from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 VARIANTS = {'pdm_closed': PDMOptions, 'pdm_closed_faithful': PDMOptions.faithful}
 
 
-def behavior_to_command(behavior: BehaviorParameters, source: str, rationale: str = '',
-                        time_us: int = 0) -> codecs.BehaviorCommandData:
-    return codecs.BehaviorCommandData(behavior.name, behavior.value_hash, behavior.to_dict(), source, rationale,
-                                      time_us)
+def behavior_to_command(
+    behavior: BehaviorParameters, source: str, rationale: str = '', time_us: int = 0
+) -> codecs.BehaviorCommandData:
+    return codecs.BehaviorCommandData(
+        behavior.name, behavior.value_hash, behavior.to_dict(), source, rationale, time_us
+    )
 
 
 def command_to_behavior(data: codecs.BehaviorCommandData) -> BehaviorParameters:
     """The command's parameters, checked against its hash (ConfigError naming both when they differ)."""
-    behavior = BehaviorParameters.from_dict({**data.parameters, 'name': data.name},
-                                            source=f'behavior command {data.name!r}')
+    behavior = BehaviorParameters.from_dict(
+        {**data.parameters, 'name': data.name}, source=f'behavior command {data.name!r}'
+    )
     if data.hash and behavior.value_hash != data.hash:
-        raise ConfigError(f'behavior command {data.name!r}: parameters hash to {behavior.value_hash}, '
-                          f'the command says {data.hash}')
+        raise ConfigError(
+            f'behavior command {data.name!r}: parameters hash to {behavior.value_hash}, the command says {data.hash}'
+        )
     return behavior
 
 
@@ -46,8 +51,12 @@ class PlannerNode(LiloNode):
     NAME = 'planner_node'
     PACKAGE = 'lilo_planner'
     PARAMETERS = (
-        ParamSpec('variant', str, 'pdm_closed (fixed quirks) or pdm_closed_faithful (upstream quirks)',
-                  choices=tuple(VARIANTS)),
+        ParamSpec(
+            'variant',
+            str,
+            'pdm_closed (fixed quirks) or pdm_closed_faithful (upstream quirks)',
+            choices=tuple(VARIANTS),
+        ),
         ParamSpec('rate_hz', float, 'planning rate on sim time', minimum=0.5, maximum=50.0),
         ParamSpec('behavior', str, 'behavior until a command arrives: a preset name or a YAML/JSON file'),
         ParamSpec('publish_proposals', bool, 'publish a MarkerArray of the scored proposals'),
@@ -69,9 +78,14 @@ class PlannerNode(LiloNode):
         sub = host.create_subscription
         sub(topics.ROUTE.name, topics.ROUTE.msgtype, self.on_route, topics.ROUTE.qos)
         sub(topics.MAP.name, topics.MAP.msgtype, self.on_map, topics.MAP.qos)
-        sub(topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, self.on_behavior, topics.BEHAVIOR_COMMAND.qos)
-        for topic, add in ((topics.EGO_STATE, self.frames.add_ego), (topics.TRACKED_OBJECTS, self.frames.add_objects),
-                           (topics.TRAFFIC_LIGHTS, self.frames.add_lights)):
+        sub(
+            topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, self.on_behavior, topics.BEHAVIOR_COMMAND.qos
+        )
+        for topic, add in (
+            (topics.EGO_STATE, self.frames.add_ego),
+            (topics.TRACKED_OBJECTS, self.frames.add_objects),
+            (topics.TRAFFIC_LIGHTS, self.frames.add_lights),
+        ):
             sub(topic.name, topic.msgtype, lambda msg, add=add: add(msg) and self.try_plan(), topic.qos)
         host.create_timer(1.0 / self.params.rate_hz, self.on_timer)
         self.publish_active()
@@ -95,16 +109,20 @@ class PlannerNode(LiloNode):
         except LiloError as err:
             self.log.error('refused behavior command: %s', err)
             return
-        self.log.info('behavior %s from %s%s', behavior.identity, data.source,
-                      f': {data.rationale}' if data.rationale else '')
+        self.log.info(
+            'behavior %s from %s%s', behavior.identity, data.source, f': {data.rationale}' if data.rationale else ''
+        )
         self.behavior, self.behavior_source = behavior, data.source or 'operator'
         if self.planner is not None:
             self.planner.set_behavior(behavior)
         self.publish_active()
 
     def publish_active(self) -> None:
-        self.active_pub.publish(codecs.behavior_command_to_msg(
-            behavior_to_command(self.behavior, self.behavior_source, time_us=self.host.now_us())))
+        self.active_pub.publish(
+            codecs.behavior_command_to_msg(
+                behavior_to_command(self.behavior, self.behavior_source, time_us=self.host.now_us())
+            )
+        )
 
     # --- planning ---------------------------------------------------------------------------------
 
@@ -123,12 +141,16 @@ class PlannerNode(LiloNode):
         trajectory = planner.compute_trajectory(planner_input)
         self.due = False
         self.planned_us = latest.time_us
-        self.trajectory_pub.publish(codecs.trajectory_to_msg(trajectory, latest.time_us, planner.name,
-                                                             self.behavior.name, self.behavior.value_hash))
+        self.trajectory_pub.publish(
+            codecs.trajectory_to_msg(
+                trajectory, latest.time_us, planner.name, self.behavior.name, self.behavior.value_hash
+            )
+        )
         record = planner.last
         if self.params.publish_proposals and record.proposal_xy is not None:
-            self.proposals_pub.publish(codecs.proposals_to_markers(record.proposal_xy, record.scores,
-                                                                   latest.time_us, record.best))
+            self.proposals_pub.publish(
+                codecs.proposals_to_markers(record.proposal_xy, record.scores, latest.time_us, record.best)
+            )
 
     def _ensure_planner(self) -> PDMClosedPlanner | None:
         if self.planner is None:
@@ -137,11 +159,13 @@ class PlannerNode(LiloNode):
                 self.log.warning('no route or map reference yet; not planning')
                 return None
             self.planner = PDMClosedPlanner(self.behavior, VARIANTS[self.params.variant]())
-            self.planner.initialize(PlannerInitialization(route.roadblock_ids, route.mission_goal,
-                                                          get_map_api(*self.map_ref)))
+            self.planner.initialize(
+                PlannerInitialization(route.roadblock_ids, route.mission_goal, get_map_api(*self.map_ref))
+            )
         return self.planner
 
 
 def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
+
     return main_for(PlannerNode, args)

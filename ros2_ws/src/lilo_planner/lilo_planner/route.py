@@ -12,6 +12,7 @@ Follows tuplan_garage ``abstract_pdm_planner.py`` and ``utils/route_utils.py`` /
   to any lane of the roadblock ``search_depth`` (30) ahead on the route, falling back to the cheapest node at
   the deepest level reached; the centerline is the concatenation of the lanes' baselines.
 """
+
 from __future__ import annotations
 
 import heapq
@@ -49,8 +50,9 @@ class Route:
         self.map_api = map_api
         ids = [i for i in _dedupe(roadblock_ids) if self._block(i) is not None]
         if not ids:
-            raise DataError(f'none of the route roadblocks {list(roadblock_ids)[:5]} exists in map '
-                            f'{getattr(map_api, "name", "?")}')
+            raise DataError(
+                f'none of the route roadblocks {list(roadblock_ids)[:5]} exists in map {getattr(map_api, "name", "?")}'
+            )
         self.roadblock_ids: list[str] = ids
         self.index_of = {rb: k for k, rb in enumerate(ids)}
         self.lane_ids: list[str] = [e for rb in ids for e in self._block(rb).edge_ids]
@@ -64,7 +66,7 @@ class Route:
         return self.map_api.lanes.get(edge_id) or self.map_api.lane_connectors.get(edge_id)
 
     # -- repair -----------------------------------------------------------------------------------------
-    def corrected(self, rear_axle: tuple[float, float, float]) -> 'Route':
+    def corrected(self, rear_axle: tuple[float, float, float]) -> Route:
         """The route after PDM's three fixes for an ego at ``rear_axle`` (x, y, heading)."""
         start, candidates = self.current_roadblock_candidates(rear_axle)
         ids = list(self.roadblock_ids)
@@ -85,9 +87,14 @@ class Route:
         near = np.nonzero(dist <= CANDIDATE_RADIUS)[0]
         if len(near) == 0:
             lanes_n = len(self.map_api.lanes)
-            near = [k for k in (np.argmin(dist[:lanes_n]) if lanes_n else None,
-                                lanes_n + np.argmin(dist[lanes_n:]) if len(edges) > lanes_n else None)
-                    if k is not None]
+            near = [
+                k
+                for k in (
+                    np.argmin(dist[:lanes_n]) if lanes_n else None,
+                    lanes_n + np.argmin(dist[lanes_n:]) if len(edges) > lanes_n else None,
+                )
+                if k is not None
+            ]
         blocks = _dedupe(edges[k].roadblock_id for k in near)
         best, best_key = None, None
         for rb in blocks:
@@ -123,7 +130,7 @@ class Route:
             block = self._block(node)
             if block is None:
                 continue
-            for nxt in (block.outgoing_ids if forward else block.incoming_ids):
+            for nxt in block.outgoing_ids if forward else block.incoming_ids:
                 nxt = str(nxt)
                 if nxt not in seen:
                     seen.add(nxt)
@@ -136,7 +143,7 @@ class Route:
             return list(reversed(back[1:])) + ids
         forward = self._bfs(start, set(ids[:3]), FORWARD_DEPTH, forward=True)
         if forward is not None:
-            return forward[:-1] + ids[ids.index(forward[-1]):]
+            return forward[:-1] + ids[ids.index(forward[-1]) :]
         return ids
 
     def _fill_gaps(self, ids: list[str]) -> list[str]:
@@ -166,7 +173,7 @@ class Route:
         """Dijkstra over route lanes from ``start_lane`` to the roadblock ``search_depth`` ahead."""
         start_edge = self._edge(start_lane)
         start_rb = self.index_of.get(start_edge.roadblock_id, 0)
-        window = self.roadblock_ids[start_rb:start_rb + search_depth + 1]
+        window = self.roadblock_ids[start_rb : start_rb + search_depth + 1]
         target_rb = window[-1]
         window_set = set(window)
         # (cost, depth, lane, path); the start costs 1 as in PDM's Dijkstra
@@ -178,8 +185,9 @@ class Route:
             if cost > best_cost.get(lane, np.inf):
                 continue
             edge = self._edge(lane)
-            if edge.roadblock_id == target_rb and lane != start_lane or (edge.roadblock_id == target_rb
-                                                                          and len(window) == 1):
+            if (edge.roadblock_id == target_rb and lane != start_lane) or (
+                edge.roadblock_id == target_rb and len(window) == 1
+            ):
                 return list(path)
             if depth > deepest[0] or (depth == deepest[0] and cost < deepest[1]):
                 deepest = (depth, cost, path)

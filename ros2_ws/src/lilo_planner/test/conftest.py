@@ -5,6 +5,7 @@
 connectors ``300 + k`` holding two straight lane connectors (``2000 + 10k + 1`` left, ``+ 2`` right), so
 roadblock k spans x = 60k .. 60k + 50 and its connector x = 60k + 50 .. 60k + 60. Speed limit 15 m/s on lanes, 10 m/s on connectors.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -49,32 +50,86 @@ def build_straight_road(n_blocks: int = 4) -> MapData:
         groups.append(Feature(rb(k), shapely.box(x0, -W, x0 + 50, W)))
         for j, (y0, y1) in enumerate(((0.0, W), (-W, 0.0))):
             fid = lane(k, j)
-            lanes.append(Feature(fid, shapely.box(x0, y0, x0 + 50, y1), {
-                'lane_fid': int(fid), 'lane_group_fid': int(rb(k)), 'lane_index': j,
-                'left_boundary_fid': None, 'right_boundary_fid': None, 'speed_limit_mps': LANE_SPEED}))
-            baselines.append(Feature(str(5000 + int(fid)), _line(x0, x0 + 50, (y0 + y1) / 2),
-                                     {'lane_fid': int(fid), 'lane_connector_fid': None}))
+            lanes.append(
+                Feature(
+                    fid,
+                    shapely.box(x0, y0, x0 + 50, y1),
+                    {
+                        'lane_fid': int(fid),
+                        'lane_group_fid': int(rb(k)),
+                        'lane_index': j,
+                        'left_boundary_fid': None,
+                        'right_boundary_fid': None,
+                        'speed_limit_mps': LANE_SPEED,
+                    },
+                )
+            )
+            baselines.append(
+                Feature(
+                    str(5000 + int(fid)),
+                    _line(x0, x0 + 50, (y0 + y1) / 2),
+                    {'lane_fid': int(fid), 'lane_connector_fid': None},
+                )
+            )
             if k + 1 < n_blocks:
                 cid = conn(k, j)
-                conns.append(Feature(cid, _line(x0 + 50, x0 + 60, (y0 + y1) / 2, 3), {
-                    'exit_lane_fid': int(fid), 'entry_lane_fid': int(lane(k + 1, j)),
-                    'lane_group_connector_fid': int(rbc(k)), 'speed_limit_mps': 10.0,
-                    'traffic_light_stop_line_fids': '', 'intersection_fid': 400 + k}))
-                conn_polys.append(Feature(str(6000 + int(cid)), shapely.box(x0 + 50, y0, x0 + 60, y1),
-                                          {'lane_connector_fid': int(cid), 'left_boundary_fid': None,
-                                           'right_boundary_fid': None}))
-                baselines.append(Feature(str(7000 + int(cid)), _line(x0 + 50, x0 + 60, (y0 + y1) / 2, 3),
-                                         {'lane_fid': None, 'lane_connector_fid': int(cid)}))
+                conns.append(
+                    Feature(
+                        cid,
+                        _line(x0 + 50, x0 + 60, (y0 + y1) / 2, 3),
+                        {
+                            'exit_lane_fid': int(fid),
+                            'entry_lane_fid': int(lane(k + 1, j)),
+                            'lane_group_connector_fid': int(rbc(k)),
+                            'speed_limit_mps': 10.0,
+                            'traffic_light_stop_line_fids': '',
+                            'intersection_fid': 400 + k,
+                        },
+                    )
+                )
+                conn_polys.append(
+                    Feature(
+                        str(6000 + int(cid)),
+                        shapely.box(x0 + 50, y0, x0 + 60, y1),
+                        {'lane_connector_fid': int(cid), 'left_boundary_fid': None, 'right_boundary_fid': None},
+                    )
+                )
+                baselines.append(
+                    Feature(
+                        str(7000 + int(cid)),
+                        _line(x0 + 50, x0 + 60, (y0 + y1) / 2, 3),
+                        {'lane_fid': None, 'lane_connector_fid': int(cid)},
+                    )
+                )
         if k + 1 < n_blocks:
-            group_conns.append(Feature(rbc(k), shapely.box(x0 + 50, -W, x0 + 60, W), {
-                'from_lane_group_fid': int(rb(k)), 'to_lane_group_fid': int(rb(k + 1)),
-                'intersection_fid': 400 + k}))
+            group_conns.append(
+                Feature(
+                    rbc(k),
+                    shapely.box(x0 + 50, -W, x0 + 60, W),
+                    {
+                        'from_lane_group_fid': int(rb(k)),
+                        'to_lane_group_fid': int(rb(k + 1)),
+                        'intersection_fid': 400 + k,
+                    },
+                )
+            )
     inters = [Feature(str(400 + k), shapely.box(60.0 * k + 50, -W, 60.0 * k + 60, W)) for k in range(n_blocks - 1)]
-    layers = {'lanes_polygons': lanes, 'lane_connectors': conns,
-              'gen_lane_connectors_scaled_width_polygons': conn_polys, 'baseline_paths': baselines,
-              'boundaries': [], 'lane_groups_polygons': groups, 'lane_group_connectors': group_conns,
-              'stop_polygons': [], 'crosswalks': [], 'intersections': inters, 'walkways': [],
-              'carpark_areas': [], 'generic_drivable_areas': [], 'road_segments': []}
+    layers = {
+        'lanes_polygons': lanes,
+        'lane_connectors': conns,
+        'gen_lane_connectors_scaled_width_polygons': conn_polys,
+        'baseline_paths': baselines,
+        'boundaries': [],
+        'lane_groups_polygons': groups,
+        'lane_group_connectors': group_conns,
+        'stop_polygons': [],
+        'crosswalks': [],
+        'intersections': inters,
+        'walkways': [],
+        'carpark_areas': [],
+        'generic_drivable_areas': [],
+        'road_segments': [],
+    }
     return MapData(name='us-test-straight', version='1.0', layers=layers, meta={})
 
 
@@ -109,8 +164,14 @@ def objects(*boxes) -> TrackedObjects:
         pose.append((x, y, h))
         size.append((length, width, 1.7))
         vel.append((vx, vy))
-    return TrackedObjects(list(toks), list(toks), np.array(types, dtype=np.int8), np.array(pose, float),
-                          np.array(size, float), np.array(vel, float))
+    return TrackedObjects(
+        list(toks),
+        list(toks),
+        np.array(types, dtype=np.int8),
+        np.array(pose, float),
+        np.array(size, float),
+        np.array(vel, float),
+    )
 
 
 def planner_input(iteration, ego, objs=None, lights=None) -> PlannerInput:
@@ -148,7 +209,20 @@ def drive(planner, api, ego, steps, objects_at=None, lights_at=None, n_blocks=4)
 def kit():
     """The helpers of this file for test modules (importlib mode cannot import conftest by name)."""
     import types
+
     return types.SimpleNamespace(
-        build_straight_road=build_straight_road, route_ids=route_ids, rb=rb, rbc=rbc, lane=lane, conn=conn,
-        ego_state=ego_state, objects=objects, planner_input=planner_input, initialization=initialization,
-        drive=drive, VEHICLE=VEHICLE, W=W, LANE_SPEED=LANE_SPEED)
+        build_straight_road=build_straight_road,
+        route_ids=route_ids,
+        rb=rb,
+        rbc=rbc,
+        lane=lane,
+        conn=conn,
+        ego_state=ego_state,
+        objects=objects,
+        planner_input=planner_input,
+        initialization=initialization,
+        drive=drive,
+        VEHICLE=VEHICLE,
+        W=W,
+        LANE_SPEED=LANE_SPEED,
+    )

@@ -17,12 +17,22 @@ def test_planner_behavior_defaults_are_pdm_closed_upstream():
     assert b.path_offsets() == (0.0, -1.0, 1.0)
 
 
-@pytest.mark.parametrize('field, value', [
-    ('min_gap', -1.0), ('accel_max', 0.0), ('decel_max', 50.0), ('ttc_brake_time', 9.0),
-    ('headway_time', float('nan')), ('target_speed_scale', 'fast'), ('lateral_offsets', [0.5, 7.0]),
-    ('speed_limit_fractions', []), ('lateral_offsets', [1.0, 1.0]), ('lateral_offsets', [0.0]),
-    ('min_gap', True),
-])
+@pytest.mark.parametrize(
+    'field, value',
+    [
+        ('min_gap', -1.0),
+        ('accel_max', 0.0),
+        ('decel_max', 50.0),
+        ('ttc_brake_time', 9.0),
+        ('headway_time', float('nan')),
+        ('target_speed_scale', 'fast'),
+        ('lateral_offsets', [0.5, 7.0]),
+        ('speed_limit_fractions', []),
+        ('lateral_offsets', [1.0, 1.0]),
+        ('lateral_offsets', [0.0]),
+        ('min_gap', True),
+    ],
+)
 def test_planner_behavior_bad_value_is_refused_with_its_name(field, value):
     with pytest.raises(ConfigError, match=field):
         BehaviorParameters(**{field: value})
@@ -36,7 +46,7 @@ def test_planner_behavior_error_names_the_value():
 
 
 def test_planner_behavior_is_frozen():
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):
         get_preset('default').min_gap = 3.0
 
 
@@ -47,9 +57,9 @@ def test_planner_behavior_hash_is_stable_and_ignores_the_name():
     assert b.identity == 'default@30b40b43'
     renamed = b.with_values(name='other')
     assert renamed.value_hash == b.value_hash and renamed.identity != b.identity
-    assert b.with_values(min_gap=1.0000001).value_hash == b.value_hash        # 6-decimal canonical form
+    assert b.with_values(min_gap=1.0000001).value_hash == b.value_hash  # 6-decimal canonical form
     assert b.with_values(min_gap=1.1).value_hash != b.value_hash
-    assert BehaviorParameters(min_gap=1).value_hash == b.value_hash            # int and float alike
+    assert BehaviorParameters(min_gap=1).value_hash == b.value_hash  # int and float alike
 
 
 @pytest.mark.parametrize('suffix', ['.yaml', '.json'])
@@ -69,6 +79,7 @@ def test_planner_behavior_presets_yaml_round_trip(tmp_path):
     assert {'default', 'cautious', 'assertive', 'wide_offsets'} <= set(presets)
     assert len({p.value_hash for p in presets.values()}) == len(presets)
     import yaml
+
     path = tmp_path / 'presets.yaml'
     path.write_text(yaml.safe_dump({k: v.values() for k, v in presets.items()}))
     again = load_presets(path)

@@ -1,4 +1,5 @@
 """Closed-loop behaviour of PDMClosedPlanner on the straight two-lane road of conftest.py."""
+
 import numpy as np
 import pytest
 
@@ -7,7 +8,7 @@ from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import get_preset
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 
-FRONT = PACIFICA.front_length       # rear axle to front bumper
+FRONT = PACIFICA.front_length  # rear axle to front bumper
 
 
 @pytest.mark.parametrize('options', [PDMOptions(), PDMOptions.faithful()], ids=['fixed', 'faithful'])
@@ -16,19 +17,20 @@ def test_planner_stops_before_red_light_and_goes_on_green(kit, straight_api, opt
     red = {kit.conn(0): TrafficLightStatus.RED}
     green = {kit.conn(0): TrafficLightStatus.GREEN}
     planner = PDMClosedPlanner(options=options)
-    states = kit.drive(planner, straight_api, kit.ego_state(x=5.0, v=8.0), 150,
-                       lights_at=lambda i: red if i < 100 else green)
+    states = kit.drive(
+        planner, straight_api, kit.ego_state(x=5.0, v=8.0), 150, lights_at=lambda i: red if i < 100 else green
+    )
     stopped = states[100]
     assert stopped.vx < 0.15
-    assert 48.0 < stopped.x + FRONT <= 50.0            # stopped just before the connector entry
+    assert 48.0 < stopped.x + FRONT <= 50.0  # stopped just before the connector entry
     assert max(s.x for s in states[:101]) + FRONT <= 50.0
-    assert states[-1].x + FRONT > 55.0 and states[-1].vx > 2.0   # drove on after the light turned green
+    assert states[-1].x + FRONT > 55.0 and states[-1].vx > 2.0  # drove on after the light turned green
 
 
 @pytest.mark.parametrize('preset', ['default', 'cautious'])
 def test_planner_stops_behind_stopped_lead_at_min_gap(kit, straight_api, preset):
     behavior = get_preset(preset)
-    lead = kit.objects(('lead', kit.VEHICLE, 45.0, 1.75, 0.0, 0.0, 0.0, 4.5, 2.0))   # rear bumper at x = 42.75
+    lead = kit.objects(('lead', kit.VEHICLE, 45.0, 1.75, 0.0, 0.0, 0.0, 4.5, 2.0))  # rear bumper at x = 42.75
     planner = PDMClosedPlanner(behavior)
     states = kit.drive(planner, straight_api, kit.ego_state(x=5.0, v=8.0), 120, objects_at=lambda i: lead)
     final = states[-1]
@@ -60,8 +62,8 @@ def test_planner_no_emergency_brake_above_the_speed_threshold(kit, straight_api)
     planner = PDMClosedPlanner()
     planner.initialize(kit.initialization(straight_api))
     planner.compute_trajectory(kit.planner_input(0, ego, obstacle))
-    assert np.isfinite(planner.last.result.collision_time_idx).all()   # every proposal collides
-    assert not planner.last.emergency_brake                             # but the ego is faster than 5 m/s
+    assert np.isfinite(planner.last.result.collision_time_idx).all()  # every proposal collides
+    assert not planner.last.emergency_brake  # but the ego is faster than 5 m/s
 
 
 def test_planner_output_is_8s_of_rear_axle_states(kit, straight_api):
@@ -72,7 +74,7 @@ def test_planner_output_is_8s_of_rear_axle_states(kit, straight_api):
     traj.validate()
     assert traj.states.shape == (81, 11)
     assert traj.time_us[0] == 1_000_000 and np.all(np.diff(traj.time_us) == 100_000)
-    assert np.allclose(traj.states[:, 1], 1.75, atol=1e-6)            # centerline of the left lane
+    assert np.allclose(traj.states[:, 1], 1.75, atol=1e-6)  # centerline of the left lane
     assert np.all(np.diff(traj.states[:, 0]) > 0)
     # on an empty road the fastest centerline proposal wins (fraction 1.0 of 15 m/s)
     assert planner.last.best == 4
@@ -84,12 +86,13 @@ def test_planner_passes_a_pedestrian_standing_at_the_lane_edge_with_an_offset(ki
     planner = PDMClosedPlanner()
     states = kit.drive(planner, straight_api, kit.ego_state(x=5.0, v=6.0), 60, objects_at=lambda i: ped)
     ys = np.array([s.y for s in states])
-    assert states[-1].x > 45.0                      # it got past
-    assert ys.min() < 1.2                           # by moving towards the right
+    assert states[-1].x > 45.0  # it got past
+    assert ys.min() < 1.2  # by moving towards the right
 
 
-@pytest.mark.parametrize('options, replans', [(PDMOptions(), True), (PDMOptions.faithful(), False)],
-                         ids=['fixed', 'faithful'])
+@pytest.mark.parametrize(
+    'options, replans', [(PDMOptions(), True), (PDMOptions.faithful(), False)], ids=['fixed', 'faithful']
+)
 def test_planner_centerline_replan_after_leaving_it(kit, straight_api, options, replans):
     planner = PDMClosedPlanner(options=options)
     planner.initialize(kit.initialization(straight_api))
@@ -100,7 +103,7 @@ def test_planner_centerline_replan_after_leaving_it(kit, straight_api, options, 
     assert (planner._centerline_lanes[0] == kit.lane(0, 1)) == replans
     assert planner.last.starting_lane == kit.lane(0, 1)
     if replans:
-        assert np.allclose(traj.states[10:, 1], -1.75, atol=0.05)     # follows the right lane now
+        assert np.allclose(traj.states[10:, 1], -1.75, atol=0.05)  # follows the right lane now
 
 
 @pytest.mark.parametrize('options', [PDMOptions(), PDMOptions.faithful()], ids=['fixed', 'faithful'])
@@ -111,6 +114,6 @@ def test_planner_stops_at_the_end_of_the_route(kit, straight_api, options):
     front = ego.x + FRONT
     assert ego.vx < 0.1
     if options.quirks.half_length_path_end:
-        assert front > 110.0                      # upstream: the bumper ends past the end of the path
+        assert front > 110.0  # upstream: the bumper ends past the end of the path
     else:
-        assert 108.0 < front <= 110.0             # stopped before the end of the route
+        assert 108.0 < front <= 110.0  # stopped before the end of the route

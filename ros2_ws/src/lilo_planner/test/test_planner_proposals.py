@@ -1,4 +1,5 @@
 """IDM unroll and proposal set of PDM-Closed against hand-computed values."""
+
 import math
 
 import numpy as np
@@ -13,11 +14,10 @@ from lilo_planner.pdm.proposal import ProposalUnroll, StackedPaths, UnrollQuirks
 
 LINE = Polyline(np.column_stack([np.linspace(0.0, 200.0, 201), np.zeros(201)]))
 EGO_HALF = 5.176 / 2
-FRONT = 4.049                     # rear axle to front bumper: the fixed variant's free-road rear length
+FRONT = 4.049  # rear axle to front bumper: the fixed variant's free-road rear length
 
 
-def _unroll(objs=None, v=10.0, x=10.0, limit=15.0, quirks=UnrollQuirks(), behavior=BehaviorParameters(),
-            kit=None):
+def _unroll(objs=None, v=10.0, x=10.0, limit=15.0, quirks=UnrollQuirks(), behavior=BehaviorParameters(), kit=None):
     obs = PDMObservation()
     ego = EgoState(0, x, 0.0, 0.0, vx=v)
     obs.update(ego, objs if objs is not None else kit.objects(), {}, {})
@@ -33,7 +33,7 @@ def test_planner_default_has_15_proposals_in_upstream_order(kit):
     poses = u.proposal_poses()
     assert poses.shape == (15, 41, 3)
     assert np.allclose(poses[:5, :, 1], 0.0) and np.allclose(poses[5:10, :, 1], -1.0)
-    assert np.allclose(poses[10:, :, 1], 1.0)                 # positive offset = left
+    assert np.allclose(poses[10:, :, 1], 1.0)  # positive offset = left
 
 
 def test_planner_idm_free_road_first_steps_by_hand(kit):
@@ -58,7 +58,7 @@ def test_planner_idm_faithful_first_step_brakes_on_the_zero_lead_slot(kit):
     # x_lead = 0, l_rear = 0 -> gap floored at s0 = 1; (s*/1)^2 is huge -> clipped to -b
     assert np.all(u.a[:, 0] == -3.0)
     assert np.allclose(u.lead[:, 1], 0.0)
-    assert u.a[4, 2] > 0.0                                   # a real lead slot from t = 2 on
+    assert u.a[4, 2] > 0.0  # a real lead slot from t = 2 on
 
 
 def test_planner_idm_lead_vehicle_by_hand(kit):
@@ -83,8 +83,9 @@ def test_planner_idm_kernel_matches_the_shared_idm_law(kit):
     for v, lead_v, gap in rng.uniform([0, 0, 0.5], [20, 20, 40], (8, 3)):
         lead = kit.objects(('car', AgentType.VEHICLE, 10.0 + 4.049 + gap + 2.25, 0.0, 0.0, lead_v, 0.0, 4.5, 2.0))
         u = _unroll(lead, v=v, kit=kit)
-        expected = idm_acceleration(v, lead_v, gap, 15.0, min_gap=1.0, headway_time=1.5, accel_max=1.5,
-                                    decel_max=3.0, exponent=10.0)
+        expected = idm_acceleration(
+            v, lead_v, gap, 15.0, min_gap=1.0, headway_time=1.5, accel_max=1.5, decel_max=3.0, exponent=10.0
+        )
         assert u.a[4, 0] == pytest.approx(float(expected), abs=1e-9)
 
 
@@ -94,16 +95,16 @@ def test_planner_shared_lead_buffer_carries_the_velocity_into_a_free_road_propos
     mover = kit.objects(('m', AgentType.PEDESTRIAN, 20.0, -4.0, math.atan2(2.0, 4.0), 4.0, 2.0, 1.0, 1.0))
     fixed = _unroll(mover, kit=kit)
     faithful = _unroll(mover, kit=kit, quirks=UnrollQuirks(shared_lead_buffer=True))
-    free = fixed.lead[:5, :41, 2] == FRONT                        # free-road slots of the centerline path
+    free = fixed.lead[:5, :41, 2] == FRONT  # free-road slots of the centerline path
     carried = free & (np.abs(faithful.lead[:5, :41, 1] - 4.0) < 1e-9)
-    assert carried.any()                                          # upstream: v_lead of the previous proposal
-    assert np.all(fixed.lead[:5, :41, 1][free] == 0.0)            # fixed: a free road has v_lead = 0
-    assert np.allclose(faithful.lead[:5, :41, 0], fixed.lead[:5, :41, 0])   # positions are never shared
+    assert carried.any()  # upstream: v_lead of the previous proposal
+    assert np.all(fixed.lead[:5, :41, 1][free] == 0.0)  # fixed: a free road has v_lead = 0
+    assert np.allclose(faithful.lead[:5, :41, 0], fixed.lead[:5, :41, 0])  # positions are never shared
 
 
 def test_planner_free_road_stop_point(kit):
     faithful = _unroll(kit=kit, quirks=UnrollQuirks(half_length_path_end=True))
-    assert np.all(faithful.lead[:, 1, 2] == EGO_HALF)            # upstream: half the ego length
+    assert np.all(faithful.lead[:, 1, 2] == EGO_HALF)  # upstream: half the ego length
     assert np.all(_unroll(kit=kit).lead[:, 1, 2] == FRONT)
 
 
@@ -112,4 +113,4 @@ def test_planner_extend_continues_to_8s(kit):
     poses = u.extend(4)
     assert poses.shape == (81, 3)
     assert np.all(np.diff(poses[:, 0]) > 0)
-    assert np.all(u.x[3, 41:] == 0.0)                       # only the chosen proposal is extended
+    assert np.all(u.x[3, 41:] == 0.0)  # only the chosen proposal is extended

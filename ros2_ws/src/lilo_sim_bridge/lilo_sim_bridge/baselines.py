@@ -6,11 +6,18 @@ the controller, so the expert scores slightly below a perfect replay, as in nuPl
 scenario the log holds less than 8 s of future; the trajectory is then extended at the last logged speed
 and heading so that it always covers the required horizon (nuPlan's planner returns the shorter future).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from lilo_common.planning import MIN_TRAJECTORY_HORIZON_S, AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
+from lilo_common.planning import (
+    MIN_TRAJECTORY_HORIZON_S,
+    AbstractPlanner,
+    PlannerInitialization,
+    PlannerInput,
+    Trajectory,
+)
 from lilo_common.scenario import Scenario
 from lilo_common.state import StateIndex as S
 
@@ -43,7 +50,7 @@ class LogReplayPlanner(AbstractPlanner):
             ext = np.repeat(last[None], len(k), axis=0)
             ext[:, S.X] += np.cos(last[S.HEADING]) * speed * k * STEP_US * 1e-6
             ext[:, S.Y] += np.sin(last[S.HEADING]) * speed * k * STEP_US * 1e-6
-            ext[:, S.ACCELERATION_X:] = 0.0
+            ext[:, S.ACCELERATION_X :] = 0.0
             ext[:, S.VELOCITY_X], ext[:, S.VELOCITY_Y] = speed, 0.0
             times = np.concatenate([times, times[-1] + k * STEP_US])
             states = np.concatenate([states, ext])

@@ -6,14 +6,15 @@ writes every publication to a rosbag2 (MCAP). Prints each scenario's CLS-NR scor
 
     python -m lilo_sim_bridge.graph_runner --data DIR --split val14 --per-type 1 [--record BAG]
 """
+
 from __future__ import annotations
 
 import argparse
 import logging
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.messages import codecs
@@ -29,44 +30,71 @@ def node_class(name: str) -> type:
     """Imported on demand: the encoder pulls in torch, which a planner-only graph does not need."""
     if name == 'perception':
         from lilo_perception.perception_node import PerceptionNode
+
         return PerceptionNode
     if name == 'encoder':
         from lilo_encoder.encoder_node import EncoderNode
+
         return EncoderNode
     if name == 'planner':
         from lilo_planner.planner_node import PlannerNode
+
         return PlannerNode
     raise ConfigError(f'unknown node {name!r}; known: {", ".join(OPTIONAL_NODES)}')
 
 
-def build_graph(data_dir, split: str, *, per_type: int | None = None, types: list[str] | None = None,
-                tokens: list[str] | None = None, nodes=OPTIONAL_NODES, max_iterations: int = 0,
-                output_dir: str | Path | None = None, overrides: dict[str, dict] | None = None) -> LockstepGraph:
+def build_graph(
+    data_dir,
+    split: str,
+    *,
+    per_type: int | None = None,
+    types: list[str] | None = None,
+    tokens: list[str] | None = None,
+    nodes=OPTIONAL_NODES,
+    max_iterations: int = 0,
+    output_dir: str | Path | None = None,
+    overrides: dict[str, dict] | None = None,
+) -> LockstepGraph:
     """A lockstep graph holding sim_bridge and ``nodes``; ``overrides`` maps a node name to parameter values."""
     from lilo_sim_bridge.sim_bridge_node import SimBridgeNode
+
     overrides = overrides or {}
     graph = LockstepGraph()
     for name in nodes:
         cls = node_class(name)
         graph.add_node(cls, overrides.get(cls.NAME))
-    bridge = {'data_dir': str(data_dir), 'split': split, 'per_type': int(per_type or 0),
-              'scenario_types': ','.join(types or []), 'scenario_tokens': ','.join(tokens or []),
-              'max_iterations': int(max_iterations), 'start_delay_s': 0.0, 'auto_advance': True,
-              'shutdown_when_done': True, 'output_dir': str(output_dir or '')}
+    bridge = {
+        'data_dir': str(data_dir),
+        'split': split,
+        'per_type': int(per_type or 0),
+        'scenario_types': ','.join(types or []),
+        'scenario_tokens': ','.join(tokens or []),
+        'max_iterations': int(max_iterations),
+        'start_delay_s': 0.0,
+        'auto_advance': True,
+        'shutdown_when_done': True,
+        'output_dir': str(output_dir or ''),
+    }
     bridge.update(overrides.get(SimBridgeNode.NAME, {}))
     graph.add_node(SimBridgeNode, bridge)
     return graph
 
 
-def run_graph(graph: LockstepGraph, record: str | Path | None = None,
-              on_result: Callable[[codecs.ScenarioResultData], None] | None = None) -> list[codecs.ScenarioResultData]:
+def run_graph(
+    graph: LockstepGraph,
+    record: str | Path | None = None,
+    on_result: Callable[[codecs.ScenarioResultData], None] | None = None,
+) -> list[codecs.ScenarioResultData]:
     """Spin ``graph`` until sim_bridge has run every scenario; the results in scenario order."""
     recorder = BagRecorder(record) if record else None
     if recorder is not None:
         graph.tap(recorder.record)
     if on_result is not None:
-        graph.tap(lambda topic, _type, msg, _t, _q: topic == topics.SCENARIO_RESULT.name
-                  and on_result(codecs.msg_to_scenario_result(msg)))
+        graph.tap(
+            lambda topic, _type, msg, _t, _q: (
+                topic == topics.SCENARIO_RESULT.name and on_result(codecs.msg_to_scenario_result(msg))
+            )
+        )
     try:
         graph.spin()
     finally:
@@ -84,19 +112,29 @@ def graph_planner(planner_name: str) -> tuple[str, str]:
     """The planner node's (variant, behavior) for a ``lilo eval`` planner name; ConfigError if it has none."""
     variant, _, preset = planner_name.partition(':')
     if variant not in GRAPH_PLANNERS or (preset and variant != 'pdm_closed'):
-        raise ConfigError(f'--graph drives the planner node, which runs {", ".join(GRAPH_PLANNERS)} and '
-                          f'pdm_closed:<preset>; not {planner_name!r}')
+        raise ConfigError(
+            f'--graph drives the planner node, which runs {", ".join(GRAPH_PLANNERS)} and '
+            f'pdm_closed:<preset>; not {planner_name!r}'
+        )
     return variant, preset or 'default'
 
 
-def simulate_through_graph(db_path: str | Path, token: str, maps_root: str | Path, planner_name: str,
-                           nodes=('planner',)):
+def simulate_through_graph(
+    db_path: str | Path, token: str, maps_root: str | Path, planner_name: str, nodes=('planner',)
+):
     """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
     scores exactly as it scores ``run_simulation``'s."""
     variant, behavior = graph_planner(planner_name)
-    graph = build_graph('', str(Path(db_path).parent), tokens=[token], nodes=nodes,
-                        overrides={'sim_bridge_node': {'maps_root': str(maps_root)},
-                                   'planner_node': {'variant': variant, 'behavior': behavior}})
+    graph = build_graph(
+        '',
+        str(Path(db_path).parent),
+        tokens=[token],
+        nodes=nodes,
+        overrides={
+            'sim_bridge_node': {'maps_root': str(maps_root)},
+            'planner_node': {'variant': variant, 'behavior': behavior},
+        },
+    )
     run_graph(graph)
     history = graph.nodes['sim_bridge_node'].last_history
     if history is None:
@@ -128,14 +166,26 @@ def main(argv: list[str] | None = None) -> int:
     # the background, where SIGINT arrives ignored.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format='[%(name)s] %(levelname)s: %(message)s')
-    overrides = {'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
-                 'planner_node': {'behavior': args.behavior} if args.behavior else {}}
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format='[%(name)s] %(levelname)s: %(message)s'
+    )
+    overrides = {
+        'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
+        'planner_node': {'behavior': args.behavior} if args.behavior else {},
+    }
     nodes = [n for n in OPTIONAL_NODES if n not in args.without]
     try:
-        graph = build_graph(args.data, args.split, per_type=args.per_type, types=args.types, tokens=args.tokens,
-                            nodes=nodes, max_iterations=args.max_iterations, output_dir=args.out, overrides=overrides)
+        graph = build_graph(
+            args.data,
+            args.split,
+            per_type=args.per_type,
+            types=args.types,
+            tokens=args.tokens,
+            nodes=nodes,
+            max_iterations=args.max_iterations,
+            output_dir=args.out,
+            overrides=overrides,
+        )
         results = run_graph(graph, args.record, on_result=print_result)
     except LiloError as err:
         print(f'graph_runner: error: {err}', file=sys.stderr)

@@ -4,6 +4,7 @@ The history holds one sample per planner call (iterations 0 .. N−2, as nuPlan'
 stops at N−1): the ego state, the replayed observation, the traffic lights and the trajectory the planner
 returned. Metrics read the arrays; pictures read the ego path and the trajectories.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -27,8 +28,7 @@ class HistoryBuffer:
     current state (21 samples for a 20-sample history) and then rolls.
     """
 
-    def __init__(self, ego_states: list[EgoState], observations: list[TrackedObjects],
-                 size: int = HISTORY_BUFFER_SIZE):
+    def __init__(self, ego_states: list[EgoState], observations: list[TrackedObjects], size: int = HISTORY_BUFFER_SIZE):
         if len(ego_states) != len(observations) or not ego_states:
             raise ValueError('the history buffer needs as many ego states as observations, at least one')
         self.ego: deque[EgoState] = deque(ego_states[-size:], maxlen=size)
@@ -45,23 +45,26 @@ class HistoryBuffer:
 @dataclass
 class SimulationHistory:
     """A finished (or failed part-way) closed-loop run of one planner on one scenario."""
+
     scenario_token: str
     planner_name: str
-    time_us: np.ndarray                       # (N,) int64
-    ego_states: np.ndarray                    # (N, 11) rear axle, StateIndex layout
+    time_us: np.ndarray  # (N,) int64
+    ego_states: np.ndarray  # (N, 11) rear axle, StateIndex layout
     observations: list[TrackedObjects]
     traffic_lights: list[TrafficLights] = field(default_factory=list)
     trajectories: list[Trajectory] = field(default_factory=list)
-    map_api: 'MapAPI | None' = None
-    timing: dict = field(default_factory=dict)     # planner_s, sim_s (controller + bookkeeping), steps
+    map_api: MapAPI | None = None
+    timing: dict = field(default_factory=dict)  # planner_s, sim_s (controller + bookkeeping), steps
     vehicle: VehicleParameters = PACIFICA
 
     def __post_init__(self):
         self.time_us = np.asarray(self.time_us, dtype=np.int64)
         self.ego_states = np.asarray(self.ego_states, dtype=float)
         if len(self.time_us) != len(self.ego_states) or len(self.observations) != len(self.time_us):
-            raise ValueError(f'history of {self.scenario_token}: {len(self.time_us)} times, '
-                             f'{len(self.ego_states)} ego states, {len(self.observations)} observations')
+            raise ValueError(
+                f'history of {self.scenario_token}: {len(self.time_us)} times, '
+                f'{len(self.ego_states)} ego states, {len(self.observations)} observations'
+            )
 
     def __len__(self) -> int:
         return len(self.time_us)
@@ -70,8 +73,15 @@ class SimulationHistory:
         return EgoState.from_array(int(self.time_us[index]), self.ego_states[index])
 
     @classmethod
-    def from_ego_states(cls, token: str, planner_name: str, ego_states: list[EgoState],
-                        observations: list[TrackedObjects], **kwargs) -> 'SimulationHistory':
+    def from_ego_states(
+        cls, token: str, planner_name: str, ego_states: list[EgoState], observations: list[TrackedObjects], **kwargs
+    ) -> SimulationHistory:
         """Build a history from EgoState objects (tests, log replay without the controller)."""
-        return cls(token, planner_name, np.array([s.time_us for s in ego_states], dtype=np.int64),
-                   np.stack([s.to_array() for s in ego_states]), list(observations), **kwargs)
+        return cls(
+            token,
+            planner_name,
+            np.array([s.time_us for s in ego_states], dtype=np.int64),
+            np.stack([s.to_array() for s in ego_states]),
+            list(observations),
+            **kwargs,
+        )

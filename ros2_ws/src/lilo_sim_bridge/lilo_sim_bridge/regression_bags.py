@@ -8,6 +8,7 @@ trained checkpoint being present; the replay test rebuilds the same weights.
 
 Re-record after an intended behavior change with ``scripts/record_regression_bags.sh``.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -57,8 +58,14 @@ def record_regression_bags(data_dir: str | Path, out_dir: str | Path = BAGS_DIR)
             target = out_dir / bag_name(scenario_type)
             if target.exists():
                 shutil.rmtree(target)
-            graph = build_graph(data_dir, SPLIT, per_type=1, types=[scenario_type], max_iterations=TICKS,
-                                overrides={'encoder_node': {'checkpoint': str(checkpoint)}})
+            graph = build_graph(
+                data_dir,
+                SPLIT,
+                per_type=1,
+                types=[scenario_type],
+                max_iterations=TICKS,
+                overrides={'encoder_node': {'checkpoint': str(checkpoint)}},
+            )
             run_graph(graph, record=target)
             written.append(target)
     return written

@@ -14,6 +14,7 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
 - the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one the node
   requests shutdown when ``shutdown_when_done``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,13 +49,18 @@ class SimBridgeNode(LiloNode):
         ParamSpec('per_type', int, 'at most this many scenarios per type; 0: all', minimum=0),
         ParamSpec('scenario_types', str, 'comma-separated scenario types; empty: all'),
         ParamSpec('scenario_tokens', str, 'comma-separated anchor tokens; empty: all'),
-        ParamSpec('max_iterations', int, 'stop each scenario after this many ticks; 0: the whole scenario',
-                  minimum=0),
+        ParamSpec('max_iterations', int, 'stop each scenario after this many ticks; 0: the whole scenario', minimum=0),
         ParamSpec('poll_period_s', float, 'steady-time period of the trajectory poll', minimum=0.001, maximum=1.0),
-        ParamSpec('trajectory_timeout_s', float, 'brake when no trajectory came within this time',
-                  minimum=0.001, maximum=60.0),
-        ParamSpec('start_delay_s', float, 'steady seconds before the first scenario (let nodes connect)',
-                  minimum=0.0, maximum=600.0),
+        ParamSpec(
+            'trajectory_timeout_s', float, 'brake when no trajectory came within this time', minimum=0.001, maximum=60.0
+        ),
+        ParamSpec(
+            'start_delay_s',
+            float,
+            'steady seconds before the first scenario (let nodes connect)',
+            minimum=0.0,
+            maximum=600.0,
+        ),
         ParamSpec('auto_advance', bool, 'start the next scenario when one ends (else wait for the service)'),
         ParamSpec('shutdown_when_done', bool, 'request shutdown after the last scenario'),
         ParamSpec('output_dir', str, 'write <output_dir>/scenarios/<token>.json; empty: do not write'),
@@ -66,11 +72,12 @@ class SimBridgeNode(LiloNode):
         if not p.split or not (p.data_dir or p.maps_root):
             raise ConfigError(f'{self.NAME}: set the data_dir (or maps_root) and split parameters')
         if p.max_iterations == 1:
-            raise ConfigError(f'{self.NAME}: parameter max_iterations must be 0 (whole scenarios) or at least 2 '
-                              f'(the metrics need two samples), got 1')
+            raise ConfigError(
+                f'{self.NAME}: parameter max_iterations must be 0 (whole scenarios) or at least 2 '
+                f'(the metrics need two samples), got 1'
+            )
         self.maps_root = maps_root(p.data_dir, p.maps_root or None)
-        self.refs = load_split(p.data_dir, p.split, _csv(p.scenario_types), p.per_type or None,
-                               _csv(p.scenario_tokens))
+        self.refs = load_split(p.data_dir, p.split, _csv(p.scenario_types), p.per_type or None, _csv(p.scenario_tokens))
         if not self.refs:
             raise DataError(f'{self.NAME}: no scenarios in split {p.split!r} of {p.data_dir} match the filter')
         self.next_index = 0
@@ -83,11 +90,22 @@ class SimBridgeNode(LiloNode):
         self.results: list[codecs.ScenarioResultData] = []
         self.last_history = None  # the SimulationHistory of the last finished scenario (lilo eval --graph)
         pub = host.create_publisher
-        self.pubs = {t.name: pub(t.name, t.msgtype, t.qos) for t in (
-            topics.CLOCK, topics.EGO_STATE, topics.EGO_ODOMETRY, topics.TRACKED_OBJECTS, topics.TRAFFIC_LIGHTS,
-            topics.ROUTE, topics.MAP, topics.SCENARIO_RESULT)}
-        host.create_subscription(topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, self.on_trajectory,
-                                 topics.TRAJECTORY.qos)
+        self.pubs = {
+            t.name: pub(t.name, t.msgtype, t.qos)
+            for t in (
+                topics.CLOCK,
+                topics.EGO_STATE,
+                topics.EGO_ODOMETRY,
+                topics.TRACKED_OBJECTS,
+                topics.TRAFFIC_LIGHTS,
+                topics.ROUTE,
+                topics.MAP,
+                topics.SCENARIO_RESULT,
+            )
+        }
+        host.create_subscription(
+            topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, self.on_trajectory, topics.TRAJECTORY.qos
+        )
         host.create_service(topics.NEXT_SCENARIO.name, topics.NEXT_SCENARIO.srvtype, self.on_next_scenario)
         host.create_timer(p.poll_period_s, self.on_poll, steady=True)
         self.log.info('%d scenario(s) from %s/%s', len(self.refs), p.data_dir, p.split)
@@ -125,13 +143,26 @@ class SimBridgeNode(LiloNode):
                 self.log.error('scenario %s skipped: %s', ref.token, err)
         scenario = self.loop.scenario
         t0 = scenario.time_us_at(0)
-        self.log.info('scenario %d/%d: %s (%s)', self.next_index, len(self.refs), scenario.token,
-                      scenario.scenario_type)
-        self._publish(topics.MAP, codecs.map_reference_to_msg(scenario.token, str(self.maps_root),
-                                                              scenario.map_name, t0))
-        self._publish(topics.ROUTE, codecs.route_to_msg(codecs.RouteInfo(
-            scenario.token, scenario.scenario_type, scenario.log_name, list(scenario.route_roadblock_ids),
-            scenario.mission_goal, self._iterations(), t0)))
+        self.log.info(
+            'scenario %d/%d: %s (%s)', self.next_index, len(self.refs), scenario.token, scenario.scenario_type
+        )
+        self._publish(
+            topics.MAP, codecs.map_reference_to_msg(scenario.token, str(self.maps_root), scenario.map_name, t0)
+        )
+        self._publish(
+            topics.ROUTE,
+            codecs.route_to_msg(
+                codecs.RouteInfo(
+                    scenario.token,
+                    scenario.scenario_type,
+                    scenario.log_name,
+                    list(scenario.route_roadblock_ids),
+                    scenario.mission_goal,
+                    self._iterations(),
+                    t0,
+                )
+            ),
+        )
         for k in range(scenario.history_len):
             t = int(scenario.timestamps_us[k])
             self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(scenario.ego_states[k].with_time(t)))
@@ -151,7 +182,9 @@ class SimBridgeNode(LiloNode):
         self._publish(topics.CLOCK, codecs.clock_msg(t))
         self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(ego))
         self._publish(topics.EGO_ODOMETRY, codecs.ego_state_to_odometry(ego))
-        self._publish(topics.TRACKED_OBJECTS, codecs.tracked_objects_to_msg(loop.scenario.objects_at(loop.iteration), t))
+        self._publish(
+            topics.TRACKED_OBJECTS, codecs.tracked_objects_to_msg(loop.scenario.objects_at(loop.iteration), t)
+        )
         self._publish(topics.TRAFFIC_LIGHTS, codecs.traffic_lights_to_msg(loop.scenario.lights_at(loop.iteration), t))
         self.published_at = self.host.steady_s()
 
@@ -172,8 +205,9 @@ class SimBridgeNode(LiloNode):
         if self.trajectory is None:
             if now - self.published_at < self.params.trajectory_timeout_s:
                 return
-            self.log.warning('iteration %d: no trajectory within %.3f s; braking', loop.iteration,
-                             self.params.trajectory_timeout_s)
+            self.log.warning(
+                'iteration %d: no trajectory within %.3f s; braking', loop.iteration, self.params.trajectory_timeout_s
+            )
             loop.brake()
         else:
             try:
@@ -195,19 +229,42 @@ class SimBridgeNode(LiloNode):
         self.last_history = loop.history(planner_name or 'unknown')
         metrics = compute_metrics(self.last_history, scenario)
         result = codecs.ScenarioResultData(
-            scenario.token, scenario.scenario_type, scenario.log_name, planner_name,
-            SCORE_SCALE * float(metrics['score']), {k: float(v) for k, v in metrics['scores'].items() if v is not None},
-            loop.iteration, loop.fallback_ticks, behavior_name, behavior_hash, scenario.time_us_at(loop.iteration))
+            scenario.token,
+            scenario.scenario_type,
+            scenario.log_name,
+            planner_name,
+            SCORE_SCALE * float(metrics['score']),
+            {k: float(v) for k, v in metrics['scores'].items() if v is not None},
+            loop.iteration,
+            loop.fallback_ticks,
+            behavior_name,
+            behavior_hash,
+            scenario.time_us_at(loop.iteration),
+        )
         self.results.append(result)
         self._publish(topics.SCENARIO_RESULT, codecs.scenario_result_to_msg(result))
-        self.log.info('scenario %s (%s): score %.2f%s', scenario.token, scenario.scenario_type, result.score,
-                      f', {loop.fallback_ticks} braking tick(s)' if loop.fallback_ticks else '')
+        self.log.info(
+            'scenario %s (%s): score %.2f%s',
+            scenario.token,
+            scenario.scenario_type,
+            result.score,
+            f', {loop.fallback_ticks} braking tick(s)' if loop.fallback_ticks else '',
+        )
         if self.params.output_dir:
-            write_json_atomic(Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
-                       {'token': scenario.token, 'scenario_type': scenario.scenario_type, 'log_name': scenario.log_name,
-                        'planner': planner_name, 'behavior': f'{behavior_name}@{behavior_hash}',
-                        'score': result.score, 'metrics': metrics, 'iterations': loop.iteration,
-                        'fallback_ticks': loop.fallback_ticks})
+            write_json_atomic(
+                Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
+                {
+                    'token': scenario.token,
+                    'scenario_type': scenario.scenario_type,
+                    'log_name': scenario.log_name,
+                    'planner': planner_name,
+                    'behavior': f'{behavior_name}@{behavior_hash}',
+                    'score': result.score,
+                    'metrics': metrics,
+                    'iterations': loop.iteration,
+                    'fallback_ticks': loop.fallback_ticks,
+                },
+            )
         if self.params.auto_advance:
             self.start_next()
         else:
@@ -218,4 +275,5 @@ class SimBridgeNode(LiloNode):
 
 def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
+
     return main_for(SimBridgeNode, args)

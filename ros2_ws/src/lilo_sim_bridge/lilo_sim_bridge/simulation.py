@@ -6,6 +6,7 @@ the lights of this iteration), get and validate the trajectory, record the sampl
 0.1 s tick with :func:`lilo_common.control.simulate_tracking` on the trajectory resampled every 0.1 s from
 the current time. The observation of the next iteration is the logged one (non-reactive agents).
 """
+
 from __future__ import annotations
 
 import time
@@ -15,11 +16,16 @@ import numpy as np
 from lilo_common.control import simulate_tracking
 from lilo_common.errors import LiloError
 from lilo_common.geometry import normalize_angle
-from lilo_common.planning import (MIN_TRAJECTORY_HORIZON_S, AbstractPlanner, InvalidTrajectory,
-                                  PlannerInitialization, PlannerInput, Trajectory)
+from lilo_common.planning import (
+    MIN_TRAJECTORY_HORIZON_S,
+    AbstractPlanner,
+    InvalidTrajectory,
+    PlannerInitialization,
+    PlannerInput,
+    Trajectory,
+)
 from lilo_common.scenario import Scenario
 from lilo_common.state import EgoState
-
 from lilo_sim_bridge.history import HistoryBuffer, SimulationHistory
 
 DT_S = 0.1
@@ -36,8 +42,9 @@ def reference_poses(trajectory: Trajectory, now_us: int, dt_s: float = DT_S) -> 
     tt = trajectory.time_us.astype(float)
     s = trajectory.states
     heading = np.unwrap(s[:, 2])
-    return np.stack([np.interp(t, tt, s[:, 0]), np.interp(t, tt, s[:, 1]),
-                     normalize_angle(np.interp(t, tt, heading))], -1)
+    return np.stack(
+        [np.interp(t, tt, s[:, 0]), np.interp(t, tt, s[:, 1]), normalize_angle(np.interp(t, tt, heading))], -1
+    )
 
 
 def check_trajectory(trajectory, now_us: int, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S) -> None:
@@ -47,8 +54,9 @@ def check_trajectory(trajectory, now_us: int, min_horizon_s: float = MIN_TRAJECT
     trajectory.validate(min_horizon_s)
     ahead = (int(trajectory.time_us[-1]) - now_us) * 1e-6
     if ahead < min_horizon_s - 1e-6:
-        raise InvalidTrajectory(f'trajectory ends {ahead:.2f} s after the current time, '
-                                f'at least {min_horizon_s:.1f} s is required')
+        raise InvalidTrajectory(
+            f'trajectory ends {ahead:.2f} s after the current time, at least {min_horizon_s:.1f} s is required'
+        )
     if int(trajectory.time_us[0]) > now_us + int(DT_S * 1e6) // 2:
         raise InvalidTrajectory('trajectory starts after the current time')
 
@@ -78,7 +86,7 @@ class ClosedLoop:
         self.scenario = scenario
         self.min_horizon_s = min_horizon_s
         h = scenario.history_len
-        self.buffer = HistoryBuffer(scenario.ego_states[:h + 1], scenario.tracked_objects[:h + 1])
+        self.buffer = HistoryBuffer(scenario.ego_states[: h + 1], scenario.tracked_objects[: h + 1])
         self.iteration = 0
         self.ego = scenario.initial_ego_state
         self.fallback_ticks = 0
@@ -100,8 +108,9 @@ class ClosedLoop:
 
     def planner_input(self) -> PlannerInput:
         it = self.iteration
-        return PlannerInput(it, self.now_us, list(self.buffer.ego), list(self.buffer.observations),
-                            self.scenario.lights_at(it))
+        return PlannerInput(
+            it, self.now_us, list(self.buffer.ego), list(self.buffer.observations), self.scenario.lights_at(it)
+        )
 
     def check(self, trajectory) -> None:
         check_trajectory(trajectory, self.now_us, self.min_horizon_s)
@@ -128,18 +137,27 @@ class ClosedLoop:
 
     def history(self, planner_name: str, timing: dict | None = None) -> SimulationHistory:
         k = self.iteration
-        return SimulationHistory(self.scenario.token, planner_name, self._times_us[:k], self._states[:k],
-                                 self._observations, self._lights, self._trajectories, self.scenario.map_api,
-                                 timing=dict(timing or {}))
+        return SimulationHistory(
+            self.scenario.token,
+            planner_name,
+            self._times_us[:k],
+            self._states[:k],
+            self._observations,
+            self._lights,
+            self._trajectories,
+            self.scenario.map_api,
+            timing=dict(timing or {}),
+        )
 
 
-def run_simulation(scenario: Scenario, planner: AbstractPlanner, *, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S
-                   ) -> SimulationHistory:
+def run_simulation(
+    scenario: Scenario, planner: AbstractPlanner, *, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S
+) -> SimulationHistory:
     """Closed-loop run of ``planner`` on ``scenario``; raises SimulationFailure naming what went wrong."""
     loop = ClosedLoop(scenario, min_horizon_s=min_horizon_s)
     try:
         planner.initialize(loop.planner_initialization())
-    except Exception as exc:  # noqa: BLE001 - any planner error fails the scenario, not the run
+    except Exception as exc:
         raise SimulationFailure(f'planner {planner.name} failed to initialise: {type(exc).__name__}: {exc}') from exc
     planner_s = sim_s = 0.0
     while not loop.done:
@@ -147,9 +165,10 @@ def run_simulation(scenario: Scenario, planner: AbstractPlanner, *, min_horizon_
         try:
             trajectory = planner.compute_trajectory(loop.planner_input())
             loop.check(trajectory)
-        except Exception as exc:  # noqa: BLE001
-            raise SimulationFailure(f'iteration {loop.iteration}: planner {planner.name}: '
-                                    f'{type(exc).__name__}: {exc}') from exc
+        except Exception as exc:
+            raise SimulationFailure(
+                f'iteration {loop.iteration}: planner {planner.name}: {type(exc).__name__}: {exc}'
+            ) from exc
         t1 = time.perf_counter()
         loop.step(trajectory)
         sim_s += time.perf_counter() - t1

@@ -1,4 +1,5 @@
 """The evaluation runner and `lilo eval`: same numbers on 1 worker, 2 processes and Ray; resume; failures."""
+
 import json
 
 import pytest
@@ -16,8 +17,21 @@ def scores(summary):
 
 def test_cli_eval_writes_summary_report_and_resumes(sim_dataset, tmp_path, capsys):
     out = tmp_path / 'out'
-    rc = lilo_main(['eval', '--planner', 'log_replay', '--data', str(sim_dataset), '--split', 'mini',
-                    '--workers', '1', '--out', str(out)])
+    rc = lilo_main(
+        [
+            'eval',
+            '--planner',
+            'log_replay',
+            '--data',
+            str(sim_dataset),
+            '--split',
+            'mini',
+            '--workers',
+            '1',
+            '--out',
+            str(out),
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['num_scenarios'] == 3 and summary['failed'] == {}
@@ -31,18 +45,39 @@ def test_cli_eval_writes_summary_report_and_resumes(sim_dataset, tmp_path, capsy
     assert len(list((out / 'figures').glob('worst_*.png'))) == 3
     # --resume with every scenario finished recomputes nothing and gives the same summary.
     stamp = {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios').glob('*.json')}
-    assert lilo_main(['eval', '--planner', 'log_replay', '--data', str(sim_dataset), '--split', 'mini',
-                      '--workers', '1', '--resume', '--out', str(out)]) == 0
+    assert (
+        lilo_main(
+            [
+                'eval',
+                '--planner',
+                'log_replay',
+                '--data',
+                str(sim_dataset),
+                '--split',
+                'mini',
+                '--workers',
+                '1',
+                '--resume',
+                '--out',
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios').glob('*.json')} == stamp
     assert scores(json.loads((out / 'summary.json').read_text())) == scores(summary)
 
 
 def test_cli_errors_exit_2_without_traceback(sim_dataset, tmp_path, capsys):
-    assert lilo_main(['eval', '--planner', 'nope', '--data', str(sim_dataset), '--split', 'mini',
-                      '--out', str(tmp_path)]) == 2
+    assert (
+        lilo_main(['eval', '--planner', 'nope', '--data', str(sim_dataset), '--split', 'mini', '--out', str(tmp_path)])
+        == 2
+    )
     assert 'unknown planner' in capsys.readouterr().err
-    assert lilo_main(['eval', '--planner', 'idm', '--data', str(sim_dataset), '--split', 'val99',
-                      '--out', str(tmp_path)]) == 2
+    assert (
+        lilo_main(['eval', '--planner', 'idm', '--data', str(sim_dataset), '--split', 'val99', '--out', str(tmp_path)])
+        == 2
+    )
 
 
 def test_two_workers_match_one(sim_dataset, tmp_path):

@@ -1,4 +1,5 @@
 """`lilo data generate|info|render` end to end, determinism, and bad inputs."""
+
 from __future__ import annotations
 
 import hashlib
@@ -16,15 +17,19 @@ from lilo_sim_bridge.generator.situations import SCENARIO_TYPES
 
 
 def _hashes(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob('*')) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob('*'))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope='module')
 def cli_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp('cli_dataset')
-    assert lilo_main(['data', 'generate', '--split', 'val14', '--per-type', '2', '--out', str(out),
-                      '--workers', '2']) == 0
+    assert (
+        lilo_main(['data', 'generate', '--split', 'val14', '--per-type', '2', '--out', str(out), '--workers', '2']) == 0
+    )
     return out
 
 
@@ -44,7 +49,7 @@ def test_same_seed_gives_identical_files(small_dataset, cli_dataset):
     # Two separate runs (1 worker, per-type 1; 2 workers, per-type 2): the first scenario of each type
     # and the maps are the same files, byte for byte.
     first, second = _hashes(small_dataset), _hashes(cli_dataset)
-    assert len(first) == 14 + 2 + 1          # 14 logs, 2 maps, the maps json
+    assert len(first) == 14 + 2 + 1  # 14 logs, 2 maps, the maps json
     assert all(second[name] == digest for name, digest in first.items())
     assert len(second) == 28 + 2 + 1
 
@@ -71,21 +76,31 @@ def test_render_from_cli(small_dataset, tmp_path, capsys):
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
-@pytest.mark.parametrize('argv, message', [
-    (['data', 'info', '{missing}'], 'no such dataset folder'),
-    (['data', 'info', '{empty}'], 'not a dataset folder'),
-    (['data', 'render', '{data}', '--scenario', '00000000deadbeef', '--out', '{tmp}/x.png'], 'no scenario with token'),
-    (['data', 'render', '{data}', '--scenario', 'not-a-token', '--out', '{tmp}/x.png'], 'token'),
-    (['data', 'render', '{data}', '--scenario', '00000000deadbeef', '--out', '{tmp}/x.jpg'], '.png'),
-    (['data', 'generate', '--split', 'val14', '--per-type', '0', '--out', '{tmp}/o'], 'at least 1'),
-    (['data', 'generate', '--split', 'val14', '--seed', '-1', '--out', '{tmp}/o'], 'non-negative'),
-    (['data', 'generate', '--split', 'val14', '--out', '{tmp}/afile'], 'not a folder'),
-])
+@pytest.mark.parametrize(
+    'argv, message',
+    [
+        (['data', 'info', '{missing}'], 'no such dataset folder'),
+        (['data', 'info', '{empty}'], 'not a dataset folder'),
+        (
+            ['data', 'render', '{data}', '--scenario', '00000000deadbeef', '--out', '{tmp}/x.png'],
+            'no scenario with token',
+        ),
+        (['data', 'render', '{data}', '--scenario', 'not-a-token', '--out', '{tmp}/x.png'], 'token'),
+        (['data', 'render', '{data}', '--scenario', '00000000deadbeef', '--out', '{tmp}/x.jpg'], '.png'),
+        (['data', 'generate', '--split', 'val14', '--per-type', '0', '--out', '{tmp}/o'], 'at least 1'),
+        (['data', 'generate', '--split', 'val14', '--seed', '-1', '--out', '{tmp}/o'], 'non-negative'),
+        (['data', 'generate', '--split', 'val14', '--out', '{tmp}/afile'], 'not a folder'),
+    ],
+)
 def test_bad_inputs_exit_nonzero_without_traceback(argv, message, small_dataset, tmp_path, capsys):
     (tmp_path / 'empty').mkdir()
     (tmp_path / 'afile').write_text('x')
-    subs = {'missing': str(tmp_path / 'missing'), 'empty': str(tmp_path / 'empty'), 'data': str(small_dataset),
-            'tmp': str(tmp_path)}
+    subs = {
+        'missing': str(tmp_path / 'missing'),
+        'empty': str(tmp_path / 'empty'),
+        'data': str(small_dataset),
+        'tmp': str(tmp_path),
+    }
     argv = [a.format(**subs) for a in argv]
     assert lilo_main(argv) == 2
     err = capsys.readouterr().err

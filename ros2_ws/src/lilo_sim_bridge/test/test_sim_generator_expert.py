@@ -1,5 +1,6 @@
 """The logged expert of every generated scenario drives like a careful human: comfortable, within speed
 limits, inside the drivable area, keeping gaps; walkers cross in front of it where the type says so."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,7 +29,7 @@ def test_every_type_is_there(scenarios):
 
 def test_expert_within_comfort_bounds(scenarios):
     for sc in scenarios:
-        assert bool(is_comfortable(_states(sc)[sc.history_len:], 0.1)), sc.scenario_type
+        assert bool(is_comfortable(_states(sc)[sc.history_len :], 0.1)), sc.scenario_type
 
 
 def test_expert_within_speed_limits(scenarios):
@@ -40,7 +41,7 @@ def test_expert_within_speed_limits(scenarios):
             limits = []
             for eid in objs:
                 edge = api.edge(eid)
-                if edge.is_connector:    # nuPlan: the max over the connector's incoming and outgoing lanes
+                if edge.is_connector:  # nuPlan: the max over the connector's incoming and outgoing lanes
                     limits += [api.edge(n).speed_limit_mps for n in edge.incoming_ids + edge.outgoing_ids]
                 else:
                     limits.append(edge.speed_limit_mps)
@@ -58,7 +59,7 @@ def test_expert_inside_drivable_area_and_on_route(scenarios):
         centres = np.array([s.center() for s in sc.expert_trajectory])[:, :2]
         route = set(sc.route_roadblock_ids)
         for objs in api.edges_containing(centres):
-            assert objs, sc.scenario_type          # always on a lane or a lane connector
+            assert objs, sc.scenario_type  # always on a lane or a lane connector
             assert any(api.edge(e).roadblock_id in route for e in objs), sc.scenario_type
 
 
@@ -93,7 +94,7 @@ def test_walkers_cross_in_front_of_the_ego_and_it_yields(scenarios):
             crossing_ahead.append(k)
     assert crossing_ahead, 'no walker on a crosswalk in front of the ego'
     speeds = np.array([sc.ego_at(k).speed for k in crossing_ahead])
-    assert speeds.min() < 1.0          # the ego slows down (to a stop) for them
+    assert speeds.min() < 1.0  # the ego slows down (to a stop) for them
 
 
 def test_scenario_types_show_their_situation(scenarios):

@@ -1,4 +1,5 @@
 """The generated towns have nuPlan's topology, and the logs have the structure nuPlan's discovery needs."""
+
 from __future__ import annotations
 
 import sqlite3
@@ -52,7 +53,7 @@ def test_lanes_run_in_travel_direction_with_neighbours(town):
         if lane.left_neighbor_id is not None:
             left = api.lanes[lane.left_neighbor_id]
             _, lateral = lane.baseline.project(left.baseline.interpolate(left.baseline.length / 2)[None, :2])
-            assert lateral[0] > 2.0          # the left neighbour lies to the left of the direction of travel
+            assert lateral[0] > 2.0  # the left neighbour lies to the left of the direction of travel
             assert left.lane_index == lane.lane_index - 1 and left.roadblock_id == lane.roadblock_id
     assert any(lane.left_neighbor_id for lane in api.lanes.values())
 
@@ -61,8 +62,10 @@ def test_drivable_area_covers_lanes_connectors_and_carparks(town):
     net, api = town
     for obj in list(api.lanes.values()) + list(api.lane_connectors.values()):
         pts = obj.baseline.xy
-        assert api.is_in_layer(pts[1:-1], 'drivable_area').all() or \
-            api.distance_to_layer(pts, 'drivable_area').max() < 0.05
+        assert (
+            api.is_in_layer(pts[1:-1], 'drivable_area').all()
+            or api.distance_to_layer(pts, 'drivable_area').max() < 0.05
+        )
     assert api.carpark_areas and api.crosswalks and api.walkways and api.intersections
 
 
@@ -87,8 +90,10 @@ def test_log_structure_follows_nuplan(small_dataset):
         assert set(np.diff(ts)) == {50_000}
         scenes = con.execute('SELECT name, roadblock_ids, goal_ego_pose_token FROM scene ORDER BY name').fetchall()
         assert len(scenes) >= 5 and all(s[1] and s[2] for s in scenes)
-        (tag_scene,), = con.execute('SELECT s.name FROM scenario_tag t JOIN lidar_pc p ON p.token = t.lidar_pc_token '
-                                    'JOIN scene s ON s.token = p.scene_token').fetchall()
+        ((tag_scene,),) = con.execute(
+            'SELECT s.name FROM scenario_tag t JOIN lidar_pc p ON p.token = t.lidar_pc_token '
+            'JOIN scene s ON s.token = p.scene_token'
+        ).fetchall()
         names = [s[0] for s in scenes]
         assert 2 <= names.index(tag_scene) < len(names) - 2
     finally:

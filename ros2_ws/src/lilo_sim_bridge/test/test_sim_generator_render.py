@@ -1,4 +1,5 @@
 """render_scenario draws a scenario (and, optionally, a planner's path over it) to a PNG."""
+
 from __future__ import annotations
 
 import numpy as np

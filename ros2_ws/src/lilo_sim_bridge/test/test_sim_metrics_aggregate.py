@@ -1,4 +1,5 @@
 """Scenario score and aggregation: the devkit aggregator test's numbers and a hand-computed CLS-NR case."""
+
 import pytest
 
 from lilo_sim_bridge.metrics.aggregate import aggregate, scenario_score
@@ -19,9 +20,16 @@ def test_devkit_weighted_average_example():
 
 
 def test_cls_nr_hand_computed():
-    a = {'no_ego_at_fault_collisions': 0.5, 'drivable_area_compliance': 1.0, 'ego_is_making_progress': 1.0,
-         'driving_direction_compliance': 1.0, 'ego_progress_along_expert_route': 0.8,
-         'time_to_collision_within_bound': 0.0, 'speed_limit_compliance': 0.9, 'ego_is_comfortable': 1.0}
+    a = {
+        'no_ego_at_fault_collisions': 0.5,
+        'drivable_area_compliance': 1.0,
+        'ego_is_making_progress': 1.0,
+        'driving_direction_compliance': 1.0,
+        'ego_progress_along_expert_route': 0.8,
+        'time_to_collision_within_bound': 0.0,
+        'speed_limit_compliance': 0.9,
+        'ego_is_comfortable': 1.0,
+    }
     # 0.5 * (5*0.8 + 5*0 + 4*0.9 + 2*1) / 16 = 0.5 * 9.6 / 16 = 0.3
     assert scenario_score(a) == pytest.approx(0.3)
     b = dict(a, no_ego_at_fault_collisions=1.0, driving_direction_compliance=0.5, time_to_collision_within_bound=1.0)

@@ -1,4 +1,5 @@
 """no_ego_at_fault_collisions and the lane-change bookkeeping, built by hand on the test map."""
+
 import numpy as np
 import pytest
 
@@ -58,8 +59,12 @@ def test_active_front_vru_and_objects(test_map, sim_builders):
     assert cols[0].collision_type == CollisionType.ACTIVE_FRONT and res.score == 0.0
     cone = [b['tracks'](('cone', AgentType.TRAFFIC_CONE, xc, 1.75, 0.0, 0.4, 0.4, 0.0, 0.0))] * len(s)
     assert run(test_map, b, s, cone)[2].score == 0.5
-    two = [b['tracks'](('cone', AgentType.TRAFFIC_CONE, xc, 1.75, 0.0, 0.4, 0.4, 0.0, 0.0),
-                       ('cone2', AgentType.BARRIER, xc + 0.5, 1.0, 0.0, 0.4, 0.4, 0.0, 0.0))] * len(s)
+    two = [
+        b['tracks'](
+            ('cone', AgentType.TRAFFIC_CONE, xc, 1.75, 0.0, 0.4, 0.4, 0.0, 0.0),
+            ('cone2', AgentType.BARRIER, xc + 0.5, 1.0, 0.0, 0.4, 0.4, 0.0, 0.0),
+        )
+    ] * len(s)
     assert run(test_map, b, s, two)[2].score == 0.0
 
 
@@ -70,8 +75,11 @@ def test_rear_end_by_other_is_not_at_fault(test_map, sim_builders):
     for i in range(len(s)):
         # A faster car from behind: its front reaches the ego rear at step 8.
         rear_x = s[i, 0] + D - HALF_L
-        obs.append(b['tracks'](('fast', AgentType.VEHICLE, rear_x - 2.0 + 0.8 * (i - 8) + 0.05, 1.75, 0.0,
-                                4.0, 2.0, 13.0, 0.0)))
+        obs.append(
+            b['tracks'](
+                ('fast', AgentType.VEHICLE, rear_x - 2.0 + 0.8 * (i - 8) + 0.05, 1.75, 0.0, 4.0, 2.0, 13.0, 0.0)
+            )
+        )
     _, cols, res = run(test_map, b, s, obs)
     assert cols[0].collision_type == CollisionType.ACTIVE_REAR and res.score == 1.0
 
@@ -90,8 +98,12 @@ def test_lateral_fault_depends_on_lane_bookkeeping(test_map, sim_builders, ego_y
     s = cruise(b, y=ego_y)
     # A car alongside, drifting into the ego's left side at step 6.
     side = ego_y + PACIFICA.width / 2
-    obs = [b['tracks'](('side', AgentType.VEHICLE, s[i, 0] + D, side + 1.0 + 0.1 - 0.05 * (i - 4), 0.0,
-                        4.0, 2.0, 5.0, -0.5)) for i in range(len(s))]
+    obs = [
+        b['tracks'](
+            ('side', AgentType.VEHICLE, s[i, 0] + D, side + 1.0 + 0.1 - 0.05 * (i - 4), 0.0, 4.0, 2.0, 5.0, -0.5)
+        )
+        for i in range(len(s))
+    ]
     ctx, cols, res = run(test_map, b, s, obs)
     assert cols[0].collision_type == CollisionType.ACTIVE_LATERAL
     assert bool(ctx.in_common_route[cols[0].step]) is (not expect_fault)

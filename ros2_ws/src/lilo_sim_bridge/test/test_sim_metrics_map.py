@@ -1,4 +1,5 @@
 """drivable_area_compliance, driving_direction_compliance, progress, speed limit: hand-built cases."""
+
 import numpy as np
 import pytest
 
@@ -6,8 +7,7 @@ from lilo_common.vehicle import PACIFICA
 from lilo_sim_bridge.metrics.context import MetricContext
 from lilo_sim_bridge.metrics.drivable_area import drivable_area_compliance
 from lilo_sim_bridge.metrics.driving_direction import driving_direction_compliance
-from lilo_sim_bridge.metrics.progress import (ego_is_making_progress, ego_progress_along_expert_route,
-                                              progress_ratio)
+from lilo_sim_bridge.metrics.progress import ego_is_making_progress, ego_progress_along_expert_route, progress_ratio
 from lilo_sim_bridge.metrics.speed_limit import speed_limit_compliance
 
 HALF_W = PACIFICA.width / 2
@@ -16,8 +16,7 @@ D = PACIFICA.rear_axle_to_center
 
 def ctx(test_map, b, states, expert=None, dt=0.1):
     n = len(states)
-    return MetricContext(b['times'](n, dt), states, [b['tracks']()] * n, test_map,
-                         states if expert is None else expert)
+    return MetricContext(b['times'](n, dt), states, [b['tracks']()] * n, test_map, states if expert is None else expert)
 
 
 # ------------------------------------------------------------------------------------ drivable area
@@ -109,7 +108,7 @@ def test_progress_when_ego_skips_a_roadblock_and_in_lane_change(test_map, sim_bu
 
 def test_no_expert_route_scores_one(test_map, sim_builders):
     b = sim_builders
-    expert = b['ego_states'](-35.0 + np.arange(20) * 1.0, 0.0, 0.0, 10.0)   # lane-less area only
+    expert = b['ego_states'](-35.0 + np.arange(20) * 1.0, 0.0, 0.0, 10.0)  # lane-less area only
     s = b['ego_states'](np.full(20, -35.0), 0.0, 0.0, 0.0)
     assert ego_progress_along_expert_route(ctx(test_map, b, s, expert)).score == 1.0
 
@@ -131,7 +130,7 @@ def test_speed_limit_fixture_numbers(test_map, sim_builders):
 
 def test_connector_limit_is_max_of_adjoining_lanes(test_map, sim_builders):
     b = sim_builders
-    x = np.linspace(102.0, 112.0, 11) - D       # centre inside connector 10 (own limit 5; lanes 10 and 15)
+    x = np.linspace(102.0, 112.0, 11) - D  # centre inside connector 10 (own limit 5; lanes 10 and 15)
     for v, expect in ((14.0, 1.0), (16.0, None)):
         res = speed_limit_compliance(ctx(test_map, b, b['ego_states'](x, 1.75, 0.0, v)))
         if expect is None:

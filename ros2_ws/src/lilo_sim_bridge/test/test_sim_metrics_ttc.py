@@ -1,4 +1,5 @@
 """time_to_collision_within_bound: the 0.95 s threshold, stopped ego, the track filters, collisions."""
+
 import numpy as np
 import pytest
 
@@ -33,7 +34,7 @@ def test_ttc_just_above_and_below_threshold(test_map, sim_builders, gap_s, ttc, 
 
 
 def test_far_lead_and_stopped_ego_give_inf(test_map, sim_builders):
-    _, far = single_step(test_map, sim_builders, gap=40.0)        # beyond 2.9 s at 10 m/s
+    _, far = single_step(test_map, sim_builders, gap=40.0)  # beyond 2.9 s at 10 m/s
     assert np.isinf(far).all()
     # The TTC metric's stopped threshold is 5e-3 m/s (not the collision metric's 5e-2).
     _, stopped = single_step(test_map, sim_builders, gap=0.0003, v=0.004)
@@ -44,11 +45,13 @@ def test_far_lead_and_stopped_ego_give_inf(test_map, sim_builders):
 
 def test_crossing_track_counts_only_in_intersection_or_off_lane(test_map, sim_builders):
     b = sim_builders
+
     # A car 60 deg off the heading, 10 m away, driving towards the ego's path (not 'ahead' within 30 deg).
     def crossing(x_rear, y):
         ang = np.deg2rad(60.0)
         tx, ty = x_rear + 10.0 * np.cos(ang), y + 10.0 * np.sin(ang)
         return ('cross', AgentType.VEHICLE, tx, ty, -np.pi / 2, 4.0, 2.0, 0.0, -8.0)
+
     in_lane = single_step(test_map, b, gap=0.0, x=40.0, track=crossing(40.0, 1.75))[1]
     assert np.isinf(in_lane).all()
     in_junction = single_step(test_map, b, gap=0.0, x=102.0, track=crossing(102.0, 1.75))[1]
@@ -59,7 +62,7 @@ def test_at_fault_collision_gives_zero_and_the_track_is_then_ignored(test_map, s
     b = sim_builders
     x = 30.0 + np.arange(6) * 1.0
     s = b['ego_states'](x, 1.75, 0.0, 10.0)
-    parked = x[2] + D + HALF_L + 2.0 - 0.1          # the ego front enters it at step 2
+    parked = x[2] + D + HALF_L + 2.0 - 0.1  # the ego front enters it at step 2
     obs = [b['tracks'](('p', AgentType.VEHICLE, parked, 1.75, 0.0, 4.0, 2.0, 0.0, 0.0))] * 6
     c = ctx(test_map, b, s, obs)
     values = time_to_collision(c, find_collisions(c))

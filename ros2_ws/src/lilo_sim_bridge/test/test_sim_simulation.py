@@ -1,4 +1,5 @@
 """The closed loop: log replay tracks the expert, IDM drives and stops behind a lead, bad planners fail."""
+
 import numpy as np
 import pytest
 
@@ -24,13 +25,20 @@ def test_log_replay_follows_the_expert_and_scores_full(scenario_factory):
 
 def test_idm_stops_behind_a_parked_car(scenario_factory):
     def objects(k):
-        return TrackedObjects(['b'], ['parked'], np.array([AgentType.VEHICLE], np.int8),
-                              np.array([[60.0, 1.75, 0.0]]), np.array([[4.5, 2.0, 1.5]]), np.zeros((1, 2)))
+        return TrackedObjects(
+            ['b'],
+            ['parked'],
+            np.array([AgentType.VEHICLE], np.int8),
+            np.array([[60.0, 1.75, 0.0]]),
+            np.array([[4.5, 2.0, 1.5]]),
+            np.zeros((1, 2)),
+        )
+
     sc = scenario_factory(objects=objects, speed=8.0, iterations=80)
     hist = run_simulation(sc, build_planner('idm', sc))
     front = hist.ego_states[:, 0] + 1.461 + 5.176 / 2
-    assert front.max() < 60.0 - 2.25            # never touches the parked car
-    assert hist.ego_states[-1, 3] < 0.5         # and has come to a stop
+    assert front.max() < 60.0 - 2.25  # never touches the parked car
+    assert hist.ego_states[-1, 3] < 0.5  # and has come to a stop
     m = compute_metrics(hist, sc)
     assert m['scores']['no_ego_at_fault_collisions'] == 1.0
 
@@ -64,8 +72,10 @@ class Broken(AbstractPlanner):
         return Trajectory(t, s)
 
 
-@pytest.mark.parametrize('mode,text', [('raise', 'iteration 3: planner broken: RuntimeError: boom'),
-                                       ('nan', 'iteration 5'), ('short', '4.90 s')])
+@pytest.mark.parametrize(
+    'mode,text',
+    [('raise', 'iteration 3: planner broken: RuntimeError: boom'), ('nan', 'iteration 5'), ('short', '4.90 s')],
+)
 def test_bad_planners_fail_with_a_reason(scenario_factory, mode, text):
     sc = scenario_factory()
     with pytest.raises(SimulationFailure, match=text.replace('(', r'\(')):
@@ -78,8 +88,7 @@ def test_history_buffer_is_22_samples(scenario_factory):
 
     class Probe(Broken):
         def compute_trajectory(self, planner_input):
-            seen.append((len(planner_input.ego_history), planner_input.ego_history[-1].time_us,
-                         planner_input.time_us))
+            seen.append((len(planner_input.ego_history), planner_input.ego_history[-1].time_us, planner_input.time_us))
             return super().compute_trajectory(planner_input)
 
     run_simulation(sc, Probe('ok'))

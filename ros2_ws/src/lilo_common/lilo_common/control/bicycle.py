@@ -6,6 +6,7 @@ steering angle, lateral velocity is forced to zero, and the yaw rate is recomput
 Compiled with numba: the controller is stepped 40 times per PDM planning step and once per simulator tick,
 and numpy's per-call overhead on 15-element arrays would dominate the planner's budget.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,8 +29,14 @@ class BicycleParams:
     vehicle: VehicleParameters = PACIFICA
 
     def as_array(self) -> np.ndarray:
-        return np.array([self.vehicle.wheel_base, self.max_steering_angle, self.accel_time_constant,
-                         self.steering_angle_time_constant])
+        return np.array(
+            [
+                self.vehicle.wheel_base,
+                self.max_steering_angle,
+                self.accel_time_constant,
+                self.steering_angle_time_constant,
+            ]
+        )
 
 
 @numba.njit(cache=True)

@@ -12,6 +12,7 @@ horizon; a one-step lateral LQR on the error state [lateral error, heading error
 through the linearised dynamics for 10 steps (nuPlan's loop of 3×3 affine steps, done on scalars); below
 0.2 m/s (reference and current speed) a proportional stopping controller instead.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,7 +22,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from lilo_common.control.bicycle import H, STEER, VX, X, Y
+from lilo_common.control.bicycle import STEER, VX, H, X, Y
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,9 +40,18 @@ class LQRParams:
     initial_curvature_penalty: float = 1e-10
 
     def as_array(self) -> np.ndarray:
-        return np.array([self.q_longitudinal, self.r_longitudinal, *self.q_lateral, self.r_lateral,
-                         self.discretization_time, self.tracking_horizon, self.stopping_proportional_gain,
-                         self.stopping_velocity])
+        return np.array(
+            [
+                self.q_longitudinal,
+                self.r_longitudinal,
+                *self.q_lateral,
+                self.r_lateral,
+                self.discretization_time,
+                self.tracking_horizon,
+                self.stopping_proportional_gain,
+                self.stopping_velocity,
+            ]
+        )
 
 
 @lru_cache(maxsize=32)
@@ -83,7 +93,7 @@ def fit_reference_profiles(poses: np.ndarray, params: LQRParams = LQRParams()) -
     L = _integration_matrix(n, dt)
     Q = params.curvature_rate_penalty * np.eye(n)
     Q[0, 0] = params.initial_curvature_penalty
-    AtA = L.T @ ((velocity ** 2)[:, :, None] * L) + Q
+    AtA = L.T @ ((velocity**2)[:, :, None] * L) + Q
     Aty = (velocity * np.diff(heading, axis=1)) @ L
     c = np.linalg.solve(AtA, Aty[..., None])[..., 0]
     curvature = _profile(c[:, 0], c[:, 1:], dt)
@@ -127,5 +137,6 @@ def lqr_commands(state, ref_pose, v_ref, kappa, params, wheel_base):
     err_psi = _wrap(a11 * z_psi + a12 * z_d + g1)
     err_d = _wrap(z_d)
     steering_rate = -(q0 * b0 * err_e + q1 * b1 * err_psi + q2 * b2 * err_d) / (
-        q0 * b0 * b0 + q1 * b1 * b1 + q2 * b2 * b2 + r_lat)
+        q0 * b0 * b0 + q1 * b1 * b1 + q2 * b2 * b2 + r_lat
+    )
     return accel, steering_rate

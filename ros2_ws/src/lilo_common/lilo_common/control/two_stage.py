@@ -1,4 +1,5 @@
 """Closed-loop rollout of the two-stage controller along fixed references (nuPlan's two_stage_controller)."""
+
 from __future__ import annotations
 
 import numba
@@ -18,13 +19,19 @@ def _rollout(states, poses, velocity, curvature, num_steps, lqr, bicycle, out):
         for k in range(num_steps):
             for j in range(horizon):
                 kappa[j] = curvature[b, min(k + j, last)]
-            accel, rate = lqr_commands(out[b, k], poses[b, min(k, last_pose)], velocity[b, min(k + horizon, last)],
-                                       kappa, lqr, bicycle[0])
+            accel, rate = lqr_commands(
+                out[b, k], poses[b, min(k, last_pose)], velocity[b, min(k + horizon, last)], kappa, lqr, bicycle[0]
+            )
             propagate_state(out[b, k], accel, rate, dt, bicycle, out[b, k + 1])
 
 
-def simulate_tracking(initial_states: np.ndarray, reference_poses: np.ndarray, num_steps: int,
-                      lqr: LQRParams = LQRParams(), bicycle: BicycleParams = BicycleParams()) -> np.ndarray:
+def simulate_tracking(
+    initial_states: np.ndarray,
+    reference_poses: np.ndarray,
+    num_steps: int,
+    lqr: LQRParams = LQRParams(),
+    bicycle: BicycleParams = BicycleParams(),
+) -> np.ndarray:
     """Roll B ego states (B, 11) along reference poses (B, T, 3) sampled every dt from the current time.
 
     The profiles are fitted once (as PDM-Closed's batch tracker does per planning step); at step k the

@@ -9,6 +9,7 @@ The reader also loads real nuPlan maps: it keeps extra columns, returns NULL as 
 kind and geometry type, and reprojects layers whose CRS differs from ``meta['projectedCoordSystem']`` (real
 maps store lon/lat in EPSG:4326) with pyproj, which is then required.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -27,17 +28,19 @@ from lilo_common.errors import DataError
 from lilo_common.maps.map_api import MAPS_JSON, clear_map_cache
 from lilo_common.maps.map_data import LAYER_COLUMNS, LAYER_GEOMETRY, Feature, MapData
 
-GPKG_APPLICATION_ID = 0x47504B47     # 'GPKG'
-GPKG_USER_VERSION = 10300            # GeoPackage 1.3
+GPKG_APPLICATION_ID = 0x47504B47  # 'GPKG'
+GPKG_USER_VERSION = 10300  # GeoPackage 1.3
 GEOMETRY_COLUMN = 'geom'
 #: Fixed gpkg_contents.last_change so that the same map gives a byte-identical file.
 LAST_CHANGE = '2021-01-01T00:00:00.000Z'
 _CUSTOM_SRS_ID = 100000
 
-_WGS84_GEOGCS = ('GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,'
-                 'AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],PRIMEM["Greenwich",0,'
-                 'AUTHORITY["EPSG","8901"]],UNIT["degree",0.0174532925199433,AUTHORITY["EPSG","9122"]],'
-                 'AUTHORITY["EPSG","4326"]]')
+_WGS84_GEOGCS = (
+    'GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,'
+    'AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],PRIMEM["Greenwich",0,'
+    'AUTHORITY["EPSG","8901"]],UNIT["degree",0.0174532925199433,AUTHORITY["EPSG","9122"]],'
+    'AUTHORITY["EPSG","4326"]]'
+)
 _SQL_TYPE = {int: 'INTEGER', float: 'REAL', str: 'TEXT', bool: 'INTEGER', bytes: 'BLOB'}
 # envelope contents indicator (flags bits 1-3) -> number of doubles in the envelope
 _ENVELOPE_DOUBLES = {0: 0, 1: 4, 2: 6, 3: 6, 4: 8}
@@ -56,12 +59,14 @@ def _epsg_wkt(code: int) -> str:
         return _WGS84_GEOGCS
     if 32601 <= code <= 32660 or 32701 <= code <= 32760:
         zone, south = code % 100, code >= 32701
-        return (f'PROJCS["WGS 84 / UTM zone {zone}{"S" if south else "N"}",{_WGS84_GEOGCS},'
-                'PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],'
-                f'PARAMETER["central_meridian",{6 * zone - 183}],PARAMETER["scale_factor",0.9996],'
-                f'PARAMETER["false_easting",500000],PARAMETER["false_northing",{10000000 if south else 0}],'
-                'UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Easting",EAST],AXIS["Northing",NORTH],'
-                f'AUTHORITY["EPSG","{code}"]]')
+        return (
+            f'PROJCS["WGS 84 / UTM zone {zone}{"S" if south else "N"}",{_WGS84_GEOGCS},'
+            'PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],'
+            f'PARAMETER["central_meridian",{6 * zone - 183}],PARAMETER["scale_factor",0.9996],'
+            f'PARAMETER["false_easting",500000],PARAMETER["false_northing",{10000000 if south else 0}],'
+            'UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Easting",EAST],AXIS["Northing",NORTH],'
+            f'AUTHORITY["EPSG","{code}"]]'
+        )
     try:
         import pyproj
     except ImportError:
@@ -71,9 +76,11 @@ def _epsg_wkt(code: int) -> str:
 
 def _srs_rows(crs: str | None) -> tuple[int, list[tuple]]:
     """(srs_id of the map CRS, gpkg_spatial_ref_sys rows): the three the spec requires plus the map's."""
-    rows = [('Undefined cartesian SRS', -1, 'NONE', -1, 'undefined', 'undefined cartesian coordinate system'),
-            ('Undefined geographic SRS', 0, 'NONE', 0, 'undefined', 'undefined geographic coordinate system'),
-            ('WGS 84 geodetic', 4326, 'EPSG', 4326, _WGS84_GEOGCS, 'longitude/latitude on the WGS 84 ellipsoid')]
+    rows = [
+        ('Undefined cartesian SRS', -1, 'NONE', -1, 'undefined', 'undefined cartesian coordinate system'),
+        ('Undefined geographic SRS', 0, 'NONE', 0, 'undefined', 'undefined geographic coordinate system'),
+        ('WGS 84 geodetic', 4326, 'EPSG', 4326, _WGS84_GEOGCS, 'longitude/latitude on the WGS 84 ellipsoid'),
+    ]
     code = epsg_code(crs)
     if code is None and not crs:
         return -1, rows
@@ -97,9 +104,9 @@ def _encode_geometries(geoms: list, srs_id: int) -> list[bytes]:
     empty = shapely.is_empty(arr)
     out = []
     for wkb, (minx, miny, maxx, maxy), is_empty in zip(wkbs, bounds, empty):
-        if is_empty:   # flags: little endian, no envelope, empty-geometry bit
+        if is_empty:  # flags: little endian, no envelope, empty-geometry bit
             out.append(struct.pack('<2sBBi', b'GP', 0, 0x11, srs_id) + wkb)
-        else:          # flags: little endian, envelope indicator 1 (xy)
+        else:  # flags: little endian, envelope indicator 1 (xy)
             out.append(struct.pack('<2sBBi4d', b'GP', 0, 0x03, srs_id, minx, maxx, miny, maxy) + wkb)
     return out
 
@@ -120,7 +127,7 @@ def _decode_geometries(blobs: list, where: str) -> np.ndarray:
         envelope = _ENVELOPE_DOUBLES.get((flags >> 1) & 0x07)
         if envelope is None:
             raise DataError(f'{where}: row {i} has an invalid envelope indicator in its header')
-        wkbs.append(blob[8 + 8 * envelope:])
+        wkbs.append(blob[8 + 8 * envelope :])
     geoms = np.empty(len(wkbs), dtype=object)
     try:
         decoded = shapely.from_wkb(np.array(wkbs, dtype=object))
@@ -173,37 +180,52 @@ def _write_layer(con: sqlite3.Connection, name: str, features: list[Feature], sr
         geom_type = 'GEOMETRY'
     has_z = any(shapely.has_z(g) for g in geoms)
     col_sql = ''.join(f', "{c}" {_SQL_TYPE.get(t, "TEXT")}' for c, t in columns.items())
-    con.execute(f'CREATE TABLE "{name}" (fid INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, '
-                f'"{GEOMETRY_COLUMN}" {geom_type}{col_sql})')
+    con.execute(
+        f'CREATE TABLE "{name}" (fid INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, '
+        f'"{GEOMETRY_COLUMN}" {geom_type}{col_sql})'
+    )
     blobs = _encode_geometries(geoms, srs_id)
     placeholders = ', '.join('?' * (len(columns) + 2))
-    con.executemany(f'INSERT INTO "{name}" VALUES ({placeholders})',
-                    [(_fid_int(f.fid, name), blob, *(_sql_value(f.properties.get(c)) for c in columns))
-                     for f, blob in zip(features, blobs)])
+    con.executemany(
+        f'INSERT INTO "{name}" VALUES ({placeholders})',
+        [
+            (_fid_int(f.fid, name), blob, *(_sql_value(f.properties.get(c)) for c in columns))
+            for f, blob in zip(features, blobs)
+        ],
+    )
     nonempty = [g for g in geoms if not g.is_empty]
     bounds = shapely.total_bounds(np.array(nonempty, dtype=object)) if nonempty else [None] * 4
-    con.execute('INSERT INTO gpkg_contents (table_name, data_type, identifier, description, last_change, '
-                'min_x, min_y, max_x, max_y, srs_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)',
-                (name, 'features', name, '', LAST_CHANGE, *(None if b is None else float(b) for b in bounds),
-                 srs_id))
-    con.execute('INSERT INTO gpkg_geometry_columns VALUES (?, ?, ?, ?, ?, ?)',
-                (name, GEOMETRY_COLUMN, geom_type, srs_id, 2 if has_z else 0, 0))
+    con.execute(
+        'INSERT INTO gpkg_contents (table_name, data_type, identifier, description, last_change, '
+        'min_x, min_y, max_x, max_y, srs_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)',
+        (name, 'features', name, '', LAST_CHANGE, *(None if b is None else float(b) for b in bounds), srs_id),
+    )
+    con.execute(
+        'INSERT INTO gpkg_geometry_columns VALUES (?, ?, ?, ?, ?, ?)',
+        (name, GEOMETRY_COLUMN, geom_type, srs_id, 2 if has_z else 0, 0),
+    )
 
 
 def _create_core_tables(con: sqlite3.Connection) -> None:
-    con.execute('CREATE TABLE gpkg_spatial_ref_sys (srs_name TEXT NOT NULL, srs_id INTEGER PRIMARY KEY, '
-                'organization TEXT NOT NULL, organization_coordsys_id INTEGER NOT NULL, '
-                'definition TEXT NOT NULL, description TEXT)')
-    con.execute("CREATE TABLE gpkg_contents (table_name TEXT NOT NULL PRIMARY KEY, data_type TEXT NOT NULL, "
-                "identifier TEXT UNIQUE, description TEXT DEFAULT '', last_change DATETIME NOT NULL "
-                "DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ','now')), min_x DOUBLE, min_y DOUBLE, max_x DOUBLE, "
-                "max_y DOUBLE, srs_id INTEGER, "
-                "CONSTRAINT fk_gc_r_srs_id FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys(srs_id))")
-    con.execute('CREATE TABLE gpkg_geometry_columns (table_name TEXT NOT NULL, column_name TEXT NOT NULL, '
-                'geometry_type_name TEXT NOT NULL, srs_id INTEGER NOT NULL, z TINYINT NOT NULL, '
-                'm TINYINT NOT NULL, CONSTRAINT pk_geom_cols PRIMARY KEY (table_name, column_name), '
-                'CONSTRAINT fk_gc_tn FOREIGN KEY (table_name) REFERENCES gpkg_contents(table_name), '
-                'CONSTRAINT fk_gc_srs FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys (srs_id))')
+    con.execute(
+        'CREATE TABLE gpkg_spatial_ref_sys (srs_name TEXT NOT NULL, srs_id INTEGER PRIMARY KEY, '
+        'organization TEXT NOT NULL, organization_coordsys_id INTEGER NOT NULL, '
+        'definition TEXT NOT NULL, description TEXT)'
+    )
+    con.execute(
+        'CREATE TABLE gpkg_contents (table_name TEXT NOT NULL PRIMARY KEY, data_type TEXT NOT NULL, '
+        "identifier TEXT UNIQUE, description TEXT DEFAULT '', last_change DATETIME NOT NULL "
+        "DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ','now')), min_x DOUBLE, min_y DOUBLE, max_x DOUBLE, "
+        'max_y DOUBLE, srs_id INTEGER, '
+        'CONSTRAINT fk_gc_r_srs_id FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys(srs_id))'
+    )
+    con.execute(
+        'CREATE TABLE gpkg_geometry_columns (table_name TEXT NOT NULL, column_name TEXT NOT NULL, '
+        'geometry_type_name TEXT NOT NULL, srs_id INTEGER NOT NULL, z TINYINT NOT NULL, '
+        'm TINYINT NOT NULL, CONSTRAINT pk_geom_cols PRIMARY KEY (table_name, column_name), '
+        'CONSTRAINT fk_gc_tn FOREIGN KEY (table_name) REFERENCES gpkg_contents(table_name), '
+        'CONSTRAINT fk_gc_srs FOREIGN KEY (srs_id) REFERENCES gpkg_spatial_ref_sys (srs_id))'
+    )
 
 
 def write_gpkg(map_data: MapData, path) -> Path:
@@ -224,10 +246,14 @@ def write_gpkg(map_data: MapData, path) -> Path:
             for name, features in map_data.layers.items():
                 _write_layer(con, name, features, srs_id)
             con.execute('CREATE TABLE meta (fid INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, key TEXT, value TEXT)')
-            con.executemany('INSERT INTO meta (key, value) VALUES (?, ?)',
-                            [(str(k), str(v)) for k, v in map_data.meta.items()])
-            con.execute('INSERT INTO gpkg_contents (table_name, data_type, identifier, description, last_change)'
-                        ' VALUES (?, ?, ?, ?, ?)', ('meta', 'attributes', 'meta', '', LAST_CHANGE))
+            con.executemany(
+                'INSERT INTO meta (key, value) VALUES (?, ?)', [(str(k), str(v)) for k, v in map_data.meta.items()]
+            )
+            con.execute(
+                'INSERT INTO gpkg_contents (table_name, data_type, identifier, description, last_change)'
+                ' VALUES (?, ?, ?, ?, ?)',
+                ('meta', 'attributes', 'meta', '', LAST_CHANGE),
+            )
     return path
 
 
@@ -274,8 +300,10 @@ def _reprojector(path: Path, layer: str, srs: tuple | None, target: str | None):
     try:
         import pyproj
     except ImportError:
-        raise DataError(f'{path}: layer {layer} is stored in {org}:{org_code}, not in the map CRS {target} '
-                        '(meta projectedCoordSystem); reading it needs pyproj (pip install pyproj)') from None
+        raise DataError(
+            f'{path}: layer {layer} is stored in {org}:{org_code}, not in the map CRS {target} '
+            '(meta projectedCoordSystem); reading it needs pyproj (pip install pyproj)'
+        ) from None
     source = pyproj.CRS.from_epsg(source_code) if source_code is not None else pyproj.CRS.from_user_input(definition)
     transformer = pyproj.Transformer.from_crs(source, pyproj.CRS.from_user_input(target), always_xy=True)
     return lambda xy: np.column_stack(transformer.transform(xy[:, 0], xy[:, 1]))
@@ -305,10 +333,15 @@ def read_gpkg(path, layers=None) -> MapData:
             raise DataError(f'{path}: GeoPackage lacks layer(s) {", ".join(missing)}')
         meta = {str(k): str(v) for k, v in con.execute('SELECT key, value FROM meta')}
         target = meta.get('projectedCoordSystem')
-        geom_cols = {r[0]: (r[1], r[2]) for r in
-                     con.execute('SELECT table_name, column_name, srs_id FROM gpkg_geometry_columns')}
-        srs = {r[0]: r for r in con.execute('SELECT srs_id, organization, organization_coordsys_id, definition '
-                                           'FROM gpkg_spatial_ref_sys')}
+        geom_cols = {
+            r[0]: (r[1], r[2]) for r in con.execute('SELECT table_name, column_name, srs_id FROM gpkg_geometry_columns')
+        }
+        srs = {
+            r[0]: r
+            for r in con.execute(
+                'SELECT srs_id, organization, organization_coordsys_id, definition FROM gpkg_spatial_ref_sys'
+            )
+        }
         out = {}
         for name in layers:
             if name not in geom_cols:

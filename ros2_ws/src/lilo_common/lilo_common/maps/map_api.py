@@ -10,6 +10,7 @@ built; point queries take (N, 2) arrays and run in C through shapely.
 "Point in layer" means strictly inside one of the layer's polygons (shapely ``within``), as nuPlan's geopandas
 ``contains`` row by row; the drivable area is queried piece by piece the same way.
 """
+
 from __future__ import annotations
 
 import json
@@ -25,15 +26,32 @@ import shapely
 from lilo_common.errors import DataError
 from lilo_common.geometry import Polyline
 from lilo_common.maps.map_data import STOP_UNKNOWN, MapData
-from lilo_common.maps.map_objects import (Edge, Lane, LaneConnector, PolygonObject, Roadblock,
-                                          RoadblockConnector, StopLine)
+from lilo_common.maps.map_objects import (
+    Edge,
+    Lane,
+    LaneConnector,
+    PolygonObject,
+    Roadblock,
+    RoadblockConnector,
+    StopLine,
+)
 
 #: File in the maps root that lists each location's map version (nuPlan's name for it).
 MAPS_JSON = 'nuplan-maps-v1.0.json'
 
 #: Layers the spatial queries accept.
-QUERY_LAYERS = ('drivable_area', 'lanes', 'lane_connectors', 'roadblocks', 'roadblock_connectors',
-                'crosswalks', 'intersections', 'stop_lines', 'carpark_areas', 'walkways')
+QUERY_LAYERS = (
+    'drivable_area',
+    'lanes',
+    'lane_connectors',
+    'roadblocks',
+    'roadblock_connectors',
+    'crosswalks',
+    'intersections',
+    'stop_lines',
+    'carpark_areas',
+    'walkways',
+)
 
 DRIVABLE_AREA_LAYERS = ('road_segments', 'intersections', 'generic_drivable_areas', 'carpark_areas')
 
@@ -65,12 +83,13 @@ def _stop_type(value) -> int:
 @dataclass(slots=True)
 class _Layer:
     """One queryable layer: object ids aligned with their geometries and the STRtree over them."""
+
     ids: list[str]
     geoms: np.ndarray
     tree: shapely.STRtree
 
     @classmethod
-    def build(cls, ids: list[str], geoms: list) -> '_Layer':
+    def build(cls, ids: list[str], geoms: list) -> _Layer:
         arr = np.empty(len(geoms), dtype=object)
         arr[:] = geoms
         return cls(list(ids), arr, shapely.STRtree(arr))
@@ -93,18 +112,21 @@ class MapAPI:
         self.carpark_areas = self._polygons('carpark_areas')
         self.stop_lines: dict[str, StopLine] = {
             f.fid: StopLine(f.fid, f.geometry, _stop_type(f.properties.get('stop_polygon_type_fid')))
-            for f in map_data.layer('stop_polygons')}
+            for f in map_data.layer('stop_polygons')
+        }
         self._build_edges()
         self._build_roadblocks()
         drivable = [(f.fid, f.geometry) for name in DRIVABLE_AREA_LAYERS for f in map_data.layer(name)]
         self._layers = {
             'drivable_area': _Layer.build([i for i, _ in drivable], [g for _, g in drivable]),
             'lanes': _Layer.build(list(self.lanes), [o.polygon for o in self.lanes.values()]),
-            'lane_connectors': _Layer.build(list(self.lane_connectors),
-                                            [o.polygon for o in self.lane_connectors.values()]),
+            'lane_connectors': _Layer.build(
+                list(self.lane_connectors), [o.polygon for o in self.lane_connectors.values()]
+            ),
             'roadblocks': _Layer.build(list(self.roadblocks), [o.polygon for o in self.roadblocks.values()]),
-            'roadblock_connectors': _Layer.build(list(self.roadblock_connectors),
-                                                 [o.polygon for o in self.roadblock_connectors.values()]),
+            'roadblock_connectors': _Layer.build(
+                list(self.roadblock_connectors), [o.polygon for o in self.roadblock_connectors.values()]
+            ),
             'crosswalks': self._polygon_layer(self.crosswalks),
             'intersections': self._polygon_layer(self.intersections),
             'stop_lines': self._polygon_layer(self.stop_lines),
@@ -112,8 +134,10 @@ class MapAPI:
             'walkways': self._polygon_layer(self.walkways),
         }
         # Lanes first, then connectors, each in layer order: the order edges_containing reports them in.
-        self._edges = _Layer.build(self._layers['lanes'].ids + self._layers['lane_connectors'].ids,
-                                   list(self._layers['lanes'].geoms) + list(self._layers['lane_connectors'].geoms))
+        self._edges = _Layer.build(
+            self._layers['lanes'].ids + self._layers['lane_connectors'].ids,
+            list(self._layers['lanes'].geoms) + list(self._layers['lane_connectors'].geoms),
+        )
 
     @cached_property
     def drivable_area(self) -> shapely.Geometry:
@@ -131,8 +155,11 @@ class MapAPI:
         return _Layer.build(list(objects), [o.polygon for o in objects.values()])
 
     def _boundaries(self) -> dict[str, Polyline]:
-        return {f.fid: Polyline(shapely.get_coordinates(f.geometry))
-                for f in self.map_data.layer('boundaries') if not f.geometry.is_empty}
+        return {
+            f.fid: Polyline(shapely.get_coordinates(f.geometry))
+            for f in self.map_data.layer('boundaries')
+            if not f.geometry.is_empty
+        }
 
     def _build_edges(self) -> None:
         md = self.map_data
@@ -160,11 +187,15 @@ class MapAPI:
             index = p.get('lane_index')
             index = None if index is None or (isinstance(index, float) and math.isnan(index)) else int(index)
             self.lanes[lane_id] = Lane(
-                id=lane_id, roadblock_id=group, polygon=f.geometry,
+                id=lane_id,
+                roadblock_id=group,
+                polygon=f.geometry,
                 baseline=baseline(lane_baselines, lane_id, 'lane'),
-                speed_limit_mps=_speed_limit(p.get('speed_limit_mps')), lane_index=index,
+                speed_limit_mps=_speed_limit(p.get('speed_limit_mps')),
+                lane_index=index,
                 left_boundary=boundaries.get(fid_str(p.get('left_boundary_fid'))),
-                right_boundary=boundaries.get(fid_str(p.get('right_boundary_fid'))))
+                right_boundary=boundaries.get(fid_str(p.get('right_boundary_fid'))),
+            )
             if group is not None and index is not None:
                 group_index.setdefault(group, {})[index] = lane_id
         for lane in self.lanes.values():
@@ -182,13 +213,17 @@ class MapAPI:
             p = f.properties
             conn_id = f.fid
             if conn_id not in polygons:
-                raise DataError(f'map {self.name}: lane connector {conn_id} has no polygon in layer '
-                                'gen_lane_connectors_scaled_width_polygons')
+                raise DataError(
+                    f'map {self.name}: lane connector {conn_id} has no polygon in layer '
+                    'gen_lane_connectors_scaled_width_polygons'
+                )
             polygon, poly_props = polygons[conn_id]
             exit_lane, entry_lane = fid_str(p.get('exit_lane_fid')), fid_str(p.get('entry_lane_fid'))
             stops = [s.strip() for s in str(p.get('traffic_light_stop_line_fids') or '').split(',')]
             self.lane_connectors[conn_id] = LaneConnector(
-                id=conn_id, roadblock_id=fid_str(p.get('lane_group_connector_fid')), polygon=polygon,
+                id=conn_id,
+                roadblock_id=fid_str(p.get('lane_group_connector_fid')),
+                polygon=polygon,
                 baseline=baseline(connector_baselines, conn_id, 'lane connector'),
                 speed_limit_mps=_speed_limit(p.get('speed_limit_mps')),
                 incoming_ids=[exit_lane] if exit_lane in self.lanes else [],
@@ -196,7 +231,8 @@ class MapAPI:
                 stop_line_ids=[fid_str(s) for s in stops if fid_str(s) is not None],
                 intersection_id=fid_str(p.get('intersection_fid')),
                 left_boundary=boundaries.get(fid_str(poly_props.get('left_boundary_fid'))),
-                right_boundary=boundaries.get(fid_str(poly_props.get('right_boundary_fid'))))
+                right_boundary=boundaries.get(fid_str(poly_props.get('right_boundary_fid'))),
+            )
             if exit_lane in self.lanes:
                 self.lanes[exit_lane].outgoing_ids.append(conn_id)
             if entry_lane in self.lanes:
@@ -210,9 +246,12 @@ class MapAPI:
             p = f.properties
             src, dst = fid_str(p.get('from_lane_group_fid')), fid_str(p.get('to_lane_group_fid'))
             self.roadblock_connectors[f.fid] = RoadblockConnector(
-                f.fid, f.geometry, incoming_ids=[src] if src in self.roadblocks else [],
+                f.fid,
+                f.geometry,
+                incoming_ids=[src] if src in self.roadblocks else [],
                 outgoing_ids=[dst] if dst in self.roadblocks else [],
-                intersection_id=fid_str(p.get('intersection_fid')))
+                intersection_id=fid_str(p.get('intersection_fid')),
+            )
             if src in self.roadblocks:
                 self.roadblocks[src].outgoing_ids.append(f.fid)
             if dst in self.roadblocks:
@@ -351,6 +390,7 @@ def get_map_api(maps_root, map_name: str) -> MapAPI:
         api = _CACHE.get(key)
         if api is None:
             from lilo_common.maps.gpkg import read_gpkg
+
             api = MapAPI(read_gpkg(map_path(maps_root, map_name)))
             _CACHE[key] = api
         return api

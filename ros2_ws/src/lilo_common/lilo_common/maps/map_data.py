@@ -4,6 +4,7 @@ The generator builds a :class:`MapData`, the GeoPackage writer writes one and th
 API is built on top of it. Feature ids are the GeoPackage FIDs as strings, as nuPlan's map API uses them.
 Columns per layer follow the nuPlan devkit (reference: nuplan-format-and-metrics.md, section 2.4).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -13,13 +14,27 @@ import shapely
 
 #: layer name -> {column: python type}; the minimum each layer carries (real maps may carry more).
 LAYER_COLUMNS: dict[str, dict[str, type]] = {
-    'lanes_polygons': {'lane_fid': int, 'lane_group_fid': int, 'lane_index': int, 'left_boundary_fid': int,
-                       'right_boundary_fid': int, 'speed_limit_mps': float},
-    'lane_connectors': {'exit_lane_fid': int, 'entry_lane_fid': int, 'lane_group_connector_fid': int,
-                        'speed_limit_mps': float, 'traffic_light_stop_line_fids': str,
-                        'intersection_fid': int},
-    'gen_lane_connectors_scaled_width_polygons': {'lane_connector_fid': int, 'left_boundary_fid': int,
-                                                  'right_boundary_fid': int},
+    'lanes_polygons': {
+        'lane_fid': int,
+        'lane_group_fid': int,
+        'lane_index': int,
+        'left_boundary_fid': int,
+        'right_boundary_fid': int,
+        'speed_limit_mps': float,
+    },
+    'lane_connectors': {
+        'exit_lane_fid': int,
+        'entry_lane_fid': int,
+        'lane_group_connector_fid': int,
+        'speed_limit_mps': float,
+        'traffic_light_stop_line_fids': str,
+        'intersection_fid': int,
+    },
+    'gen_lane_connectors_scaled_width_polygons': {
+        'lane_connector_fid': int,
+        'left_boundary_fid': int,
+        'right_boundary_fid': int,
+    },
     'baseline_paths': {'lane_fid': int, 'lane_connector_fid': int},
     'boundaries': {},
     'lane_groups_polygons': {},
@@ -54,6 +69,7 @@ NUPLAN_MAP_VERSIONS = {
 @dataclass(slots=True)
 class Feature:
     """One map feature: its fid (str), geometry and attribute columns."""
+
     fid: str
     geometry: shapely.Geometry
     properties: dict[str, Any] = field(default_factory=dict)
@@ -66,6 +82,7 @@ class MapData:
     ``meta`` mirrors the gpkg ``meta`` layer (key -> value); ``meta['projectedCoordSystem']`` names the
     metric CRS (e.g. an EPSG:326xx UTM zone) that every geometry here is in.
     """
+
     name: str
     version: str
     layers: dict[str, list[Feature]] = field(default_factory=dict)

@@ -8,6 +8,7 @@ call. nav_msgs/Odometry and the MarkerArray are encoded for ROS tools only and n
 lilo_common sits below the planner and perception packages, so behavior parameters and scene tensors are
 carried generically (a dict and named arrays); the owning package builds its own type from them.
 """
+
 from __future__ import annotations
 
 import json
@@ -16,9 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lilo_common.errors import DataError
+from lilo_common.messages.typestore import make
 from lilo_common.planning import Trajectory
 from lilo_common.state import EgoState, StateIndex, TrackedObjects, TrafficLights, TrafficLightStatus
-from lilo_common.messages.typestore import make
 
 MAP_FRAME = 'map'
 EGO_FRAME = 'ego'
@@ -42,12 +43,24 @@ MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 TRIGGER = 'std_srvs/srv/Trigger'
 ADD_EXPERIENCE = 'lilo_msgs/srv/AddExperience'
 
-_STATE_FIELDS = ('x', 'y', 'heading', 'velocity_x', 'velocity_y', 'acceleration_x', 'acceleration_y',
-                 'steering_angle', 'steering_rate', 'angular_velocity', 'angular_acceleration')
+_STATE_FIELDS = (
+    'x',
+    'y',
+    'heading',
+    'velocity_x',
+    'velocity_y',
+    'acceleration_x',
+    'acceleration_y',
+    'steering_angle',
+    'steering_rate',
+    'angular_velocity',
+    'angular_acceleration',
+)
 assert len(_STATE_FIELDS) == StateIndex.size()
 
 
 # --- time ---------------------------------------------------------------------------------------------
+
 
 def time_msg(time_us: int):
     sec, usec = divmod(int(time_us), 1_000_000)
@@ -77,6 +90,7 @@ def time_ns_of(time_us: int) -> int:
 
 # --- ego ----------------------------------------------------------------------------------------------
 
+
 def ego_state_to_msg(state: EgoState):
     return make(EGO_STATE, header=header(state.time_us), **dict(zip(_STATE_FIELDS, map(float, state.to_array()))))
 
@@ -88,46 +102,73 @@ def msg_to_ego_state(msg) -> EgoState:
 def ego_state_to_odometry(state: EgoState):
     """nav_msgs/Odometry of the rear axle: pose in ``map``, twist in ``base_link`` (ROS convention)."""
     half = 0.5 * state.heading
-    pose = make('geometry_msgs/msg/Pose',
-                position=make('geometry_msgs/msg/Point', x=state.x, y=state.y, z=0.0),
-                orientation=make('geometry_msgs/msg/Quaternion', x=0.0, y=0.0, z=float(np.sin(half)),
-                                 w=float(np.cos(half))))
-    twist = make('geometry_msgs/msg/Twist',
-                 linear=make('geometry_msgs/msg/Vector3', x=state.vx, y=state.vy, z=0.0),
-                 angular=make('geometry_msgs/msg/Vector3', x=0.0, y=0.0, z=state.yaw_rate))
-    return make(ODOMETRY, header=header(state.time_us), child_frame_id=BASE_LINK,
-                pose=make('geometry_msgs/msg/PoseWithCovariance', pose=pose),
-                twist=make('geometry_msgs/msg/TwistWithCovariance', twist=twist))
+    pose = make(
+        'geometry_msgs/msg/Pose',
+        position=make('geometry_msgs/msg/Point', x=state.x, y=state.y, z=0.0),
+        orientation=make('geometry_msgs/msg/Quaternion', x=0.0, y=0.0, z=float(np.sin(half)), w=float(np.cos(half))),
+    )
+    twist = make(
+        'geometry_msgs/msg/Twist',
+        linear=make('geometry_msgs/msg/Vector3', x=state.vx, y=state.vy, z=0.0),
+        angular=make('geometry_msgs/msg/Vector3', x=0.0, y=0.0, z=state.yaw_rate),
+    )
+    return make(
+        ODOMETRY,
+        header=header(state.time_us),
+        child_frame_id=BASE_LINK,
+        pose=make('geometry_msgs/msg/PoseWithCovariance', pose=pose),
+        twist=make('geometry_msgs/msg/TwistWithCovariance', twist=twist),
+    )
 
 
 # --- tracked objects and traffic lights ---------------------------------------------------------------
 
+
 def tracked_objects_to_msg(objects: TrackedObjects, time_us: int):
-    items = [make('lilo_msgs/msg/TrackedObject', track_id=objects.track_tokens[i], token=objects.tokens[i],
-                  type=int(objects.types[i]),
-                  pose=make('geometry_msgs/msg/Pose2D', x=float(objects.pose[i, 0]), y=float(objects.pose[i, 1]),
-                            theta=float(objects.pose[i, 2])),
-                  size=make('geometry_msgs/msg/Vector3', x=float(objects.size[i, 0]), y=float(objects.size[i, 1]),
-                            z=float(objects.size[i, 2])),
-                  velocity=make('geometry_msgs/msg/Vector3', x=float(objects.velocity[i, 0]),
-                                y=float(objects.velocity[i, 1]), z=0.0))
-             for i in range(len(objects))]
+    items = [
+        make(
+            'lilo_msgs/msg/TrackedObject',
+            track_id=objects.track_tokens[i],
+            token=objects.tokens[i],
+            type=int(objects.types[i]),
+            pose=make(
+                'geometry_msgs/msg/Pose2D',
+                x=float(objects.pose[i, 0]),
+                y=float(objects.pose[i, 1]),
+                theta=float(objects.pose[i, 2]),
+            ),
+            size=make(
+                'geometry_msgs/msg/Vector3',
+                x=float(objects.size[i, 0]),
+                y=float(objects.size[i, 1]),
+                z=float(objects.size[i, 2]),
+            ),
+            velocity=make(
+                'geometry_msgs/msg/Vector3', x=float(objects.velocity[i, 0]), y=float(objects.velocity[i, 1]), z=0.0
+            ),
+        )
+        for i in range(len(objects))
+    ]
     return make(TRACKED_OBJECTS, header=header(time_us), objects=items)
 
 
 def msg_to_tracked_objects(msg) -> TrackedObjects:
     objs = msg.objects
     return TrackedObjects(
-        tokens=[o.token for o in objs], track_tokens=[o.track_id for o in objs],
+        tokens=[o.token for o in objs],
+        track_tokens=[o.track_id for o in objs],
         types=np.array([o.type for o in objs], dtype=np.int8),
         pose=np.array([(o.pose.x, o.pose.y, o.pose.theta) for o in objs], dtype=float).reshape(-1, 3),
         size=np.array([(o.size.x, o.size.y, o.size.z) for o in objs], dtype=float).reshape(-1, 3),
-        velocity=np.array([(o.velocity.x, o.velocity.y) for o in objs], dtype=float).reshape(-1, 2))
+        velocity=np.array([(o.velocity.x, o.velocity.y) for o in objs], dtype=float).reshape(-1, 2),
+    )
 
 
 def traffic_lights_to_msg(lights: TrafficLights, time_us: int):
-    states = [make('lilo_msgs/msg/TrafficLightState', lane_connector_id=str(cid), status=int(status))
-              for cid, status in lights.items()]
+    states = [
+        make('lilo_msgs/msg/TrafficLightState', lane_connector_id=str(cid), status=int(status))
+        for cid, status in lights.items()
+    ]
     return make(TRAFFIC_LIGHTS, header=header(time_us), states=states)
 
 
@@ -137,9 +178,11 @@ def msg_to_traffic_lights(msg) -> TrafficLights:
 
 # --- scenario-level (latched) -------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class RouteInfo:
     """What a Route message carries (the planner's initialization, minus the map)."""
+
     scenario_token: str
     scenario_type: str
     log_name: str
@@ -151,34 +194,61 @@ class RouteInfo:
 
 def route_to_msg(info: RouteInfo):
     goal = info.mission_goal or (0.0, 0.0, 0.0)
-    return make(ROUTE, header=header(info.time_us), scenario_token=info.scenario_token,
-                scenario_type=info.scenario_type, log_name=info.log_name, roadblock_ids=list(info.roadblock_ids),
-                has_mission_goal=info.mission_goal is not None,
-                mission_goal=make('geometry_msgs/msg/Pose2D', x=float(goal[0]), y=float(goal[1]), theta=float(goal[2])),
-                num_iterations=int(info.num_iterations))
+    return make(
+        ROUTE,
+        header=header(info.time_us),
+        scenario_token=info.scenario_token,
+        scenario_type=info.scenario_type,
+        log_name=info.log_name,
+        roadblock_ids=list(info.roadblock_ids),
+        has_mission_goal=info.mission_goal is not None,
+        mission_goal=make('geometry_msgs/msg/Pose2D', x=float(goal[0]), y=float(goal[1]), theta=float(goal[2])),
+        num_iterations=int(info.num_iterations),
+    )
 
 
 def msg_to_route(msg) -> RouteInfo:
     goal = (msg.mission_goal.x, msg.mission_goal.y, msg.mission_goal.theta) if msg.has_mission_goal else None
-    return RouteInfo(msg.scenario_token, msg.scenario_type, msg.log_name, list(msg.roadblock_ids), goal,
-                     int(msg.num_iterations), stamp_us(msg))
+    return RouteInfo(
+        msg.scenario_token,
+        msg.scenario_type,
+        msg.log_name,
+        list(msg.roadblock_ids),
+        goal,
+        int(msg.num_iterations),
+        stamp_us(msg),
+    )
 
 
 def map_reference_to_msg(scenario_token: str, map_root: str, map_name: str, time_us: int):
-    return make(MAP_REFERENCE, header=header(time_us), scenario_token=scenario_token, map_root=str(map_root),
-                map_name=map_name)
+    return make(
+        MAP_REFERENCE, header=header(time_us), scenario_token=scenario_token, map_root=str(map_root), map_name=map_name
+    )
 
 
 # --- trajectory ---------------------------------------------------------------------------------------
 
-def trajectory_to_msg(trajectory: Trajectory, planned_from_us: int, planner_name: str = '',
-                      behavior_name: str = '', behavior_hash: str = ''):
+
+def trajectory_to_msg(
+    trajectory: Trajectory,
+    planned_from_us: int,
+    planner_name: str = '',
+    behavior_name: str = '',
+    behavior_hash: str = '',
+):
     states = np.asarray(trajectory.states, dtype=float)
-    points = [make('lilo_msgs/msg/TrajectoryPoint', stamp=time_msg(t),
-                   **dict(zip(_STATE_FIELDS, map(float, row))))
-              for t, row in zip(np.asarray(trajectory.time_us).tolist(), states)]
-    return make(TRAJECTORY, header=header(planned_from_us), planner_name=planner_name, behavior_name=behavior_name,
-                behavior_hash=behavior_hash, points=points)
+    points = [
+        make('lilo_msgs/msg/TrajectoryPoint', stamp=time_msg(t), **dict(zip(_STATE_FIELDS, map(float, row))))
+        for t, row in zip(np.asarray(trajectory.time_us).tolist(), states)
+    ]
+    return make(
+        TRAJECTORY,
+        header=header(planned_from_us),
+        planner_name=planner_name,
+        behavior_name=behavior_name,
+        behavior_hash=behavior_hash,
+        points=points,
+    )
 
 
 def msg_to_trajectory(msg) -> Trajectory:
@@ -190,9 +260,11 @@ def msg_to_trajectory(msg) -> Trajectory:
 
 # --- scene tensors, description, embedding ------------------------------------------------------------
 
+
 @dataclass
 class SceneTensorsData:
     """Named float arrays of one frame, each with an optional validity mask."""
+
     scenario_token: str
     time_us: int
     tensors: dict[str, np.ndarray]
@@ -208,12 +280,19 @@ def scene_tensors_to_msg(data: SceneTensorsData):
         array = np.asarray(array, dtype=np.float32)
         mask = data.masks.get(name)
         mask = np.zeros(0, dtype=np.uint8) if mask is None else np.asarray(mask)
-        items.append(make('lilo_msgs/msg/Tensor', name=name, shape=np.array(array.shape, dtype=np.uint32),
-                          data=np.ascontiguousarray(array).reshape(-1),
-                          mask_shape=np.array(mask.shape if mask.size else (), dtype=np.uint32),
-                          mask=mask.astype(np.uint8).reshape(-1)))
-    return make(SCENE_TENSORS, header=header(data.time_us, EGO_FRAME), scenario_token=data.scenario_token,
-                tensors=items)
+        items.append(
+            make(
+                'lilo_msgs/msg/Tensor',
+                name=name,
+                shape=np.array(array.shape, dtype=np.uint32),
+                data=np.ascontiguousarray(array).reshape(-1),
+                mask_shape=np.array(mask.shape if mask.size else (), dtype=np.uint32),
+                mask=mask.astype(np.uint8).reshape(-1),
+            )
+        )
+    return make(
+        SCENE_TENSORS, header=header(data.time_us, EGO_FRAME), scenario_token=data.scenario_token, tensors=items
+    )
 
 
 def msg_to_scene_tensors(msg) -> SceneTensorsData:
@@ -249,23 +328,35 @@ def embedding_to_msg(data: EmbeddingData):
     probs = np.asarray(data.class_probabilities, dtype=np.float32).reshape(-1)
     if len(probs) != len(data.class_names):
         raise DataError(f'{len(probs)} class probabilities for {len(data.class_names)} class names')
-    return make(SCENE_EMBEDDING, header=header(data.time_us, EGO_FRAME), scenario_token=data.scenario_token,
-                embedding=np.asarray(data.embedding, dtype=np.float32).reshape(-1),
-                class_names=list(data.class_names), class_probabilities=probs,
-                checkpoint_hash=data.checkpoint_hash)
+    return make(
+        SCENE_EMBEDDING,
+        header=header(data.time_us, EGO_FRAME),
+        scenario_token=data.scenario_token,
+        embedding=np.asarray(data.embedding, dtype=np.float32).reshape(-1),
+        class_names=list(data.class_names),
+        class_probabilities=probs,
+        checkpoint_hash=data.checkpoint_hash,
+    )
 
 
 def msg_to_embedding(msg) -> EmbeddingData:
-    return EmbeddingData(msg.scenario_token, stamp_us(msg), np.asarray(msg.embedding, dtype=np.float32),
-                         list(msg.class_names), np.asarray(msg.class_probabilities, dtype=np.float32),
-                         msg.checkpoint_hash)
+    return EmbeddingData(
+        msg.scenario_token,
+        stamp_us(msg),
+        np.asarray(msg.embedding, dtype=np.float32),
+        list(msg.class_names),
+        np.asarray(msg.class_probabilities, dtype=np.float32),
+        msg.checkpoint_hash,
+    )
 
 
 # --- behavior command ---------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class BehaviorCommandData:
     """A behavior command's content; ``parameters`` is ``BehaviorParameters.to_dict()``."""
+
     name: str
     hash: str
     parameters: dict
@@ -275,9 +366,15 @@ class BehaviorCommandData:
 
 
 def behavior_command_to_msg(data: BehaviorCommandData):
-    return make(BEHAVIOR_COMMAND, header=header(data.time_us), name=data.name, hash=data.hash,
-                parameters_json=json.dumps(data.parameters, sort_keys=True), source=data.source,
-                rationale=data.rationale)
+    return make(
+        BEHAVIOR_COMMAND,
+        header=header(data.time_us),
+        name=data.name,
+        hash=data.hash,
+        parameters_json=json.dumps(data.parameters, sort_keys=True),
+        source=data.source,
+        rationale=data.rationale,
+    )
 
 
 def msg_to_behavior_command(msg) -> BehaviorCommandData:
@@ -291,6 +388,7 @@ def msg_to_behavior_command(msg) -> BehaviorCommandData:
 
 
 # --- scenario result ----------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class ScenarioResultData:
@@ -309,24 +407,50 @@ class ScenarioResultData:
 
 def scenario_result_to_msg(data: ScenarioResultData):
     names = sorted(data.metrics)
-    return make(SCENARIO_RESULT, header=header(data.time_us), scenario_token=data.scenario_token,
-                scenario_type=data.scenario_type, log_name=data.log_name, planner_name=data.planner_name,
-                behavior_name=data.behavior_name, behavior_hash=data.behavior_hash, score=float(data.score),
-                metric_names=names, metric_values=np.array([data.metrics[n] for n in names], dtype=np.float64),
-                iterations=int(data.iterations), fallback_ticks=int(data.fallback_ticks))
+    return make(
+        SCENARIO_RESULT,
+        header=header(data.time_us),
+        scenario_token=data.scenario_token,
+        scenario_type=data.scenario_type,
+        log_name=data.log_name,
+        planner_name=data.planner_name,
+        behavior_name=data.behavior_name,
+        behavior_hash=data.behavior_hash,
+        score=float(data.score),
+        metric_names=names,
+        metric_values=np.array([data.metrics[n] for n in names], dtype=np.float64),
+        iterations=int(data.iterations),
+        fallback_ticks=int(data.fallback_ticks),
+    )
 
 
 def msg_to_scenario_result(msg) -> ScenarioResultData:
-    return ScenarioResultData(msg.scenario_token, msg.scenario_type, msg.log_name, msg.planner_name, float(msg.score),
-                              {n: float(v) for n, v in zip(msg.metric_names, msg.metric_values)},
-                              int(msg.iterations), int(msg.fallback_ticks), msg.behavior_name, msg.behavior_hash,
-                              stamp_us(msg))
+    return ScenarioResultData(
+        msg.scenario_token,
+        msg.scenario_type,
+        msg.log_name,
+        msg.planner_name,
+        float(msg.score),
+        {n: float(v) for n, v in zip(msg.metric_names, msg.metric_values)},
+        int(msg.iterations),
+        int(msg.fallback_ticks),
+        msg.behavior_name,
+        msg.behavior_hash,
+        stamp_us(msg),
+    )
 
 
 # --- display ------------------------------------------------------------------------------------------
 
-def proposals_to_markers(paths: np.ndarray, scores: np.ndarray, time_us: int, chosen: int | None = None,
-                         namespace: str = 'pdm_proposals', stride: int = 4):
+
+def proposals_to_markers(
+    paths: np.ndarray,
+    scores: np.ndarray,
+    time_us: int,
+    chosen: int | None = None,
+    namespace: str = 'pdm_proposals',
+    stride: int = 4,
+):
     """visualization_msgs/MarkerArray: one LINE_STRIP per proposal (P, T, >=2), coloured by score in [0, 1].
 
     Every ``stride``-th point is drawn (and the last), which is plenty for display. The first marker is a
@@ -341,11 +465,24 @@ def proposals_to_markers(paths: np.ndarray, scores: np.ndarray, time_us: int, ch
     identity = make('geometry_msgs/msg/Quaternion', w=1.0)
     for i, (path, score) in enumerate(zip(paths, scores)):
         is_chosen = chosen is not None and i == chosen
-        markers.append(make(
-            'visualization_msgs/msg/Marker', header=hdr, ns=namespace, id=i + 1, type=4, action=0,
-            pose=make('geometry_msgs/msg/Pose', orientation=identity),
-            scale=make('geometry_msgs/msg/Vector3', x=0.4 if is_chosen else 0.15),
-            color=make('std_msgs/msg/ColorRGBA', r=float(1.0 - score), g=float(score), b=1.0 if is_chosen else 0.0,
-                       a=1.0 if is_chosen else 0.6),
-            points=[make('geometry_msgs/msg/Point', x=float(p[0]), y=float(p[1]), z=0.0) for p in path]))
+        markers.append(
+            make(
+                'visualization_msgs/msg/Marker',
+                header=hdr,
+                ns=namespace,
+                id=i + 1,
+                type=4,
+                action=0,
+                pose=make('geometry_msgs/msg/Pose', orientation=identity),
+                scale=make('geometry_msgs/msg/Vector3', x=0.4 if is_chosen else 0.15),
+                color=make(
+                    'std_msgs/msg/ColorRGBA',
+                    r=float(1.0 - score),
+                    g=float(score),
+                    b=1.0 if is_chosen else 0.0,
+                    a=1.0 if is_chosen else 0.6,
+                ),
+                points=[make('geometry_msgs/msg/Point', x=float(p[0]), y=float(p[1]), z=0.0) for p in path],
+            )
+        )
     return make(MARKER_ARRAY, markers=markers)

@@ -8,6 +8,7 @@ There is one copy of the definitions, in ``ros2_ws/src/lilo_msgs``. Lookup order
 3. the source tree (editable installs, the repository checkout);
 4. ``<sys.prefix>/share/lilo_msgs``.
 """
+
 from __future__ import annotations
 
 import sys
@@ -44,8 +45,9 @@ def interface_dir() -> Path:
     for folder in tried:
         if any((folder / 'msg').glob('*.msg')):
             return folder
-    raise ConfigError(f'cannot find the {PACKAGE} interface files (msg/*.msg); looked in: '
-                      + ', '.join(str(p) for p in tried))
+    raise ConfigError(
+        f'cannot find the {PACKAGE} interface files (msg/*.msg); looked in: ' + ', '.join(str(p) for p in tried)
+    )
 
 
 def interface_files() -> dict[str, Path]:

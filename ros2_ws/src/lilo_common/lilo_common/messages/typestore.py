@@ -5,9 +5,10 @@ Message classes, CDR encoding, message definitions (for bag schemas) and RIHS01 
 store, and the lilo_msgs part of it is parsed from the package's own ``.msg``/``.srv`` files. A service
 ``pkg/srv/Name`` is registered as its two ROS messages ``pkg/srv/Name_Request`` and ``pkg/srv/Name_Response``.
 """
+
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import numpy as np
 from rosbags.interfaces import Nodetype
@@ -34,7 +35,7 @@ def _split_service(text: str, typename: str) -> dict:
     seps = [i for i, line in enumerate(lines) if line.strip() == SERVICE_SEPARATOR]
     if len(seps) != 1:
         raise ConfigError(f'service {typename} must have exactly one "{SERVICE_SEPARATOR}" line, found {len(seps)}')
-    request, response = '\n'.join(lines[:seps[0]]), '\n'.join(lines[seps[0] + 1:])
+    request, response = '\n'.join(lines[: seps[0]]), '\n'.join(lines[seps[0] + 1 :])
     return {**_parse(request, typename + '_Request'), **_parse(response, typename + '_Response')}
 
 
@@ -77,10 +78,22 @@ def deserialize(raw: bytes, typename: str):
     return typestore().deserialize_cdr(raw, typename)
 
 
-_NUMPY_DTYPES = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'octet': np.uint8,
-                 'float32': np.float32, 'float64': np.float64, 'int8': np.int8, 'uint8': np.uint8,
-                 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32, 'uint32': np.uint32,
-                 'int64': np.int64, 'uint64': np.uint64}
+_NUMPY_DTYPES = {
+    'bool': np.bool_,
+    'byte': np.uint8,
+    'char': np.uint8,
+    'octet': np.uint8,
+    'float32': np.float32,
+    'float64': np.float64,
+    'int8': np.int8,
+    'uint8': np.uint8,
+    'int16': np.int16,
+    'uint16': np.uint16,
+    'int32': np.int32,
+    'uint32': np.uint32,
+    'int64': np.int64,
+    'uint64': np.uint64,
+}
 
 
 def _default(node) -> object:
@@ -96,7 +109,7 @@ def _default(node) -> object:
     return [_default(element) for _ in range(length)] if kind == Nodetype.ARRAY else []
 
 
-@lru_cache(maxsize=None)
+@cache
 def _layout(typename: str) -> tuple[type, tuple, frozenset]:
     fielddefs = typestore().fielddefs[typename][1] if typename in typestore().fielddefs else None
     if fielddefs is None:

@@ -3,6 +3,7 @@
 The check covers exactly the tables and columns the scenario queries read, so real nuPlan DBs (which have
 more tables and columns, e.g. camera and image) open unchanged. Pickled lidar/camera columns are never read.
 """
+
 from __future__ import annotations
 
 import sqlite3
@@ -16,8 +17,7 @@ REQUIRED_COLUMNS: dict[str, tuple[str, ...]] = {
     'ego_pose': ('token', 'x', 'y', 'qw', 'qx', 'qy', 'qz', 'vx', 'vy', 'acceleration_x', 'acceleration_y'),
     'lidar': ('token', 'log_token', 'channel'),
     'lidar_pc': ('token', 'ego_pose_token', 'lidar_token', 'scene_token', 'timestamp'),
-    'lidar_box': ('token', 'lidar_pc_token', 'track_token', 'x', 'y', 'width', 'length', 'height', 'vx', 'vy',
-                  'yaw'),
+    'lidar_box': ('token', 'lidar_pc_token', 'track_token', 'x', 'y', 'width', 'length', 'height', 'vx', 'vy', 'yaw'),
     'track': ('token', 'category_token'),
     'category': ('token', 'name'),
     'scene': ('token', 'name', 'goal_ego_pose_token', 'roadblock_ids'),
@@ -77,7 +77,7 @@ class LogReader:
     def close(self) -> None:
         self._con.close()
 
-    def __enter__(self) -> 'LogReader':
+    def __enter__(self) -> LogReader:
         return self
 
     def __exit__(self, *exc) -> None:

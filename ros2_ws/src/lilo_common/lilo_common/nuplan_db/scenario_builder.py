@@ -6,6 +6,7 @@ last two) whose goal ego pose resolves. Loading (``extract_sensor_tokens_as_scen
 before the tagged frame, the window lasts 15 s (both ends inclusive) and every 2nd 20 Hz frame is taken
 (10 Hz); 2 s of history (20 frames at 10 Hz) precede iteration 0. Reference: section 1.5.
 """
+
 from __future__ import annotations
 
 import math
@@ -48,6 +49,7 @@ WHERE ld.channel = ?
 @dataclass(frozen=True, slots=True)
 class ScenarioRef:
     """Where a scenario lives: its log database and anchor lidar_pc token (16 hex chars)."""
+
     db_path: str
     token: str
     scenario_type: str
@@ -59,8 +61,9 @@ class ScenarioRef:
         return self.scenario_type, self.log_name, self.timestamp_us, self.token
 
 
-def discover_scenarios(db_paths, types=None, per_type=None, tokens=None,
-                       include_untagged: bool = False) -> list[ScenarioRef]:
+def discover_scenarios(
+    db_paths, types=None, per_type=None, tokens=None, include_untagged: bool = False
+) -> list[ScenarioRef]:
     """Candidate scenarios of ``db_paths`` filtered like nuPlan's scenario filter.
 
     ``types``: scenario types to keep; ``tokens``: anchor tokens to keep; ``per_type``: at most this many of
@@ -84,7 +87,7 @@ def discover_scenarios(db_paths, types=None, per_type=None, tokens=None,
         if len(blobs) <= _MAX_SQL_TOKENS:
             sql += f' AND lp.token IN ({", ".join("?" * len(blobs))})' if blobs else ' AND 0'
             params += blobs
-        else:   # beyond SQLite's bound-parameter limit: filter the rows instead
+        else:  # beyond SQLite's bound-parameter limit: filter the rows instead
             wanted = set(blobs)
     refs = []
     for db_path in db_paths:
@@ -92,8 +95,11 @@ def discover_scenarios(db_paths, types=None, per_type=None, tokens=None,
             for token, ts, stype, log_name, map_name in db.execute(sql, params):
                 if wanted is not None and token not in wanted:
                     continue
-                refs.append(ScenarioRef(str(db_path), token_hex(token), stype or UNKNOWN_TYPE, str(log_name),
-                                        str(map_name), int(ts)))
+                refs.append(
+                    ScenarioRef(
+                        str(db_path), token_hex(token), stype or UNKNOWN_TYPE, str(log_name), str(map_name), int(ts)
+                    )
+                )
     refs.sort(key=ScenarioRef.sort_key)
     if per_type is not None:
         kept: dict[str, int] = defaultdict(int)
@@ -124,15 +130,18 @@ def _frames(db: LogReader, ref: ScenarioRef) -> tuple[list[bytes], np.ndarray, i
     step = int(round(INTERVAL_S / DATABASE_ROW_INTERVAL_S))
     start = int(anchor[0][0]) + int(round(SCENARIO_OFFSET_S * 1e6))
     end = start + int(round(SCENARIO_DURATION_S * 1e6))
-    frame_sql = ('SELECT lp.token, lp.timestamp FROM lidar_pc AS lp JOIN lidar AS ld ON ld.token = lp.lidar_token '
-                 'WHERE ld.channel = ? AND lp.timestamp {} ORDER BY lp.timestamp {}')
+    frame_sql = (
+        'SELECT lp.token, lp.timestamp FROM lidar_pc AS lp JOIN lidar AS ld ON ld.token = lp.lidar_token '
+        'WHERE ld.channel = ? AND lp.timestamp {} ORDER BY lp.timestamp {}'
+    )
     window = db.execute(frame_sql.format('BETWEEN ? AND ?', 'ASC'), (LIDAR_CHANNEL, start, end))[::step]
     if not window:
         raise DataError(f'{ref.db_path}: scenario {ref.token} has no frames in its window')
     history_frames = int(round(HISTORY_S / INTERVAL_S))
-    before = db.execute(frame_sql.format('< ?', 'DESC') + ' LIMIT ?',
-                        (LIDAR_CHANNEL, int(window[0][1]), history_frames * step))
-    history = before[step - 1::step][::-1]      # 0.1 s, 0.2 s, ... 2.0 s before iteration 0, oldest first
+    before = db.execute(
+        frame_sql.format('< ?', 'DESC') + ' LIMIT ?', (LIDAR_CHANNEL, int(window[0][1]), history_frames * step)
+    )
+    history = before[step - 1 :: step][::-1]  # 0.1 s, 0.2 s, ... 2.0 s before iteration 0, oldest first
     rows = history + window
     return [r[0] for r in rows], np.array([r[1] for r in rows], dtype=np.int64), len(history)
 
@@ -141,28 +150,45 @@ def _ego_states(db: LogReader, tokens: list[bytes], times: np.ndarray, where: st
     rows = db.execute(
         'SELECT lp.token, ep.x, ep.y, ep.qw, ep.qx, ep.qy, ep.qz, ep.vx, ep.vy, ep.acceleration_x, '
         f'ep.acceleration_y FROM lidar_pc AS lp JOIN ego_pose AS ep ON ep.token = lp.ego_pose_token '
-        f'WHERE lp.token IN ({_in_list(len(tokens))})', tokens)
+        f'WHERE lp.token IN ({_in_list(len(tokens))})',
+        tokens,
+    )
     by_token = {r[0]: r[1:] for r in rows}
     missing = [token_hex(t) for t in tokens if t not in by_token]
     if missing:
         raise DataError(f'{where}: lidar_pc {missing[0]} has no ego_pose')
     v = np.array([by_token[t] for t in tokens], dtype=float)
     yaw = quaternion_yaw(v[:, 2], v[:, 3], v[:, 4], v[:, 5])
-    return [EgoState(int(t), x, y, h, vx, vy, ax, ay) for t, x, y, h, vx, vy, ax, ay in
-            zip(times.tolist(), v[:, 0].tolist(), v[:, 1].tolist(), yaw.tolist(), v[:, 6].tolist(),
-                v[:, 7].tolist(), v[:, 8].tolist(), v[:, 9].tolist())]
+    return [
+        EgoState(int(t), x, y, h, vx, vy, ax, ay)
+        for t, x, y, h, vx, vy, ax, ay in zip(
+            times.tolist(),
+            v[:, 0].tolist(),
+            v[:, 1].tolist(),
+            yaw.tolist(),
+            v[:, 6].tolist(),
+            v[:, 7].tolist(),
+            v[:, 8].tolist(),
+            v[:, 9].tolist(),
+        )
+    ]
 
 
 def _tracked_objects(db: LogReader, tokens: list[bytes]) -> list[TrackedObjects]:
-    categories = dict(db.execute('SELECT t.token, c.name FROM track AS t '
-                                 'JOIN category AS c ON c.token = t.category_token'))
+    categories = dict(
+        db.execute('SELECT t.token, c.name FROM track AS t JOIN category AS c ON c.token = t.category_token')
+    )
     # Rows come grouped by lidar_pc and, within a frame, in rowid (= written) order.
-    rows = db.execute('SELECT lidar_pc_token, token, track_token, x, y, yaw, length, width, height, vx, vy '
-                      f'FROM lidar_box WHERE lidar_pc_token IN ({_in_list(len(tokens))})', tokens)
+    rows = db.execute(
+        'SELECT lidar_pc_token, token, track_token, x, y, yaw, length, width, height, vx, vy '
+        f'FROM lidar_box WHERE lidar_pc_token IN ({_in_list(len(tokens))})',
+        tokens,
+    )
     position = {t: i for i, t in enumerate(tokens)}
     frame = np.array([position[r[0]] for r in rows], dtype=np.int64)
-    types = np.array([CATEGORY_TO_TYPE.get(categories.get(r[2]), AgentType.GENERIC_OBJECT) for r in rows],
-                     dtype=np.int8)
+    types = np.array(
+        [CATEGORY_TO_TYPE.get(categories.get(r[2]), AgentType.GENERIC_OBJECT) for r in rows], dtype=np.int8
+    )
     num = np.array([r[3:] for r in rows], dtype=float).reshape(-1, 8)
     num = np.where(np.isnan(num), 0.0, num)
     # nuPlan builds static objects (cones, barriers, ...) without a velocity
@@ -173,15 +199,26 @@ def _tracked_objects(db: LogReader, tokens: list[bytes]) -> list[TrackedObjects]
     track_tokens = [bytes(r[2]).hex() for r in rows]
     out = []
     for k in range(len(tokens)):
-        idx = order[bounds[k]:bounds[k + 1]]
-        out.append(TrackedObjects([box_tokens[i] for i in idx], [track_tokens[i] for i in idx], types[idx],
-                                  num[idx, 0:3], num[idx, 3:6], num[idx, 6:8]))
+        idx = order[bounds[k] : bounds[k + 1]]
+        out.append(
+            TrackedObjects(
+                [box_tokens[i] for i in idx],
+                [track_tokens[i] for i in idx],
+                types[idx],
+                num[idx, 0:3],
+                num[idx, 3:6],
+                num[idx, 6:8],
+            )
+        )
     return out
 
 
 def _traffic_lights(db: LogReader, tokens: list[bytes]) -> list[dict]:
-    rows = db.execute('SELECT lidar_pc_token, lane_connector_id, status FROM traffic_light_status '
-                      f'WHERE lidar_pc_token IN ({_in_list(len(tokens))}) ORDER BY rowid', tokens)
+    rows = db.execute(
+        'SELECT lidar_pc_token, lane_connector_id, status FROM traffic_light_status '
+        f'WHERE lidar_pc_token IN ({_in_list(len(tokens))}) ORDER BY rowid',
+        tokens,
+    )
     position = {t: i for i, t in enumerate(tokens)}
     out: list[dict] = [{} for _ in tokens]
     for pc, connector, status in rows:
@@ -194,7 +231,9 @@ def _route_and_goal(db: LogReader, ref: ScenarioRef) -> tuple[list[str], tuple[f
     rows = db.execute(
         'SELECT s.roadblock_ids, goal.x, goal.y, goal.qw, goal.qx, goal.qy, goal.qz FROM lidar_pc AS lp '
         'JOIN scene AS s ON s.token = lp.scene_token LEFT JOIN ego_pose AS goal ON goal.token = s.goal_ego_pose_token '
-        'WHERE lp.token = ?', (token_blob(ref.token),))
+        'WHERE lp.token = ?',
+        (token_blob(ref.token),),
+    )
     if not rows:
         return [], None
     roadblocks, x, y, qw, qx, qy, qz = rows[0]
@@ -213,8 +252,18 @@ def load_scenario(ref: ScenarioRef, maps_root) -> Scenario:
         objects = _tracked_objects(db, tokens)
         lights = _traffic_lights(db, tokens)
         route, goal = _route_and_goal(db, ref)
-    return Scenario(token=ref.token, log_name=ref.log_name, scenario_type=ref.scenario_type, map_name=ref.map_name,
-                    timestamps_us=times, ego_states=ego, tracked_objects=objects, traffic_lights=lights,
-                    route_roadblock_ids=route, mission_goal=goal, history_len=history_len,
-                    map_root=None if maps_root is None else str(maps_root), db_path=str(ref.db_path))
-
+    return Scenario(
+        token=ref.token,
+        log_name=ref.log_name,
+        scenario_type=ref.scenario_type,
+        map_name=ref.map_name,
+        timestamps_us=times,
+        ego_states=ego,
+        tracked_objects=objects,
+        traffic_lights=lights,
+        route_roadblock_ids=route,
+        mission_goal=goal,
+        history_len=history_len,
+        map_root=None if maps_root is None else str(maps_root),
+        db_path=str(ref.db_path),
+    )

@@ -3,49 +3,123 @@
 Tables, columns and types follow the nuPlan devkit's DDL (reference section 1.4). Tokens are 8-byte BLOBs
 in the database and 16-character lowercase hex strings in Python; timestamps are INTEGER microseconds.
 """
+
 from __future__ import annotations
 
 import sqlite3
 
 #: table -> [(column, SQL type and constraint)], in nuPlan's column order.
 TABLES: dict[str, list[tuple[str, str]]] = {
-    'log': [('token', 'BLOB NOT NULL'), ('vehicle_name', 'VARCHAR(64)'), ('date', 'VARCHAR(64)'),
-            ('timestamp', 'INTEGER'), ('logfile', 'VARCHAR(64)'), ('location', 'VARCHAR(64)'),
-            ('map_version', 'VARCHAR(64)')],
-    'ego_pose': [('token', 'BLOB NOT NULL'), ('timestamp', 'INTEGER'), ('x', 'FLOAT'), ('y', 'FLOAT'),
-                 ('z', 'FLOAT'), ('qw', 'FLOAT'), ('qx', 'FLOAT'), ('qy', 'FLOAT'), ('qz', 'FLOAT'),
-                 ('vx', 'FLOAT'), ('vy', 'FLOAT'), ('vz', 'FLOAT'), ('acceleration_x', 'FLOAT'),
-                 ('acceleration_y', 'FLOAT'), ('acceleration_z', 'FLOAT'), ('angular_rate_x', 'FLOAT'),
-                 ('angular_rate_y', 'FLOAT'), ('angular_rate_z', 'FLOAT'), ('epsg', 'INTEGER'),
-                 ('log_token', 'BLOB NOT NULL')],
-    'lidar': [('token', 'BLOB NOT NULL'), ('log_token', 'BLOB NOT NULL'), ('channel', 'VARCHAR(64)'),
-              ('model', 'VARCHAR(64)'), ('translation', 'BLOB'), ('rotation', 'BLOB')],
-    'lidar_pc': [('token', 'BLOB NOT NULL'), ('next_token', 'BLOB'), ('prev_token', 'BLOB'),
-                 ('ego_pose_token', 'BLOB NOT NULL'), ('lidar_token', 'BLOB NOT NULL'), ('scene_token', 'BLOB'),
-                 ('filename', 'VARCHAR(128)'), ('timestamp', 'INTEGER')],
-    'lidar_box': [('token', 'BLOB NOT NULL'), ('lidar_pc_token', 'BLOB NOT NULL'), ('track_token', 'BLOB NOT NULL'),
-                  ('next_token', 'BLOB'), ('prev_token', 'BLOB'), ('x', 'FLOAT'), ('y', 'FLOAT'), ('z', 'FLOAT'),
-                  ('width', 'FLOAT'), ('length', 'FLOAT'), ('height', 'FLOAT'), ('vx', 'FLOAT'), ('vy', 'FLOAT'),
-                  ('vz', 'FLOAT'), ('yaw', 'FLOAT'), ('confidence', 'FLOAT')],
-    'track': [('token', 'BLOB NOT NULL'), ('category_token', 'BLOB NOT NULL'), ('width', 'FLOAT'),
-              ('length', 'FLOAT'), ('height', 'FLOAT')],
+    'log': [
+        ('token', 'BLOB NOT NULL'),
+        ('vehicle_name', 'VARCHAR(64)'),
+        ('date', 'VARCHAR(64)'),
+        ('timestamp', 'INTEGER'),
+        ('logfile', 'VARCHAR(64)'),
+        ('location', 'VARCHAR(64)'),
+        ('map_version', 'VARCHAR(64)'),
+    ],
+    'ego_pose': [
+        ('token', 'BLOB NOT NULL'),
+        ('timestamp', 'INTEGER'),
+        ('x', 'FLOAT'),
+        ('y', 'FLOAT'),
+        ('z', 'FLOAT'),
+        ('qw', 'FLOAT'),
+        ('qx', 'FLOAT'),
+        ('qy', 'FLOAT'),
+        ('qz', 'FLOAT'),
+        ('vx', 'FLOAT'),
+        ('vy', 'FLOAT'),
+        ('vz', 'FLOAT'),
+        ('acceleration_x', 'FLOAT'),
+        ('acceleration_y', 'FLOAT'),
+        ('acceleration_z', 'FLOAT'),
+        ('angular_rate_x', 'FLOAT'),
+        ('angular_rate_y', 'FLOAT'),
+        ('angular_rate_z', 'FLOAT'),
+        ('epsg', 'INTEGER'),
+        ('log_token', 'BLOB NOT NULL'),
+    ],
+    'lidar': [
+        ('token', 'BLOB NOT NULL'),
+        ('log_token', 'BLOB NOT NULL'),
+        ('channel', 'VARCHAR(64)'),
+        ('model', 'VARCHAR(64)'),
+        ('translation', 'BLOB'),
+        ('rotation', 'BLOB'),
+    ],
+    'lidar_pc': [
+        ('token', 'BLOB NOT NULL'),
+        ('next_token', 'BLOB'),
+        ('prev_token', 'BLOB'),
+        ('ego_pose_token', 'BLOB NOT NULL'),
+        ('lidar_token', 'BLOB NOT NULL'),
+        ('scene_token', 'BLOB'),
+        ('filename', 'VARCHAR(128)'),
+        ('timestamp', 'INTEGER'),
+    ],
+    'lidar_box': [
+        ('token', 'BLOB NOT NULL'),
+        ('lidar_pc_token', 'BLOB NOT NULL'),
+        ('track_token', 'BLOB NOT NULL'),
+        ('next_token', 'BLOB'),
+        ('prev_token', 'BLOB'),
+        ('x', 'FLOAT'),
+        ('y', 'FLOAT'),
+        ('z', 'FLOAT'),
+        ('width', 'FLOAT'),
+        ('length', 'FLOAT'),
+        ('height', 'FLOAT'),
+        ('vx', 'FLOAT'),
+        ('vy', 'FLOAT'),
+        ('vz', 'FLOAT'),
+        ('yaw', 'FLOAT'),
+        ('confidence', 'FLOAT'),
+    ],
+    'track': [
+        ('token', 'BLOB NOT NULL'),
+        ('category_token', 'BLOB NOT NULL'),
+        ('width', 'FLOAT'),
+        ('length', 'FLOAT'),
+        ('height', 'FLOAT'),
+    ],
     'category': [('token', 'BLOB NOT NULL'), ('name', 'VARCHAR(64)'), ('description', 'TEXT')],
-    'scene': [('token', 'BLOB NOT NULL'), ('log_token', 'BLOB NOT NULL'), ('name', 'TEXT'),
-              ('goal_ego_pose_token', 'BLOB'), ('roadblock_ids', 'TEXT')],
-    'scenario_tag': [('token', 'BLOB NOT NULL'), ('lidar_pc_token', 'BLOB NOT NULL'), ('type', 'TEXT'),
-                     ('agent_track_token', 'BLOB')],
-    'traffic_light_status': [('token', 'BLOB NOT NULL'), ('lidar_pc_token', 'BLOB NOT NULL'),
-                             ('lane_connector_id', 'INTEGER'), ('status', 'VARCHAR(8)')],
+    'scene': [
+        ('token', 'BLOB NOT NULL'),
+        ('log_token', 'BLOB NOT NULL'),
+        ('name', 'TEXT'),
+        ('goal_ego_pose_token', 'BLOB'),
+        ('roadblock_ids', 'TEXT'),
+    ],
+    'scenario_tag': [
+        ('token', 'BLOB NOT NULL'),
+        ('lidar_pc_token', 'BLOB NOT NULL'),
+        ('type', 'TEXT'),
+        ('agent_track_token', 'BLOB'),
+    ],
+    'traffic_light_status': [
+        ('token', 'BLOB NOT NULL'),
+        ('lidar_pc_token', 'BLOB NOT NULL'),
+        ('lane_connector_id', 'INTEGER'),
+        ('status', 'VARCHAR(8)'),
+    ],
 }
 
 #: Foreign keys as in nuPlan's DDL: (table, column) -> referenced table (its token).
 FOREIGN_KEYS = {
-    ('ego_pose', 'log_token'): 'log', ('lidar', 'log_token'): 'log',
-    ('lidar_pc', 'ego_pose_token'): 'ego_pose', ('lidar_pc', 'lidar_token'): 'lidar',
-    ('lidar_pc', 'scene_token'): 'scene', ('lidar_box', 'lidar_pc_token'): 'lidar_pc',
-    ('lidar_box', 'track_token'): 'track', ('track', 'category_token'): 'category',
-    ('scene', 'log_token'): 'log', ('scene', 'goal_ego_pose_token'): 'ego_pose',
-    ('scenario_tag', 'lidar_pc_token'): 'lidar_pc', ('traffic_light_status', 'lidar_pc_token'): 'lidar_pc',
+    ('ego_pose', 'log_token'): 'log',
+    ('lidar', 'log_token'): 'log',
+    ('lidar_pc', 'ego_pose_token'): 'ego_pose',
+    ('lidar_pc', 'lidar_token'): 'lidar',
+    ('lidar_pc', 'scene_token'): 'scene',
+    ('lidar_box', 'lidar_pc_token'): 'lidar_pc',
+    ('lidar_box', 'track_token'): 'track',
+    ('track', 'category_token'): 'category',
+    ('scene', 'log_token'): 'log',
+    ('scene', 'goal_ego_pose_token'): 'ego_pose',
+    ('scenario_tag', 'lidar_pc_token'): 'lidar_pc',
+    ('traffic_light_status', 'lidar_pc_token'): 'lidar_pc',
 }
 
 #: Indices the scenario queries use (real nuPlan DBs index the same columns).
@@ -78,8 +152,7 @@ CATEGORIES = {
 def create_table_sql(table: str) -> str:
     cols = [f'{name} {sql_type}' for name, sql_type in TABLES[table]]
     cols.append('PRIMARY KEY (token)')
-    cols += [f'FOREIGN KEY({col}) REFERENCES {ref} (token)'
-             for (tab, col), ref in FOREIGN_KEYS.items() if tab == table]
+    cols += [f'FOREIGN KEY({col}) REFERENCES {ref} (token)' for (tab, col), ref in FOREIGN_KEYS.items() if tab == table]
     return f'CREATE TABLE {table} (\n\t' + ',\n\t'.join(cols) + '\n)'
 
 

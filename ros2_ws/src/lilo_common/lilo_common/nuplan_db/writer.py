@@ -4,10 +4,11 @@ Tokens are derived from (log name, table, row index) through a 64-bit mixing fun
 always gives the same file and tokens of different logs do not collide in practice. The one lidar row
 ('MergedPointCloud') stores its translation and rotation as JSON bytes, where nuPlan pickles them.
 """
+
 from __future__ import annotations
 
-import hashlib
 import contextlib
+import hashlib
 import json
 import sqlite3
 from pathlib import Path
@@ -36,7 +37,7 @@ def make_tokens(namespace: str, table: str, count: int) -> list[bytes]:
     with np.errstate(over='ignore'):
         values = _mix64(np.uint64(base) + np.arange(count, dtype=np.uint64))
     raw = values.astype('>u8').tobytes()
-    return [raw[i:i + 8] for i in range(0, 8 * count, 8)]
+    return [raw[i : i + 8] for i in range(0, 8 * count, 8)]
 
 
 def heading_to_quaternion(heading: np.ndarray) -> np.ndarray:
@@ -61,7 +62,8 @@ def _check(log: LogData) -> None:
             raise DataError(f'{where}: a box refers to a frame or track that does not exist')
     for scene in log.scenes:
         if not 0 <= scene.first_frame <= scene.last_frame < n or (
-                scene.goal_frame is not None and not 0 <= scene.goal_frame < n):
+            scene.goal_frame is not None and not 0 <= scene.goal_frame < n
+        ):
             raise DataError(f'{where}: scene {scene.name!r} refers to frames outside the log')
     for tag in log.tags:
         if not 0 <= tag.frame < n:
@@ -81,38 +83,98 @@ def _write_rows(con: sqlite3.Connection, log: LogData) -> None:
     n = len(log.timestamps_us)
     ts = [int(t) for t in log.timestamps_us]
     (log_token,), (lidar_token,) = make_tokens(ns, 'log', 1), make_tokens(ns, 'lidar', 1)
-    _insert(con, 'log', [(log_token, log.vehicle_name, log.date, ts[0] if n else 0, log.log_name,
-                          log.location, log.map_name)])
+    _insert(
+        con,
+        'log',
+        [(log_token, log.vehicle_name, log.date, ts[0] if n else 0, log.log_name, log.location, log.map_name)],
+    )
 
     ego = {c: log.ego[:, i] for i, c in enumerate(EGO_COLUMNS)}
     quat = heading_to_quaternion(ego['heading'])
     ego_tokens = make_tokens(ns, 'ego_pose', n)
     zeros = [0.0] * n
-    _insert(con, 'ego_pose', zip(
-        ego_tokens, ts, ego['x'].tolist(), ego['y'].tolist(), ego['z'].tolist(),
-        *(quat[:, k].tolist() for k in range(4)), ego['vx'].tolist(), ego['vy'].tolist(), zeros,
-        ego['ax'].tolist(), ego['ay'].tolist(), zeros, zeros, zeros, zeros, [None] * n, [log_token] * n))
+    _insert(
+        con,
+        'ego_pose',
+        zip(
+            ego_tokens,
+            ts,
+            ego['x'].tolist(),
+            ego['y'].tolist(),
+            ego['z'].tolist(),
+            *(quat[:, k].tolist() for k in range(4)),
+            ego['vx'].tolist(),
+            ego['vy'].tolist(),
+            zeros,
+            ego['ax'].tolist(),
+            ego['ay'].tolist(),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            [None] * n,
+            [log_token] * n,
+        ),
+    )
 
-    _insert(con, 'lidar', [(lidar_token, log_token, LIDAR_CHANNEL, 'lilo-synthetic',
-                            json.dumps([0.0, 0.0, 0.0]).encode(), json.dumps([1.0, 0.0, 0.0, 0.0]).encode())])
+    _insert(
+        con,
+        'lidar',
+        [
+            (
+                lidar_token,
+                log_token,
+                LIDAR_CHANNEL,
+                'lilo-synthetic',
+                json.dumps([0.0, 0.0, 0.0]).encode(),
+                json.dumps([1.0, 0.0, 0.0, 0.0]).encode(),
+            )
+        ],
+    )
 
     scene_tokens = make_tokens(ns, 'scene', len(log.scenes))
     frame_scene: list[bytes | None] = [None] * n
     for token, scene in zip(scene_tokens, log.scenes):
-        frame_scene[scene.first_frame:scene.last_frame + 1] = [token] * (scene.last_frame - scene.first_frame + 1)
-    _insert(con, 'scene', [(token, log_token, s.name, None if s.goal_frame is None else ego_tokens[s.goal_frame],
-                            ' '.join(str(r) for r in s.roadblock_ids)) for token, s in zip(scene_tokens, log.scenes)])
+        frame_scene[scene.first_frame : scene.last_frame + 1] = [token] * (scene.last_frame - scene.first_frame + 1)
+    _insert(
+        con,
+        'scene',
+        [
+            (
+                token,
+                log_token,
+                s.name,
+                None if s.goal_frame is None else ego_tokens[s.goal_frame],
+                ' '.join(str(r) for r in s.roadblock_ids),
+            )
+            for token, s in zip(scene_tokens, log.scenes)
+        ],
+    )
 
     pc_tokens = make_tokens(ns, 'lidar_pc', n)
-    _insert(con, 'lidar_pc', zip(
-        pc_tokens, pc_tokens[1:] + [None], [None] + pc_tokens[:-1], ego_tokens, [lidar_token] * n, frame_scene,
-        [f'{log.log_name}/{LIDAR_CHANNEL}/{t.hex()}.pcd' for t in pc_tokens], ts))
+    _insert(
+        con,
+        'lidar_pc',
+        zip(
+            pc_tokens,
+            pc_tokens[1:] + [None],
+            [None] + pc_tokens[:-1],
+            ego_tokens,
+            [lidar_token] * n,
+            frame_scene,
+            [f'{log.log_name}/{LIDAR_CHANNEL}/{t.hex()}.pcd' for t in pc_tokens],
+            ts,
+        ),
+    )
 
     category_tokens = {name: make_tokens('nuplan', f'category/{name}', 1)[0] for name in CATEGORIES}
     _insert(con, 'category', [(category_tokens[name], name, text) for name, text in CATEGORIES.items()])
     track_tokens = [bytes.fromhex(t.token) for t in log.tracks]
-    _insert(con, 'track', [(tok, category_tokens[t.category], t.width, t.length, t.height)
-                           for tok, t in zip(track_tokens, log.tracks)])
+    _insert(
+        con,
+        'track',
+        [(tok, category_tokens[t.category], t.width, t.length, t.height) for tok, t in zip(track_tokens, log.tracks)],
+    )
 
     boxes = log.boxes.reshape(-1, len(BOX_COLUMNS))
     m = len(boxes)
@@ -126,19 +188,47 @@ def _write_rows(con: sqlite3.Connection, log: LogData) -> None:
     next_of[order[:-1][same]] = order[1:][same]
     prev_of[order[1:][same]] = order[:-1][same]
     b = {c: boxes[:, i].tolist() for i, c in enumerate(BOX_COLUMNS)}
-    _insert(con, 'lidar_box', zip(
-        box_tokens, [pc_tokens[f] for f in frame_idx], [track_tokens[t] for t in track_idx],
-        [box_tokens[j] if j >= 0 else None for j in next_of], [box_tokens[j] if j >= 0 else None for j in prev_of],
-        b['x'], b['y'], b['z'], b['width'], b['length'], b['height'], b['vx'], b['vy'], [0.0] * m, b['heading'],
-        [1.0] * m))
+    _insert(
+        con,
+        'lidar_box',
+        zip(
+            box_tokens,
+            [pc_tokens[f] for f in frame_idx],
+            [track_tokens[t] for t in track_idx],
+            [box_tokens[j] if j >= 0 else None for j in next_of],
+            [box_tokens[j] if j >= 0 else None for j in prev_of],
+            b['x'],
+            b['y'],
+            b['z'],
+            b['width'],
+            b['length'],
+            b['height'],
+            b['vx'],
+            b['vy'],
+            [0.0] * m,
+            b['heading'],
+            [1.0] * m,
+        ),
+    )
 
-    _insert(con, 'scenario_tag', [
-        (tok, pc_tokens[tag.frame], tag.type, None if tag.agent_track is None else track_tokens[tag.agent_track])
-        for tok, tag in zip(make_tokens(ns, 'scenario_tag', len(log.tags)), log.tags)])
-    _insert(con, 'traffic_light_status', [
-        (tok, pc_tokens[frame], int(connector), str(status))
-        for tok, (frame, connector, status) in zip(make_tokens(ns, 'traffic_light_status', len(log.traffic_lights)),
-                                                   log.traffic_lights)])
+    _insert(
+        con,
+        'scenario_tag',
+        [
+            (tok, pc_tokens[tag.frame], tag.type, None if tag.agent_track is None else track_tokens[tag.agent_track])
+            for tok, tag in zip(make_tokens(ns, 'scenario_tag', len(log.tags)), log.tags)
+        ],
+    )
+    _insert(
+        con,
+        'traffic_light_status',
+        [
+            (tok, pc_tokens[frame], int(connector), str(status))
+            for tok, (frame, connector, status) in zip(
+                make_tokens(ns, 'traffic_light_status', len(log.traffic_lights)), log.traffic_lights
+            )
+        ],
+    )
 
 
 def write_log(log_data: LogData, path) -> Path:
@@ -152,7 +242,7 @@ def write_log(log_data: LogData, path) -> Path:
         # without -wal/-shm side files. Crash safety comes from the rename.
         con.execute('PRAGMA journal_mode=OFF')
         con.execute('PRAGMA synchronous=OFF')
-        con.execute('PRAGMA cache_size=-262144')     # 256 MiB: the token indices stay in memory
+        con.execute('PRAGMA cache_size=-262144')  # 256 MiB: the token indices stay in memory
         with con:
             create_tables(con)
             _write_rows(con, log_data)

@@ -7,6 +7,7 @@ synchronizer), keeps the planner's rolling window of the last ``HISTORY_BUFFER_S
 the frames from the route's first iteration, so a node rebuilds exactly the ``PlannerInput`` the
 simulator core would have passed.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -100,6 +101,10 @@ class FrameAssembler:
         if not self._window or self._iteration < 0:
             return None
         frames = list(self._window)
-        return PlannerInput(iteration=self._iteration, time_us=frames[-1].time_us,
-                            ego_history=[f.ego for f in frames], observation_history=[f.objects for f in frames],
-                            traffic_lights=frames[-1].lights)
+        return PlannerInput(
+            iteration=self._iteration,
+            time_us=frames[-1].time_us,
+            ego_history=[f.ego for f in frames],
+            observation_history=[f.objects for f in frames],
+            traffic_lights=frames[-1].lights,
+        )

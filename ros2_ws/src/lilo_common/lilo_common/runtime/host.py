@@ -8,26 +8,31 @@ through CDR, which both sides generate from the same ``.msg`` files.
 Two hosts implement it: :mod:`lilo_common.runtime.lockstep` (all nodes in one deterministic process) and
 :mod:`lilo_common.runtime.rclpy_host` (one real ``rclpy.node.Node`` per process).
 """
+
 from __future__ import annotations
 
 import logging
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
-from lilo_common.runtime.parameters import ParamSpec, Parameters
+from lilo_common.runtime.parameters import Parameters, ParamSpec
 
 
 @dataclass(frozen=True)
 class QoS:
     """The QoS policies the graph uses (a subset of rclpy's QoSProfile, with its names)."""
+
     depth: int = 10
     reliable: bool = True
     transient_local: bool = False
 
     def describe(self) -> str:
-        return (f'{"reliable" if self.reliable else "best_effort"}, '
-                f'{"transient_local" if self.transient_local else "volatile"}, keep_last({self.depth})')
+        return (
+            f'{"reliable" if self.reliable else "best_effort"}, '
+            f'{"transient_local" if self.transient_local else "volatile"}, keep_last({self.depth})'
+        )
 
 
 #: Per-tick data: every frame matters, so reliable with room for a burst (the history frames at start).
@@ -40,23 +45,21 @@ CLOCK_QOS = QoS(depth=1, reliable=False)
 
 class Publisher(ABC):
     @abstractmethod
-    def publish(self, msg) -> None:
-        ...
+    def publish(self, msg) -> None: ...
 
 
 class NodeHost(ABC):
     """What a node may use. ``params`` holds the node's validated parameters."""
+
     name: str
     params: Parameters
     logger: logging.Logger
 
     @abstractmethod
-    def create_publisher(self, topic: str, msgtype: str, qos: QoS) -> Publisher:
-        ...
+    def create_publisher(self, topic: str, msgtype: str, qos: QoS) -> Publisher: ...
 
     @abstractmethod
-    def create_subscription(self, topic: str, msgtype: str, callback: Callable[[Any], None], qos: QoS) -> None:
-        ...
+    def create_subscription(self, topic: str, msgtype: str, callback: Callable[[Any], None], qos: QoS) -> None: ...
 
     @abstractmethod
     def create_service(self, name: str, srvtype: str, callback: Callable[[Any], Any]) -> None:
@@ -84,6 +87,7 @@ class LiloNode:
 
     Subclasses set ``NAME``, ``PACKAGE`` and ``PARAMETERS`` and create their endpoints in ``__init__``.
     """
+
     NAME: str = ''
     PACKAGE: str = ''
     PARAMETERS: tuple[ParamSpec, ...] = ()

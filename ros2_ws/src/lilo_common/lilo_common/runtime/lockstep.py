@@ -15,13 +15,15 @@ Transient-local (latched) publications are kept and handed to later transient-lo
 that ROS would not match are refused, and the first exception in a node's callback stops the graph as
 :class:`NodeDied` naming the node.
 """
+
 from __future__ import annotations
 
 import logging
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.messages.codecs import time_us_of
@@ -75,7 +77,7 @@ def _compatible(pub: QoS, sub: QoS) -> bool:
 
 
 class _Publisher(Publisher):
-    def __init__(self, graph: 'LockstepGraph', topic: _Topic, qos: QoS, node: str):
+    def __init__(self, graph: LockstepGraph, topic: _Topic, qos: QoS, node: str):
         self._graph, self._topic, self._qos, self._node = graph, topic, qos, node
 
     def publish(self, msg) -> None:
@@ -85,7 +87,7 @@ class _Publisher(Publisher):
 class LockstepHost(NodeHost):
     """One node's view of the lockstep graph."""
 
-    def __init__(self, graph: 'LockstepGraph', name: str, params, use_sim_time: bool):
+    def __init__(self, graph: LockstepGraph, name: str, params, use_sim_time: bool):
         self._graph = graph
         self.name = name
         self.params = params
@@ -121,8 +123,9 @@ class LockstepHost(NodeHost):
         period_ns = int(round(period_s * 1e9))
         on_sim = self.use_sim_time and not steady
         start = self._graph.ros_time_ns if on_sim else self._graph.steady_ns
-        self._graph._timers.append(_Timer(self.name, period_ns, callback, on_sim, start + period_ns,
-                                          len(self._graph._timers)))
+        self._graph._timers.append(
+            _Timer(self.name, period_ns, callback, on_sim, start + period_ns, len(self._graph._timers))
+        )
 
     def now_us(self):
         return (self._graph.ros_time_ns if self.use_sim_time else self._graph.steady_ns) // 1000
@@ -151,8 +154,9 @@ class LockstepGraph:
 
     # --- building ---------------------------------------------------------------------------------
 
-    def add_node(self, node_cls: type[LiloNode], overrides: dict[str, Any] | None = None,
-                 param_file: str | Path | None = None) -> LiloNode:
+    def add_node(
+        self, node_cls: type[LiloNode], overrides: dict[str, Any] | None = None, param_file: str | Path | None = None
+    ) -> LiloNode:
         """Instantiate ``node_cls`` with its package's param file (or ``param_file``) plus ``overrides``.
 
         ``use_sim_time`` comes from the same values, as on ROS (default false)."""
@@ -239,13 +243,17 @@ class LockstepGraph:
     @staticmethod
     def _check_qos(topic: _Topic, pub: QoS, sub: QoS) -> None:
         if not _compatible(pub, sub):
-            raise ConfigError(f'topic {topic.name}: publisher QoS ({pub.describe()}) does not match '
-                              f'subscription QoS ({sub.describe()})')
+            raise ConfigError(
+                f'topic {topic.name}: publisher QoS ({pub.describe()}) does not match '
+                f'subscription QoS ({sub.describe()})'
+            )
 
     def _publish(self, topic: _Topic, qos: QoS, msg, node: str) -> None:
         if getattr(msg, '__msgtype__', None) != topic.msgtype:
-            raise ConfigError(f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
-                              f'on {topic.name}, which has type {topic.msgtype}')
+            raise ConfigError(
+                f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
+                f'on {topic.name}, which has type {topic.msgtype}'
+            )
         if topic.name == CLOCK_TOPIC:
             new_ns = time_us_of(msg.clock) * 1000
             if new_ns < self.ros_time_ns:  # a backward jump (next scenario): restart sim-time timers

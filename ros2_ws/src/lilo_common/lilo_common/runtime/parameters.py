@@ -5,6 +5,7 @@ overrides) is refused with the parameter's name, and so is a value of the wrong 
 hosts use :func:`resolve_parameters`; the rclpy host additionally declares each parameter with its
 ``Parameter.Type`` and range so that ``ros2 param describe`` shows the same schema.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,6 +27,7 @@ PARAM_TYPES = (bool, int, float, str)
 @dataclass(frozen=True)
 class ParamSpec:
     """One typed parameter. ``minimum``/``maximum`` bound numbers (inclusive); ``choices`` bound strings."""
+
     name: str
     type: type
     description: str
@@ -114,8 +116,10 @@ def resolve_parameters(specs: tuple[ParamSpec, ...], values: dict[str, Any], nod
         raise ConfigError(f'{node_name}: unknown parameter(s) {unknown}; known: {sorted(known)}')
     missing = [s.name for s in specs if s.name not in values]
     if missing:
-        raise ConfigError(f'{node_name}: parameter(s) {missing} missing (no defaults in code: set them in the '
-                          f'param file or as overrides)')
+        raise ConfigError(
+            f'{node_name}: parameter(s) {missing} missing (no defaults in code: set them in the '
+            f'param file or as overrides)'
+        )
     return Parameters({s.name: s.check(values[s.name], node_name) for s in specs})
 
 
@@ -124,6 +128,7 @@ def package_config_file(package: str, filename: str) -> Path:
     candidates = []
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
         try:
             candidates.append(Path(get_package_share_directory(package)) / 'config' / filename)
         except PackageNotFoundError:

@@ -11,6 +11,7 @@ only), so a value missing from ``--params-file`` raises ``ParameterUninitialized
 with the parameter's name; types and ranges are then checked by the same
 :func:`~lilo_common.runtime.parameters.resolve_parameters` the lockstep host uses.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -22,9 +23,11 @@ from lilo_common.messages.typestore import deserialize, serialize
 from lilo_common.runtime.host import LiloNode, NodeHost, Publisher, QoS
 from lilo_common.runtime.parameters import Parameters, resolve_parameters
 
-ROS_UNAVAILABLE = ('rclpy is not importable here (no ROS 2 Jazzy environment sourced). Run the graph in one '
-                   'process instead: scripts/bringup.sh --inprocess --data DIR --split SPLIT --per-type N, or '
-                   'source /opt/ros/jazzy/setup.bash and install/setup.bash and use ros2 run.')
+ROS_UNAVAILABLE = (
+    'rclpy is not importable here (no ROS 2 Jazzy environment sourced). Run the graph in one '
+    'process instead: scripts/bringup.sh --inprocess --data DIR --split SPLIT --per-type N, or '
+    'source /opt/ros/jazzy/setup.bash and install/setup.bash and use ros2 run.'
+)
 
 
 def rclpy_available() -> bool:
@@ -41,16 +44,20 @@ def ros_class(typename: str):
     try:
         return getattr(importlib.import_module(f'{package}.{kind}'), name)
     except (ImportError, AttributeError):
-        raise ConfigError(f'ROS interface {typename} is not built; colcon build lilo_msgs and source '
-                          f'install/setup.bash') from None
+        raise ConfigError(
+            f'ROS interface {typename} is not built; colcon build lilo_msgs and source install/setup.bash'
+        ) from None
 
 
 def ros_qos(qos: QoS):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
-                      reliability=ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
-                      else DurabilityPolicy.VOLATILE)
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=qos.depth,
+        reliability=ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE,
+    )
 
 
 class _RclpyPublisher(Publisher):
@@ -67,8 +74,12 @@ def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
     from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
     from rclpy.parameter import Parameter
 
-    types = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
-             str: Parameter.Type.STRING}
+    types = {
+        bool: Parameter.Type.BOOL,
+        int: Parameter.Type.INTEGER,
+        float: Parameter.Type.DOUBLE,
+        str: Parameter.Type.STRING,
+    }
     values, missing = {}, []
     for spec in node_cls.PARAMETERS:
         descriptor = ParameterDescriptor(description=spec.description, read_only=True)
@@ -78,11 +89,14 @@ def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
         except ParameterUninitializedException:
             missing.append(spec.name)
         except InvalidParameterTypeException as err:
-            raise ConfigError(f'{node_cls.NAME}: parameter {spec.name!r} must be of type '
-                              f'{spec.type.__name__}: {err}') from None
+            raise ConfigError(
+                f'{node_cls.NAME}: parameter {spec.name!r} must be of type {spec.type.__name__}: {err}'
+            ) from None
     if missing:
-        raise ConfigError(f'{node_cls.NAME}: parameter(s) {missing} missing; pass the param file with '
-                          f'--ros-args --params-file <share>/{node_cls.PACKAGE}/config/{node_cls.param_file_name()}')
+        raise ConfigError(
+            f'{node_cls.NAME}: parameter(s) {missing} missing; pass the param file with '
+            f'--ros-args --params-file <share>/{node_cls.PACKAGE}/config/{node_cls.param_file_name()}'
+        )
     return resolve_parameters(node_cls.PARAMETERS, values, node_cls.NAME)
 
 
@@ -91,6 +105,7 @@ class RclpyHost(NodeHost):
 
     def __init__(self, node_cls: type[LiloNode]):
         from rclpy.node import Node
+
         self.ros_node = Node(node_cls.NAME)
         self.name = node_cls.NAME
         self.logger = _RosLogger(self.ros_node.get_logger())
@@ -106,11 +121,13 @@ class RclpyHost(NodeHost):
         return _RclpyPublisher(self.ros_node.create_publisher(ros_class(msgtype), topic, ros_qos(qos)), msgtype)
 
     def create_subscription(self, topic, msgtype, callback, qos):
-        self.ros_node.create_subscription(ros_class(msgtype), topic,
-                                          lambda raw: callback(deserialize(raw, msgtype)), ros_qos(qos), raw=True)
+        self.ros_node.create_subscription(
+            ros_class(msgtype), topic, lambda raw: callback(deserialize(raw, msgtype)), ros_qos(qos), raw=True
+        )
 
     def create_service(self, name, srvtype, callback):
         from rclpy.serialization import deserialize_message, serialize_message
+
         srv = ros_class(srvtype)
 
         def handle(request, response):
@@ -123,6 +140,7 @@ class RclpyHost(NodeHost):
         clock = None
         if steady:
             from rclpy.clock import Clock, ClockType
+
             clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.ros_node.create_timer(period_s, callback, clock=clock)
 

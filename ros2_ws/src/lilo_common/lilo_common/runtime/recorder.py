@@ -3,6 +3,7 @@
 Connections carry the message definition and RIHS01 hash from the shared typestore and the publisher's
 offered QoS, so ``ros2 bag info`` and the mcap library see the same schema a ROS recorder would write.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -20,10 +21,17 @@ _ZERO = QosTime(0, 0)
 
 
 def offered_qos(qos: QoS) -> Qos:
-    return Qos(QosHistory.KEEP_LAST, qos.depth,
-               QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
-               QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
-               _ZERO, _ZERO, QosLiveliness.AUTOMATIC, _ZERO, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        qos.depth,
+        QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
+        QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
+        _ZERO,
+        _ZERO,
+        QosLiveliness.AUTOMATIC,
+        _ZERO,
+        False,
+    )
 
 
 class BagRecorder:
@@ -54,8 +62,9 @@ class BagRecorder:
         self._last_ns = time_ns
         conn = self._connections.get(topic)
         if conn is None:
-            conn = self._writer.add_connection(topic, msgtype, typestore=typestore(),
-                                               offered_qos_profiles=[offered_qos(qos)])
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=typestore(), offered_qos_profiles=[offered_qos(qos)]
+            )
             self._connections[topic] = conn
         self._writer.write(conn, time_ns, serialize(msg, msgtype))
         self.count += 1

@@ -4,11 +4,13 @@
 topics in their recorded order into a graph holding only the node(s) under test and collects what they
 publish on the output topics, for comparison with what the bag recorded on those topics.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rosbags.rosbag2 import Reader
 
@@ -32,12 +34,19 @@ def read_bag(path: str | Path) -> list[BagMessage]:
     if not (path / 'metadata.yaml').is_file():
         raise DataError(f'{path} is not a rosbag2 folder (no metadata.yaml)')
     with Reader(path) as reader:
-        return [BagMessage(conn.topic, conn.msgtype, t, deserialize(raw, conn.msgtype))
-                for conn, t, raw in reader.messages()]
+        return [
+            BagMessage(conn.topic, conn.msgtype, t, deserialize(raw, conn.msgtype))
+            for conn, t, raw in reader.messages()
+        ]
 
 
-def replay(graph: LockstepGraph, messages: list[BagMessage], inputs: set[str], outputs: set[str],
-           transform: Callable[[BagMessage], Any] | None = None) -> dict[str, list]:
+def replay(
+    graph: LockstepGraph,
+    messages: list[BagMessage],
+    inputs: set[str],
+    outputs: set[str],
+    transform: Callable[[BagMessage], Any] | None = None,
+) -> dict[str, list]:
     """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``."""
     qos = {t.name: t.qos for t in topics.TOPICS}
     collected: dict[str, list] = {name: [] for name in outputs}

@@ -3,6 +3,7 @@
 ``docs/interfaces.md`` documents the same list (rates, frames, producers and consumers); a test keeps the
 two in step. Nodes take names, types and QoS from here, never from string literals of their own.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -46,9 +47,24 @@ NEXT_SCENARIO = Service('/lilo/sim_bridge/next_scenario', c.TRIGGER)
 ADD_EXPERIENCE = Service('/lilo/memory/add_experience', c.ADD_EXPERIENCE)
 EVOLVE_MEMORY = Service('/lilo/memory/evolve', c.TRIGGER)
 
-TOPICS = (CLOCK, EGO_ODOMETRY, EGO_STATE, TRACKED_OBJECTS, TRAFFIC_LIGHTS, ROUTE, MAP, SCENARIO_RESULT,
-          SCENE_TENSORS, MOTION_DESCRIPTION, SCENE_EMBEDDING, BEHAVIOR_COMMAND, ACTIVE_BEHAVIOR, TRAJECTORY,
-          PROPOSALS, MEMORY_RETRIEVAL)
+TOPICS = (
+    CLOCK,
+    EGO_ODOMETRY,
+    EGO_STATE,
+    TRACKED_OBJECTS,
+    TRAFFIC_LIGHTS,
+    ROUTE,
+    MAP,
+    SCENARIO_RESULT,
+    SCENE_TENSORS,
+    MOTION_DESCRIPTION,
+    SCENE_EMBEDDING,
+    BEHAVIOR_COMMAND,
+    ACTIVE_BEHAVIOR,
+    TRAJECTORY,
+    PROPOSALS,
+    MEMORY_RETRIEVAL,
+)
 SERVICES = (NEXT_SCENARIO, ADD_EXPERIENCE, EVOLVE_MEMORY)
 #: Produced once memory and reasoner nodes exist; everything else is live in today's graph.
 SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name)

@@ -6,11 +6,13 @@ from the ego centre at a "correcting velocity" (upstream's formula, kept as is: 
 1.1·(v + clip(−10·v, −4.05, 2.4)), which is negative for 0.2 < v < 4.05 m/s, so the poses lie behind the
 ego and the tracker brakes hard), with all velocities 0.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from lilo_common.state import EgoState, StateIndex as S
+from lilo_common.state import EgoState
+from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 
 MAX_LONG_ACCEL = 2.40
@@ -23,14 +25,15 @@ def should_brake(time_to_collision_s: float, ego_speed: float, threshold_s: floa
 
 def correcting_velocity(ego: EgoState, vehicle: VehicleParameters = PACIFICA) -> float:
     v = ego.vx
-    a = ego.ax + vehicle.rear_axle_to_center * (ego.yaw_rate ** 2 + ego.yaw_accel)
+    a = ego.ax + vehicle.rear_axle_to_center * (ego.yaw_rate**2 + ego.yaw_accel)
     if v > 0.2:
         return 1.1 * (v + float(np.clip(-10.0 * v, MIN_LONG_ACCEL, MAX_LONG_ACCEL)))
     return float(np.clip(4.0 * (0.0 - v) - a, MIN_LONG_ACCEL, MAX_LONG_ACCEL))
 
 
-def brake_trajectory(ego: EgoState, num_poses: int = 80, dt: float = 0.1,
-                     vehicle: VehicleParameters = PACIFICA) -> np.ndarray:
+def brake_trajectory(
+    ego: EgoState, num_poses: int = 80, dt: float = 0.1, vehicle: VehicleParameters = PACIFICA
+) -> np.ndarray:
     """(num_poses + 1, 11) rear-axle states of the braking line (the centre line shifted to the rear axle)."""
     speed = correcting_velocity(ego, vehicle)
     t = np.arange(num_poses + 1) * dt

@@ -7,6 +7,7 @@ by separating axes with closed intervals (touching counts, as in shapely ``inter
 shapely's polygon-to-polygon distance. The IDM arithmetic mirrors :func:`lilo_planner.idm.idm_acceleration`
 (tested against it).
 """
+
 from __future__ import annotations
 
 import math
@@ -69,9 +70,32 @@ def _box_distance(a, b):
 
 
 @numba.njit(cache=True)
-def unroll(rows, t_first, t_last, x, v, acc, lead, path_of, v0, path_s, path_v, path_n, path_len,
-           corridor, obj_s, obj_corners, obj_speed, obj_heading, obj_agent, obj_red, active, sample_res,
-           params, flags):
+def unroll(
+    rows,
+    t_first,
+    t_last,
+    x,
+    v,
+    acc,
+    lead,
+    path_of,
+    v0,
+    path_s,
+    path_v,
+    path_n,
+    path_len,
+    corridor,
+    obj_s,
+    obj_corners,
+    obj_speed,
+    obj_heading,
+    obj_agent,
+    obj_red,
+    active,
+    sample_res,
+    params,
+    flags,
+):
     """Advance proposals ``rows`` from step t_first to t_last in place.
 
     params: min_gap, headway, accel_max, decel_max, exponent, dt, ego length, ego width, rear-axle-to-centre,
@@ -100,7 +124,7 @@ def unroll(rows, t_first, t_last, x, v, acc, lead, path_of, v0, path_s, path_v, 
                 c, s_ = math.cos(hx), math.sin(hx)
                 hl, hw = 0.5 * length, 0.5 * width
                 for k in range(4):
-                    lx = hl if k == 0 or k == 3 else -hl          # FL, RL, RR, FR
+                    lx = hl if k == 0 or k == 3 else -hl  # FL, RL, RR, FR
                     ly = hw if k < 2 else -hw
                     ego[k, 0] = cx + c * lx - s_ * ly
                     ego[k, 1] = cy + s_ * lx + c * ly

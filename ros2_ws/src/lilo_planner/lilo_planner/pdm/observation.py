@@ -15,6 +15,7 @@ Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manage
 
 Instead of 41 STR-trees the maps are arrays: ``corners (M, N, 4, 2)`` and ``centers (M, N, 2)``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,9 +40,10 @@ RED_LIGHT_TYPE = -1
 @dataclass
 class RedLightGeometry:
     """A route lane connector prepared once per scenario: its entry box and its polygon."""
+
     token: str
-    corners: np.ndarray           # (4, 2) entry box
-    center: np.ndarray            # (2,)
+    corners: np.ndarray  # (4, 2) entry box
+    center: np.ndarray  # (2,)
     heading: float
     polygon: shapely.Polygon
 
@@ -53,15 +55,21 @@ def red_light_geometry(connector) -> RedLightGeometry:
     width = connector.polygon.area / max(base.length, 1e-3)
     corners = box_corners(x, y, h, depth, width)
     shapely.prepare(connector.polygon)
-    return RedLightGeometry(RED_LIGHT_PREFIX + str(connector.id), corners, np.array([x, y]), float(h),
-                            connector.polygon)
+    return RedLightGeometry(
+        RED_LIGHT_PREFIX + str(connector.id), corners, np.array([x, y]), float(h), connector.polygon
+    )
 
 
 class PDMObservation:
     """Forecast occupancy of one planning step (arrays), plus the scenario-long collided-token set."""
 
-    def __init__(self, num_maps: int = 41, sample_res: int = 2, map_radius: float = MAP_RADIUS,
-                 vehicle: VehicleParameters = PACIFICA):
+    def __init__(
+        self,
+        num_maps: int = 41,
+        sample_res: int = 2,
+        map_radius: float = MAP_RADIUS,
+        vehicle: VehicleParameters = PACIFICA,
+    ):
         self.num_maps = num_maps
         self.sample_res = sample_res
         self.map_radius = map_radius
@@ -87,8 +95,13 @@ class PDMObservation:
         """Forecast map of 0.1 s step(s) ``step`` (PDM: ``step // sample_res``), clamped to the horizon."""
         return np.minimum(np.asarray(step) // self.sample_res, self.num_maps - 1)
 
-    def update(self, ego: EgoState, objects: TrackedObjects, lights: TrafficLights,
-               red_light_candidates: dict[str, RedLightGeometry]) -> None:
+    def update(
+        self,
+        ego: EgoState,
+        objects: TrackedObjects,
+        lights: TrafficLights,
+        red_light_candidates: dict[str, RedLightGeometry],
+    ) -> None:
         """Forecast the current objects; ``red_light_candidates`` are the route's lane connectors by id."""
         cx, cy, _ = ego.center(self.vehicle)
         keep = self._select(objects, np.array([cx, cy]))
@@ -103,13 +116,19 @@ class PDMObservation:
         step_speed = np.where(agent, speeds, 0.0)
         times = np.arange(self.num_maps) * 0.1 * self.sample_res
         corners0 = box_corners(sel.pose[:, 0], sel.pose[:, 1], headings, sel.size[:, 0], sel.size[:, 1])
-        shift = (times[:, None, None] * step_speed[None, :, None]
-                 * np.stack([np.cos(direction), np.sin(direction)], -1)[None])          # (M, n, 2)
+        shift = (
+            times[:, None, None]
+            * step_speed[None, :, None]
+            * np.stack([np.cos(direction), np.sin(direction)], -1)[None]
+        )  # (M, n, 2)
         corners = corners0[None] + shift[:, :, None, :]
         centers = sel.pose[None, :, :2] + shift
 
-        reds = [red_light_candidates[c] for c, status in lights.items()
-                if status == TrafficLightStatus.RED and str(c) in red_light_candidates]
+        reds = [
+            red_light_candidates[c]
+            for c, status in lights.items()
+            if status == TrafficLightStatus.RED and str(c) in red_light_candidates
+        ]
         reds = [r for r in reds if r.token not in self.collided]
         if reds:
             r_corners = np.stack([r.corners for r in reds])

@@ -9,6 +9,7 @@ either brake or continue the best proposal's IDM unroll to 8 s (81 rear-axle sta
 :class:`PDMOptions` selects the faithful reproduction of upstream quirks (``PDMOptions.faithful()``) or the
 fixed behaviour (the default); docs/planner.md records each decision.
 """
+
 from __future__ import annotations
 
 import time
@@ -20,13 +21,13 @@ import shapely
 
 from lilo_common.geometry import normalize_angle
 from lilo_common.planning import AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
-from lilo_common.state import EgoState, StateIndex as S
+from lilo_common.state import EgoState
+from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import BehaviorParameters, get_preset
 from lilo_planner.pdm.emergency_brake import brake_trajectory, should_brake
 from lilo_planner.pdm.observation import PDMObservation, red_light_geometry
-from lilo_planner.pdm.proposal import (CenterlineWindow, ProposalUnroll, StackedPaths, UnrollQuirks,
-                                       locate_on_centerline)
+from lilo_planner.pdm.proposal import CenterlineWindow, ProposalUnroll, StackedPaths, UnrollQuirks, locate_on_centerline
 from lilo_planner.pdm.scoring import DrivableAreaIndex, PDMScorer, ScoreResult
 from lilo_planner.pdm.simulation import simulate_proposals
 from lilo_planner.route import Route
@@ -34,36 +35,42 @@ from lilo_planner.route import Route
 PROPOSAL_STEPS = 40
 TRAJECTORY_STEPS = 80
 DT = 0.1
-REPLAN_LATERAL = 1.0      # [m] rear axle off the centerline before a re-plan (fixed variant)
+REPLAN_LATERAL = 1.0  # [m] rear axle off the centerline before a re-plan (fixed variant)
 
 
 @dataclass(frozen=True)
 class PDMOptions:
     """Planner switches that are not behavior: upstream quirks and prepared-geometry settings."""
+
     quirks: UnrollQuirks = UnrollQuirks()
-    centerline_once: bool = False          # A.1: build the centerline at the first step only
-    observation_sample_res: int = 2        # forecast maps every 0.2 s, step k reads map k // 2
-    raster_resolution: float = 0.2         # drivable-area raster cell [m]
-    region_radius: float = 250.0           # drivable area prepared within this radius, re-centred when left
+    centerline_once: bool = False  # A.1: build the centerline at the first step only
+    observation_sample_res: int = 2  # forecast maps every 0.2 s, step k reads map k // 2
+    raster_resolution: float = 0.2  # drivable-area raster cell [m]
+    region_radius: float = 250.0  # drivable area prepared within this radius, re-centred when left
     name: str = 'pdm_closed'
 
     @classmethod
-    def faithful(cls) -> 'PDMOptions':
-        return cls(quirks=UnrollQuirks(first_step_zero_lead=True, shared_lead_buffer=True, negative_speed=True,
-                                       half_length_path_end=True),
-                   centerline_once=True, name='pdm_closed_faithful')
+    def faithful(cls) -> PDMOptions:
+        return cls(
+            quirks=UnrollQuirks(
+                first_step_zero_lead=True, shared_lead_buffer=True, negative_speed=True, half_length_path_end=True
+            ),
+            centerline_once=True,
+            name='pdm_closed_faithful',
+        )
 
 
 @dataclass
 class StepRecord:
     """What the last planning step decided (for tests, logging and the benchmark)."""
+
     best: int = -1
     emergency_brake: bool = False
     scores: np.ndarray | None = None
     result: ScoreResult | None = None
     speed_limit: float | None = None
     starting_lane: str | None = None
-    proposal_xy: np.ndarray | None = None   # (P, T, 2) simulated proposal positions (display)
+    proposal_xy: np.ndarray | None = None  # (P, T, 2) simulated proposal positions (display)
 
 
 class PDMClosedPlanner(AbstractPlanner):
@@ -71,7 +78,7 @@ class PDMClosedPlanner(AbstractPlanner):
         self.behavior = behavior or get_preset('default')
         self.options = options
         self.name = options.name
-        self.timings: dict[str, float] = defaultdict(float)   # seconds per stage, summed over steps
+        self.timings: dict[str, float] = defaultdict(float)  # seconds per stage, summed over steps
         self.last = StepRecord()
         self._init: PlannerInitialization | None = None
 
@@ -80,8 +87,10 @@ class PDMClosedPlanner(AbstractPlanner):
         self._init = initialization
         self.map_api = initialization.map_api
         self.route = Route(self.map_api, initialization.route_roadblock_ids)
-        self.observation = PDMObservation(num_maps=TRAJECTORY_STEPS // self.options.observation_sample_res + 1,
-                                          sample_res=self.options.observation_sample_res)
+        self.observation = PDMObservation(
+            num_maps=TRAJECTORY_STEPS // self.options.observation_sample_res + 1,
+            sample_res=self.options.observation_sample_res,
+        )
         self._iteration = 0
         self._area: DrivableAreaIndex | None = None
         self._centerline_lanes: list[str] | None = None
@@ -102,14 +111,16 @@ class PDMClosedPlanner(AbstractPlanner):
         ego = planner_input.current_state
         if self._iteration == 0:
             self.route = self.route.corrected((ego.x, ego.y, ego.heading))
-            self._red_lights = {e: red_light_geometry(self.map_api.lane_connectors[e])
-                                for e in self.route.lane_ids if e in self.map_api.lane_connectors}
+            self._red_lights = {
+                e: red_light_geometry(self.map_api.lane_connectors[e])
+                for e in self.route.lane_ids
+                if e in self.map_api.lane_connectors
+            }
             clock.lap('route')
         self._prepare_area(ego)
         clock.lap('area')
 
-        self.observation.update(ego, planner_input.current_observation, planner_input.traffic_lights,
-                                self._red_lights)
+        self.observation.update(ego, planner_input.current_observation, planner_input.traffic_lights, self._red_lights)
         clock.lap('observation')
 
         lane = self._starting_lane(ego)
@@ -121,8 +132,18 @@ class PDMClosedPlanner(AbstractPlanner):
         limit = speed_limit if speed_limit is not None else self.behavior.fallback_target_velocity
         horizon = max(abs(ego.vx), limit * self.behavior.target_speed_scale) * PROPOSAL_STEPS * DT
         window = CenterlineWindow(cl, self._ego_s - 20.0, self._ego_s + 2.0 * horizon + 30.0)
-        unroll = ProposalUnroll(self._paths, self.behavior, speed_limit, self.observation, self._ego_s,
-                                ego.vx, PROPOSAL_STEPS, TRAJECTORY_STEPS, DT, self.options.quirks)
+        unroll = ProposalUnroll(
+            self._paths,
+            self.behavior,
+            speed_limit,
+            self.observation,
+            self._ego_s,
+            ego.vx,
+            PROPOSAL_STEPS,
+            TRAJECTORY_STEPS,
+            DT,
+            self.options.quirks,
+        )
         poses = unroll.proposal_poses()
         clock.lap('proposals')
         states = simulate_proposals(ego, poses)
@@ -131,8 +152,12 @@ class PDMClosedPlanner(AbstractPlanner):
         clock.lap('scoring')
 
         best = result.best
-        brake = should_brake(result.collision_time_idx[best] * DT, ego.speed, self.behavior.ttc_brake_time,
-                             self.behavior.emergency_brake_speed)
+        brake = should_brake(
+            result.collision_time_idx[best] * DT,
+            ego.speed,
+            self.behavior.ttc_brake_time,
+            self.behavior.emergency_brake_speed,
+        )
         if brake:
             out = brake_trajectory(ego, TRAJECTORY_STEPS, DT)
         else:
@@ -162,8 +187,9 @@ class PDMClosedPlanner(AbstractPlanner):
                     polygons.append(obj.polygon)
         inters = [o.polygon for o in self.map_api.intersections.values() if o.polygon.intersects(disk)]
         bounds = (ego.x - r, ego.y - r, ego.x + r, ego.y + r)
-        self._area = DrivableAreaIndex(polygons, tokens, self.route.lane_set, inters, bounds,
-                                       self.options.raster_resolution)
+        self._area = DrivableAreaIndex(
+            polygons, tokens, self.route.lane_set, inters, bounds, self.options.raster_resolution
+        )
 
     def _starting_lane(self, ego: EgoState) -> str | None:
         """Route lane under the rear axle with the smallest heading error; else under the centre; else nearest."""
@@ -196,8 +222,12 @@ class PDMClosedPlanner(AbstractPlanner):
         connectors alone do not trigger a re-plan)."""
         if self._centerline_lanes is not None:
             self._ego_s, lateral = locate_on_centerline(self._centerline, (ego.x, ego.y), self._ego_s)
-            if (self.options.centerline_once or lane is None or lane in self._centerline_lanes
-                    or abs(lateral) <= REPLAN_LATERAL):
+            if (
+                self.options.centerline_once
+                or lane is None
+                or lane in self._centerline_lanes
+                or abs(lateral) <= REPLAN_LATERAL
+            ):
                 lane = None
         if lane is not None:
             self._centerline_lanes = self.route.centerline_lanes(lane)

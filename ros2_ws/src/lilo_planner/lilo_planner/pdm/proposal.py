@@ -22,6 +22,7 @@ Geometry is done in the centerline's Frenet frame: objects are projected once pe
 maps together) onto the centerline resampled at 0.5 m (a KD-tree finds the nearest sample, the adjacent
 segments refine it); a lateral path with offset ``o`` then covers ``|d − o| <= w/2``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,8 +33,8 @@ from scipy.spatial import cKDTree
 from lilo_common.geometry import Polyline, normalize_angle
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.observation import PDMObservation
 from lilo_planner.pdm.kernels import unroll
+from lilo_planner.pdm.observation import PDMObservation
 
 IDM_EXPONENT = 10.0
 LEAD_UPDATE_RATE = 2
@@ -44,10 +45,10 @@ _BIG = 1.0e7
 
 @dataclass(frozen=True)
 class UnrollQuirks:
-    first_step_zero_lead: bool = False   # A.3 (a): the t = 1 lead slot is all zeros (brake at −b)
-    shared_lead_buffer: bool = False     # A.3 (b): unset lead fields carry over between proposals
-    negative_speed: bool = False         # no v >= 0 clamp in the IDM
-    half_length_path_end: bool = False   # free road: stop with the rear axle half a car length before the
+    first_step_zero_lead: bool = False  # A.3 (a): the t = 1 lead slot is all zeros (brake at −b)
+    shared_lead_buffer: bool = False  # A.3 (b): unset lead fields carry over between proposals
+    negative_speed: bool = False  # no v >= 0 clamp in the IDM
+    half_length_path_end: bool = False  # free road: stop with the rear axle half a car length before the
     #                                      path end, so the front bumper ends past it (fixed: the front stops
     #                                      min_gap before the end of the route)
 
@@ -62,13 +63,13 @@ class StackedPaths:
         n = max(len(p.s) for p in paths)
         L = len(paths)
         self.s = np.empty((L, n))
-        self.values = np.empty((L, n, 4))          # x, y, unwrapped heading, centerline arc length
+        self.values = np.empty((L, n, 4))  # x, y, unwrapped heading, centerline arc length
         self.lengths = np.array([p.length for p in paths])
         self.num_points = np.zeros(L, dtype=np.int64)
         for l, p in enumerate(paths):
             if len(p.s) == len(centerline.s):
                 s_center = centerline.s
-            else:                                   # points were dropped by the offset: project them
+            else:  # points were dropped by the offset: project them
                 s_center = np.maximum.accumulate(centerline.project(p.xy)[0])
             k = len(p.s)
             self.num_points[l] = k
@@ -124,8 +125,9 @@ class CenterlineWindow:
         return s + self.offset, lateral
 
 
-def locate_on_centerline(centerline: Polyline, xy, previous_s: float | None,
-                         reach: float = 60.0) -> tuple[float, float]:
+def locate_on_centerline(
+    centerline: Polyline, xy, previous_s: float | None, reach: float = 60.0
+) -> tuple[float, float]:
     """(arc length, lateral offset) of ``xy``'s projection, searched near ``previous_s`` first (the ego
     moves < 3 m a step); the whole centerline is searched when that fails."""
     point = np.asarray(xy, dtype=float)[None]
@@ -148,7 +150,7 @@ class FrenetObjects:
         s_grid = np.clip(s_grid, 0.0, cl.length)
         pts = cl.interpolate(s_grid)
         self.s_grid = s_grid
-        centers = observation.centers                                 # (M, N, 2)
+        centers = observation.centers  # (M, N, 2)
         M, N = centers.shape[:2]
         self.shape = (M, N)
         if N == 0 or len(s_grid) < 2:
@@ -181,15 +183,14 @@ class FrenetObjects:
                 best_dist = np.where(better, dist, best_dist)
         tangent = best_t.reshape(M, N, 2)
         normal = np.stack([-tangent[..., 1], tangent[..., 0]], -1)
-        rel = observation.corners - centers[:, :, None, :]               # (M, N, 4, 2)
+        rel = observation.corners - centers[:, :, None, :]  # (M, N, 4, 2)
         d_c = best_d.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, normal)
         s_c = best_s.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, tangent)
         self.s = best_s.reshape(M, N)
         self.d_lo, self.d_hi = d_c.min(-1), d_c.max(-1)
         self.s_min, self.s_max = s_c.min(-1), s_c.max(-1)
 
-    def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray,
-                    half_width: float) -> np.ndarray:
+    def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray, half_width: float) -> np.ndarray:
         """(M, L, N): boxes of each map that touch each path's corridor (square caps)."""
         o, lo, hi = offsets[None, :, None], s_start[None, :, None], s_end[None, :, None]
         lat = (self.d_hi[:, None] >= o - half_width) & (self.d_lo[:, None] <= o + half_width)
@@ -200,10 +201,20 @@ class FrenetObjects:
 class ProposalUnroll:
     """IDM unroll of all proposals of one planning step; :meth:`extend` continues one of them to 8 s."""
 
-    def __init__(self, paths: StackedPaths, behavior: BehaviorParameters, speed_limit: float | None,
-                 observation: PDMObservation, rear_axle_s: float, rear_axle_vx: float, proposal_steps: int = 40,
-                 trajectory_steps: int = 80, dt: float = 0.1, quirks: UnrollQuirks = UnrollQuirks(),
-                 vehicle: VehicleParameters = PACIFICA):
+    def __init__(
+        self,
+        paths: StackedPaths,
+        behavior: BehaviorParameters,
+        speed_limit: float | None,
+        observation: PDMObservation,
+        rear_axle_s: float,
+        rear_axle_vx: float,
+        proposal_steps: int = 40,
+        trajectory_steps: int = 80,
+        dt: float = 0.1,
+        quirks: UnrollQuirks = UnrollQuirks(),
+        vehicle: VehicleParameters = PACIFICA,
+    ):
         self.paths, self.obs, self.quirks = paths, observation, quirks
         self.proposal_steps, self.trajectory_steps = proposal_steps, trajectory_steps
         fractions = np.asarray(behavior.speed_limit_fractions)
@@ -214,7 +225,7 @@ class ProposalUnroll:
         T = trajectory_steps + 1
         P = L * F
         self.x, self.v, self.a = np.zeros((P, T)), np.zeros((P, T)), np.zeros((P, T))
-        self.lead = np.zeros((P, T, 3))                                  # x_lead, v_lead, l_rear
+        self.lead = np.zeros((P, T, 3))  # x_lead, v_lead, l_rear
         # initial progress on each path: the rear axle's centerline arc length mapped to that path
         start = np.array([np.interp(rear_axle_s, paths.values[l, :, 3], paths.s[l]) for l in range(L)])
         self.x[:, 0] = start[self.path_of]
@@ -223,16 +234,34 @@ class ProposalUnroll:
         rows_l = np.arange(L)
         cs_start, cs_end = paths.centerline_s(rows_l, start), paths.centerline_s(rows_l, end)
         frenet = FrenetObjects(paths, observation, float(cs_start.min()), float(cs_end.max()))
-        self._objects = (frenet.in_corridor(paths.offsets, cs_start, cs_end, 0.5 * vehicle.width),
-                         np.ascontiguousarray(frenet.s), observation.corners, observation.speeds,
-                         observation.headings, observation.is_agent, observation.is_red_light,
-                         observation.active_mask())
-        self._params = np.array([behavior.min_gap, behavior.headway_time, behavior.accel_max,
-                                 behavior.decel_max, IDM_EXPONENT, dt, vehicle.length, vehicle.width,
-                                 vehicle.rear_axle_to_center,
-                                 0.5 * vehicle.length if quirks.half_length_path_end else vehicle.front_length])
-        self._flags = np.array([quirks.first_step_zero_lead, quirks.shared_lead_buffer, quirks.negative_speed,
-                                LEAD_UPDATE_RATE], dtype=np.int64)
+        self._objects = (
+            frenet.in_corridor(paths.offsets, cs_start, cs_end, 0.5 * vehicle.width),
+            np.ascontiguousarray(frenet.s),
+            observation.corners,
+            observation.speeds,
+            observation.headings,
+            observation.is_agent,
+            observation.is_red_light,
+            observation.active_mask(),
+        )
+        self._params = np.array(
+            [
+                behavior.min_gap,
+                behavior.headway_time,
+                behavior.accel_max,
+                behavior.decel_max,
+                IDM_EXPONENT,
+                dt,
+                vehicle.length,
+                vehicle.width,
+                vehicle.rear_axle_to_center,
+                0.5 * vehicle.length if quirks.half_length_path_end else vehicle.front_length,
+            ]
+        )
+        self._flags = np.array(
+            [quirks.first_step_zero_lead, quirks.shared_lead_buffer, quirks.negative_speed, LEAD_UPDATE_RATE],
+            dtype=np.int64,
+        )
         self._run(np.arange(P), 1, proposal_steps)
 
     @property
@@ -241,7 +270,7 @@ class ProposalUnroll:
 
     def proposal_poses(self) -> np.ndarray:
         """(P, proposal_steps + 1, 3) rear-axle poses of all proposals."""
-        return self.paths.poses(self.path_of[:, None], self.x[:, :self.proposal_steps + 1])
+        return self.paths.poses(self.path_of[:, None], self.x[:, : self.proposal_steps + 1])
 
     def extend(self, proposal: int) -> np.ndarray:
         """Continue one proposal's IDM unroll to ``trajectory_steps``; returns its (T, 3) poses."""
@@ -250,6 +279,22 @@ class ProposalUnroll:
 
     def _run(self, rows: np.ndarray, t_first: int, t_last: int) -> None:
         p = self.paths
-        unroll(rows, t_first, t_last, self.x, self.v, self.a, self.lead, self.path_of, self.target_velocity,
-               p.s, p.values, p.num_points, p.lengths, *self._objects, self.obs.sample_res,
-               self._params, self._flags)
+        unroll(
+            rows,
+            t_first,
+            t_last,
+            self.x,
+            self.v,
+            self.a,
+            self.lead,
+            self.path_of,
+            self.target_velocity,
+            p.s,
+            p.values,
+            p.num_points,
+            p.lengths,
+            *self._objects,
+            self.obs.sample_res,
+            self._params,
+            self._flags,
+        )

@@ -6,6 +6,7 @@ scan-line rasterised once per scenario at ``resolution`` metres; every cell hold
 *polygon set* (the distinct combinations of overlapping polygons are few), and a lookup is two array
 gathers. Cell centres decide membership, so a boundary is exact to ±resolution/2.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,18 +44,22 @@ class PolygonSetRaster:
                 lut[u] = j
             cells.ravel()[flat] = lut[old]
         self.cells = cells
-        self.max_overlap = max(1, max(len(s) for s in sets))
+        self.max_overlap = max(1, *(len(s) for s in sets))
         table = np.full((len(sets), self.max_overlap), -1, dtype=np.int32)
         for i, members in enumerate(sets):
-            table[i, :len(members)] = members
-        self.set_members = table                      # (S, K) polygon indices, -1 padded
+            table[i, : len(members)] = members
+        self.set_members = table  # (S, K) polygon indices, -1 padded
 
     def contains(self, bounds_xy) -> bool:
         """Whether the (x0, y0, x1, y1) box lies inside the rasterised area."""
         x0, y0, x1, y1 = bounds_xy
         ox, oy = self.origin
-        return (x0 >= ox and y0 >= oy and x1 <= ox + self.shape[1] * self.resolution
-                and y1 <= oy + self.shape[0] * self.resolution)
+        return (
+            x0 >= ox
+            and y0 >= oy
+            and x1 <= ox + self.shape[1] * self.resolution
+            and y1 <= oy + self.shape[0] * self.resolution
+        )
 
     def set_index(self, xy) -> np.ndarray:
         """Polygon-set index per point (..., 2) -> (...); points outside the raster get the empty set."""
@@ -72,7 +77,7 @@ class PolygonSetRaster:
 
     def set_flags(self, polygon_flags) -> np.ndarray:
         """Per polygon set: whether any member polygon has the flag (bool per polygon) -> (S,)."""
-        flags = np.append(np.asarray(polygon_flags, dtype=bool), False)   # index -1 -> False
+        flags = np.append(np.asarray(polygon_flags, dtype=bool), False)  # index -1 -> False
         return flags[self.set_members].any(axis=1)
 
     def _rasterise(self, poly):
@@ -92,17 +97,21 @@ class PolygonSetRaster:
         r1 = min(self.shape[0], int(np.ceil((maxy - self.origin[1]) / r)) + 1)
         if c1 <= c0 or r1 <= r0:
             return None
-        rings = [poly.exterior, *poly.interiors] if isinstance(poly, shapely.Polygon) else \
-            [ring for g in poly.geoms for ring in (g.exterior, *g.interiors)]
-        edges = np.concatenate([np.stack([np.asarray(ring.coords)[:-1], np.asarray(ring.coords)[1:]], 1)
-                                for ring in rings])                       # (E, 2, 2)
-        ys = self.origin[1] + (np.arange(r0, r1) + 0.5) * r                # row centres
+        rings = (
+            [poly.exterior, *poly.interiors]
+            if isinstance(poly, shapely.Polygon)
+            else [ring for g in poly.geoms for ring in (g.exterior, *g.interiors)]
+        )
+        edges = np.concatenate(
+            [np.stack([np.asarray(ring.coords)[:-1], np.asarray(ring.coords)[1:]], 1) for ring in rings]
+        )  # (E, 2, 2)
+        ys = self.origin[1] + (np.arange(r0, r1) + 0.5) * r  # row centres
         xa, ya, xb, yb = edges[:, 0, 0], edges[:, 0, 1], edges[:, 1, 0], edges[:, 1, 1]
         # only the (row, edge) pairs that cross: rows within each edge's y-range
         lo = np.minimum(ya, yb)
         hi = np.maximum(ya, yb)
-        first = np.searchsorted(ys, lo, side='left')                      # ys[k] >= lo  (y0 <= y)
-        last = np.searchsorted(ys, hi, side='left')                       # ys[k] < hi
+        first = np.searchsorted(ys, lo, side='left')  # ys[k] >= lo  (y0 <= y)
+        last = np.searchsorted(ys, hi, side='left')  # ys[k] < hi
         counts = np.maximum(last - first, 0)
         if counts.sum() == 0:
             return None
@@ -115,7 +124,7 @@ class PolygonSetRaster:
         # pair consecutive crossings of a row: (0, 1), (2, 3), ... (even-odd rule)
         starts = np.r_[0, np.nonzero(np.diff(row))[0] + 1]
         rank = np.arange(len(row)) - np.repeat(starts, np.diff(np.r_[starts, len(row)]))
-        left = np.nonzero((rank % 2 == 0))[0]
+        left = np.nonzero(rank % 2 == 0)[0]
         left = left[left + 1 < len(row)]
         left = left[row[left + 1] == row[left]]
         span_row = row[left] + r0
@@ -127,4 +136,4 @@ class PolygonSetRaster:
             return None
         base = np.repeat(span_row * self.shape[1] + cs, length)
         offset = np.arange(total) - np.repeat(np.cumsum(length) - length, length)
-        return base + offset            # spans of a row are disjoint under the even-odd pairing
+        return base + offset  # spans of a row are disjoint under the even-odd pairing

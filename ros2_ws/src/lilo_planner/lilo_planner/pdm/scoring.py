@@ -13,6 +13,7 @@ array operations:
 * comfort: PDM's own Savitzky–Golay windows (rear-axle acceleration, window = horizon for the acceleration
   checks, 8 then horizon for the jerks, 5 for the yaw signals) against nuPlan's bounds.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from lilo_planner.pdm.observation import PDMObservation
 from lilo_planner.pdm.raster import PolygonSetRaster
 
 WEIGHTS = {'progress': 5.0, 'ttc': 5.0, 'comfort': 2.0}
-TTC_STEPS = np.arange(0, 10, 3)                    # 0, 0.3, 0.6, 0.9 s ahead
+TTC_STEPS = np.arange(0, 10, 3)  # 0, 0.3, 0.6, 0.9 s ahead
 STOPPED_SPEED = 5e-3
 PROGRESS_DISTANCE_THRESHOLD = 0.1
 DRIVING_DIRECTION_COMPLIANCE = 2.0
@@ -69,7 +70,7 @@ class DrivableAreaIndex:
 class ScoreResult:
     scores: np.ndarray
     best: int
-    collision_time_idx: np.ndarray      # (P,) first at-fault collision step, inf if none
+    collision_time_idx: np.ndarray  # (P,) first at-fault collision step, inf if none
     ttc_time_idx: np.ndarray
     multiplicative: dict[str, np.ndarray]
     weighted: dict[str, np.ndarray]
@@ -87,7 +88,7 @@ class PDMScorer:
         heading = states[..., S.HEADING]
         cx = states[..., S.X] + v.rear_axle_to_center * np.cos(heading)
         cy = states[..., S.Y] + v.rear_axle_to_center * np.sin(heading)
-        corners = box_corners(cx, cy, heading, v.length, v.width)        # (P, T, 4, 2)
+        corners = box_corners(cx, cy, heading, v.length, v.width)  # (P, T, 4, 2)
         centers = np.stack([cx, cy], -1)
         multiple, non_drivable, oncoming = self.area.ego_areas(corners, centers)
         lane_fault = multiple | non_drivable
@@ -107,12 +108,17 @@ class PDMScorer:
             progress = progress / progress.max()
         else:
             progress = np.where(multi == 0.0, 0.0, 1.0)
-        weighted = (WEIGHTS['progress'] * progress + WEIGHTS['ttc'] * ttc + WEIGHTS['comfort'] * comfort)
+        weighted = WEIGHTS['progress'] * progress + WEIGHTS['ttc'] * ttc + WEIGHTS['comfort'] * comfort
         scores = multi * weighted / sum(WEIGHTS.values())
-        return ScoreResult(scores, int(np.argmax(scores)), collision_t, ttc_t,
-                           {'no_at_fault_collision': no_collision, 'drivable_area': drivable,
-                            'driving_direction': direction},
-                           {'progress': progress, 'ttc': ttc, 'comfort': comfort}, raw)
+        return ScoreResult(
+            scores,
+            int(np.argmax(scores)),
+            collision_t,
+            ttc_t,
+            {'no_at_fault_collision': no_collision, 'drivable_area': drivable, 'driving_direction': direction},
+            {'progress': progress, 'ttc': ttc, 'comfort': comfort},
+            raw,
+        )
 
     # -- collisions -------------------------------------------------------------------------------------
     def _first_hits(self, ego_corners, map_idx, valid, obs: PDMObservation):
@@ -121,9 +127,17 @@ class PDMScorer:
         if not active.any():
             return (np.zeros(0, dtype=np.int64),) * 3
         ego_reach = 0.5 * float(np.hypot(self.vehicle.length, self.vehicle.width))
-        first = first_hits(np.ascontiguousarray(ego_corners), np.ascontiguousarray(ego_corners.mean(-2)),
-                           ego_reach, obs.corners, obs.centers, obs.radius, map_idx.astype(np.int64),
-                           np.ascontiguousarray(valid), active)
+        first = first_hits(
+            np.ascontiguousarray(ego_corners),
+            np.ascontiguousarray(ego_corners.mean(-2)),
+            ego_reach,
+            obs.corners,
+            obs.centers,
+            obs.radius,
+            map_idx.astype(np.int64),
+            np.ascontiguousarray(valid),
+            active,
+        )
         p, n = np.nonzero(first >= 0)
         return p, first[p, n], n
 
@@ -136,8 +150,15 @@ class PDMScorer:
         if len(p) == 0:
             return score, when
         m = map_idx[t]
-        kinds = classify_collisions(states[p, t, :3], speeds[p, t], corners[p, t], obs.centers[m, n],
-                                    obs.speeds[n], obs.is_agent[n], obs.corners[m, n])
+        kinds = classify_collisions(
+            states[p, t, :3],
+            speeds[p, t],
+            corners[p, t],
+            obs.centers[m, n],
+            obs.speeds[n],
+            obs.is_agent[n],
+            obs.corners[m, n],
+        )
         fault = is_at_fault(kinds, ~lane_fault[p, t])
         value = np.where(obs.is_agent[n], 0.0, STATIC_COLLISION_SCORE)
         np.minimum.at(score, p[fault], value[fault])
@@ -149,14 +170,14 @@ class PDMScorer:
         score = np.ones(P)
         when = np.full(P, np.inf)
         heading = states[..., S.HEADING]
-        vel = np.stack([np.cos(heading), np.sin(heading)], -1) * speeds[..., None]      # (P, T, 2)
+        vel = np.stack([np.cos(heading), np.sin(heading)], -1) * speeds[..., None]  # (P, T, 2)
         K = len(TTC_STEPS)
-        shift = vel[:, :, None, :] * (TTC_STEPS * self.dt)[None, None, :, None]          # (P, T, K, 2)
-        proj = corners[:, :, None] + shift[:, :, :, None, :]                            # (P, T, K, 4, 2)
+        shift = vel[:, :, None, :] * (TTC_STEPS * self.dt)[None, None, :, None]  # (P, T, K, 2)
+        proj = corners[:, :, None] + shift[:, :, :, None, :]  # (P, T, K, 4, 2)
         proj = proj.reshape(P, T * K, 4, 2)
-        step = (np.arange(T)[:, None] + TTC_STEPS[None, :]).ravel()                     # (T*K,)
+        step = (np.arange(T)[:, None] + TTC_STEPS[None, :]).ravel()  # (T*K,)
         map_idx = obs.map_index(step)
-        moving = np.repeat(speeds >= STOPPED_SPEED, K, axis=1)                          # (P, T*K)
+        moving = np.repeat(speeds >= STOPPED_SPEED, K, axis=1)  # (P, T*K)
         p, q, n = self._first_hits(proj, map_idx, moving, obs)
         if len(p) == 0:
             return score, when
@@ -164,7 +185,8 @@ class PDMScorer:
         rear_axle = states[p, t, :3]
         track = obs.centers[map_idx[q], n]
         infraction = is_ahead(rear_axle, track) | (
-            (lane_fault[p, t] | self.area.in_intersection(rear_axle[:, :2])) & ~is_behind(rear_axle, track))
+            (lane_fault[p, t] | self.area.in_intersection(rear_axle[:, :2])) & ~is_behind(rear_axle, track)
+        )
         score[p[infraction]] = 0.0
         np.minimum.at(when, p[infraction], t[infraction].astype(float))
         return score, when
@@ -181,8 +203,9 @@ class PDMScorer:
         run_id = np.cumsum(change, axis=1) + (np.arange(P) * (T + 1))[:, None]
         sums = np.bincount(run_id.ravel(), weights=step.ravel(), minlength=P * (T + 1))
         worst = sums.reshape(P, T + 1).max(1)
-        return np.where(worst < DRIVING_DIRECTION_COMPLIANCE, 1.0,
-                        np.where(worst < DRIVING_DIRECTION_VIOLATION, 0.5, 0.0))
+        return np.where(
+            worst < DRIVING_DIRECTION_COMPLIANCE, 1.0, np.where(worst < DRIVING_DIRECTION_VIOLATION, 0.5, 0.0)
+        )
 
 
 @lru_cache(maxsize=64)

@@ -4,6 +4,7 @@ PDM's ``PDMSimulator`` is a batched copy of nuPlan's controller; LiloDriver has 
 :func:`lilo_common.control.simulate_tracking`, used by the closed-loop simulator as well, so the planner
 scores exactly the motion the simulator will produce.
 """
+
 from __future__ import annotations
 
 import numpy as np

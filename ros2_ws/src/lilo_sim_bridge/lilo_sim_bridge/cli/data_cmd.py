@@ -5,6 +5,7 @@
 - ``info DIR [--json]``: scenarios per split and type (``--json``: the last line is one JSON object).
 - ``render DIR --scenario TOKEN --out FILE.png``: draws one scenario.
 """
+
 from __future__ import annotations
 
 import json
@@ -25,11 +26,16 @@ def register(subparsers) -> None:
     g = sub.add_parser('generate', help='write a benchmark split (maps + log databases) into a dataset folder')
     g.add_argument('--split', required=True, choices=list(SPLITS), help='which split to generate')
     g.add_argument('--out', required=True, type=Path, help='dataset folder (DIR/maps, DIR/splits/<split>)')
-    g.add_argument('--per-type', type=int, default=None,
-                   help='scenarios per type (default: ' + ', '.join(f'{k} {v[2]}' for k, v in SPLITS.items()) + ')')
+    g.add_argument(
+        '--per-type',
+        type=int,
+        default=None,
+        help='scenarios per type (default: ' + ', '.join(f'{k} {v[2]}' for k, v in SPLITS.items()) + ')',
+    )
     g.add_argument('--seed', type=int, default=0, help='base seed (default 0)')
-    g.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1),
-                   help='worker processes (default: min(2, CPUs))')
+    g.add_argument(
+        '--workers', type=int, default=min(2, os.cpu_count() or 1), help='worker processes (default: min(2, CPUs))'
+    )
     g.set_defaults(func=_generate)
 
     i = sub.add_parser('info', help='count the scenarios per split and type of a dataset folder')
@@ -50,8 +56,9 @@ def _generate(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise DataError(f'{args.out}: exists and is not a folder')
 
-    paths = generate_split(args.split, args.out, per_type=args.per_type, seed=args.seed, workers=args.workers,
-                           progress=True)
+    paths = generate_split(
+        args.split, args.out, per_type=args.per_type, seed=args.seed, workers=args.workers, progress=True
+    )
     print(f'wrote {len(paths)} scenarios of split {args.split} to {args.out / SPLITS_DIR / args.split}')
     return 0
 

@@ -1,4 +1,5 @@
 """`lilo eval`: closed-loop evaluation of one planner over a dataset split (nuPlan's CLS-NR)."""
+
 from __future__ import annotations
 
 import argparse
@@ -6,9 +7,11 @@ import argparse
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        'eval', help='closed-loop evaluation of a planner on a dataset split (CLS-NR, 0-100)',
-        description='Runs every selected scenario in nuPlan\'s non-reactive closed loop, scores it with '
-                    'CLS-NR and writes OUT/summary.json, OUT/scenarios/<token>.json and OUT/report.md.')
+        'eval',
+        help='closed-loop evaluation of a planner on a dataset split (CLS-NR, 0-100)',
+        description="Runs every selected scenario in nuPlan's non-reactive closed loop, scores it with "
+        'CLS-NR and writes OUT/summary.json, OUT/scenarios/<token>.json and OUT/report.md.',
+    )
     p.add_argument('--planner', required=True, help='planner name (see lilo_sim_bridge.planner_registry)')
     p.add_argument('--data', required=True, help='dataset folder (DIR/maps, DIR/splits/<split>/*.db)')
     p.add_argument('--split', required=True, help='split name, e.g. val14, test14-hard')
@@ -16,15 +19,25 @@ def register(subparsers) -> None:
     p.add_argument('--types', nargs='+', default=None, help='only these scenario types')
     group = p.add_mutually_exclusive_group()
     group.add_argument('--workers', type=int, default=None, help='local worker processes (default: CPUs)')
-    group.add_argument('--ray', nargs='?', const='local', default=None, metavar='ADDRESS',
-                       help='run on Ray (a local cluster when no address is given)')
+    group.add_argument(
+        '--ray',
+        nargs='?',
+        const='local',
+        default=None,
+        metavar='ADDRESS',
+        help='run on Ray (a local cluster when no address is given)',
+    )
     p.add_argument('--resume', action='store_true', help='skip scenarios whose results are already in OUT')
     p.add_argument('--out', required=True, help='output folder')
-    p.add_argument('--graph', action='store_true',
-                   help='drive each scenario through the node graph (sim_bridge + planner nodes, lockstep host)')
+    p.add_argument(
+        '--graph',
+        action='store_true',
+        help='drive each scenario through the node graph (sim_bridge + planner nodes, lockstep host)',
+    )
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from lilo_sim_bridge.evaluation.cli_entry import run_eval_command
+
     return run_eval_command(args)

@@ -1,4 +1,5 @@
 """What ``lilo eval`` runs (kept out of eval_cmd.py so that ``lilo --help`` stays fast)."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,7 +8,6 @@ from pathlib import Path
 
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import ConfigError, DataError
-
 from lilo_sim_bridge.evaluation.report import write_report
 from lilo_sim_bridge.evaluation.results import load_finished
 from lilo_sim_bridge.evaluation.runner import evaluate
@@ -20,18 +20,37 @@ def run_eval_command(args: argparse.Namespace) -> int:
         raise ConfigError(f'--per-type must be >= 1, got {args.per_type}')
     refs = load_split(args.data, args.split, types=args.types, per_type=args.per_type)
     if not refs:
-        raise DataError(f'split {args.split!r} of {args.data} has no scenario'
-                        + (f' of types {", ".join(args.types)}' if args.types else ''))
+        raise DataError(
+            f'split {args.split!r} of {args.data} has no scenario'
+            + (f' of types {", ".join(args.types)}' if args.types else '')
+        )
     roots = maps_root(args.data)
     out = Path(args.out)
-    summary = evaluate(args.planner, refs, roots, workers=args.workers, out=out, use_ray=args.ray is not None,
-                       ray_address=args.ray, resume=args.resume, split=args.split,
-                       graph=getattr(args, 'graph', False))
+    summary = evaluate(
+        args.planner,
+        refs,
+        roots,
+        workers=args.workers,
+        out=out,
+        use_ray=args.ray is not None,
+        ray_address=args.ray,
+        resume=args.resume,
+        split=args.split,
+        graph=getattr(args, 'graph', False),
+    )
     results = list(load_finished(out, args.planner).values())
     wanted = {r.token for r in refs}
     results = [r for r in results if r['token'] in wanted]
     report = write_report(out, summary, results, roots, {r.token: r.db_path for r in refs})
-    print(json.dumps({'final_score': summary['final_score'], 'num_scenarios': summary['num_scenarios'],
-                      'num_failed': summary['num_failed'], 'summary': str(out / 'summary.json'),
-                      'report': str(report)}))
+    print(
+        json.dumps(
+            {
+                'final_score': summary['final_score'],
+                'num_scenarios': summary['num_scenarios'],
+                'num_failed': summary['num_failed'],
+                'summary': str(out / 'summary.json'),
+                'report': str(report),
+            }
+        )
+    )
     return 0

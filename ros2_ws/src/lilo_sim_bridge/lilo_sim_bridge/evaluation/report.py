@@ -1,5 +1,6 @@
 """OUT/report.md: the per-type table, a bar chart of the type scores and the worst scenarios drawn with the
 expert's and the planner's paths (PNG, matplotlib Agg)."""
+
 from __future__ import annotations
 
 import importlib
@@ -10,16 +11,24 @@ import numpy as np
 from lilo_common.atomic import atomic_path, write_text_atomic
 from lilo_sim_bridge.metrics import METRIC_NAMES
 
-SHORT = {'no_ego_at_fault_collisions': 'collisions', 'drivable_area_compliance': 'drivable',
-         'ego_is_making_progress': 'making progress', 'driving_direction_compliance': 'direction',
-         'ego_progress_along_expert_route': 'progress', 'time_to_collision_within_bound': 'TTC',
-         'speed_limit_compliance': 'speed limit', 'ego_is_comfortable': 'comfort'}
+SHORT = {
+    'no_ego_at_fault_collisions': 'collisions',
+    'drivable_area_compliance': 'drivable',
+    'ego_is_making_progress': 'making progress',
+    'driving_direction_compliance': 'direction',
+    'ego_progress_along_expert_route': 'progress',
+    'time_to_collision_within_bound': 'TTC',
+    'speed_limit_compliance': 'speed limit',
+    'ego_is_comfortable': 'comfort',
+}
 
 
 def _plt():
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -39,7 +48,7 @@ def type_chart(summary: dict, path: Path) -> None:
     ax.set_xlim(0, 100)
     ax.invert_yaxis()
     ax.set_xlabel('CLS-NR score (0-100)')
-    ax.set_title(f"{summary['planner']} on {summary.get('split') or '?'}: {summary['final_score'] or 0:.2f}")
+    ax.set_title(f'{summary["planner"]} on {summary.get("split") or "?"}: {summary["final_score"] or 0:.2f}')
     _save(fig, path)
     plt.close(fig)
 
@@ -62,11 +71,11 @@ def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:
     if render is not None and maps_root is not None and db_path is not None:
         try:
             from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
-            ref = ScenarioRef(db_path, result['token'], result['scenario_type'], result['log_name'],
-                              result['map_name'])
+
+            ref = ScenarioRef(db_path, result['token'], result['scenario_type'], result['log_name'], result['map_name'])
             render(load_scenario(ref, maps_root), path, planner_path=ego)
             return
-        except Exception:  # noqa: BLE001 - fall back to the plain plot below
+        except Exception:
             pass
     plt = _plt()
     expert = np.asarray(result['expert_path'], dtype=float)
@@ -74,6 +83,7 @@ def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:
     if maps_root is not None:
         try:
             from lilo_common.maps.map_api import get_map_api
+
             api = get_map_api(maps_root, result['map_name'])
             lo, hi = np.minimum(expert.min(0), ego.min(0)) - 30, np.maximum(expert.max(0), ego.max(0)) + 30
             for e in list(api.lanes.values()) + list(api.lane_connectors.values()):
@@ -81,27 +91,32 @@ def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:
                 if x1 >= lo[0] and x0 <= hi[0] and y1 >= lo[1] and y0 <= hi[1]:
                     xs, ys = e.polygon.exterior.xy
                     ax.fill(xs, ys, color='0.9', ec='0.7', lw=0.4)
-        except Exception:  # noqa: BLE001 - the paths alone are still worth a picture
+        except Exception:
             pass
     ax.plot(expert[:, 0], expert[:, 1], '-', color='tab:green', lw=2, label='expert (log)')
     ax.plot(ego[:, 0], ego[:, 1], '--', color='tab:red', lw=2, label=result['planner'])
     ax.plot(*expert[0], 'ko', ms=4)
     ax.set_aspect('equal')
     ax.legend(loc='best', fontsize=8)
-    ax.set_title(f"{result['scenario_type']} {result['token']}  score {100 * result['score']:.1f}", fontsize=9)
+    ax.set_title(f'{result["scenario_type"]} {result["token"]}  score {100 * result["score"]:.1f}', fontsize=9)
     _save(fig, path)
     plt.close(fig)
 
 
-def write_report(out: Path, summary: dict, results: list[dict], maps_root=None, db_paths: dict | None = None,
-                 worst: int = 3) -> Path:
+def write_report(
+    out: Path, summary: dict, results: list[dict], maps_root=None, db_paths: dict | None = None, worst: int = 3
+) -> Path:
     out = Path(out)
     (out / 'figures').mkdir(parents=True, exist_ok=True)
-    lines = [f"# CLS-NR evaluation: {summary['planner']} on {summary.get('split') or '?'}", '']
+    lines = [f'# CLS-NR evaluation: {summary["planner"]} on {summary.get("split") or "?"}', '']
     final = summary['final_score']
-    lines += [f"Final score: **{final:.2f}** / 100 over {summary['num_scenarios']} scenarios"
-              if final is not None else 'No scenario finished.',
-              f"(failed: {summary['num_failed']}).", '']
+    lines += [
+        f'Final score: **{final:.2f}** / 100 over {summary["num_scenarios"]} scenarios'
+        if final is not None
+        else 'No scenario finished.',
+        f'(failed: {summary["num_failed"]}).',
+        '',
+    ]
     ok = [r for r in results if r['status'] == 'ok']
     if ok:
         type_chart(summary, out / 'figures' / 'per_type.png')
@@ -115,11 +130,15 @@ def write_report(out: Path, summary: dict, results: list[dict], maps_root=None, 
         lines += ['', 'Metric columns are per-type means in [0, 1]; the score is 0–100.', '']
         lines += ['## Worst scenarios', '']
         for r in sorted(ok, key=lambda r: (r['score'], r['token']))[:worst]:
-            name = f"worst_{r['token']}.png"
+            name = f'worst_{r["token"]}.png'
             draw_paths(r, out / 'figures' / name, maps_root, (db_paths or {}).get(r['token']))
             bad = ', '.join(f'{SHORT[m]} {r["metrics"][m]:.2f}' for m in METRIC_NAMES if r['metrics'][m] < 1.0)
-            lines += [f"- `{r['token']}` ({r['scenario_type']}): {100 * r['score']:.1f} — {bad or 'all 1'}",
-                      '', f'  ![{r["token"]}](figures/{name})', '']
+            lines += [
+                f'- `{r["token"]}` ({r["scenario_type"]}): {100 * r["score"]:.1f} — {bad or "all 1"}',
+                '',
+                f'  ![{r["token"]}](figures/{name})',
+                '',
+            ]
     if summary['failed']:
         lines += ['## Failed scenarios', ''] + [f'- `{t}`: {why}' for t, why in summary['failed'].items()] + ['']
     return write_text_atomic(out / 'report.md', '\n'.join(lines))

@@ -1,4 +1,5 @@
 """Per-scenario result files (written atomically as scenarios finish) and the summary built from them."""
+
 from __future__ import annotations
 
 import json
@@ -49,7 +50,13 @@ def build_summary(planner: str, split: str | None, results: list[dict]) -> dict:
         'num_scenarios': len(ok),
         'num_failed': len(results) - len(ok),
         'failed': {r['token']: r['reason'] for r in results if r['status'] != 'ok'},
-        'scenarios': {r['token']: {'scenario_type': r['scenario_type'], 'log_name': r['log_name'],
-                                   'score': r.get('score'), 'metrics': r.get('metrics', {})}
-                      for r in results},
+        'scenarios': {
+            r['token']: {
+                'scenario_type': r['scenario_type'],
+                'log_name': r['log_name'],
+                'score': r.get('score'),
+                'metrics': r.get('metrics', {}),
+            }
+            for r in results
+        },
     }

@@ -5,6 +5,7 @@ to ``OUT/scenarios/<token>.json`` as soon as it arrives (atomically), so an inte
 finished scenario and ``resume=True`` skips them. Results are keyed and sorted by token, so the summary is
 the same whatever the worker kind or the completion order.
 """
+
 from __future__ import annotations
 
 import logging
@@ -18,18 +19,24 @@ from tqdm import tqdm
 
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
-
-from lilo_sim_bridge.evaluation.results import (SUMMARY, build_summary, load_finished, scenario_path,
-                                                write_json_atomic)
+from lilo_sim_bridge.evaluation.results import SUMMARY, build_summary, load_finished, scenario_path, write_json_atomic
 
 PATH_DECIMALS = 2
 
 
 def scenario_task(planner: str, ref: ScenarioRef, maps_root, graph: bool = False) -> dict:
     """A plain-dict task (picklable for any worker kind); ``graph``: run it through the node graph."""
-    return {'planner': planner, 'maps_root': str(maps_root), 'db_path': ref.db_path, 'token': ref.token,
-            'scenario_type': ref.scenario_type, 'log_name': ref.log_name, 'map_name': ref.map_name,
-            'timestamp_us': ref.timestamp_us, 'graph': graph}
+    return {
+        'planner': planner,
+        'maps_root': str(maps_root),
+        'db_path': ref.db_path,
+        'token': ref.token,
+        'scenario_type': ref.scenario_type,
+        'log_name': ref.log_name,
+        'map_name': ref.map_name,
+        'timestamp_us': ref.timestamp_us,
+        'graph': graph,
+    }
 
 
 def run_task(task: dict) -> dict:
@@ -39,6 +46,7 @@ def run_task(task: dict) -> dict:
     OpenBLAS threads on a busy 2-core machine, and the parallelism is across scenarios anyway.
     """
     from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=1):
         return _run_task(task)
 
@@ -51,11 +59,18 @@ def _run_task(task: dict) -> dict:
     base = {k: task[k] for k in ('planner', 'token', 'scenario_type', 'log_name', 'map_name')}
     t0 = time.perf_counter()
     try:
-        ref = ScenarioRef(task['db_path'], task['token'], task['scenario_type'], task['log_name'],
-                          task['map_name'], task['timestamp_us'])
+        ref = ScenarioRef(
+            task['db_path'],
+            task['token'],
+            task['scenario_type'],
+            task['log_name'],
+            task['map_name'],
+            task['timestamp_us'],
+        )
         scenario = load_scenario(ref, task['maps_root'])
         if task.get('graph'):
             from lilo_sim_bridge.graph_runner import simulate_through_graph
+
             history = simulate_through_graph(task['db_path'], task['token'], task['maps_root'], task['planner'])
         else:
             history = run_simulation(scenario, build_planner(task['planner'], scenario))
@@ -64,13 +79,20 @@ def _run_task(task: dict) -> dict:
         t2 = time.perf_counter()
     except LiloError as exc:
         return {**base, 'status': 'failed', 'reason': str(exc)}
-    except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the run
+    except Exception as exc:
         return {**base, 'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'}
     expert = [[round(s.x, PATH_DECIMALS), round(s.y, PATH_DECIMALS)] for s in scenario.expert_trajectory]
     ego = [[round(float(x), PATH_DECIMALS), round(float(y), PATH_DECIMALS)] for x, y in history.ego_states[:, :2]]
-    return {**base, 'status': 'ok', 'score': metrics['score'], 'metrics': metrics['scores'],
-            'statistics': metrics['statistics'], 'expert_path': expert, 'ego_path': ego,
-            'timing': {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing}}
+    return {
+        **base,
+        'status': 'ok',
+        'score': metrics['score'],
+        'metrics': metrics['scores'],
+        'statistics': metrics['statistics'],
+        'expert_path': expert,
+        'ego_path': ego,
+        'timing': {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing},
+    }
 
 
 def _local(tasks, workers, on_result):
@@ -102,14 +124,13 @@ def _ray(tasks, address, on_result):
         raise ConfigError(f'--ray needs the ray package: {exc}') from None
     started = not ray.is_initialized()
     if started:
-        kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
-                      configure_logging=True)
+        kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
         try:
             if address in (None, 'local'):
                 ray.init(num_cpus=min(2, os.cpu_count() or 1), **kwargs)
             else:
                 ray.init(address=address, **kwargs)
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             raise LiloError(f'cannot start or reach Ray ({address or "local"}): {exc}') from None
     try:
         remote = ray.remote(num_cpus=1)(run_task)
@@ -123,9 +144,20 @@ def _ray(tasks, address, on_result):
             ray.shutdown()
 
 
-def evaluate(planner_name: str, refs: list[ScenarioRef], maps_root, workers: int | None = None,
-             out=None, *, ray_address: str | None = None, use_ray: bool = False, resume: bool = False,
-             split: str | None = None, progress: bool = True, graph: bool = False) -> dict:
+def evaluate(
+    planner_name: str,
+    refs: list[ScenarioRef],
+    maps_root,
+    workers: int | None = None,
+    out=None,
+    *,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+    resume: bool = False,
+    split: str | None = None,
+    progress: bool = True,
+    graph: bool = False,
+) -> dict:
     """Simulate ``planner_name`` on every scenario of ``refs`` and return the summary dict.
 
     With ``out``, per-scenario results go to ``out/scenarios/<token>.json`` as they finish, the summary to
@@ -135,10 +167,12 @@ def evaluate(planner_name: str, refs: list[ScenarioRef], maps_root, workers: int
     lockstep host (:mod:`lilo_sim_bridge.graph_runner`) instead of calling the planner directly.
     """
     from lilo_sim_bridge.planner_registry import PLANNERS
+
     if planner_name not in PLANNERS:
         raise ConfigError(f'unknown planner {planner_name!r}; available: {", ".join(sorted(PLANNERS))}')
     if graph:
         from lilo_sim_bridge.graph_runner import graph_planner
+
         graph_planner(planner_name)
     out = Path(out) if out is not None else None
     refs = sorted(refs, key=lambda r: r.token)
@@ -147,8 +181,14 @@ def evaluate(planner_name: str, refs: list[ScenarioRef], maps_root, workers: int
         wanted = {r.token for r in refs}
         results = {t: r for t, r in load_finished(out, planner_name).items() if t in wanted}
     tasks = [scenario_task(planner_name, r, maps_root, graph) for r in refs if r.token not in results]
-    bar = tqdm(total=len(refs), initial=len(results), desc=f'eval {planner_name}', unit='scenario',
-               disable=not progress, dynamic_ncols=True)
+    bar = tqdm(
+        total=len(refs),
+        initial=len(results),
+        desc=f'eval {planner_name}',
+        unit='scenario',
+        disable=not progress,
+        dynamic_ncols=True,
+    )
 
     def on_result(result: dict) -> None:
         results[result['token']] = result

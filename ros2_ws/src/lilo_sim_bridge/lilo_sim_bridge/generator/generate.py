@@ -4,6 +4,7 @@ Scenario ``k`` of type ``t`` in split ``p`` with seed ``S`` draws from ``numpy.r
 split_id(p), type_id(t), k])``: the three splits use disjoint seed streams, so they never share a scenario,
 and a run is reproducible file for file. Each log is written by the data layer (temp file + rename).
 """
+
 from __future__ import annotations
 
 import multiprocessing
@@ -17,8 +18,8 @@ import numpy as np
 from lilo_common.dataset import MAPS_DIR, SPLITS_DIR
 from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
-from lilo_common.nuplan_db.writer import write_log
 from lilo_common.nuplan_db.log_data import LogData
+from lilo_common.nuplan_db.writer import write_log
 from lilo_sim_bridge.generator.log_builder import build_log, ego_columns, simulate_situation
 from lilo_sim_bridge.generator.map_export import network_to_map
 from lilo_sim_bridge.generator.quality import expert_problems
@@ -86,8 +87,15 @@ def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES
     return [Job(split, seed, t, k, db_dir) for k in range(per_type) for t in types]
 
 
-def generate_split(split: str, out_dir, per_type: int | None = None, seed: int = 0, workers: int = 1,
-                   types=SCENARIO_TYPES, progress: bool = False) -> list[Path]:
+def generate_split(
+    split: str,
+    out_dir,
+    per_type: int | None = None,
+    seed: int = 0,
+    workers: int = 1,
+    types=SCENARIO_TYPES,
+    progress: bool = False,
+) -> list[Path]:
     """Write maps and the split's logs; returns the log paths. Earlier generated logs of the same split and
     types that this run does not write (another seed, a larger per-type count) are removed."""
     per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
@@ -107,6 +115,7 @@ def generate_split(split: str, out_dir, per_type: int | None = None, seed: int =
     bar = None
     if progress:
         from tqdm import tqdm
+
         bar = tqdm(total=len(jobs), desc=f'generate {split}', unit='scenario')
     try:
         if workers == 1:
@@ -115,7 +124,7 @@ def generate_split(split: str, out_dir, per_type: int | None = None, seed: int =
                 if bar is not None:
                     bar.update()
         else:
-            for town in TOWNS:        # build once before forking, so workers inherit the networks
+            for town in TOWNS:  # build once before forking, so workers inherit the networks
                 build_town(town)
             ctx = multiprocessing.get_context('fork')
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:

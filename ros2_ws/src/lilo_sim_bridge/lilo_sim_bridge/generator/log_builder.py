@@ -6,13 +6,14 @@ in driving order, from the one under the ego at the first frame to the end of it
 as its goal. Boxes are kept for objects within :data:`BOX_RANGE_M` of the ego, as a lidar would see them,
 and traffic-light statuses for the intersections within the same range.
 """
+
 from __future__ import annotations
 
 import zlib
 
 import numpy as np
 
-from lilo_common.nuplan_db.log_data import BOX_COLUMNS, LogData, Scene, ScenarioTag, Track
+from lilo_common.nuplan_db.log_data import BOX_COLUMNS, LogData, ScenarioTag, Scene, Track
 from lilo_common.nuplan_db.writer import make_tokens
 from lilo_sim_bridge.generator.situations import ANCHOR_FRAME, NUM_FRAMES, Situation
 from lilo_sim_bridge.generator.traffic import DT, Rollout, simulate
@@ -20,7 +21,7 @@ from lilo_sim_bridge.generator.traffic import DT, Rollout, simulate
 BOX_RANGE_M = 110.0
 #: Scene boundaries (first frames); the anchor (frame 110) lies in scene 2, the only valid one.
 SCENE_STARTS = (0, 20, 40, 200, 280)
-_EPOCH_US = 1_622_548_800_000_000        # 2021-06-01 12:00 UTC, like nuPlan's logging period
+_EPOCH_US = 1_622_548_800_000_000  # 2021-06-01 12:00 UTC, like nuPlan's logging period
 
 
 def light_status(sit: Situation, num_frames: int = NUM_FRAMES) -> dict[tuple[int, int], np.ndarray]:
@@ -84,27 +85,49 @@ def build_log(sit: Situation, rollout: Rollout, log_name: str) -> LogData:
         add(ped.category, ped.size, ped.xy, ped.heading, vel)
     for obj in sit.statics:
         xy = np.tile([obj.x, obj.y], (NUM_FRAMES, 1))
-        add(obj.category, (obj.length, obj.width, obj.height), xy, np.full(NUM_FRAMES, obj.heading),
-            np.zeros((NUM_FRAMES, 2)))
+        add(
+            obj.category,
+            (obj.length, obj.width, obj.height),
+            xy,
+            np.full(NUM_FRAMES, obj.heading),
+            np.zeros((NUM_FRAMES, 2)),
+        )
     boxes = np.vstack(rows) if rows else np.zeros((0, len(BOX_COLUMNS)))
     boxes = boxes[np.lexsort((boxes[:, 1], boxes[:, 0]))]
 
     # Like a perception stack, the log reports the lights of intersections within sensor range only; writing
     # every signal of the town at every frame made the lights 90 % of a log's size.
     connectors = sorted(sit.net.signalized_connectors(), key=lambda e: e.id)
-    in_range = {iid: np.linalg.norm(ego_xy - inter.center[:2], axis=1) < BOX_RANGE_M
-                for iid, inter in sit.net.intersections.items()}
-    lights = [(frame, conn.id, str(status[(conn.intersection, conn.signal_slot)][frame]))
-              for frame in range(NUM_FRAMES) for conn in connectors if in_range[conn.intersection][frame]]
+    in_range = {
+        iid: np.linalg.norm(ego_xy - inter.center[:2], axis=1) < BOX_RANGE_M
+        for iid, inter in sit.net.intersections.items()
+    }
+    lights = [
+        (frame, conn.id, str(status[(conn.intersection, conn.signal_slot)][frame]))
+        for frame in range(NUM_FRAMES)
+        for conn in connectors
+        if in_range[conn.intersection][frame]
+    ]
 
     route = route_roadblocks(sit, float(rollout.s[0, 0]))
     last = NUM_FRAMES - 1
     bounds = list(SCENE_STARTS) + [NUM_FRAMES]
-    scenes = [Scene(f'scene-{k:04d}', bounds[k], bounds[k + 1] - 1, [str(r) for r in route], last)
-              for k in range(len(SCENE_STARTS))]
-    return LogData(log_name=log_name, map_name=sit.town, location=sit.town, timestamps_us=timestamps, ego=ego,
-                   tracks=tracks, boxes=boxes, traffic_lights=lights, scenes=scenes,
-                   tags=[ScenarioTag(ANCHOR_FRAME, sit.scenario_type)])
+    scenes = [
+        Scene(f'scene-{k:04d}', bounds[k], bounds[k + 1] - 1, [str(r) for r in route], last)
+        for k in range(len(SCENE_STARTS))
+    ]
+    return LogData(
+        log_name=log_name,
+        map_name=sit.town,
+        location=sit.town,
+        timestamps_us=timestamps,
+        ego=ego,
+        tracks=tracks,
+        boxes=boxes,
+        traffic_lights=lights,
+        scenes=scenes,
+        tags=[ScenarioTag(ANCHOR_FRAME, sit.scenario_type)],
+    )
 
 
 def route_roadblocks(sit: Situation, s_start: float) -> list[int]:

@@ -5,6 +5,7 @@ this richer build-time structure (turn kind of each connector, signal slot of ea
 axes, pickup bays) so that situations can be placed without re-deriving it from polygons. Every id here is
 the fid the feature gets in the GeoPackage (one counter across layers, so ids never collide).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ from lilo_common.geometry import Polyline
 @dataclass(slots=True, eq=False)
 class Edge:
     """A lane (``kind='lane'``) or a lane connector (``kind='connector'``)."""
+
     id: int
     kind: str
     roadblock: int
@@ -29,10 +31,10 @@ class Edge:
     lane_index: int = 0
     left: int | None = None
     right: int | None = None
-    turn: str | None = None               # connectors: 'straight' | 'left' | 'right'
-    intersection: int | None = None       # connectors: the intersection they cross
-    signal_slot: int | None = None        # connectors: which phase of the intersection's cycle serves them
-    stop_line: int | None = None          # connectors: the stop polygon of their light
+    turn: str | None = None  # connectors: 'straight' | 'left' | 'right'
+    intersection: int | None = None  # connectors: the intersection they cross
+    signal_slot: int | None = None  # connectors: which phase of the intersection's cycle serves them
+    stop_line: int | None = None  # connectors: the stop polygon of their light
     left_boundary: int = 0
     right_boundary: int = 0
     polygon: shapely.Polygon | None = None
@@ -41,10 +43,10 @@ class Edge:
 @dataclass(slots=True, eq=False)
 class Roadblock:
     id: int
-    lanes: list[int]                      # ordered by lane_index (leftmost first)
-    road: int                             # index of the road it belongs to (-1: connector group)
+    lanes: list[int]  # ordered by lane_index (leftmost first)
+    road: int  # index of the road it belongs to (-1: connector group)
     polygon: shapely.Polygon | None = None
-    from_roadblock: int | None = None     # lane group connectors only
+    from_roadblock: int | None = None  # lane group connectors only
     to_roadblock: int | None = None
     intersection: int | None = None
 
@@ -52,6 +54,7 @@ class Roadblock:
 @dataclass(slots=True)
 class SignalPlan:
     """Split phasing: each approach (slot) gets green, yellow, then all-red, in turn."""
+
     slots: int
     green_s: float
     yellow_s: float = 3.0
@@ -95,36 +98,39 @@ class Intersection:
 @dataclass(slots=True, eq=False)
 class Crosswalk:
     """A crosswalk: its polygon and the walking axis (curb to curb) across the road."""
+
     id: int
     polygon: shapely.Polygon
     start: np.ndarray
     end: np.ndarray
     intersection: int | None
-    roadblocks: tuple[int, ...]           # the roadblocks it crosses
+    roadblocks: tuple[int, ...]  # the roadblocks it crosses
 
 
 @dataclass(slots=True, eq=False)
 class PickupBay:
     """A pickup/drop-off bay (carpark area) beside the rightmost lane of a roadblock."""
+
     id: int
     polygon: shapely.Polygon
     lane: int
     s_start: float
     s_end: float
-    offset: float                          # lateral offset of the bay centre from the lane centre (right < 0)
+    offset: float  # lateral offset of the bay centre from the lane centre (right < 0)
 
 
 @dataclass(slots=True, eq=False)
 class Road:
     """A two-way road between two ends; ``forward``/``backward`` are its two roadblocks (either may be None);
     ``half_width`` reaches the curb (outer lane edge plus shoulder) on the wider side."""
+
     index: int
     centreline: Polyline
     half_width: float
     forward: int | None
     backward: int | None
     speed_limit: float
-    kind: str                              # 'street' | 'arterial' | 'curve'
+    kind: str  # 'street' | 'arterial' | 'curve'
     segment: shapely.Polygon | None = None  # the road surface, lanes plus shoulders (a road_segments feature)
 
 

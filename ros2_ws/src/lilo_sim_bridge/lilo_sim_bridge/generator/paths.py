@@ -4,6 +4,7 @@ A :class:`Path` is one polyline (the vehicle's reference line, rear axle for the
 agents) plus its *pieces*: which lane-graph edge each stretch of arc length lies on, so that vehicles on
 shared edges can find each other by arc length instead of geometry.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,10 +20,11 @@ class Piece:
     """A stretch of a path on one edge. Around a lane change the two lanes' pieces meet at the middle of
     the manoeuvre, and ``cover0``/``cover1`` widen each to the whole manoeuvre: the vehicle occupies both
     lanes while it changes."""
+
     edge: int
-    s0: float            # path arc length where the piece starts
-    s1: float            # ... and ends
-    edge_s0: float       # edge arc length at s0
+    s0: float  # path arc length where the piece starts
+    s1: float  # ... and ends
+    edge_s0: float  # edge arc length at s0
     cover0: float | None = None
     cover1: float | None = None
 
@@ -67,8 +69,7 @@ class Path:
         return out
 
 
-def path_from_edges(net: Network, edges: list[int], lane_changes: dict[int, tuple[float, float]] | None = None
-                    ) -> Path:
+def path_from_edges(net: Network, edges: list[int], lane_changes: dict[int, tuple[float, float]] | None = None) -> Path:
     """Concatenate baselines. ``lane_changes[i] = (s_start, length)`` blends from ``edges[i]`` to its
     neighbour ``edges[i+1]`` (same roadblock) between those edge arc lengths (quintic smoothstep)."""
     lane_changes = lane_changes or {}
@@ -89,7 +90,7 @@ def path_from_edges(net: Network, edges: list[int], lane_changes: dict[int, tupl
             pa = e.baseline.interpolate(blend_s)[:, :2]
             pb = nb.baseline.interpolate(blend_s * ratio)[:, :2]
             u = (blend_s - start) / length
-            w = (10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5)[:, None]
+            w = (10 * u**3 - 15 * u**4 + 6 * u**5)[:, None]
             pts = np.vstack([e.baseline.interpolate(before)[:, :2], (1 - w) * pa + w * pb])
             after = np.arange((start + length) * ratio + 1.0, nb.baseline.length, 1.0)
             pts = np.vstack([pts, nb.baseline.interpolate(after)[:, :2], nb.baseline.xy[-1:]])
@@ -108,8 +109,13 @@ def path_from_edges(net: Network, edges: list[int], lane_changes: dict[int, tupl
     return Path(Polyline(np.vstack(chunks)), pieces)
 
 
-def extend_forward(net: Network, edges: list[int], length: float, rng: np.random.Generator,
-                   turn_weights=(('straight', 0.6), ('left', 0.2), ('right', 0.2))) -> list[int]:
+def extend_forward(
+    net: Network,
+    edges: list[int],
+    length: float,
+    rng: np.random.Generator,
+    turn_weights=(('straight', 0.6), ('left', 0.2), ('right', 0.2)),
+) -> list[int]:
     """Append successors (choosing turns by weight) until the edges cover ``length`` metres or end."""
     edges = list(edges)
     total = sum(net.edges[e].baseline.length for e in edges)

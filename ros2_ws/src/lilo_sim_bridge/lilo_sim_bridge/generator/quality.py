@@ -6,6 +6,7 @@ uses (history and iterations, at 10 Hz), or when its motion does not show the sc
 high_lateral_acceleration without lateral acceleration, a stopping_with_lead without a stop, ...). Everything else (lights, yielding, gaps, speed limits) is the
 expert's own driving; this only catches the rare draw whose agents leave it no clean way out.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -65,11 +66,13 @@ def expert_problems(sit: Situation, rollout: Rollout, ego_rows: np.ndarray) -> l
         others.append((p[:, 0], p[:, 1], p[:, 2], veh.length, veh.width, visible))
     n = len(frames)
     for ped in sit.pedestrians:
-        others.append((ped.xy[frames, 0], ped.xy[frames, 1], ped.heading[frames], ped.size[0], ped.size[1],
-                       np.full(n, True)))
+        others.append(
+            (ped.xy[frames, 0], ped.xy[frames, 1], ped.heading[frames], ped.size[0], ped.size[1], np.full(n, True))
+        )
     for obj in sit.statics:
-        others.append((np.full(n, obj.x), np.full(n, obj.y), np.full(n, obj.heading), obj.length, obj.width,
-                       np.full(n, True)))
+        others.append(
+            (np.full(n, obj.x), np.full(n, obj.y), np.full(n, obj.heading), obj.length, obj.width, np.full(n, True))
+        )
     for x, y, h, length, width, visible in others:
         close = visible & (np.hypot(x - cx, y - cy) < (length + PACIFICA.length) / 2 + 1.0)
         if close.any():

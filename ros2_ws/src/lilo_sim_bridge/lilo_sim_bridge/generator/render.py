@@ -4,6 +4,7 @@ the traffic lights, the expert path coloured by speed and, optionally, a planner
 Works on any :class:`lilo_common.scenario.Scenario` (synthetic or real nuPlan) through its map API, so
 the evaluation report reuses :func:`render_scenario`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,25 +12,39 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import shapely  # noqa: E402
-from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import shapely
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.ticker import FuncFormatter
 
 from lilo_common.atomic import atomic_path
-from lilo_common.geometry import box_corners  # noqa: E402
-from lilo_common.state import AgentType, TrafficLightStatus  # noqa: E402
-from lilo_common.vehicle import PACIFICA  # noqa: E402
+from lilo_common.geometry import box_corners
+from lilo_common.state import AgentType, TrafficLightStatus
+from lilo_common.vehicle import PACIFICA
 
 _COLORS = {
-    'background': '#f4f1ea', 'walkway': '#dcd6cb', 'road': '#5d6166', 'intersection': '#686c72',
-    'carpark': '#7f9f80', 'crosswalk': '#f7f7f2', 'lane': '#c9ccd1', 'connector': '#9aa0a8',
-    'ego': '#d62728', 'vehicle': '#2f6db5', 'pedestrian': '#ff8c1a', 'bicycle': '#8c4fd1',
-    'static': '#e3c23a', 'planner': '#e11fb4',
+    'background': '#f4f1ea',
+    'walkway': '#dcd6cb',
+    'road': '#5d6166',
+    'intersection': '#686c72',
+    'carpark': '#7f9f80',
+    'crosswalk': '#f7f7f2',
+    'lane': '#c9ccd1',
+    'connector': '#9aa0a8',
+    'ego': '#d62728',
+    'vehicle': '#2f6db5',
+    'pedestrian': '#ff8c1a',
+    'bicycle': '#8c4fd1',
+    'static': '#e3c23a',
+    'planner': '#e11fb4',
 }
-_LIGHT = {TrafficLightStatus.GREEN: '#2ecc40', TrafficLightStatus.YELLOW: '#ffdc00',
-          TrafficLightStatus.RED: '#ff3b30', TrafficLightStatus.UNKNOWN: '#aaaaaa'}
+_LIGHT = {
+    TrafficLightStatus.GREEN: '#2ecc40',
+    TrafficLightStatus.YELLOW: '#ffdc00',
+    TrafficLightStatus.RED: '#ff3b30',
+    TrafficLightStatus.UNKNOWN: '#aaaaaa',
+}
 
 
 def _polys(geom) -> list[np.ndarray]:
@@ -43,8 +58,9 @@ def _polys(geom) -> list[np.ndarray]:
 def _fill(ax, geoms, color, z, alpha=1.0, edge='none', lw=0.0):
     verts = [v for g in geoms for v in _polys(g)]
     if verts:
-        ax.add_collection(PolyCollection(verts, facecolors=color, edgecolors=edge, linewidths=lw, alpha=alpha,
-                                         zorder=z))
+        ax.add_collection(
+            PolyCollection(verts, facecolors=color, edgecolors=edge, linewidths=lw, alpha=alpha, zorder=z)
+        )
 
 
 def _window(scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -68,35 +84,58 @@ def render_scenario(scenario, out_png, planner_path=None, title: str | None = No
     radius = float(np.hypot(*half))
     fig, ax = plt.subplots(figsize=(11.0 * half[0] / half.max() + 1.2, 11.0 * half[1] / half.max() + 0.8))
     ax.set_facecolor(_COLORS['background'])
-    within = {layer: map_api.objects_within(centre, radius, layer)
-              for layer in ('lanes', 'lane_connectors', 'crosswalks', 'intersections', 'carpark_areas',
-                            'walkways', 'roadblocks')}
+    within = {
+        layer: map_api.objects_within(centre, radius, layer)
+        for layer in (
+            'lanes',
+            'lane_connectors',
+            'crosswalks',
+            'intersections',
+            'carpark_areas',
+            'walkways',
+            'roadblocks',
+        )
+    }
     _fill(ax, [map_api.walkways[i].polygon for i in within['walkways']], _COLORS['walkway'], 1)
     _fill(ax, [map_api.roadblock_like(i).polygon for i in within['roadblocks']], _COLORS['road'], 2)
     _fill(ax, [map_api.intersections[i].polygon for i in within['intersections']], _COLORS['intersection'], 2)
-    _fill(ax, [map_api.carpark_areas[i].polygon for i in within['carpark_areas']], _COLORS['carpark'], 3,
-          edge='#e8efe3', lw=0.8)
+    _fill(
+        ax,
+        [map_api.carpark_areas[i].polygon for i in within['carpark_areas']],
+        _COLORS['carpark'],
+        3,
+        edge='#e8efe3',
+        lw=0.8,
+    )
     _crosswalks(ax, [map_api.crosswalks[i].polygon for i in within['crosswalks']])
     lanes = [map_api.lanes[i] for i in within['lanes']]
     for lane in lanes:
         for bound in (lane.left_boundary, lane.right_boundary):
             if bound is not None:
                 ax.plot(*bound.xy.T, color=_COLORS['lane'], lw=0.6, ls=(0, (4, 4)), zorder=4)
-    ax.add_collection(LineCollection([ln.baseline.xy for ln in lanes], colors='#ffffff', linewidths=0.4,
-                                     alpha=0.35, zorder=4))
+    ax.add_collection(
+        LineCollection([ln.baseline.xy for ln in lanes], colors='#ffffff', linewidths=0.4, alpha=0.35, zorder=4)
+    )
     _arrows(ax, lanes)
     lights = scenario.lights_at(0)
     conns = [map_api.lane_connectors[i] for i in within['lane_connectors']]
-    ax.add_collection(LineCollection([c.baseline.xy for c in conns], colors=_COLORS['connector'],
-                                     linewidths=0.4, alpha=0.6, zorder=4))
+    ax.add_collection(
+        LineCollection([c.baseline.xy for c in conns], colors=_COLORS['connector'], linewidths=0.4, alpha=0.6, zorder=4)
+    )
     for c in conns:
         status = lights.get(c.id)
         if status is not None:
             # A stop bar across the lane where the connector starts, in the light's colour.
             x, y, h = c.baseline.interpolate(0.0)
             n = np.array([-np.sin(h), np.cos(h)]) * 1.5
-            ax.plot([x - n[0], x + n[0]], [y - n[1], y + n[1]], color=_LIGHT[status], lw=3.5,
-                    solid_capstyle='butt', zorder=5)
+            ax.plot(
+                [x - n[0], x + n[0]],
+                [y - n[1], y + n[1]],
+                color=_LIGHT[status],
+                lw=3.5,
+                solid_capstyle='butt',
+                zorder=5,
+            )
     _agents(ax, scenario)
     _expert(ax, fig, scenario)
     if planner_path is not None:
@@ -107,14 +146,13 @@ def render_scenario(scenario, out_png, planner_path=None, title: str | None = No
     ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
     ax.set_aspect('equal')
     # Ticks in metres from a round origin near the window centre (UTM coordinates are too long to read).
-    x0, y0 = (np.round(centre, -2))
+    x0, y0 = np.round(centre, -2)
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f'{v - x0:.0f}'))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f'{v - y0:.0f}'))
     ax.set_xlabel(f'x - {x0:.0f} [m]', fontsize=8)
     ax.set_ylabel(f'y - {y0:.0f} [m]', fontsize=8)
     ax.tick_params(labelsize=7)
-    ax.set_title(title or f'{scenario.scenario_type}\n{scenario.map_name}  ·  token {scenario.token}',
-                 fontsize=10)
+    ax.set_title(title or f'{scenario.scenario_type}\n{scenario.map_name}  ·  token {scenario.token}', fontsize=10)
     fig.tight_layout()
     out = Path(out_png)
     with atomic_path(out) as tmp:
@@ -148,8 +186,13 @@ def _arrows(ax, lanes) -> None:
         if lane.baseline.length < 12.0:
             continue
         x, y, h = lane.baseline.interpolate(lane.baseline.length * 0.5)
-        ax.annotate('', xy=(x + 1.5 * np.cos(h), y + 1.5 * np.sin(h)), xytext=(x - 1.5 * np.cos(h),
-                    y - 1.5 * np.sin(h)), arrowprops=dict(arrowstyle='-|>', color='#e6e6e6', lw=0.8), zorder=4)
+        ax.annotate(
+            '',
+            xy=(x + 1.5 * np.cos(h), y + 1.5 * np.sin(h)),
+            xytext=(x - 1.5 * np.cos(h), y - 1.5 * np.sin(h)),
+            arrowprops=dict(arrowstyle='-|>', color='#e6e6e6', lw=0.8),
+            zorder=4,
+        )
 
 
 def _agents(ax, scenario) -> None:
@@ -161,8 +204,11 @@ def _agents(ax, scenario) -> None:
             futures.setdefault(tok, []).append(pose[:2])
     for i, tok in enumerate(first.track_tokens):
         kind = AgentType(int(first.types[i]))
-        color = {AgentType.VEHICLE: _COLORS['vehicle'], AgentType.PEDESTRIAN: _COLORS['pedestrian'],
-                 AgentType.BICYCLE: _COLORS['bicycle']}.get(kind, _COLORS['static'])
+        color = {
+            AgentType.VEHICLE: _COLORS['vehicle'],
+            AgentType.PEDESTRIAN: _COLORS['pedestrian'],
+            AgentType.BICYCLE: _COLORS['bicycle'],
+        }.get(kind, _COLORS['static'])
         x, y, h = first.pose[i]
         length, width = first.size[i, 0], first.size[i, 1]
         corners = box_corners(x, y, h, length, width)
@@ -191,8 +237,7 @@ def _expert(ax, fig, scenario) -> None:
     s0 = ego[0]
     cx, cy, h = s0.center(PACIFICA)
     corners = box_corners(cx, cy, h, PACIFICA.length, PACIFICA.width)
-    ax.add_patch(plt.Polygon(corners, closed=True, facecolor=_COLORS['ego'], edgecolor='black', lw=0.8,
-                             zorder=9))
+    ax.add_patch(plt.Polygon(corners, closed=True, facecolor=_COLORS['ego'], edgecolor='black', lw=0.8, zorder=9))
     nose = np.mean(corners[[0, 3]], axis=0)
     ax.plot([cx, nose[0]], [cy, nose[1]], color='white', lw=1.0, zorder=10)
     if scenario.mission_goal is not None:

@@ -8,6 +8,7 @@ background traffic and walkers. Parameters are drawn from the scenario's own ran
 scenarios are alike; ``hard=True`` (test14-hard) draws denser traffic, later and more hesitant crossings,
 closer and harder-braking leads.
 """
+
 from __future__ import annotations
 
 import math
@@ -19,22 +20,31 @@ import shapely
 from lilo_common.geometry import Polyline
 from lilo_common.vehicle import PACIFICA
 from lilo_sim_bridge.generator.network import Network
-from lilo_sim_bridge.generator.paths import Path, Piece, connector_to, extend_backward, extend_forward, \
-    path_from_edges
+from lilo_sim_bridge.generator.paths import Path, Piece, connector_to, extend_backward, extend_forward, path_from_edges
 from lilo_sim_bridge.generator.towns import TOWNS, build_town
 from lilo_sim_bridge.generator.traffic import Driver, Pedestrian, StaticObject, Vehicle
 from lilo_sim_bridge.generator.walkers import Walk, walk
 
 #: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order.
 SCENARIO_TYPES = (
-    'starting_left_turn', 'starting_right_turn', 'starting_straight_traffic_light_intersection_traversal',
-    'stopping_with_lead', 'high_lateral_acceleration', 'high_magnitude_speed', 'low_magnitude_speed',
-    'traversing_pickup_dropoff', 'waiting_for_pedestrian_to_cross', 'behind_long_vehicle',
-    'stationary_in_traffic', 'near_multiple_vehicles', 'changing_lane', 'following_lane_with_lead',
+    'starting_left_turn',
+    'starting_right_turn',
+    'starting_straight_traffic_light_intersection_traversal',
+    'stopping_with_lead',
+    'high_lateral_acceleration',
+    'high_magnitude_speed',
+    'low_magnitude_speed',
+    'traversing_pickup_dropoff',
+    'waiting_for_pedestrian_to_cross',
+    'behind_long_vehicle',
+    'stationary_in_traffic',
+    'near_multiple_vehicles',
+    'changing_lane',
+    'following_lane_with_lead',
 )
 
-NUM_FRAMES = 361          # 18 s at 20 Hz: 2 s history + 3 s before the anchor + 12 s after it, + margins
-ANCHOR_FRAME = 110        # 5.5 s: scenario iteration 0 is frame 50, history starts at frame 10
+NUM_FRAMES = 361  # 18 s at 20 Hz: 2 s history + 3 s before the anchor + 12 s after it, + margins
+ANCHOR_FRAME = 110  # 5.5 s: scenario iteration 0 is frame 50, history starts at frame 10
 T_ANCHOR = ANCHOR_FRAME * 0.05
 LOG_S = (NUM_FRAMES - 1) * 0.05
 
@@ -44,7 +54,7 @@ class Situation:
     town: str
     scenario_type: str
     net: Network
-    vehicles: list[Vehicle] = field(default_factory=list)        # vehicles[0] is the ego
+    vehicles: list[Vehicle] = field(default_factory=list)  # vehicles[0] is the ego
     pedestrians: list[Pedestrian] = field(default_factory=list)
     statics: list[StaticObject] = field(default_factory=list)
     light_offsets: dict[int, float] = field(default_factory=dict)
@@ -72,25 +82,52 @@ class _Ctx:
     # -- drivers and vehicles -------------------------------------------------------------------------
     def expert_driver(self, **kw) -> Driver:
         u = self.u
-        base = dict(a_max=u(1.1, 1.5), b=u(1.6, 2.1), headway=u(1.6, 2.0), s0=u(3.0, 3.6),
-                    speed_factor=u(0.88, 0.95), brake_max=3.6, jerk_max=2.0, lat_acc=u(1.8, 2.3),
-                    yaw_rate=0.5, plan_decel=0.9, ped_horizon_s=3.5, ped_margin=1.4)
+        base = dict(
+            a_max=u(1.1, 1.5),
+            b=u(1.6, 2.1),
+            headway=u(1.6, 2.0),
+            s0=u(3.0, 3.6),
+            speed_factor=u(0.88, 0.95),
+            brake_max=3.6,
+            jerk_max=2.0,
+            lat_acc=u(1.8, 2.3),
+            yaw_rate=0.5,
+            plan_decel=0.9,
+            ped_horizon_s=3.5,
+            ped_margin=1.4,
+        )
         base.update(kw)
         return Driver(**base)
 
     def agent_driver(self, **kw) -> Driver:
         u = self.u
         hw = u(0.7, 1.3) if self.hard else u(1.0, 1.8)
-        base = dict(a_max=u(1.0, 2.0), b=u(1.5, 3.0), headway=hw, s0=u(1.5, 3.0),
-                    speed_factor=u(0.82, 1.06), brake_max=6.0, lat_acc=u(2.5, 3.5), plan_decel=2.0)
+        base = dict(
+            a_max=u(1.0, 2.0),
+            b=u(1.5, 3.0),
+            headway=hw,
+            s0=u(1.5, 3.0),
+            speed_factor=u(0.82, 1.06),
+            brake_max=6.0,
+            lat_acc=u(2.5, 3.5),
+            plan_decel=2.0,
+        )
         base.update(kw)
         return Driver(**base)
 
     def ego(self, path: Path, s: float, v: float, **driver) -> Vehicle:
         if s < 0.0 or path.length - s < v * LOG_S + 40.0:
             raise Retry('the ego path is too short for the log')
-        ego = Vehicle(smooth_path(path), max(s, 0.0), v, PACIFICA.length, PACIFICA.width, PACIFICA.height,
-                      self.expert_driver(**driver), expert=True)
+        ego = Vehicle(
+            smooth_path(path),
+            max(s, 0.0),
+            v,
+            PACIFICA.length,
+            PACIFICA.width,
+            PACIFICA.height,
+            self.expert_driver(**driver),
+            expert=True,
+        )
         self.sit.vehicles.insert(0, ego)
         return ego
 
@@ -121,9 +158,10 @@ class _Ctx:
         """Path through ``edges`` extended ``back`` m backwards and ``fwd`` m forwards; returns the path and
         the arc length at which ``edges[0]`` starts."""
         full = extend_backward(self.net, edges, back, self.rng)
-        lead_in = full[:len(full) - len(edges)]
-        full = extend_forward(self.net, full, back + fwd + sum(self.net.edges[e].baseline.length
-                                                                for e in edges), self.rng)
+        lead_in = full[: len(full) - len(edges)]
+        full = extend_forward(
+            self.net, full, back + fwd + sum(self.net.edges[e].baseline.length for e in edges), self.rng
+        )
         path = path_from_edges(self.net, full)
         return path, sum(self.net.edges[e].baseline.length for e in lead_in)
 
@@ -143,13 +181,21 @@ def smooth_path(path: Path, sigma: float = 2.5) -> Path:
     half = int(3 * sigma / step)
     k = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
     k /= k.sum()
-    pad = np.vstack([2 * xy[0] - xy[half:0:-1], xy, 2 * xy[-1] - xy[-2:-half - 2:-1]])
+    pad = np.vstack([2 * xy[0] - xy[half:0:-1], xy, 2 * xy[-1] - xy[-2 : -half - 2 : -1]])
     sm = np.stack([np.convolve(pad[:, i], k, mode='valid') for i in range(2)], -1)
     new = Polyline(sm)
     ratio = new.length / max(line.length, 1e-9)
-    pieces = [Piece(p.edge, p.s0 * ratio, p.s1 * ratio, p.edge_s0,
-                    None if p.cover0 is None else p.cover0 * ratio, None if p.cover1 is None else p.cover1 * ratio)
-              for p in path.pieces]
+    pieces = [
+        Piece(
+            p.edge,
+            p.s0 * ratio,
+            p.s1 * ratio,
+            p.edge_s0,
+            None if p.cover0 is None else p.cover0 * ratio,
+            None if p.cover1 is None else p.cover1 * ratio,
+        )
+        for p in path.pieces
+    ]
     return Path(new, pieces)
 
 
@@ -168,6 +214,7 @@ def _edge_offset(path: Path, edge: int) -> float:
 
 # ---------------------------------------------------------------------------------------------------------
 # shared ingredients
+
 
 def add_background(ctx: _Ctx, centre: np.ndarray, count: int, radius: float = 110.0) -> None:
     """Vehicles on the lanes within ``radius`` of ``centre``, spaced along their lanes, on random forward
@@ -230,7 +277,7 @@ def add_street_furniture(ctx: _Ctx, centre: np.ndarray) -> None:
 
 def add_sidewalk_walkers(ctx: _Ctx, centre: np.ndarray, count: int) -> None:
     """Walkers along sidewalks of the roads near ``centre`` (they do not cross)."""
-    roads = [r for r in ctx.net.roads if r.centreline.project(centre[None])[1][0] ** 2 < 120.0 ** 2]
+    roads = [r for r in ctx.net.roads if r.centreline.project(centre[None])[1][0] ** 2 < 120.0**2]
     for _ in range(count):
         if not roads:
             return
@@ -246,8 +293,7 @@ def add_sidewalk_walkers(ctx: _Ctx, centre: np.ndarray, count: int) -> None:
         ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.9, 1.5), start_time=ctx.u(0.0, 6.0)), NUM_FRAMES))
 
 
-def crossing_walk(ctx: _Ctx, cw, start_time: float, speed: float, reverse: bool, shift: float,
-                  pauses=()) -> Pedestrian:
+def crossing_walk(ctx: _Ctx, cw, start_time: float, speed: float, reverse: bool, shift: float, pauses=()) -> Pedestrian:
     axis = cw.end - cw.start
     axis /= np.linalg.norm(axis)
     along = np.array([-axis[1], axis[0]]) * shift
@@ -287,6 +333,7 @@ def lane_point(lane, s: float, lateral: float) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------------
 # the situations
 
+
 def _intersection_start(ctx: _Ctx, turn: str) -> None:
     """Ego at a signalized approach: waiting at red (maybe in a queue) or rolling up; the light turns green
     around the anchor and the ego starts its turn or straight traversal."""
@@ -317,9 +364,10 @@ def _intersection_start(ctx: _Ctx, turn: str) -> None:
     else:
         ctx.ego(path, s_stop - v0 * ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 0.5), v0, **brisk)
     if turn in ('left', 'right') and ctx.rng.random() < (0.6 if ctx.hard else 0.35):
-        for s_cw, cw in crosswalks_on(ctx, path, s_stop + 8.0, s_stop + 45.0)[:1]:
-            crossing_walk(ctx, cw, t_green + ctx.u(-4.0, 1.0), ctx.u(1.1, 1.6), ctx.rng.random() < 0.5,
-                          ctx.u(-1.0, 1.0))
+        for _s_cw, cw in crosswalks_on(ctx, path, s_stop + 8.0, s_stop + 45.0)[:1]:
+            crossing_walk(
+                ctx, cw, t_green + ctx.u(-4.0, 1.0), ctx.u(1.1, 1.6), ctx.rng.random() < 0.5, ctx.u(-1.0, 1.0)
+            )
     centre = net.intersections[iid].center
     add_background(ctx, centre, int(ctx.rng.integers(6, 12 if ctx.hard else 9)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(1, 5)))
@@ -385,8 +433,14 @@ def behind_long_vehicle(ctx: _Ctx) -> None:
     v = ctx.u(5.0, 10.0)
     path, s_anchor, lane = _free_lane_start(ctx, v)
     ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
-    lead = ctx.lead_on(ego, path, ctx.u(1.2, 2.0) * v + 5.0, v, long=True,
-                       driver=ctx.agent_driver(a_max=ctx.u(0.6, 1.1), speed_factor=ctx.u(0.6, 0.85)))
+    lead = ctx.lead_on(
+        ego,
+        path,
+        ctx.u(1.2, 2.0) * v + 5.0,
+        v,
+        long=True,
+        driver=ctx.agent_driver(a_max=ctx.u(0.6, 1.1), speed_factor=ctx.u(0.6, 0.85)),
+    )
     if ctx.rng.random() < 0.5:
         lead.virtual_stops.append((ctx.u(4.0, 9.0), ctx.u(10.0, 14.0), lead.s + ctx.u(40.0, 70.0)))
     centre = path.line.interpolate(s_anchor)[:2]
@@ -408,8 +462,7 @@ def low_magnitude_speed(ctx: _Ctx) -> None:
     path, s_anchor, lane = _free_lane_start(ctx, 6.0, min_len=90.0)
     ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
     slow = ctx.u(1.5, 3.5)
-    lead = ctx.lead_on(ego, path, ctx.u(5.0, 9.0), v,
-                       driver=ctx.agent_driver(a_max=ctx.u(0.5, 0.9), headway=1.5))
+    lead = ctx.lead_on(ego, path, ctx.u(5.0, 9.0), v, driver=ctx.agent_driver(a_max=ctx.u(0.5, 0.9), headway=1.5))
     lead.v0_schedule = [(0.0, slow)]
     if ctx.rng.random() < 0.5:
         lead.virtual_stops.append((ctx.u(3.0, 8.0), ctx.u(9.0, 13.0), lead.s + ctx.u(8.0, 20.0)))
@@ -425,8 +478,12 @@ def high_lateral_acceleration(ctx: _Ctx) -> None:
         return np.abs(np.gradient(np.unwrap(lane.baseline.heading), lane.baseline.s))
 
     # Lanes with a bend sharp enough for > 2.2 m/s^2 at the speed limit, leading into the town.
-    lanes = ctx.lanes(lambda e: bool(e.successors) and e.speed_limit ** 2 * float(
-        np.convolve(curvature(e), np.ones(9) / 9, mode='same').max()) > 2.2)
+    lanes = ctx.lanes(
+        lambda e: (
+            bool(e.successors)
+            and e.speed_limit**2 * float(np.convolve(curvature(e), np.ones(9) / 9, mode='same').max()) > 2.2
+        )
+    )
     if not lanes:
         raise Retry('no sharp bend in this town')
     lane = net.edges[ctx.pick(lanes)]
@@ -436,8 +493,7 @@ def high_lateral_acceleration(ctx: _Ctx) -> None:
     v = min(lane.speed_limit, math.sqrt(lat / max(kappa.max(), 1e-3))) * 0.95
     path, s_lane = ctx.path_around([lane.id], v * T_ANCHOR + 60.0, v * (LOG_S - T_ANCHOR) + 100.0)
     s_event = s_lane + s_apex - v * ctx.u(1.0, 3.0)
-    ctx.ego(path, s_event - v * T_ANCHOR, v, lat_acc=lat, yaw_rate=0.55, speed_factor=ctx.u(0.96, 1.0),
-            plan_decel=0.7)
+    ctx.ego(path, s_event - v * T_ANCHOR, v, lat_acc=lat, yaw_rate=0.55, speed_factor=ctx.u(0.96, 1.0), plan_decel=0.7)
     centre = path.line.interpolate(s_event)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(2, 6)))
 
@@ -492,8 +548,11 @@ def traversing_pickup_dropoff(ctx: _Ctx) -> None:
         ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.8, 1.3), start_time=ctx.u(0.0, 8.0)), NUM_FRAMES))
     if multi and not double:
         other = net.edges[rb.lanes[0]]
-        ctx.car(path_from_edges(net, extend_forward(net, [other.id], 300.0, ctx.rng)),
-                max(bay.s_start - ctx.u(0.0, 30.0), 1.0), v)
+        ctx.car(
+            path_from_edges(net, extend_forward(net, [other.id], 300.0, ctx.rng)),
+            max(bay.s_start - ctx.u(0.0, 30.0), 1.0),
+            v,
+        )
     centre = bay.polygon.centroid
     add_background(ctx, np.array(centre.coords[0]), int(ctx.rng.integers(3, 8)))
 
@@ -520,7 +579,7 @@ def waiting_for_pedestrian_to_cross(ctx: _Ctx) -> None:
         to_lane = float(np.linalg.norm(ego_xy - start)) + 1.5
         pauses = []
         if ctx.rng.random() < (0.5 if ctx.hard else 0.3):
-            pauses.append((ctx.u(0.5, 1.6), ctx.u(0.8, 2.5)))          # hesitates at the curb
+            pauses.append((ctx.u(0.5, 1.6), ctx.u(0.8, 2.5)))  # hesitates at the curb
         if ctx.hard and ctx.rng.random() < 0.3:
             pauses.append((to_lane * ctx.u(0.4, 0.8), ctx.u(0.5, 1.5)))  # and on the way
         t_start = t_arrive - lead - to_lane / speed - sum(p for _, p in pauses) + k * ctx.u(0.5, 2.5)
@@ -570,8 +629,9 @@ def stationary_in_traffic(ctx: _Ctx) -> None:
 def near_multiple_vehicles(ctx: _Ctx) -> None:
     net = ctx.net
     v = ctx.u(5.0, 10.0)
-    path, s_anchor, lane_id = _free_lane_start(ctx, v, min_len=150.0,
-                                               pred=lambda e: len(net.roadblocks[e.roadblock].lanes) >= 2)
+    path, s_anchor, lane_id = _free_lane_start(
+        ctx, v, min_len=150.0, pred=lambda e: len(net.roadblocks[e.roadblock].lanes) >= 2
+    )
     ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
     lane = net.edges[lane_id]
     rb = net.roadblocks[lane.roadblock]
@@ -619,8 +679,7 @@ def changing_lane(ctx: _Ctx) -> None:
     net = ctx.net
     lanes = ctx.lanes(lambda e: e.baseline.length > 150.0 and (e.left is not None or e.right is not None))
     lane = net.edges[ctx.pick(lanes)]
-    target = lane.left if (lane.left is not None and (lane.right is None or ctx.rng.random() < 0.5)) \
-        else lane.right
+    target = lane.left if (lane.left is not None and (lane.right is None or ctx.rng.random() < 0.5)) else lane.right
     v = ctx.u(6.0, 0.92 * lane.speed_limit)
     length = float(np.clip(v * ctx.u(4.0, 5.5), 30.0, 70.0))
     s_start = ctx.u(20.0, max(lane.baseline.length - length - 30.0, 21.0))

@@ -6,6 +6,7 @@ to the map edge (terminals). Each road carries its own lane counts, lane width, 
 mid-block crosswalk and pickup/drop-off bays. The towns do not depend on any scenario seed: every split
 written into one dataset folder shares the same maps.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -16,31 +17,39 @@ import numpy as np
 import shapely
 
 from lilo_common.geometry import Polyline, normalize_angle
-from lilo_sim_bridge.generator.network import (Crosswalk, Edge, Intersection, Network, PickupBay, Road,
-                                               Roadblock, SignalPlan)
+from lilo_sim_bridge.generator.network import (
+    Crosswalk,
+    Edge,
+    Intersection,
+    Network,
+    PickupBay,
+    Road,
+    Roadblock,
+    SignalPlan,
+)
 
-EPSG = 32619                                   # WGS 84 / UTM zone 19N (the Boston zone)
+EPSG = 32619  # WGS 84 / UTM zone 19N (the Boston zone)
 ARM_HEADING = {'E': 0.0, 'N': math.pi / 2, 'W': math.pi, 'S': -math.pi / 2}
-CROSSWALK_DEPTH = (1.0, 5.0)                   # crosswalk strip inside the intersection box, from its edge
+CROSSWALK_DEPTH = (1.0, 5.0)  # crosswalk strip inside the intersection box, from its edge
 SIDEWALK_W = 2.5
-SHOULDER_W = 0.8                               # drivable margin between the outer lane edge and the curb
+SHOULDER_W = 0.8  # drivable margin between the outer lane edge and the curb
 BAY_W = 3.0
 
 
 @dataclass(frozen=True)
 class RoadSpec:
-    a: str                          # node or terminal name
+    a: str  # node or terminal name
     b: str
     lanes_ab: int
     lanes_ba: int
-    speed_limit: float              # m/s
-    a_arm: str | None = None        # arm of node a ('E','N','W','S'); None when a is a terminal
+    speed_limit: float  # m/s
+    a_arm: str | None = None  # arm of node a ('E','N','W','S'); None when a is a terminal
     b_arm: str | None = None
     lane_width: float = 3.5
-    via: tuple[tuple[float, float], ...] = ()   # waypoints (local m); with them the road is filleted
-    radius: float = 40.0                        # fillet radius at the waypoints
-    crosswalk_at: float | None = None           # mid-block crosswalk at this fraction of the length
-    bays: tuple[tuple[str, float, float], ...] = ()   # ('ab'|'ba', start fraction, end fraction)
+    via: tuple[tuple[float, float], ...] = ()  # waypoints (local m); with them the road is filleted
+    radius: float = 40.0  # fillet radius at the waypoints
+    crosswalk_at: float | None = None  # mid-block crosswalk at this fraction of the length
+    bays: tuple[tuple[str, float, float], ...] = ()  # ('ab'|'ba', start fraction, end fraction)
     kind: str = 'street'
 
 
@@ -50,7 +59,7 @@ class TownSpec:
     version: str
     origin: tuple[float, float]
     nodes: dict[str, tuple[float, float]]
-    terminals: dict[str, tuple[float, float, float]]     # x, y, heading pointing into the road
+    terminals: dict[str, tuple[float, float, float]]  # x, y, heading pointing into the road
     roads: tuple[RoadSpec, ...]
     green_s: dict[str, float] = field(default_factory=dict)
 
@@ -58,25 +67,33 @@ class TownSpec:
 S25, S30, S35, S40, S45, S50 = (mph * 0.44704 for mph in (25, 30, 35, 40, 45, 50))
 
 GRID = TownSpec(
-    name='lilo-synth-grid', version='1.4.2026', origin=(330000.0, 4690000.0),
+    name='lilo-synth-grid',
+    version='1.4.2026',
+    origin=(330000.0, 4690000.0),
     nodes={'A': (0, 0), 'B': (210, 8), 'C': (-5, 180), 'D': (205, 195)},
-    terminals={'w1': (-240, 6, 0.0), 'e1': (470, 40, math.pi), 's1': (8, -240, math.pi / 2),
-               'n1': (-60, 420, -math.pi / 2), 's2': (230, -250, math.pi / 2), 'w2': (-240, 172, 0.0),
-               'e2': (460, 330, math.pi), 'e3': (470, 205, math.pi)},
+    terminals={
+        'w1': (-240, 6, 0.0),
+        'e1': (470, 40, math.pi),
+        's1': (8, -240, math.pi / 2),
+        'n1': (-60, 420, -math.pi / 2),
+        's2': (230, -250, math.pi / 2),
+        'w2': (-240, 172, 0.0),
+        'e2': (460, 330, math.pi),
+        'e3': (470, 205, math.pi),
+    },
     roads=(
         RoadSpec('w1', 'A', 2, 2, S30, b_arm='W', bays=(('ab', 0.45, 0.7),), crosswalk_at=0.3),
-        RoadSpec('A', 'B', 2, 2, S30, a_arm='E', b_arm='W', crosswalk_at=0.5,
-                 bays=(('ab', 0.12, 0.38), ('ba', 0.6, 0.86))),
+        RoadSpec(
+            'A', 'B', 2, 2, S30, a_arm='E', b_arm='W', crosswalk_at=0.5, bays=(('ab', 0.12, 0.38), ('ba', 0.6, 0.86))
+        ),
         RoadSpec('B', 'e1', 2, 2, S35, a_arm='E', kind='arterial'),
         RoadSpec('s1', 'A', 1, 1, S25, b_arm='S', lane_width=3.4, crosswalk_at=0.55),
         RoadSpec('A', 'C', 1, 1, S25, a_arm='N', b_arm='S', lane_width=3.4, bays=(('ab', 0.3, 0.6),)),
         RoadSpec('C', 'n1', 1, 1, S25, a_arm='N', lane_width=3.4, kind='curve'),
         RoadSpec('s2', 'B', 2, 2, S35, b_arm='S', kind='arterial'),
         RoadSpec('B', 'D', 2, 2, S30, a_arm='N', b_arm='S', crosswalk_at=0.45),
-        RoadSpec('D', 'e2', 1, 1, S25, a_arm='N', via=((205, 265),), radius=32.0, kind='curve',
-                 lane_width=3.6),
-        RoadSpec('C', 'D', 1, 1, S25, a_arm='E', b_arm='W', lane_width=3.4, crosswalk_at=0.5,
-                 bays=(('ba', 0.2, 0.5),)),
+        RoadSpec('D', 'e2', 1, 1, S25, a_arm='N', via=((205, 265),), radius=32.0, kind='curve', lane_width=3.6),
+        RoadSpec('C', 'D', 1, 1, S25, a_arm='E', b_arm='W', lane_width=3.4, crosswalk_at=0.5, bays=(('ba', 0.2, 0.5),)),
         RoadSpec('w2', 'C', 1, 1, S25, b_arm='W', lane_width=3.4),
         RoadSpec('D', 'e3', 1, 1, S25, a_arm='E', lane_width=3.4),
     ),
@@ -84,20 +101,50 @@ GRID = TownSpec(
 )
 
 ARTERIAL = TownSpec(
-    name='lilo-synth-arterial', version='2.1.2026', origin=(334000.0, 4689000.0),
+    name='lilo-synth-arterial',
+    version='2.1.2026',
+    origin=(334000.0, 4689000.0),
     nodes={'P': (0, 0), 'Q': (560, 30)},
-    terminals={'w': (-760, -70, 0.0), 'e': (1420, 260, math.pi), 'n': (-170, 330, -math.pi / 2),
-               's': (0, -300, math.pi / 2), 'n2': (760, 320, math.pi), 's2': (640, -300, math.pi / 2)},
+    terminals={
+        'w': (-760, -70, 0.0),
+        'e': (1420, 260, math.pi),
+        'n': (-170, 330, -math.pi / 2),
+        's': (0, -300, math.pi / 2),
+        'n2': (760, 320, math.pi),
+        's2': (640, -300, math.pi / 2),
+    },
     roads=(
         RoadSpec('w', 'P', 3, 3, S45, b_arm='W', kind='arterial', via=((-420, -60),), radius=600.0),
-        RoadSpec('P', 'Q', 3, 3, S40, a_arm='E', b_arm='W', kind='arterial', crosswalk_at=0.4,
-                 bays=(('ab', 0.55, 0.8), ('ba', 0.15, 0.4))),
+        RoadSpec(
+            'P',
+            'Q',
+            3,
+            3,
+            S40,
+            a_arm='E',
+            b_arm='W',
+            kind='arterial',
+            crosswalk_at=0.4,
+            bays=(('ab', 0.55, 0.8), ('ba', 0.15, 0.4)),
+        ),
         RoadSpec('Q', 'e', 3, 3, S50, a_arm='E', kind='arterial', via=((900, 40),), radius=700.0),
-        RoadSpec('P', 'n', 1, 1, S25, a_arm='N', kind='curve', via=((0, 140), (-170, 170)), radius=30.0,
-                 lane_width=3.6),
+        RoadSpec(
+            'P', 'n', 1, 1, S25, a_arm='N', kind='curve', via=((0, 140), (-170, 170)), radius=30.0, lane_width=3.6
+        ),
         RoadSpec('s', 'P', 2, 2, S30, b_arm='S'),
-        RoadSpec('Q', 'n2', 1, 1, S25, a_arm='N', kind='curve', via=((560, 250),), radius=36.0,
-                 lane_width=3.6, crosswalk_at=0.2),
+        RoadSpec(
+            'Q',
+            'n2',
+            1,
+            1,
+            S25,
+            a_arm='N',
+            kind='curve',
+            via=((560, 250),),
+            radius=36.0,
+            lane_width=3.6,
+            crosswalk_at=0.2,
+        ),
         RoadSpec('s2', 'Q', 2, 2, S30, b_arm='S', via=((640, -150),), radius=90.0),
     ),
     green_s={'P': 13.0, 'Q': 12.0},
@@ -113,7 +160,7 @@ def _bezier(p0, d0, p3, d3, step=1.0) -> np.ndarray:
     p1, p2 = p0 + k * d0, p3 + k * d3
     n = max(int(math.ceil(chord * 1.3 / step)), 8)
     t = np.linspace(0.0, 1.0, n + 1)[:, None]
-    return ((1 - t) ** 3) * p0 + 3 * ((1 - t) ** 2) * t * p1 + 3 * (1 - t) * t ** 2 * p2 + t ** 3 * p3
+    return ((1 - t) ** 3) * p0 + 3 * ((1 - t) ** 2) * t * p1 + 3 * (1 - t) * t**2 * p2 + t**3 * p3
 
 
 def _filleted(points: list[np.ndarray], radius: float, step=1.0) -> np.ndarray:
@@ -122,7 +169,7 @@ def _filleted(points: list[np.ndarray], radius: float, step=1.0) -> np.ndarray:
     for i in range(1, len(points) - 1):
         a, b, c = points[i - 1], points[i], points[i + 1]
         u, v = (a - b) / np.linalg.norm(a - b), (c - b) / np.linalg.norm(c - b)
-        theta = math.acos(float(np.clip(np.dot(u, v), -1.0, 1.0)))      # interior angle
+        theta = math.acos(float(np.clip(np.dot(u, v), -1.0, 1.0)))  # interior angle
         if abs(math.pi - theta) < 1e-3:
             continue
         t = radius / math.tan(theta / 2.0)
@@ -201,7 +248,7 @@ class _Builder:
             xy = _resample(_bezier(pa, da, pb, db), 1.0)
         centre = Polyline(xy)
         w = spec.lane_width
-        hw_r, hw_l = spec.lanes_ab * w, spec.lanes_ba * w       # right side carries a->b
+        hw_r, hw_l = spec.lanes_ab * w, spec.lanes_ba * w  # right side carries a->b
         forward = self._roadblock(index, centre, spec.lanes_ab, w, spec.speed_limit)
         back_line = Polyline(xy[::-1])
         backward = self._roadblock(index, back_line, spec.lanes_ba, w, spec.speed_limit)
@@ -218,24 +265,39 @@ class _Builder:
             bay = PickupBay(next(self.ids), poly, lane, s0, s1, -(w / 2 + BAY_W / 2))
             net.bays[bay.id] = bay
             bay_polys.append(poly)
-        walk = shapely.union_all([_strip(centre, hw_l + SHOULDER_W, hw_l + SHOULDER_W + SIDEWALK_W),
-                                  _strip(centre, -hw_r - SHOULDER_W - SIDEWALK_W, -hw_r - SHOULDER_W)])
+        walk = shapely.union_all(
+            [
+                _strip(centre, hw_l + SHOULDER_W, hw_l + SHOULDER_W + SIDEWALK_W),
+                _strip(centre, -hw_r - SHOULDER_W - SIDEWALK_W, -hw_r - SHOULDER_W),
+            ]
+        )
         for poly in bay_polys:
-            walk = walk.difference(poly).union(poly.buffer(SIDEWALK_W, join_style='mitre').difference(
-                poly.buffer(0.01)).difference(_strip(centre, -hw_r, hw_l)))
+            walk = walk.difference(poly).union(
+                poly.buffer(SIDEWALK_W, join_style='mitre')
+                .difference(poly.buffer(0.01))
+                .difference(_strip(centre, -hw_r, hw_l))
+            )
         self._add_walkway(walk)
         if spec.crosswalk_at is not None:
             s = spec.crosswalk_at * centre.length
-            edge_r, edge_l = hw_r + SHOULDER_W + 0.2, hw_l + SHOULDER_W + 0.2     # curb to curb
+            edge_r, edge_l = hw_r + SHOULDER_W + 0.2, hw_l + SHOULDER_W + 0.2  # curb to curb
             poly = _strip(centre, -edge_r, edge_l, s - 2.0, s + 2.0)
             x, y, h = centre.interpolate(s)
             n = np.array([-math.sin(h), math.cos(h)])
             p = np.array([x, y])
-            cw = Crosswalk(next(self.ids), poly, p - n * (edge_r + 0.3), p + n * (edge_l + 0.3), None,
-                           tuple(r for r in (forward, backward) if r is not None))
+            cw = Crosswalk(
+                next(self.ids),
+                poly,
+                p - n * (edge_r + 0.3),
+                p + n * (edge_l + 0.3),
+                None,
+                tuple(r for r in (forward, backward) if r is not None),
+            )
             net.crosswalks[cw.id] = cw
-        for end, arm, rb_in, rb_out in ((spec.a, spec.a_arm, backward, forward),
-                                        (spec.b, spec.b_arm, forward, backward)):
+        for end, arm, rb_in, rb_out in (
+            (spec.a, spec.a_arm, backward, forward),
+            (spec.b, spec.b_arm, forward, backward),
+        ):
             if arm is not None:
                 self.arms[(end, arm)] = {'road': index, 'in': rb_in, 'out': rb_out, 'half': half}
 
@@ -256,16 +318,26 @@ class _Builder:
             bounds.append(bid)
         for i in range(n_lanes):
             base = line.offset(-(i + 0.5) * w)
-            lane = Edge(next(self.ids), 'lane', rb.id, base, w, limit, lane_index=i,
-                        left_boundary=bounds[i], right_boundary=bounds[i + 1])
+            lane = Edge(
+                next(self.ids),
+                'lane',
+                rb.id,
+                base,
+                w,
+                limit,
+                lane_index=i,
+                left_boundary=bounds[i],
+                right_boundary=bounds[i + 1],
+            )
             lb, rbd = net.boundaries[bounds[i]].xy, net.boundaries[bounds[i + 1]].xy
             lane.polygon = shapely.make_valid(shapely.Polygon(np.vstack([lb, rbd[::-1]])))
             net.edges[lane.id] = lane
             rb.lanes.append(lane.id)
         for a, b in zip(rb.lanes, rb.lanes[1:]):
             net.edges[a].right, net.edges[b].left = b, a
-        rb.polygon = shapely.make_valid(shapely.Polygon(np.vstack([net.boundaries[bounds[0]].xy,
-                                                                   net.boundaries[bounds[-1]].xy[::-1]])))
+        rb.polygon = shapely.make_valid(
+            shapely.Polygon(np.vstack([net.boundaries[bounds[0]].xy, net.boundaries[bounds[-1]].xy[::-1]]))
+        )
         net.roadblocks[rb.id] = rb
         return rb.id
 
@@ -292,12 +364,17 @@ class _Builder:
             d, n = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
             lo, hi = box - CROSSWALK_DEPTH[1], box - CROSSWALK_DEPTH[0]
             half = info['half'] + 0.5
-            corners = [centre + d * lo + n * half, centre + d * hi + n * half, centre + d * hi - n * half,
-                       centre + d * lo - n * half]
+            corners = [
+                centre + d * lo + n * half,
+                centre + d * hi + n * half,
+                centre + d * hi - n * half,
+                centre + d * lo - n * half,
+            ]
             mid = centre + d * (lo + hi) / 2
             rbs = tuple(r for r in (info['in'], info['out']) if r is not None)
-            cw = Crosswalk(next(self.ids), shapely.Polygon(corners), mid - n * (half + 0.5),
-                           mid + n * (half + 0.5), iid, rbs)
+            cw = Crosswalk(
+                next(self.ids), shapely.Polygon(corners), mid - n * (half + 0.5), mid + n * (half + 0.5), iid, rbs
+            )
             net.crosswalks[cw.id] = cw
         # Connectors between every pair of arms (no U-turns), one light slot per arm.
         for slot, arm_in in enumerate(arms):
@@ -351,26 +428,40 @@ class _Builder:
 
     def _connectors(self, inter, rb_in, rb_out, pairs, turn, slot, stop_ids) -> None:
         net = self.net
-        group = Roadblock(next(self.ids), [], -1, from_roadblock=rb_in, to_roadblock=rb_out,
-                          intersection=inter.id)
+        group = Roadblock(next(self.ids), [], -1, from_roadblock=rb_in, to_roadblock=rb_out, intersection=inter.id)
         polys = []
         for lin, lout in pairs:
             a, b = net.edges[lin], net.edges[lout]
             p0, h0 = a.baseline.xy[-1], a.baseline.heading[-1]
             p3, h3 = b.baseline.xy[0], b.baseline.heading[0]
-            xy = _resample(_bezier(p0, np.array([math.cos(h0), math.sin(h0)]), p3,
-                                   -np.array([math.cos(h3), math.sin(h3)])), 0.5)
+            xy = _resample(
+                _bezier(p0, np.array([math.cos(h0), math.sin(h0)]), p3, -np.array([math.cos(h3), math.sin(h3)])), 0.5
+            )
             base = Polyline(xy)
             width = (a.width + b.width) / 2
             limit = min(a.speed_limit, b.speed_limit)
-            conn = Edge(next(self.ids), 'connector', group.id, base, width, limit, successors=[lout],
-                        predecessors=[lin], turn=turn, intersection=inter.id, signal_slot=slot,
-                        stop_line=stop_ids[lin])
+            conn = Edge(
+                next(self.ids),
+                'connector',
+                group.id,
+                base,
+                width,
+                limit,
+                successors=[lout],
+                predecessors=[lin],
+                turn=turn,
+                intersection=inter.id,
+                signal_slot=slot,
+                stop_line=stop_ids[lin],
+            )
             conn.left_boundary, conn.right_boundary = next(self.ids), next(self.ids)
             net.boundaries[conn.left_boundary] = base.offset(width / 2)
             net.boundaries[conn.right_boundary] = base.offset(-width / 2)
-            conn.polygon = shapely.make_valid(shapely.Polygon(np.vstack([
-                net.boundaries[conn.left_boundary].xy, net.boundaries[conn.right_boundary].xy[::-1]])))
+            conn.polygon = shapely.make_valid(
+                shapely.Polygon(
+                    np.vstack([net.boundaries[conn.left_boundary].xy, net.boundaries[conn.right_boundary].xy[::-1]])
+                )
+            )
             polys.append(conn.polygon)
             net.edges[conn.id] = conn
             a.successors.append(conn.id)

@@ -11,6 +11,7 @@ that anticipates curves and speed-limit changes (so lateral acceleration, yaw ra
 stay small), acceleration and jerk limits well inside nuPlan's comfort bounds, and a longer look-ahead at
 pedestrians. Its reference point is the rear axle, the agents' is the box centre.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -28,18 +29,19 @@ DT = 0.05
 @dataclass(slots=True)
 class Driver:
     """IDM parameters (Treiber's notation) and the limits of one driver."""
+
     a_max: float = 1.5
     b: float = 2.0
     headway: float = 1.5
     s0: float = 2.5
-    speed_factor: float = 1.0          # desired speed = factor x speed limit
+    speed_factor: float = 1.0  # desired speed = factor x speed limit
     brake_max: float = 6.0
-    jerk_max: float | None = None      # m/s^3, None = unlimited
-    lat_acc: float = 3.0               # desired-speed cap in curves: v <= sqrt(lat_acc / kappa)
+    jerk_max: float | None = None  # m/s^3, None = unlimited
+    lat_acc: float = 3.0  # desired-speed cap in curves: v <= sqrt(lat_acc / kappa)
     yaw_rate: float = 0.6
-    plan_decel: float = 1.5            # how early speed drops ahead of curves / lower limits
-    ped_horizon_s: float = 1.5         # how far ahead in time the driver looks at pedestrians
-    ped_margin: float = 0.8            # lateral clearance kept to pedestrians (m)
+    plan_decel: float = 1.5  # how early speed drops ahead of curves / lower limits
+    ped_horizon_s: float = 1.5  # how far ahead in time the driver looks at pedestrians
+    ped_margin: float = 0.8  # lateral clearance kept to pedestrians (m)
 
 
 @dataclass(slots=True, eq=False)
@@ -54,9 +56,9 @@ class Vehicle:
     category: str = 'vehicle'
     expert: bool = False
     parked: bool = False
-    lateral: float = 0.0                          # parked vehicles: offset from the path (left positive)
+    lateral: float = 0.0  # parked vehicles: offset from the path (left positive)
     virtual_stops: list[tuple[float, float, float]] = field(default_factory=list)  # (t0, t1, path s)
-    v0_schedule: list[tuple[float, float]] = field(default_factory=list)           # (t, desired speed)
+    v0_schedule: list[tuple[float, float]] = field(default_factory=list)  # (t, desired speed)
 
     @property
     def front(self) -> float:
@@ -71,6 +73,7 @@ class Vehicle:
 @dataclass(slots=True, eq=False)
 class Pedestrian:
     """A scripted walker: positions (F, 2), headings (F,), speeds (F,)."""
+
     xy: np.ndarray
     heading: np.ndarray
     speed: np.ndarray
@@ -86,16 +89,17 @@ class StaticObject:
     length: float
     width: float
     height: float
-    category: str                                  # traffic_cone | barrier | generic_object
+    category: str  # traffic_cone | barrier | generic_object
 
 
 @dataclass(slots=True)
 class Rollout:
     """Per-frame results: vehicles (N, F, ...) with their reference-point poses, speed and acceleration."""
-    pose: np.ndarray      # (N, F, 3)
-    speed: np.ndarray     # (N, F)
-    accel: np.ndarray     # (N, F)
-    s: np.ndarray         # (N, F)
+
+    pose: np.ndarray  # (N, F, 3)
+    speed: np.ndarray  # (N, F)
+    accel: np.ndarray  # (N, F)
+    s: np.ndarray  # (N, F)
 
 
 def speed_cap(net: Network, path: Path, driver: Driver, step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -111,20 +115,26 @@ def speed_cap(net: Network, path: Path, driver: Driver, step: float = 1.0) -> tu
     dkappa = np.abs(np.gradient(kappa, step))
     cap = np.minimum(limit * driver.speed_factor, np.sqrt(driver.lat_acc / np.maximum(kappa, 1e-6)))
     cap = np.minimum(cap, driver.yaw_rate / np.maximum(kappa, 1e-6))
-    cap = np.minimum(cap, np.sqrt(0.9 / np.maximum(dkappa, 1e-9)))       # bounds yaw acceleration
-    for i in range(len(s) - 2, -1, -1):                                    # brake ahead of slow stretches
+    cap = np.minimum(cap, np.sqrt(0.9 / np.maximum(dkappa, 1e-9)))  # bounds yaw acceleration
+    for i in range(len(s) - 2, -1, -1):  # brake ahead of slow stretches
         cap[i] = min(cap[i], np.sqrt(cap[i + 1] ** 2 + 2 * driver.plan_decel * step))
     return s, cap
 
 
-def simulate(net: Network, vehicles: list[Vehicle], pedestrians: list[Pedestrian], statics: list[StaticObject],
-             light_status: dict[tuple[int, int], np.ndarray], num_frames: int) -> Rollout:
+def simulate(
+    net: Network,
+    vehicles: list[Vehicle],
+    pedestrians: list[Pedestrian],
+    statics: list[StaticObject],
+    light_status: dict[tuple[int, int], np.ndarray],
+    num_frames: int,
+) -> Rollout:
     """Run all vehicles for ``num_frames`` frames; ``light_status[(intersection, slot)]`` is (F,) str."""
     n = len(vehicles)
     s = np.array([v.s for v in vehicles], dtype=float)
     vel = np.array([0.0 if v.parked else v.v for v in vehicles], dtype=float)
     acc = np.zeros(n)
-    caps = [speed_cap(net, v.path, v.driver)[1] for v in vehicles]     # on a 1 m grid
+    caps = [speed_cap(net, v.path, v.driver)[1] for v in vehicles]  # on a 1 m grid
     lights = [_lights_on_path(net, v.path) for v in vehicles]
     ped_tracks = [_project_pedestrians(v, pedestrians) for v in vehicles]
     blockers = [_project_statics(v, vehicles, statics) for v in vehicles]
@@ -163,7 +173,7 @@ def simulate(net: Network, vehicles: list[Vehicle], pedestrians: list[Pedestrian
             if vel[i] + a * DT < 0.0:
                 a = -vel[i] / DT
             acc[i] = a
-        s = s + vel * DT + 0.5 * acc * DT ** 2
+        s = s + vel * DT + 0.5 * acc * DT**2
         vel = np.maximum(vel + acc * DT, 0.0)
     pose = np.zeros((n, num_frames, 3))
     for i, veh in enumerate(vehicles):
@@ -273,7 +283,7 @@ def _stops(veh: Vehicle, s_i: float, v_i: float, t: float, k: int, lights, light
         if s_stop < front - 0.5 or s_stop > front + 150.0:
             continue
         status = light_status[(inter, slot)][k]
-        if status == 'red' or (status == 'yellow' and s_stop - front > v_i ** 2 / (2 * 3.0) + 1.0):
+        if status == 'red' or (status == 'yellow' and s_stop - front > v_i**2 / (2 * 3.0) + 1.0):
             yield s_stop - 0.5
     horizon = int(d.ped_horizon_s / DT)
     half = veh.width / 2 + d.ped_margin + 0.3
@@ -289,7 +299,7 @@ def _stops(veh: Vehicle, s_i: float, v_i: float, t: float, k: int, lights, light
         if s_b > front - 0.5:
             yield s_b - 0.5
     if veh.expert:
-        yield veh.path.length - 0.5          # the end of the ego's known path
+        yield veh.path.length - 0.5  # the end of the ego's known path
     for t0, t1, s_v in veh.virtual_stops:
         if t0 <= t < t1 and s_v > front - 0.5:
             yield s_v

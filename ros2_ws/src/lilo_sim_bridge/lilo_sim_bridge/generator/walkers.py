@@ -4,6 +4,7 @@ Speed changes are smooth (bounded acceleration); a hesitating walker stops for a
 the walk (typically the curb, or halfway across). Walkers are scripted: they do not react to the
 vehicles, which must yield to them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -16,11 +17,11 @@ from lilo_sim_bridge.generator.traffic import DT, Pedestrian
 
 @dataclass(slots=True)
 class Walk:
-    points: np.ndarray                  # (K, 2) waypoints
-    speed: float = 1.3                  # m/s preferred
-    start_s: float = 0.0                # initial arc length along the walk
-    start_time: float = 0.0             # standing until then
-    pauses: list[tuple[float, float]] = field(default_factory=list)   # (arc length, seconds)
+    points: np.ndarray  # (K, 2) waypoints
+    speed: float = 1.3  # m/s preferred
+    start_s: float = 0.0  # initial arc length along the walk
+    start_time: float = 0.0  # standing until then
+    pauses: list[tuple[float, float]] = field(default_factory=list)  # (arc length, seconds)
     accel: float = 0.8
 
 

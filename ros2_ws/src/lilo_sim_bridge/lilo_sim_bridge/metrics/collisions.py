@@ -5,15 +5,22 @@ classified by :mod:`lilo_common.collision`; a lateral one is at fault when the e
 connected lane objects at that step. Overlap is the oriented-box test of :func:`boxes_overlap` (shapely's
 ``intersects`` on two rectangles, touching included).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from lilo_common.collision import (MAX_AT_FAULT, at_fault_collision_score, boxes_overlap, classify_collisions,
-                                   collision_delta_v, collision_group, is_at_fault)
-
+from lilo_common.collision import (
+    MAX_AT_FAULT,
+    at_fault_collision_score,
+    boxes_overlap,
+    classify_collisions,
+    collision_delta_v,
+    collision_group,
+    is_at_fault,
+)
 from lilo_sim_bridge.metrics.context import MetricContext, MetricResult
 
 NAME = 'no_ego_at_fault_collisions'
@@ -47,23 +54,26 @@ def find_collisions(ctx: MetricContext) -> list[Collision]:
     in_common = ctx.in_common_route
     for i in np.unique(step[overlap]):
         obs = ctx.observations[i]
-        hits = [j for j in np.flatnonzero(overlap[offsets[i]:offsets[i + 1]]) if obs.track_tokens[j] not in collided]
+        hits = [j for j in np.flatnonzero(overlap[offsets[i] : offsets[i + 1]]) if obs.track_tokens[j] not in collided]
         if not hits:
             continue
         sub = obs.select(np.array(hits))
-        types = classify_collisions(ctx.rear_pose[i], ctx.speed[i], ctx.corners[i], sub.pose[:, :2], sub.speed,
-                                    sub.is_agent, sub.corners())
+        types = classify_collisions(
+            ctx.rear_pose[i], ctx.speed[i], ctx.corners[i], sub.pose[:, :2], sub.speed, sub.is_agent, sub.corners()
+        )
         dv = collision_delta_v(ctx.speed[i], ctx.rear_pose[i, 2], sub.speed, sub.pose[:, 2], sub.is_agent)
         fault = is_at_fault(types, in_common[i])
         for k in range(len(sub)):
             collided.add(sub.track_tokens[k])
-            out.append(Collision(int(i), sub.track_tokens[k], int(sub.types[k]), int(types[k]), float(dv[k]),
-                                 bool(fault[k])))
+            out.append(
+                Collision(int(i), sub.track_tokens[k], int(sub.types[k]), int(types[k]), float(dv[k]), bool(fault[k]))
+            )
     return out
 
 
-def no_ego_at_fault_collisions(ctx: MetricContext, collisions: list[Collision],
-                               max_at_fault: dict[str, int] = MAX_AT_FAULT) -> MetricResult:
+def no_ego_at_fault_collisions(
+    ctx: MetricContext, collisions: list[Collision], max_at_fault: dict[str, int] = MAX_AT_FAULT
+) -> MetricResult:
     counts = {g: 0 for g in max_at_fault}
     energies: dict[str, list[float]] = {g: [] for g in max_at_fault}
     for c in collisions:
@@ -71,8 +81,10 @@ def no_ego_at_fault_collisions(ctx: MetricContext, collisions: list[Collision],
             g = collision_group(c.agent_type)
             counts[g] += 1
             energies[g].append(c.delta_v)
-    stats = {'number_of_all_at_fault_collisions': sum(counts.values()),
-             **{f'number_of_at_fault_collisions_with_{g}': n for g, n in counts.items()},
-             **{f'max_collision_energy_with_{g}': max(e) for g, e in energies.items() if e},
-             'collision_types': [c.collision_type for c in collisions]}
+    stats = {
+        'number_of_all_at_fault_collisions': sum(counts.values()),
+        **{f'number_of_at_fault_collisions_with_{g}': n for g, n in counts.items()},
+        **{f'max_collision_energy_with_{g}': max(e) for g, e in energies.items() if e},
+        'collision_types': [c.collision_type for c in collisions],
+    }
     return MetricResult(NAME, at_fault_collision_score(counts, max_at_fault), stats)

@@ -1,10 +1,10 @@
 """``ego_is_comfortable`` (weight 2): the six within-bound metrics of :mod:`lilo_common.comfort`."""
+
 from __future__ import annotations
 
 import numpy as np
 
 from lilo_common.comfort import DEVKIT_BOUNDS, DEVKIT_FILTER, SIGNALS, comfort_signals, within_bounds
-
 from lilo_sim_bridge.metrics.context import MetricContext, MetricResult
 
 NAME = 'ego_is_comfortable'

@@ -1,4 +1,5 @@
 """Shared, computed-once inputs of the CLS-NR metrics for one history (ego arrays, footprints, routes)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -7,30 +8,40 @@ from functools import cached_property
 import numpy as np
 
 from lilo_common.geometry import box_corners, translate_along_heading
-from lilo_common.state import EgoState, StateIndex as S
+from lilo_common.state import EgoState
+from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
-
 from lilo_sim_bridge.metrics.route import RouteMap, in_common_or_connected
 
 
 @dataclass(frozen=True)
 class MetricResult:
     """One metric: its score (None for the unscored bookkeeping ones) and named statistics."""
+
     name: str
     score: float | None
     statistics: dict = field(default_factory=dict)
 
 
 def states_to_array(states: list[EgoState]) -> tuple[np.ndarray, np.ndarray]:
-    return (np.array([s.time_us for s in states], dtype=np.int64),
-            np.stack([s.to_array() for s in states]) if states else np.zeros((0, S.size())))
+    return (
+        np.array([s.time_us for s in states], dtype=np.int64),
+        np.stack([s.to_array() for s in states]) if states else np.zeros((0, S.size())),
+    )
 
 
 class MetricContext:
     """Ego arrays of a history plus the lazily computed route bookkeeping (``ego_lane_change``)."""
 
-    def __init__(self, time_us, ego_states, observations, map_api, expert_states: np.ndarray,
-                 vehicle: VehicleParameters = PACIFICA):
+    def __init__(
+        self,
+        time_us,
+        ego_states,
+        observations,
+        map_api,
+        expert_states: np.ndarray,
+        vehicle: VehicleParameters = PACIFICA,
+    ):
         self.time_us = np.asarray(time_us, dtype=np.int64)
         self.states = np.asarray(ego_states, dtype=float)
         self.observations = observations
@@ -54,8 +65,9 @@ class MetricContext:
         return np.hypot(self.states[:, S.VELOCITY_X], self.states[:, S.VELOCITY_Y])
 
     def _centers(self, states: np.ndarray) -> np.ndarray:
-        cx, cy = translate_along_heading(states[:, S.X], states[:, S.Y], states[:, S.HEADING],
-                                         self.vehicle.rear_axle_to_center)
+        cx, cy = translate_along_heading(
+            states[:, S.X], states[:, S.Y], states[:, S.HEADING], self.vehicle.rear_axle_to_center
+        )
         return np.stack([cx, cy, states[:, S.HEADING]], -1)
 
     @cached_property

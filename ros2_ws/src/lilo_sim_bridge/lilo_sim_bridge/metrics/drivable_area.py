@@ -4,6 +4,7 @@ A footprint corner is outside when no lane/connector holds it and it is not in t
 An outside corner is "far" unless it is within 0.3 m of the polygons of the ego centre's lane objects, and,
 failing that, when its distance to the nearest drivable-area polygon is >= 0.3 m (or there is none).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,6 +37,8 @@ def drivable_area_compliance(ctx: MetricContext, max_violation: float = MAX_VIOL
                 far = True
                 break
     corners_ok = ~outside.any(axis=1)
-    return MetricResult(NAME, 0.0 if far else 1.0,
-                        {'corners_in_drivable_area': bool(corners_ok.all()),
-                         'steps_with_corner_outside': int((~corners_ok).sum())})
+    return MetricResult(
+        NAME,
+        0.0 if far else 1.0,
+        {'corners_in_drivable_area': bool(corners_ok.all()), 'steps_with_corner_outside': int((~corners_ok).sum())},
+    )

@@ -5,6 +5,7 @@ the same (0 on the first step of an object, with no object, and — a devkit qui
 exactly 0). The movement over the last n+1 samples (n = 1 s / mean dt) is summed; the worst (most negative)
 window decides: |min| < 2 m -> 1, < 6 m -> 0.5, else 0.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,9 +44,12 @@ def progress_along_baselines(ctx: MetricContext) -> np.ndarray:
     return progress
 
 
-def driving_direction_compliance(ctx: MetricContext, compliance: float = COMPLIANCE_THRESHOLD_M,
-                                 violation: float = VIOLATION_THRESHOLD_M,
-                                 horizon_s: float = TIME_HORIZON_S) -> MetricResult:
+def driving_direction_compliance(
+    ctx: MetricContext,
+    compliance: float = COMPLIANCE_THRESHOLD_M,
+    violation: float = VIOLATION_THRESHOLD_M,
+    horizon_s: float = TIME_HORIZON_S,
+) -> MetricResult:
     progress = progress_along_baselines(ctx)
     n = int(horizon_s * 1e6 / np.mean(np.diff(ctx.time_us)))
     c = np.concatenate([[0.0], np.cumsum(progress)])

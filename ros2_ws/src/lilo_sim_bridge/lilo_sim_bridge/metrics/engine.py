@@ -1,4 +1,5 @@
 """Computes every CLS-NR metric of one simulation history, in the devkit's dependency order."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,16 +14,22 @@ from lilo_sim_bridge.metrics.progress import ego_is_making_progress, ego_progres
 from lilo_sim_bridge.metrics.speed_limit import speed_limit_compliance
 from lilo_sim_bridge.metrics.ttc import time_to_collision_within_bound
 
-METRIC_NAMES = ('no_ego_at_fault_collisions', 'drivable_area_compliance', 'ego_is_making_progress',
-                'driving_direction_compliance', 'ego_progress_along_expert_route',
-                'time_to_collision_within_bound', 'speed_limit_compliance', 'ego_is_comfortable')
+METRIC_NAMES = (
+    'no_ego_at_fault_collisions',
+    'drivable_area_compliance',
+    'ego_is_making_progress',
+    'driving_direction_compliance',
+    'ego_progress_along_expert_route',
+    'time_to_collision_within_bound',
+    'speed_limit_compliance',
+    'ego_is_comfortable',
+)
 
 
 def context_for(history, scenario) -> MetricContext:
     _, expert = states_to_array(scenario.expert_trajectory)
     map_api = history.map_api if history.map_api is not None else scenario.map_api
-    return MetricContext(history.time_us, history.ego_states, history.observations, map_api, expert,
-                         history.vehicle)
+    return MetricContext(history.time_us, history.ego_states, history.observations, map_api, expert, history.vehicle)
 
 
 def compute_metrics(history, scenario) -> dict:

@@ -8,6 +8,7 @@ and the progress adds the rest of the old baseline, the offset into the new one 
 (0 when the pose lies in none). Ratio = 0 if the ego total < −2 m, else min(1, max(ego, 2) / max(expert, 2));
 1 when the expert has no route at all.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -33,7 +34,7 @@ def per_frame_progress(chain: list[RouteBlock], xy: np.ndarray) -> np.ndarray:
     (one vectorised call per roadblock); the frame loop then only follows the devkit's bookkeeping.
     """
     inside = np.stack([shapely.contains_xy(b.polygon, xy[:, 0], xy[:, 1]) for b in chain])  # (blocks, N)
-    proj = np.stack([b.baseline.project(xy)[0] for b in chain])                               # (blocks, N)
+    proj = np.stack([b.baseline.project(xy)[0] for b in chain])  # (blocks, N)
     cur = 0
     prev_dist = float(proj[cur, 0])
     progress = [0.0]
@@ -60,8 +61,7 @@ def per_frame_progress(chain: list[RouteBlock], xy: np.ndarray) -> np.ndarray:
             start_point = chain[skipped].baseline.xy[-1] if skipped is not None else chain[cur].baseline.xy[-1]
             skipped = nxt
             nxt += 1
-            skipped_progress += (_proj(chain[skipped], chain[nxt].baseline.xy[0])
-                                 - _proj(chain[skipped], start_point))
+            skipped_progress += _proj(chain[skipped], chain[nxt].baseline.xy[0]) - _proj(chain[skipped], start_point)
         progress.append(float(total))
     return np.asarray(progress)
 
@@ -72,8 +72,7 @@ def progress_ratio(ego_total: float, expert_total: float, threshold: float = SCO
     return float(min(1.0, max(ego_total, threshold) / max(expert_total, threshold)))
 
 
-def ego_progress_along_expert_route(ctx: MetricContext,
-                                    threshold: float = SCORE_PROGRESS_THRESHOLD_M) -> MetricResult:
+def ego_progress_along_expert_route(ctx: MetricContext, threshold: float = SCORE_PROGRESS_THRESHOLD_M) -> MetricResult:
     expert_xy = ctx.expert_center[:, :2]
     simplified = simplified_route(ctx.route_map.driven_route(expert_xy))
     if not simplified:
@@ -82,8 +81,15 @@ def ego_progress_along_expert_route(ctx: MetricContext,
     ego_total = float(np.sum(per_frame_progress(chain, ctx.center[:, :2])))
     expert_total = float(np.sum(per_frame_progress(chain, expert_xy)))
     ratio = progress_ratio(ego_total, expert_total, threshold)
-    return MetricResult(NAME, ratio, {'expert_total_progress_along_route': expert_total,
-                                      'ego_total_progress_along_route': ego_total, 'ratio': ratio})
+    return MetricResult(
+        NAME,
+        ratio,
+        {
+            'expert_total_progress_along_route': expert_total,
+            'ego_total_progress_along_route': ego_total,
+            'ratio': ratio,
+        },
+    )
 
 
 def ego_is_making_progress(progress: MetricResult, min_ratio: float = MIN_PROGRESS_RATIO) -> MetricResult:

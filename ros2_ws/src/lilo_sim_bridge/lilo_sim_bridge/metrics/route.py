@@ -12,6 +12,7 @@ What the metrics need from here:
   ``set()`` when every corner is off the lane graph and None when the corners disagree;
 - ``simplified_route`` and ``roadblock_chain``: the expert route as unique consecutive roadblocks.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -82,8 +83,11 @@ class RouteMap:
                         keep_previous = bool(in_intersection[i])
                     if keep_previous:
                         pt = shapely.Point(point)
-                        close = [e for e in route[-1]
-                                 if shapely.distance(self.edge(e).polygon, pt) < PROXIMAL_CONNECTOR_DISTANCE]
+                        close = [
+                            e
+                            for e in route[-1]
+                            if shapely.distance(self.edge(e).polygon, pt) < PROXIMAL_CONNECTOR_DISTANCE
+                        ]
                         if close:
                             current = close
             route.append(current)
@@ -193,6 +197,7 @@ def simplified_route(route: list[list[str]]) -> list[list[str]]:
 @dataclass(frozen=True)
 class RouteBlock:
     """One link of the devkit's RouteRoadBlockLinkedList: a roadblock (or connector) and a baseline."""
+
     roadblock_id: str
     polygon: shapely.Geometry
     baseline: Polyline

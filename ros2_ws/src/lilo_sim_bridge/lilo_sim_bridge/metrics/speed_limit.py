@@ -6,6 +6,7 @@ missing or 0. Over-speed = max(0, |v_rear| − limit). Score = 1 without violati
 max(0, 1 − Σ over-speed · dt / (2.23 · T)). Statistics as the devkit's violation windows: COUNT, MAX/MIN of
 each window's extremum, MEAN weighted by window duration.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,7 +45,7 @@ def overspeed(ctx: MetricContext) -> np.ndarray:
 
 def violation_statistics(time_us: np.ndarray, depths: np.ndarray) -> dict:
     """The devkit's violation windows over a time series of over-speed values."""
-    windows = []     # (start, end, depths)
+    windows = []  # (start, end, depths)
     start = None
     for i, d in enumerate(depths):
         if d > 0:
@@ -61,8 +62,12 @@ def violation_statistics(time_us: np.ndarray, depths: np.ndarray) -> dict:
     durations = np.array([float(w[1] - w[0]) for w in windows])
     means = np.array([float(np.mean(w[2])) for w in windows])
     mean = float(np.sum(means * durations) / durations.sum()) if durations.sum() > 0 else float(np.mean(means))
-    return {'number_of_violations': len(windows), 'max_violation': max(extrema),
-            'min_violation': min(extrema), 'mean_violation': mean}
+    return {
+        'number_of_violations': len(windows),
+        'max_violation': max(extrema),
+        'min_violation': min(extrema),
+        'mean_violation': mean,
+    }
 
 
 def speed_limit_score(time_us: np.ndarray, depths: np.ndarray, max_overspeed: float = MAX_OVERSPEED_MPS) -> float:

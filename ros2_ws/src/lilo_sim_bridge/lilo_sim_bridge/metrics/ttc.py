@@ -10,13 +10,13 @@ Per step (the devkit's ``compute_time_to_collision``):
   (static objects do not move); the first overlap gives TTC = t.
 Score 1 when TTC > 0.95 s at every step (strict), else 0. Vectorised over (time offsets x tracks).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from lilo_common.collision import boxes_overlap, is_ahead, is_behind
 from lilo_common.geometry import box_corners
-
 from lilo_sim_bridge.metrics.collisions import Collision
 from lilo_sim_bridge.metrics.context import MetricContext, MetricResult
 
@@ -27,8 +27,13 @@ LEAST_MIN_TTC_S = 0.95
 STOPPED_SPEED = 5e-3
 
 
-def time_to_collision(ctx: MetricContext, collisions: list[Collision], time_step: float = TIME_STEP_S,
-                      horizon: float = TIME_HORIZON_S, stopped_speed: float = STOPPED_SPEED) -> np.ndarray:
+def time_to_collision(
+    ctx: MetricContext,
+    collisions: list[Collision],
+    time_step: float = TIME_STEP_S,
+    horizon: float = TIME_HORIZON_S,
+    stopped_speed: float = STOPPED_SPEED,
+) -> np.ndarray:
     """(N,) TTC per history step (inf where none is found).
 
     Vectorised over every (step, track) pair of the history at once: the observations are flattened, the
@@ -58,38 +63,48 @@ def time_to_collision(ctx: MetricContext, collisions: list[Collision], time_step
     relaxed = ~ctx.in_common_route | ctx.in_intersection
     ahead = is_ahead(ctx.rear_pose[step], pose[:, :2])
     not_behind = ~is_behind(ctx.rear_pose[step], pose[:, :2])
-    keep = (~collided & ~at_fault[step] & (ctx.speed[step] > stopped_speed)
-            & (ahead | (relaxed[step] & not_behind)))
+    keep = ~collided & ~at_fault[step] & (ctx.speed[step] > stopped_speed) & (ahead | (relaxed[step] & not_behind))
     if not keep.any():
         return ttc
     step, pose, size, speed = step[keep], pose[keep], size[keep], speed[keep]
     offsets = np.arange(time_step, horizon, time_step)
-    k = offsets / time_step                                     # 1, 2, ... as the devkit accumulates
+    k = offsets / time_step  # 1, 2, ... as the devkit accumulates
     n_steps = horizon / time_step
     heading = ctx.center[:, 2]
-    e_d = np.stack([np.cos(heading), np.sin(heading)], -1) * (ctx.speed * time_step)[:, None]      # (N, 2)
-    e_long = box_corners(ctx.center[:, 0] + n_steps / 2 * e_d[:, 0], ctx.center[:, 1] + n_steps / 2 * e_d[:, 1],
-                         heading, ctx.vehicle.length + np.hypot(e_d[:, 0], e_d[:, 1]) * n_steps, ctx.vehicle.width)
-    t_d = np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], -1) * (speed * time_step)[:, None]     # (P, 2)
-    t_long = box_corners(pose[:, 0] + n_steps / 2 * t_d[:, 0], pose[:, 1] + n_steps / 2 * t_d[:, 1], pose[:, 2],
-                         size[:, 0] + np.hypot(t_d[:, 0], t_d[:, 1]) * n_steps, size[:, 1])
+    e_d = np.stack([np.cos(heading), np.sin(heading)], -1) * (ctx.speed * time_step)[:, None]  # (N, 2)
+    e_long = box_corners(
+        ctx.center[:, 0] + n_steps / 2 * e_d[:, 0],
+        ctx.center[:, 1] + n_steps / 2 * e_d[:, 1],
+        heading,
+        ctx.vehicle.length + np.hypot(e_d[:, 0], e_d[:, 1]) * n_steps,
+        ctx.vehicle.width,
+    )
+    t_d = np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], -1) * (speed * time_step)[:, None]  # (P, 2)
+    t_long = box_corners(
+        pose[:, 0] + n_steps / 2 * t_d[:, 0],
+        pose[:, 1] + n_steps / 2 * t_d[:, 1],
+        pose[:, 2],
+        size[:, 0] + np.hypot(t_d[:, 0], t_d[:, 1]) * n_steps,
+        size[:, 1],
+    )
     relevant = boxes_overlap(e_long[step], t_long)
     if not relevant.any():
         return ttc
     step, pose, size, t_d = step[relevant], pose[relevant], size[relevant], t_d[relevant]
-    tr_c = box_corners(pose[:, 0], pose[:, 1], pose[:, 2], size[:, 0], size[:, 1])                  # (R, 4, 2)
-    shift = k[None, :, None, None]                                                                  # (1, K, 1, 1)
-    ego_moved = ctx.corners[step][:, None] + shift * e_d[step][:, None, None, :]                   # (R, K, 4, 2)
+    tr_c = box_corners(pose[:, 0], pose[:, 1], pose[:, 2], size[:, 0], size[:, 1])  # (R, 4, 2)
+    shift = k[None, :, None, None]  # (1, K, 1, 1)
+    ego_moved = ctx.corners[step][:, None] + shift * e_d[step][:, None, None, :]  # (R, K, 4, 2)
     tr_moved = tr_c[:, None] + shift * t_d[:, None, None, :]
-    hit = boxes_overlap(ego_moved, tr_moved)                                                        # (R, K)
+    hit = boxes_overlap(ego_moved, tr_moved)  # (R, K)
     first = np.where(hit.any(axis=1), offsets[np.argmax(hit, axis=1)], np.inf)
     per_step = np.full(n, np.inf)
     np.minimum.at(per_step, step, first)
     return np.where(at_fault, 0.0, per_step)
 
 
-def time_to_collision_within_bound(ctx: MetricContext, collisions: list[Collision],
-                                   least_min_ttc: float = LEAST_MIN_TTC_S, **kwargs) -> MetricResult:
+def time_to_collision_within_bound(
+    ctx: MetricContext, collisions: list[Collision], least_min_ttc: float = LEAST_MIN_TTC_S, **kwargs
+) -> MetricResult:
     ttc = time_to_collision(ctx, collisions, **kwargs)
     ok = bool(np.all(ttc > least_min_ttc))
     return MetricResult(NAME, 1.0 if ok else 0.0, {'min_time_to_collision': float(np.min(ttc))})
