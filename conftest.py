@@ -11,7 +11,7 @@ import pytest
 
 @pytest.fixture(scope='session')
 def small_dataset(tmp_path_factory):
-    from lilo_sim_bridge.generator.generate import generate_split
+    from lilo_scenarios.generate import generate_split
 
     root = tmp_path_factory.mktemp('small_dataset')
     generate_split('val14', root, per_type=1, seed=0, workers=1)

@@ -13,8 +13,8 @@ import os
 import tempfile
 import time
 
-from lilo_sim_bridge.generator.generate import generate_split
-from lilo_sim_bridge.generator.situations import SCENARIO_TYPES
+from lilo_scenarios.generate import generate_split
+from lilo_scenarios.situations import SCENARIO_TYPES
 
 
 def main(argv=None) -> int:

@@ -21,18 +21,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--scenarios', type=int, default=3)
     args = parser.parse_args(argv)
 
+    from lilo_bringup.graph_runner import build_graph, run_graph
+    from lilo_bringup.regression_bags import seeded_checkpoint
     from lilo_common.dataset import load_split, maps_root
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_planner.pdm.planner import PDMClosedPlanner
-    from lilo_sim_bridge.graph_runner import build_graph, run_graph
     from lilo_sim_bridge.metrics import compute_metrics
-    from lilo_sim_bridge.regression_bags import seeded_checkpoint
     from lilo_sim_bridge.simulation import run_simulation
 
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else Path(tmp) / 'data'
         if args.data is None:
-            from lilo_sim_bridge.generator.generate import generate_split
+            from lilo_scenarios.generate import generate_split
 
             generate_split(args.split, data, per_type=1, seed=0, workers=1)
         refs = load_split(data, args.split)[: args.scenarios]

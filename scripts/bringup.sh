@@ -7,7 +7,7 @@
 # With ROS 2 Jazzy sourced (rclpy importable, `ros2` on PATH, the workspace built and sourced) every node
 # runs in its own process: `ros2 run <pkg> <exe> --ros-args --params-file <share>/<pkg>/config/<exe>.param.yaml`,
 # and --record runs `ros2 bag record -s mcap`. Otherwise (or with --inprocess) the same graph runs in one
-# process on the lockstep host (python -m lilo_sim_bridge.graph_runner). Each scenario's score is printed
+# process on the lockstep host (python -m lilo_bringup.graph_runner). Each scenario's score is printed
 # as it finishes. Ctrl-C stops every node; a node that exits early is reported by name.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -47,7 +47,7 @@ if [[ $MODE == inprocess ]]; then
   [[ ${#TYPES[@]} -gt 0 ]] && args+=(--types "${TYPES[@]}")
   [[ ${#WITHOUT[@]} -gt 0 ]] && args+=(--without "${WITHOUT[@]}")
   echo "bringup: lockstep host (one process): sim_bridge + perception + encoder + planner" >&2
-  exec "$PY" -m lilo_sim_bridge.graph_runner "${args[@]}"
+  exec "$PY" -m lilo_bringup.graph_runner "${args[@]}"
 fi
 
 # --- ROS mode: one process per node --------------------------------------------------------------------

@@ -7,10 +7,10 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from lilo_bringup.graph_runner import build_graph, run_graph
+from lilo_bringup.regression_bags import seeded_checkpoint
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import CLOCK_QOS, LATCHED, STREAM
-from lilo_sim_bridge.graph_runner import build_graph, run_graph
-from lilo_sim_bridge.regression_bags import seeded_checkpoint
 
 DOC = Path(__file__).resolve().parents[1] / 'docs' / 'interfaces.md'
 

@@ -160,12 +160,12 @@ def test_frames_that_overtake_their_route_are_kept():
 def test_perception_node_matches_offline_tensors_at_the_first_iteration(small_dataset):
     # At iteration 0 the simulated ego is still the logged one, so the node must give exactly the tensors
     # the offline feature extraction (encoder training) computes from the scenario.
+    from lilo_bringup.graph_runner import build_graph, run_graph
     from lilo_common.dataset import load_split, maps_root
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_perception.config import load_config
     from lilo_perception.perception_node import data_to_scene
     from lilo_perception.scene_tensors import ARRAY_KEYS, scenario_tensors
-    from lilo_sim_bridge.graph_runner import build_graph, run_graph
 
     graph = build_graph(
         small_dataset,

@@ -1,5 +1,5 @@
 """Rosbag-replay regression: each node under test gets the recorded inputs and must reproduce the recorded
-outputs within the stated tolerances. The bags are in tests/bags (see lilo_sim_bridge/regression_bags.py);
+outputs within the stated tolerances. The bags are in tests/bags (see lilo_bringup/regression_bags.py);
 re-record them with scripts/record_regression_bags.sh after an intended behavior change.
 
 Tolerances: trajectories 1e-6 (m, rad, m/s; the planner is deterministic, this only absorbs BLAS
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lilo_bringup.regression_bags import BAGS_DIR, SCENARIO_TYPES, bag_name, seeded_checkpoint
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_common.runtime.replay import read_bag, replay
-from lilo_sim_bridge.regression_bags import BAGS_DIR, SCENARIO_TYPES, bag_name, seeded_checkpoint
 
 TRAJECTORY_ATOL = 1e-6
 TENSOR_ATOL = 1e-5

@@ -18,7 +18,7 @@ setup(
     zip_safe=True,
     maintainer='LiloDriver maintainers',
     maintainer_email='maintainers@lilodriver.org',
-    description='nuPlan-style closed-loop simulator, CLS-NR metrics, evaluation runner, synthetic benchmark generator; sim-bridge node.',
+    description='nuPlan-style closed-loop simulator, CLS-NR metrics, evaluation runner; sim-bridge node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
@@ -26,7 +26,6 @@ setup(
             'sim_bridge_node = lilo_sim_bridge.sim_bridge_node:main',
         ],
         'lilo.commands': [
-            'data = lilo_sim_bridge.cli.data_cmd:register',
             'eval = lilo_sim_bridge.cli.eval_cmd:register',
         ],
     },

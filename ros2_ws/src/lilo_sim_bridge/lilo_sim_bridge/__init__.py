@@ -1,1 +1,1 @@
-"""nuPlan-style closed-loop simulator, CLS-NR metrics, evaluation runner, synthetic benchmark generator; sim-bridge node."""
+"""nuPlan-style closed-loop simulator, CLS-NR metrics, evaluation runner and evaluation runner; sim-bridge node."""

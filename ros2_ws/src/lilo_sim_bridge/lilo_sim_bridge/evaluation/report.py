@@ -54,14 +54,11 @@ def type_chart(summary: dict, path: Path) -> None:
 
 
 def _generator_renderer():
-    for name in ('lilo_sim_bridge.generator.render', 'lilo_sim_bridge.generator'):
-        try:
-            fn = getattr(importlib.import_module(name), 'render_scenario', None)
-        except ImportError:
-            fn = None
-        if fn is not None:
-            return fn
-    return None
+    """The scene renderer of lilo_scenarios, which a vehicle install does not carry (then: paths only)."""
+    try:
+        return importlib.import_module('lilo_scenarios.render').render_scenario
+    except ImportError:
+        return None
 
 
 def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:

@@ -12,6 +12,7 @@ import logging
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from importlib.metadata import entry_points
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 
@@ -22,6 +23,17 @@ from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
 from lilo_sim_bridge.evaluation.results import SUMMARY, build_summary, load_finished, scenario_path, write_json_atomic
 
 PATH_DECIMALS = 2
+
+
+def graph_runner():
+    """The graph runner module of lilo_bringup, found through the ``lilo.graph`` entry point.
+
+    lilo_bringup sits above every package (it wires the nodes), so this package never imports it by name.
+    """
+    found = entry_points(group='lilo.graph', name='runner')
+    if not found:
+        raise ConfigError('--graph needs the lilo_bringup package (pip install -e ros2_ws/src/lilo_bringup)')
+    return next(iter(found)).load()
 
 
 def scenario_task(planner: str, ref: ScenarioRef, maps_root, graph: bool = False) -> dict:
@@ -69,9 +81,9 @@ def _run_task(task: dict) -> dict:
         )
         scenario = load_scenario(ref, task['maps_root'])
         if task.get('graph'):
-            from lilo_sim_bridge.graph_runner import simulate_through_graph
-
-            history = simulate_through_graph(task['db_path'], task['token'], task['maps_root'], task['planner'])
+            history = graph_runner().simulate_through_graph(
+                task['db_path'], task['token'], task['maps_root'], task['planner']
+            )
         else:
             history = run_simulation(scenario, build_planner(task['planner'], scenario))
         t1 = time.perf_counter()
@@ -164,16 +176,14 @@ def evaluate(
     ``out/summary.json``; ``resume`` reuses finished results found there. ``workers``: local processes
     (default: CPU count; 1 = in this process); ``use_ray``: run the same tasks on Ray at ``ray_address``
     (None or 'local' = a local 2-CPU cluster); ``graph``: drive each scenario through the node graph on the
-    lockstep host (:mod:`lilo_sim_bridge.graph_runner`) instead of calling the planner directly.
+    lockstep host (lilo_bringup's graph runner, see :func:`graph_runner`) instead of calling the planner directly.
     """
     from lilo_sim_bridge.planner_registry import PLANNERS
 
     if planner_name not in PLANNERS:
         raise ConfigError(f'unknown planner {planner_name!r}; available: {", ".join(sorted(PLANNERS))}')
     if graph:
-        from lilo_sim_bridge.graph_runner import graph_planner
-
-        graph_planner(planner_name)
+        graph_runner().graph_planner(planner_name)
     out = Path(out) if out is not None else None
     refs = sorted(refs, key=lambda r: r.token)
     results: dict[str, dict] = {}

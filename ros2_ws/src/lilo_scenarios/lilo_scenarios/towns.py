@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from lilo_common.geometry import Polyline, normalize_angle
-from lilo_sim_bridge.generator.network import (
+from lilo_scenarios.network import (
     Crosswalk,
     Edge,
     Intersection,

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lilo_common.geometry import Polyline
-from lilo_sim_bridge.generator.traffic import DT, Pedestrian
+from lilo_scenarios.traffic import DT, Pedestrian
 
 
 @dataclass(slots=True)

@@ -6,7 +6,7 @@ import numpy as np
 
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.nuplan_db.scenario_builder import load_scenario
-from lilo_sim_bridge.generator.render import render_scenario
+from lilo_scenarios.render import render_scenario
 
 
 def test_render_with_and_without_a_planner_path(small_dataset, tmp_path):

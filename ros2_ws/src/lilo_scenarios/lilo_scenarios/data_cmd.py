@@ -18,7 +18,7 @@ from lilo_common.errors import DataError
 
 
 def register(subparsers) -> None:
-    from lilo_sim_bridge.generator.generate import SPLITS
+    from lilo_scenarios.generate import SPLITS
 
     p = subparsers.add_parser('data', help='generate, inspect and render the synthetic nuPlan-format benchmark')
     sub = p.add_subparsers(dest='data_command', metavar='ACTION', required=True)
@@ -51,7 +51,7 @@ def register(subparsers) -> None:
 
 
 def _generate(args) -> int:
-    from lilo_sim_bridge.generator.generate import generate_split
+    from lilo_scenarios.generate import generate_split
 
     if args.out.exists() and not args.out.is_dir():
         raise DataError(f'{args.out}: exists and is not a folder')
@@ -110,7 +110,7 @@ def find_scenario(data_dir, token: str):
 
 def _render(args) -> int:
     from lilo_common.nuplan_db.scenario_builder import load_scenario
-    from lilo_sim_bridge.generator.render import render_scenario
+    from lilo_scenarios.render import render_scenario
 
     if args.out.suffix.lower() != '.png':
         raise DataError(f'{args.out}: the output must be a .png file')

@@ -16,8 +16,8 @@ from lilo_common.comfort import is_comfortable
 from lilo_common.geometry import box_polygons
 from lilo_common.state import StateIndex
 from lilo_common.vehicle import PACIFICA
-from lilo_sim_bridge.generator.situations import Situation
-from lilo_sim_bridge.generator.traffic import Rollout
+from lilo_scenarios.situations import Situation
+from lilo_scenarios.traffic import Rollout
 
 #: Frames the scenario loader reads: 2 s of history before iteration 0 (frame 50), then 15 s, at 10 Hz.
 SCENARIO_FRAMES = slice(10, 351, 2)

@@ -20,11 +20,11 @@ from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
 from lilo_common.nuplan_db.log_data import LogData
 from lilo_common.nuplan_db.writer import write_log
-from lilo_sim_bridge.generator.log_builder import build_log, ego_columns, simulate_situation
-from lilo_sim_bridge.generator.map_export import network_to_map
-from lilo_sim_bridge.generator.quality import expert_problems
-from lilo_sim_bridge.generator.situations import SCENARIO_TYPES, build_situation
-from lilo_sim_bridge.generator.towns import TOWNS, build_town
+from lilo_scenarios.log_builder import build_log, ego_columns, simulate_situation
+from lilo_scenarios.map_export import network_to_map
+from lilo_scenarios.quality import expert_problems
+from lilo_scenarios.situations import SCENARIO_TYPES, build_situation
+from lilo_scenarios.towns import TOWNS, build_town
 
 #: Split name -> (seed-stream id, hard variant, default scenarios per type).
 SPLITS = {'train': (0, False, 100), 'val14': (1, False, 20), 'test14-hard': (2, True, 20)}

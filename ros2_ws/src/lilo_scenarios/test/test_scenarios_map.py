@@ -11,10 +11,10 @@ import shapely
 from lilo_common.dataset import load_split, maps_root, split_db_paths
 from lilo_common.maps.map_api import get_map_api
 from lilo_common.nuplan_db.scenario_builder import load_scenario
-from lilo_sim_bridge.generator.generate import generate_split, scenario_rng
-from lilo_sim_bridge.generator.log_builder import BOX_RANGE_M
-from lilo_sim_bridge.generator.map_export import network_to_map
-from lilo_sim_bridge.generator.towns import TOWNS, build_town
+from lilo_scenarios.generate import generate_split, scenario_rng
+from lilo_scenarios.log_builder import BOX_RANGE_M
+from lilo_scenarios.map_export import network_to_map
+from lilo_scenarios.towns import TOWNS, build_town
 
 
 @pytest.fixture(scope='module', params=sorted(TOWNS))

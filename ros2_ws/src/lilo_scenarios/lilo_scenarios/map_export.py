@@ -7,7 +7,7 @@ import itertools
 import shapely
 
 from lilo_common.maps.map_data import STOP_PED_CROSSING, STOP_TRAFFIC_LIGHT, Feature, MapData
-from lilo_sim_bridge.generator.network import Network
+from lilo_scenarios.network import Network
 
 #: Fids of features that have no network object of their own (baseline paths, connector polygons).
 _EXTRA_FID_BASE = 1_000_000
@@ -127,7 +127,7 @@ def network_to_map(net: Network) -> MapData:
         layers['road_segments'].append(Feature(str(next(extra)), road.segment, {}))
     meta = {
         'projectedCoordSystem': f'EPSG:{net.epsg}',
-        'generator': 'lilo_sim_bridge.generator',
+        'generator': 'lilo_scenarios',
         'version': net.version,
     }
     return MapData(net.name, net.version, layers, meta)

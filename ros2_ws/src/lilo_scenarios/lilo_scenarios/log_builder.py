@@ -15,8 +15,8 @@ import numpy as np
 
 from lilo_common.nuplan_db.log_data import BOX_COLUMNS, LogData, ScenarioTag, Scene, Track
 from lilo_common.nuplan_db.writer import make_tokens
-from lilo_sim_bridge.generator.situations import ANCHOR_FRAME, NUM_FRAMES, Situation
-from lilo_sim_bridge.generator.traffic import DT, Rollout, simulate
+from lilo_scenarios.situations import ANCHOR_FRAME, NUM_FRAMES, Situation
+from lilo_scenarios.traffic import DT, Rollout, simulate
 
 BOX_RANGE_M = 110.0
 #: Scene boundaries (first frames); the anchor (frame 110) lies in scene 2, the only valid one.

@@ -12,8 +12,8 @@ import pytest
 from lilo_common.cli import main as lilo_main
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.nuplan_db.scenario_builder import load_scenario
-from lilo_sim_bridge.generator.generate import generate_split
-from lilo_sim_bridge.generator.situations import SCENARIO_TYPES
+from lilo_scenarios.generate import generate_split
+from lilo_scenarios.situations import SCENARIO_TYPES
 
 
 def _hashes(root: Path) -> dict[str, str]:

@@ -47,7 +47,7 @@ def bag_name(scenario_type: str) -> str:
 
 def record_regression_bags(data_dir: str | Path, out_dir: str | Path = BAGS_DIR) -> list[Path]:
     """Record one bag per scenario type into ``out_dir`` (replacing bags of the same name)."""
-    from lilo_sim_bridge.graph_runner import build_graph, run_graph
+    from lilo_bringup.graph_runner import build_graph, run_graph
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -20,8 +20,8 @@ import numpy as np
 
 from lilo_common.geometry import Polyline
 from lilo_common.vehicle import PACIFICA
-from lilo_sim_bridge.generator.network import Network
-from lilo_sim_bridge.generator.paths import Path
+from lilo_scenarios.network import Network
+from lilo_scenarios.paths import Path
 
 DT = 0.05
 

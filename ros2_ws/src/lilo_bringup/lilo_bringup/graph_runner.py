@@ -4,7 +4,7 @@ This is the ROS-less path of ``scripts/bringup.sh --inprocess`` and of ``lilo ev
 classes ``ros2 run`` starts, with their packages' param files, on simulated clocks. ``--record DIR``
 writes every publication to a rosbag2 (MCAP). Prints each scenario's CLS-NR score as it finishes.
 
-    python -m lilo_sim_bridge.graph_runner --data DIR --split val14 --per-type 1 [--record BAG]
+    python -m lilo_bringup.graph_runner --data DIR --split val14 --per-type 1 [--record BAG]
 """
 
 from __future__ import annotations

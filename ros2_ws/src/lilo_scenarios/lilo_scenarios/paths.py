@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lilo_common.geometry import Polyline
-from lilo_sim_bridge.generator.network import Network
+from lilo_scenarios.network import Network
 
 
 @dataclass(slots=True)

@@ -19,11 +19,11 @@ import shapely
 
 from lilo_common.geometry import Polyline
 from lilo_common.vehicle import PACIFICA
-from lilo_sim_bridge.generator.network import Network
-from lilo_sim_bridge.generator.paths import Path, Piece, connector_to, extend_backward, extend_forward, path_from_edges
-from lilo_sim_bridge.generator.towns import TOWNS, build_town
-from lilo_sim_bridge.generator.traffic import Driver, Pedestrian, StaticObject, Vehicle
-from lilo_sim_bridge.generator.walkers import Walk, walk
+from lilo_scenarios.network import Network
+from lilo_scenarios.paths import Path, Piece, connector_to, extend_backward, extend_forward, path_from_edges
+from lilo_scenarios.towns import TOWNS, build_town
+from lilo_scenarios.traffic import Driver, Pedestrian, StaticObject, Vehicle
+from lilo_scenarios.walkers import Walk, walk
 
 #: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order.
 SCENARIO_TYPES = (

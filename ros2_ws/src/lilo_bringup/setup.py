@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'lilo_bringup'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='LiloDriver maintainers',
+    maintainer_email='maintainers@lilodriver.org',
+    description='Graph wiring: the in-process graph runner, regression-bag recording, bringup helpers.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'lilo.graph': [
+            'runner = lilo_bringup.graph_runner',
+        ],
+    },
+)

@@ -1,0 +1,33 @@
+"""What one memory look-up returns: the contract between lilo_memory, which fills it, and the memory node, the
+reasoner and the LiloDriver planner, which read it. Plain frozen data, so it crosses processes and messages."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lilo_planner.behavior import BehaviorParameters
+
+
+@dataclass(frozen=True)
+class Neighbour:
+    """One stored experience near the query scene."""
+
+    experience_id: str
+    scenario_token: str
+    scenario_type: str  # metadata for reports and prompts; retrieval and clustering never read it
+    distance: float  # cosine distance 1 - cos(z, z_i)
+    cluster_id: int  # -1: noise
+    best_behavior: BehaviorParameters  # the behavior that scored best on it
+    best_score: float  # CLS-NR (0-100) with best_behavior
+    default_score: float  # CLS-NR (0-100) with the default behavior
+    description: str  # the motion description stored with it
+
+
+@dataclass(frozen=True)
+class Retrieval:
+    """The k nearest experiences (nearest first) and the query's cluster with its proven behavior."""
+
+    neighbours: tuple[Neighbour, ...]
+    cluster_id: int  # -1: the query falls in no cluster
+    proven_behavior: BehaviorParameters | None  # the cluster's proven behavior; None: the default stands
+    proven_gain: float  # its CLS-NR gain over the default on the cluster's validation members (points)
