@@ -78,20 +78,19 @@ class Polyline:
     """A discrete path with arc-length interpolation and projection (nuPlan baselines, PDM centerlines).
 
     Zero-length segments (duplicated joint points of concatenated baselines) are dropped on construction,
-    which removes the NaN case that PDMPath guards against.
+    which removes the NaN case that PDMPath guards against. Headings not given are computed from the points
+    *after* that, so a joint never gets the heading ``atan2(0, 0) = 0`` of its zero-length segment.
     """
 
     __slots__ = ('heading', 'length', 's', 'xy')
 
     def __init__(self, xy, heading=None):
         xy = np.asarray(xy, dtype=float)[:, :2]
-        if heading is None:
-            heading = headings_from_xy(xy)
-        heading = np.asarray(heading, dtype=float)
         seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
         keep = np.concatenate([[True], seg > 1e-9])
         self.xy = xy[keep]
-        self.heading = np.unwrap(heading[keep])
+        heading = headings_from_xy(self.xy) if heading is None else np.asarray(heading, dtype=float)[keep]
+        self.heading = np.unwrap(heading)
         self.s = np.concatenate([[0.0], np.cumsum(seg[keep[1:]])])
         self.length = float(self.s[-1])
 

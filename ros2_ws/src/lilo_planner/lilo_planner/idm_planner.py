@@ -2,8 +2,8 @@
 
 - Route: a breadth-first search over the lanes and connectors of the route roadblocks, from the edge that
   contains the ego centre in route roadblock 0 or 1 (else the closest one); the path of ego centres is the
-  concatenation of their baselines. On the first call the target speed becomes max(speed limit of the first
-  edge, or 10 m/s when it has none; current speed).
+  concatenation of their baselines with the map's headings (:func:`ego_path`). On the first call the target
+  speed becomes max(speed limit of the first edge, or 10 m/s when it has none; current speed).
 - Each of 16 steps of 0.5 s (8 s): the lead is the object nearest to the ego footprint among the tracks
   within 40 m and the RED lane connectors of the route, that intersect the path ahead (target speed × 8 s)
   buffered by half the ego width; forward-Euler IDM (δ = 4, :func:`lilo_planner.idm.idm_acceleration`)
@@ -44,6 +44,19 @@ class IDMPlannerParams:
     planned_trajectory_sample_interval: float = 0.5
     occupancy_map_radius: float = 40.0
     exponent: float = 4.0
+
+
+def ego_path(baselines: list[Polyline]) -> Polyline:
+    """The devkit's ego path (``create_path_from_se2``) from the route edges' baselines, with the map's headings.
+
+    Of two consecutive points at the same progress (a joint: one baseline's last point is the next one's
+    first) the devkit keeps the second, so the joint carries the heading of the edge it enters; its mask,
+    one shorter than the points, also drops the path's last point.
+    """
+    xy = np.concatenate([b.xy for b in baselines])
+    heading = np.concatenate([b.heading for b in baselines])
+    repeated = np.isclose(np.linalg.norm(np.diff(xy, axis=0), axis=1), 0.0)
+    return Polyline(xy[:-1][~repeated], heading[:-1][~repeated])
 
 
 class IDMPlanner(AbstractPlanner):
@@ -113,8 +126,7 @@ class IDMPlanner(AbstractPlanner):
 
     def _initialize_path(self, center, speed: float, footprint) -> None:
         plan = self._route_plan(self._starting_edge(center[:2], footprint))
-        xy = np.concatenate([self.map_api.edge(e).baseline.xy for e in plan])
-        self.path = Polyline(xy)
+        self.path = ego_path([self.map_api.edge(e).baseline for e in plan])
         limit = self.map_api.edge(plan[0]).speed_limit_mps or self.params.target_velocity
         self.target_velocity = limit if limit > speed else speed
 
