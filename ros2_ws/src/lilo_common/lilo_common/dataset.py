@@ -56,5 +56,11 @@ def maps_root(data_dir, maps=None) -> Path:
 
 
 def load_split(data_dir, split: str, types=None, per_type=None, tokens=None) -> list[ScenarioRef]:
-    """The scenarios of a split, filtered by type, count per type and anchor token (nuPlan's filter)."""
-    return discover_scenarios(split_db_paths(data_dir, split), types=types, per_type=per_type, tokens=tokens)
+    """The scenarios of a split, filtered by type, count per type and anchor token (nuPlan's filter).
+
+    A log of the split that cannot be read (truncated, random bytes, a table missing) does not refuse the
+    split: it becomes one entry whose loading raises the reason, so an evaluation fails that entry alone.
+    """
+    return discover_scenarios(
+        split_db_paths(data_dir, split), types=types, per_type=per_type, tokens=tokens, keep_unreadable=True
+    )

@@ -172,7 +172,9 @@ def build_small_log(
     return LogData(
         log_name=log_name,
         map_name=map_name,
-        location=map_name,
+        location=map_name.removeprefix('us-').replace(
+            '-', '_'
+        ),  # nuPlan's area: 'las_vegas' in 'us-nv-las-vegas-strip'
         timestamps_us=t,
         ego=ego,
         tracks=tracks,

@@ -1,5 +1,6 @@
 """Log database: schema as in the reference, write -> discover -> load round trip, nuPlan's rules, bad input."""
 
+import pickletools
 import sqlite3
 
 import numpy as np
@@ -93,6 +94,27 @@ REFERENCE_SCHEMA = {
         'lane_connector_id': 'INTEGER',
         'status': 'VARCHAR(8)',
     },
+    'camera': {
+        'token': 'BLOB',
+        'log_token': 'BLOB',
+        'channel': 'VARCHAR(64)',
+        'model': 'VARCHAR(64)',
+        'translation': 'BLOB',
+        'rotation': 'BLOB',
+        'intrinsic': 'BLOB',
+        'distortion': 'BLOB',
+        'width': 'FLOAT',
+        'height': 'FLOAT',
+    },
+    'image': {
+        'token': 'BLOB',
+        'next_token': 'BLOB',
+        'prev_token': 'BLOB',
+        'ego_pose_token': 'BLOB',
+        'camera_token': 'BLOB',
+        'filename_jpg': 'VARCHAR(128)',
+        'timestamp': 'INTEGER',
+    },
 }
 
 SCENE = 400  # frames per scene (20 s at 20 Hz)
@@ -124,8 +146,17 @@ def test_common_nuplan_db_schema_matches_reference(log_db):
     tokens = con.execute('SELECT token FROM lidar_pc').fetchall()
     assert all(isinstance(t, bytes) and len(t) == 8 for (t,) in tokens)
     assert len({t for (t,) in tokens}) == len(tokens) == 5 * SCENE
-    translation, rotation = con.execute('SELECT translation, rotation FROM lidar').fetchone()
-    assert translation.startswith(b'[') and rotation.startswith(b'[')  # JSON, not pickle
+    assert con.execute('SELECT COUNT(*) FROM camera').fetchone() == con.execute('SELECT COUNT(*) FROM image').fetchone()
+    assert con.execute('SELECT COUNT(*) FROM image').fetchone() == (0,)
+    assert con.execute('SELECT location, map_version FROM log').fetchall() == [('test_town', 'us-test-town')]
+    # pickled as the devkit's queries unpickle them, naming no global: any devkit and numpy version reads them
+    for blob in con.execute('SELECT translation, rotation FROM lidar').fetchone():
+        ops = [op.name for op, _, _ in pickletools.genops(blob)]
+        assert ops[0] == 'PROTO' and not {'GLOBAL', 'STACK_GLOBAL', 'REDUCE'} & set(ops)
+    with LogReader(path) as db:
+        translation, rotation = db.lidar_pose()
+    np.testing.assert_array_equal(translation, [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(rotation, [1.0, 0.0, 0.0, 0.0])
     assert con.execute('PRAGMA journal_mode').fetchone() == ('delete',)  # one self-contained file
     assert con.execute(
         "SELECT COUNT(*) FROM sqlite_master WHERE type = 'index' AND tbl_name = 'lidar_box' "

@@ -1,7 +1,8 @@
 """Read-only access to a nuPlan log database, with a schema check that names what is missing.
 
-The check covers exactly the tables and columns the scenario queries read, so real nuPlan DBs (which have
-more tables and columns, e.g. camera and image) open unchanged. Pickled lidar/camera columns are never read.
+The check covers exactly the tables and columns the scenario queries read, so real nuPlan DBs (more tables and
+columns) and our files from before the camera/image tables open unchanged. The pickled lidar pose is read only
+through the restricted unpickler (:mod:`lilo_common.nuplan_db.sensor_pickle`).
 """
 
 from __future__ import annotations
@@ -9,7 +10,11 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
+import numpy as np
+
 from lilo_common.errors import DataError
+from lilo_common.nuplan_db.schema import LIDAR_CHANNEL, token_hex
+from lilo_common.nuplan_db.sensor_pickle import load_vector
 
 #: table -> the columns the scenario builder reads.
 REQUIRED_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -43,7 +48,23 @@ class LogReader:
             self._con.close()
             raise
 
+    def _check_truncation(self) -> None:
+        """A file shorter than its SQLite header says it is (a cut-off copy or download) is refused up front:
+        SQLite itself notices only when a query reaches a missing page, if ever."""
+        with open(self.path, 'rb') as f:
+            header = f.read(100)
+        if len(header) < 100 or not header.startswith(b'SQLite format 3\x00'):
+            return  # not SQLite at all: the schema query says so
+        if Path(f'{self.path}-wal').exists() or header[24:28] != header[92:96]:
+            return  # the header's page count is not authoritative (WAL, or written by an old SQLite)
+        page_size = int.from_bytes(header[16:18], 'big')
+        expected = (65536 if page_size == 1 else page_size) * int.from_bytes(header[28:32], 'big')
+        size = self.path.stat().st_size
+        if size < expected:
+            raise DataError(f'{self.path}: log database is truncated ({size} of {expected} bytes)')
+
     def _check_schema(self) -> None:
+        self._check_truncation()
         try:
             tables = {r[0] for r in self._con.execute("SELECT name FROM sqlite_master WHERE type IN ('table', 'view')")}
         except sqlite3.DatabaseError as exc:
@@ -63,6 +84,15 @@ class LogReader:
             return self._con.execute(sql, params).fetchall()
         except sqlite3.DatabaseError as exc:
             raise DataError(f'{self.path}: query failed ({exc})') from None
+
+    def lidar_pose(self, channel: str = LIDAR_CHANNEL) -> tuple[np.ndarray, np.ndarray]:
+        """The ``channel`` lidar's translation (x, y, z) and rotation quaternion (w, x, y, z) in the ego frame."""
+        rows = self.execute('SELECT token, translation, rotation FROM lidar WHERE channel = ?', (channel,))
+        if not rows:
+            raise DataError(f'{self.path}: no lidar with channel {channel!r}')
+        token, translation, rotation = rows[0]
+        where = f'{self.path}: table lidar, row {token_hex(token)}'
+        return load_vector(translation, f'{where}, translation', 3), load_vector(rotation, f'{where}, rotation', 4)
 
     def tables(self) -> list[str]:
         return [r[0] for r in self.execute("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]

@@ -9,9 +9,10 @@ before the tagged frame, the window lasts 15 s (both ends inclusive) and every 2
 
 from __future__ import annotations
 
-import math
+import hashlib
 from collections import defaultdict
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -61,14 +62,27 @@ class ScenarioRef:
         return self.scenario_type, self.log_name, self.timestamp_us, self.token
 
 
+def unreadable_log_ref(db_path) -> ScenarioRef:
+    """The stand-in for a log that exists but cannot be read (truncated, not SQLite, a table missing).
+
+    Its token is derived from the path, so a resumed evaluation finds the same one; loading it raises the
+    DataError that made the log unreadable, so an evaluation fails this one entry with that reason.
+    """
+    digest = hashlib.blake2b(f'unreadable-log/{db_path}'.encode(), digest_size=8).hexdigest()
+    return ScenarioRef(str(db_path), digest, UNKNOWN_TYPE, Path(db_path).stem, '', 0)
+
+
 def discover_scenarios(
-    db_paths, types=None, per_type=None, tokens=None, include_untagged: bool = False
+    db_paths, types=None, per_type=None, tokens=None, include_untagged: bool = False, keep_unreadable: bool = False
 ) -> list[ScenarioRef]:
     """Candidate scenarios of ``db_paths`` filtered like nuPlan's scenario filter.
 
     ``types``: scenario types to keep; ``tokens``: anchor tokens to keep; ``per_type``: at most this many of
     each type, the first ones in the deterministic order (type, log name, anchor time, token) that the result
     is sorted in. Untagged frames (type 'unknown' in nuPlan) are candidates only with ``include_untagged``.
+    A log that exists but cannot be read raises DataError, or with ``keep_unreadable`` adds its
+    :func:`unreadable_log_ref` (whatever the filters: nobody can tell what it holds) so that the failure is
+    one scenario's, at load time.
     """
     sql = _DISCOVER_SQL
     params: list = [LIDAR_CHANNEL]
@@ -89,17 +103,24 @@ def discover_scenarios(
             params += blobs
         else:  # beyond SQLite's bound-parameter limit: filter the rows instead
             wanted = set(blobs)
-    refs = []
+    refs, unreadable = [], []
     for db_path in db_paths:
-        with LogReader(db_path) as db:
-            for token, ts, stype, log_name, map_name in db.execute(sql, params):
-                if wanted is not None and token not in wanted:
-                    continue
-                refs.append(
-                    ScenarioRef(
-                        str(db_path), token_hex(token), stype or UNKNOWN_TYPE, str(log_name), str(map_name), int(ts)
-                    )
+        try:
+            with LogReader(db_path) as db:
+                rows = db.execute(sql, params)
+        except DataError:
+            if not keep_unreadable or not Path(db_path).is_file():
+                raise
+            unreadable.append(unreadable_log_ref(db_path))
+            continue
+        for token, ts, stype, log_name, map_name in rows:
+            if wanted is not None and token not in wanted:
+                continue
+            refs.append(
+                ScenarioRef(
+                    str(db_path), token_hex(token), stype or UNKNOWN_TYPE, str(log_name), str(map_name), int(ts)
                 )
+            )
     refs.sort(key=ScenarioRef.sort_key)
     if per_type is not None:
         kept: dict[str, int] = defaultdict(int)
@@ -109,7 +130,7 @@ def discover_scenarios(
                 kept[ref.scenario_type] += 1
                 selected.append(ref)
         refs = selected
-    return refs
+    return refs + unreadable
 
 
 def quaternion_yaw(qw, qx, qy, qz) -> np.ndarray:
@@ -146,10 +167,29 @@ def _frames(db: LogReader, ref: ScenarioRef) -> tuple[list[bytes], np.ndarray, i
     return [r[0] for r in rows], np.array([r[1] for r in rows], dtype=np.int64), len(history)
 
 
+def _finite_rows(rows: list[tuple], columns: tuple[str, ...], where: str, table: str) -> np.ndarray:
+    """``rows`` (token, value...) as a float array; a NULL, NaN or infinite value (SQLite stores 9e999 as
+    inf) raises DataError naming the table, row and column: a pose made of them would score as if driven."""
+    numbers = [[v if isinstance(v, int | float) else np.nan for v in r[1:]] for r in rows]  # text, blobs: NaN
+    values = np.array(numbers, dtype=float).reshape(len(rows), len(columns))
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise DataError(
+            f'{where}: table {table}, row {token_hex(rows[i][0])}: column {columns[j]} is {rows[i][1 + j]!r}, '
+            f'not a finite number'
+        )
+    return values
+
+
+_EGO_COLUMNS = ('x', 'y', 'qw', 'qx', 'qy', 'qz', 'vx', 'vy', 'acceleration_x', 'acceleration_y')
+_GOAL_COLUMNS = _EGO_COLUMNS[:6]
+
+
 def _ego_states(db: LogReader, tokens: list[bytes], times: np.ndarray, where: str) -> list[EgoState]:
     rows = db.execute(
-        'SELECT lp.token, ep.x, ep.y, ep.qw, ep.qx, ep.qy, ep.qz, ep.vx, ep.vy, ep.acceleration_x, '
-        f'ep.acceleration_y FROM lidar_pc AS lp JOIN ego_pose AS ep ON ep.token = lp.ego_pose_token '
+        f'SELECT lp.token, ep.token, {", ".join("ep." + c for c in _EGO_COLUMNS)} '
+        'FROM lidar_pc AS lp JOIN ego_pose AS ep ON ep.token = lp.ego_pose_token '
         f'WHERE lp.token IN ({_in_list(len(tokens))})',
         tokens,
     )
@@ -157,7 +197,7 @@ def _ego_states(db: LogReader, tokens: list[bytes], times: np.ndarray, where: st
     missing = [token_hex(t) for t in tokens if t not in by_token]
     if missing:
         raise DataError(f'{where}: lidar_pc {missing[0]} has no ego_pose')
-    v = np.array([by_token[t] for t in tokens], dtype=float)
+    v = _finite_rows([by_token[t] for t in tokens], _EGO_COLUMNS, where, 'ego_pose')
     yaw = quaternion_yaw(v[:, 2], v[:, 3], v[:, 4], v[:, 5])
     return [
         EgoState(int(t), x, y, h, vx, vy, ax, ay)
@@ -227,31 +267,37 @@ def _traffic_lights(db: LogReader, tokens: list[bytes]) -> list[dict]:
     return out
 
 
-def _route_and_goal(db: LogReader, ref: ScenarioRef) -> tuple[list[str], tuple[float, float, float] | None]:
+def _route_and_goal(db: LogReader, ref: ScenarioRef, where: str) -> tuple[list[str], tuple[float, float, float] | None]:
     rows = db.execute(
-        'SELECT s.roadblock_ids, goal.x, goal.y, goal.qw, goal.qx, goal.qy, goal.qz FROM lidar_pc AS lp '
+        'SELECT s.roadblock_ids, goal.token, goal.x, goal.y, goal.qw, goal.qx, goal.qy, goal.qz FROM lidar_pc AS lp '
         'JOIN scene AS s ON s.token = lp.scene_token LEFT JOIN ego_pose AS goal ON goal.token = s.goal_ego_pose_token '
         'WHERE lp.token = ?',
         (token_blob(ref.token),),
     )
     if not rows:
         return [], None
-    roadblocks, x, y, qw, qx, qy, qz = rows[0]
+    roadblocks, *goal = rows[0]
     route = [r for r in str(roadblocks or '').split(' ') if r]
-    if x is None or any(v is None or math.isnan(v) for v in (y, qw, qx, qy, qz)):
+    if goal[0] is None:  # no goal ego pose: nuPlan's "invalid goal"
         return route, None
-    return route, (float(x), float(y), float(quaternion_yaw(qw, qx, qy, qz)))
+    x, y, qw, qx, qy, qz = _finite_rows([goal], _GOAL_COLUMNS, where, 'ego_pose')[0].tolist()
+    return route, (x, y, float(quaternion_yaw(qw, qx, qy, qz)))
 
 
 def load_scenario(ref: ScenarioRef, maps_root) -> Scenario:
     """The scenario of ``ref`` read from its log; its map API loads lazily from ``maps_root``."""
+    if ref.token == unreadable_log_ref(ref.db_path).token:
+        discover_scenarios([ref.db_path])  # raises why the log is unreadable
+        raise DataError(
+            f'{ref.db_path}: this log could not be read when it was discovered; it reads now, discover again'
+        )
     with LogReader(ref.db_path) as db:
         tokens, times, history_len = _frames(db, ref)
         where = f'{ref.db_path} (scenario {ref.token})'
         ego = _ego_states(db, tokens, times, where)
         objects = _tracked_objects(db, tokens)
         lights = _traffic_lights(db, tokens)
-        route, goal = _route_and_goal(db, ref)
+        route, goal = _route_and_goal(db, ref, where)
     return Scenario(
         token=ref.token,
         log_name=ref.log_name,

@@ -104,6 +104,29 @@ TABLES: dict[str, list[tuple[str, str]]] = {
         ('lane_connector_id', 'INTEGER'),
         ('status', 'VARCHAR(8)'),
     ],
+    # Camera sensors and their frames: simulation reads neither, the writer leaves them empty, but the
+    # devkit's ORM and sensor queries expect the tables to exist.
+    'camera': [
+        ('token', 'BLOB NOT NULL'),
+        ('log_token', 'BLOB NOT NULL'),
+        ('channel', 'VARCHAR(64)'),
+        ('model', 'VARCHAR(64)'),
+        ('translation', 'BLOB'),
+        ('rotation', 'BLOB'),
+        ('intrinsic', 'BLOB'),
+        ('distortion', 'BLOB'),
+        ('width', 'FLOAT'),
+        ('height', 'FLOAT'),
+    ],
+    'image': [
+        ('token', 'BLOB NOT NULL'),
+        ('next_token', 'BLOB'),
+        ('prev_token', 'BLOB'),
+        ('ego_pose_token', 'BLOB NOT NULL'),
+        ('camera_token', 'BLOB NOT NULL'),
+        ('filename_jpg', 'VARCHAR(128)'),
+        ('timestamp', 'INTEGER'),
+    ],
 }
 
 #: Foreign keys as in nuPlan's DDL: (table, column) -> referenced table (its token).
@@ -120,6 +143,9 @@ FOREIGN_KEYS = {
     ('scene', 'goal_ego_pose_token'): 'ego_pose',
     ('scenario_tag', 'lidar_pc_token'): 'lidar_pc',
     ('traffic_light_status', 'lidar_pc_token'): 'lidar_pc',
+    ('camera', 'log_token'): 'log',
+    ('image', 'ego_pose_token'): 'ego_pose',
+    ('image', 'camera_token'): 'camera',
 }
 
 #: Indices the scenario queries use (real nuPlan DBs index the same columns).

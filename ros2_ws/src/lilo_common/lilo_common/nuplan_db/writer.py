@@ -2,14 +2,14 @@
 
 Tokens are derived from (log name, table, row index) through a 64-bit mixing function, so the same LogData
 always gives the same file and tokens of different logs do not collide in practice. The one lidar row
-('MergedPointCloud') stores its translation and rotation as JSON bytes, where nuPlan pickles them.
+('MergedPointCloud', at the ego's rear axle) stores its translation and rotation pickled, as nuPlan does
+(:mod:`lilo_common.nuplan_db.sensor_pickle`); the camera and image tables exist and stay empty.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import sqlite3
 from pathlib import Path
 
@@ -19,8 +19,12 @@ from lilo_common.atomic import atomic_path
 from lilo_common.errors import DataError
 from lilo_common.nuplan_db.log_data import BOX_COLUMNS, EGO_COLUMNS, LogData
 from lilo_common.nuplan_db.schema import CATEGORIES, LIDAR_CHANNEL, TABLES, create_indices, create_tables
+from lilo_common.nuplan_db.sensor_pickle import dump_vector
 
 _MASK = np.uint64(0xFFFFFFFFFFFFFFFF)
+#: The lidar's pose in the ego frame: (x, y, z) and the quaternion (w, x, y, z).
+LIDAR_TRANSLATION = (0.0, 0.0, 0.0)
+LIDAR_ROTATION = (1.0, 0.0, 0.0, 0.0)
 
 
 def _mix64(x: np.ndarray) -> np.ndarray:
@@ -126,8 +130,8 @@ def _write_rows(con: sqlite3.Connection, log: LogData) -> None:
                 log_token,
                 LIDAR_CHANNEL,
                 'lilo-synthetic',
-                json.dumps([0.0, 0.0, 0.0]).encode(),
-                json.dumps([1.0, 0.0, 0.0, 0.0]).encode(),
+                dump_vector(LIDAR_TRANSLATION),
+                dump_vector(LIDAR_ROTATION),
             )
         ],
     )
