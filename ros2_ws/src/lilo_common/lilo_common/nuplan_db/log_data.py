@@ -46,8 +46,8 @@ class ScenarioTag:
 @dataclass(slots=True)
 class LogData:
     log_name: str
-    map_name: str  # log.map_version holds the map (location) name
-    location: str
+    map_name: str  # log.map_version: the map (the maps root's location), e.g. 'us-nv-las-vegas-strip'
+    location: str  # log.location: the area, e.g. 'las_vegas'
     vehicle_name: str = 'lilo-synthetic'
     date: str = '2021-06-01'
     timestamps_us: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # (F,)
