@@ -119,7 +119,7 @@ def build_log(sit: Situation, rollout: Rollout, log_name: str) -> LogData:
     return LogData(
         log_name=log_name,
         map_name=sit.town,
-        location=sit.town,
+        location=sit.town.removeprefix('lilo-').replace('-', '_'),  # the area, as nuPlan's 'las_vegas'
         timestamps_us=timestamps,
         ego=ego,
         tracks=tracks,
