@@ -1,11 +1,25 @@
-"""A split with broken logs: the evaluation scores the readable scenarios and fails each broken log alone,
-with its reason, as nuPlan's runner fails one scenario (issue 14)."""
+"""The data layer on generated splits: what nuPlan's devkit reads in every log, and an evaluation over a split
+with broken logs, which scores the readable scenarios and fails each broken log alone with its reason, as
+nuPlan's runner fails one scenario (issue 14)."""
 
 import shutil
 import sqlite3
 
-from lilo_common.dataset import load_split, maps_root
+import numpy as np
+
+from lilo_common.dataset import load_split, maps_root, split_db_paths
+from lilo_common.nuplan_db.reader import LogReader
 from lilo_sim_bridge.evaluation.runner import evaluate
+
+
+def test_generated_logs_hold_what_the_devkit_reads(small_dataset):
+    for path in split_db_paths(small_dataset, 'val14'):
+        with LogReader(path) as db:
+            ((location, map_name),) = db.execute('SELECT location, map_version FROM log')
+            assert map_name.startswith('lilo-synth-') and location == map_name[len('lilo-') :].replace('-', '_')
+            assert {'camera', 'image'} <= set(db.tables())
+            translation, rotation = db.lidar_pose()
+        assert np.isfinite(translation).all() and np.linalg.norm(rotation) == 1.0
 
 
 def test_eval_fails_each_unreadable_log_alone(small_dataset, tmp_path):
