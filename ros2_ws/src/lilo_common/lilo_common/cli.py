@@ -6,7 +6,8 @@ names a ``register(subparsers)`` function that adds one sub-parser and sets ``fu
 returns the process exit code.
 
 Expected failures (bad input files, unknown tokens) raise :class:`LiloError`; the CLI prints its message
-and exits with status 2, without a traceback.
+and exits with status 2, without a traceback. So does an ``OSError`` (an output folder below a regular file,
+a full disk, a permission): it names the path and the system's reason, which is all the user can act on.
 """
 
 from __future__ import annotations
@@ -16,6 +17,13 @@ import sys
 from importlib.metadata import entry_points
 
 from lilo_common.errors import LiloError
+
+
+def describe_os_error(err: OSError) -> str:
+    """One line: the path(s) and the system's reason, e.g. ``cannot write out/x: Not a directory``."""
+    paths = ' -> '.join(str(p) for p in (err.filename, err.filename2) if p is not None)
+    reason = err.strerror or str(err) or type(err).__name__
+    return f'{paths}: {reason}' if paths else reason
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except LiloError as err:
         print(f'lilo {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f'lilo {args.command}: error: {describe_os_error(err)}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'lilo {args.command}: interrupted', file=sys.stderr)

@@ -26,7 +26,7 @@ from sklearn.cluster import DBSCAN
 from sklearn.metrics import adjusted_rand_score, silhouette_samples
 from sklearn.neighbors import NearestNeighbors
 
-from lilo_common.atomic import atomic_path
+from lilo_common.atomic import atomic_path, write_text_atomic
 from lilo_common.errors import DataError
 from lilo_encoder.checkpoint import EncoderCheckpoint, load_checkpoint
 from lilo_encoder.features import FeatureSet, load_or_extract
@@ -277,8 +277,8 @@ def evaluate_from_dataset(
     if report_dir is not None:
         report_dir = Path(report_dir)
         report_dir.mkdir(parents=True, exist_ok=True)
-        (report_dir / 'report.md').write_text(report)
-        (report_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
+        write_text_atomic(report_dir / 'report.md', report)
+        write_text_atomic(report_dir / 'metrics.json', json.dumps(metrics, indent=2, sort_keys=True))
         projection_plot(
             arrays,
             report_dir / 'embeddings.png',

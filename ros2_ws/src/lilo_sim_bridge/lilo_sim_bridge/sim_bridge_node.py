@@ -10,7 +10,8 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
   the loop steps with it; when none comes within ``trajectory_timeout_s`` or it is invalid, the loop brakes
   (holds the pose at zero speed through the same controller) and the reason is logged;
 - at the end the scenario's metrics (:func:`lilo_sim_bridge.metrics.compute_metrics`) are published on the
-  scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<token>.json``;
+  scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<planner>/<token>.json``
+  (the evaluation's record schema and writer, :mod:`lilo_sim_bridge.evaluation.results`);
 - the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one the node
   requests shutdown when ``shutdown_when_done``.
 """
@@ -27,11 +28,9 @@ from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
-from lilo_sim_bridge.evaluation.results import write_json_atomic
+from lilo_sim_bridge.evaluation.results import ok_record, to_percent, write_result
 from lilo_sim_bridge.metrics import compute_metrics
 from lilo_sim_bridge.simulation import ClosedLoop
-
-SCORE_SCALE = 100.0  # CLS-NR is reported 0-100
 
 
 def _csv(text: str) -> list[str] | None:
@@ -63,7 +62,7 @@ class SimBridgeNode(LiloNode):
         ),
         ParamSpec('auto_advance', bool, 'start the next scenario when one ends (else wait for the service)'),
         ParamSpec('shutdown_when_done', bool, 'request shutdown after the last scenario'),
-        ParamSpec('output_dir', str, 'write <output_dir>/scenarios/<token>.json; empty: do not write'),
+        ParamSpec('output_dir', str, 'write <output_dir>/scenarios/<planner>/<token>.json; empty: do not write'),
     )
 
     def __init__(self, host):
@@ -233,7 +232,7 @@ class SimBridgeNode(LiloNode):
             scenario.scenario_type,
             scenario.log_name,
             planner_name,
-            SCORE_SCALE * float(metrics['score']),
+            to_percent(metrics['score']),
             {k: float(v) for k, v in metrics['scores'].items() if v is not None},
             loop.iteration,
             loop.fallback_ticks,
@@ -251,20 +250,16 @@ class SimBridgeNode(LiloNode):
             f', {loop.fallback_ticks} braking tick(s)' if loop.fallback_ticks else '',
         )
         if self.params.output_dir:
-            write_json_atomic(
-                Path(self.params.output_dir) / 'scenarios' / f'{scenario.token}.json',
-                {
-                    'token': scenario.token,
-                    'scenario_type': scenario.scenario_type,
-                    'log_name': scenario.log_name,
-                    'planner': planner_name,
-                    'behavior': f'{behavior_name}@{behavior_hash}',
-                    'score': result.score,
-                    'metrics': metrics,
-                    'iterations': loop.iteration,
-                    'fallback_ticks': loop.fallback_ticks,
-                },
+            record = ok_record(
+                planner_name or 'unknown',
+                scenario,
+                self.last_history,
+                metrics,
+                behavior=f'{behavior_name}@{behavior_hash}',
+                iterations=loop.iteration,
+                fallback_ticks=loop.fallback_ticks,
             )
+            write_result(Path(self.params.output_dir), record)
         if self.params.auto_advance:
             self.start_next()
         else:

@@ -39,12 +39,12 @@ def test_cli_eval_writes_summary_report_and_resumes(sim_dataset, tmp_path, capsy
     assert set(summary['per_type']) == {'following_lane_with_lead', 'stationary_in_traffic'}
     one = next(iter(summary['scenarios'].values()))
     assert set(one['metrics']) >= {'no_ego_at_fault_collisions', 'time_to_collision_within_bound'}
-    assert len(list((out / 'scenarios').glob('*.json'))) == 3
+    assert len(list((out / 'scenarios' / 'log_replay').glob('*.json'))) == 3
     report = (out / 'report.md').read_text()
     assert '| following_lane_with_lead | 2 |' in report and (out / 'figures' / 'per_type.png').is_file()
     assert len(list((out / 'figures').glob('worst_*.png'))) == 3
     # --resume with every scenario finished recomputes nothing and gives the same summary.
-    stamp = {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios').glob('*.json')}
+    stamp = {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios' / 'log_replay').glob('*.json')}
     assert (
         lilo_main(
             [
@@ -64,7 +64,7 @@ def test_cli_eval_writes_summary_report_and_resumes(sim_dataset, tmp_path, capsy
         )
         == 0
     )
-    assert {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios').glob('*.json')} == stamp
+    assert {p.name: p.stat().st_mtime_ns for p in (out / 'scenarios' / 'log_replay').glob('*.json')} == stamp
     assert scores(json.loads((out / 'summary.json').read_text())) == scores(summary)
 
 

@@ -1,37 +1,146 @@
-"""Per-scenario result files (written atomically as scenarios finish) and the summary built from them."""
+"""The one result-record schema, its one writer and reader, and the one place 0–1 becomes 0–100.
+
+A scenario's result lives in ``OUT/scenarios/<planner>/<token>.json`` (per planner, so two planners
+evaluated into one OUT never overwrite each other's records) and is written atomically as the scenario
+finishes, by the evaluation runner and by the sim_bridge node alike. Every record holds ``planner``,
+``token``, ``scenario_type``, ``log_name``, ``map_name`` and ``status``; an ``ok`` record adds ``score``
+(CLS-NR in [0, 1]), ``metrics`` (each in [0, 1] or null), ``statistics``, ``expert_path``, ``ego_path``;
+a ``failed`` one adds ``reason``. Scores are 0–1 in records and 0–100 (:func:`to_percent`) in the summary,
+the report and the scenario-result message. Non-finite numbers are refused when writing (JSON has none).
+
+:class:`OutputLock` keeps a second evaluation out of an OUT folder that one is writing (an advisory lock
+the kernel drops when the holder dies, even by SIGKILL).
+"""
 
 from __future__ import annotations
 
+import fcntl
 import json
+import logging
+import math
+import os
 from pathlib import Path
 
 from lilo_common.atomic import write_text_atomic
+from lilo_common.errors import ConfigError, DataError
 from lilo_sim_bridge.metrics import aggregate
 
 SCENARIOS_DIR = 'scenarios'
 SUMMARY = 'summary.json'
+LOCK_FILE = '.lilo-eval.lock'
+STATUSES = ('ok', 'failed')
+#: Fields every record has (str each).
+IDENTITY = ('planner', 'token', 'scenario_type', 'log_name', 'map_name')
+PATH_DECIMALS = 2
+SCORE_SCALE = 100.0
+
+log = logging.getLogger(__name__)
 
 
-def write_json_atomic(path: Path, data) -> None:
-    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True))
+def to_percent(score: float | None) -> float | None:
+    """CLS-NR (or a per-type score) in [0, 1] as reported: 0–100, rounded to 6 decimals."""
+    return None if score is None else round(SCORE_SCALE * float(score), 6)
 
 
-def scenario_path(out: Path, token: str) -> Path:
-    return Path(out) / SCENARIOS_DIR / f'{token}.json'
+def write_json_atomic(path: Path, data) -> Path:
+    """JSON, atomically; NaN or infinity anywhere is a DataError naming the file (never bare ``NaN``)."""
+    try:
+        text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)
+    except ValueError as err:
+        raise DataError(f'{path}: refusing to write a non-finite number ({err})') from None
+    return write_text_atomic(path, text)
+
+
+def scenario_dir(out: Path, planner: str) -> Path:
+    if not planner or '/' in planner or planner.startswith('.'):
+        raise ConfigError(f'planner name {planner!r} cannot name a results folder')
+    return Path(out) / SCENARIOS_DIR / planner
+
+
+def scenario_path(out: Path, planner: str, token: str) -> Path:
+    return scenario_dir(out, planner) / f'{token}.json'
+
+
+def _path(points) -> list[list[float]]:
+    return [[round(float(x), PATH_DECIMALS), round(float(y), PATH_DECIMALS)] for x, y in points]
+
+
+def identity(planner: str, token: str, scenario_type: str, log_name: str, map_name: str) -> dict:
+    return dict(zip(IDENTITY, (planner, token, scenario_type, log_name, map_name)))
+
+
+def ok_record(planner: str, scenario, history, metrics: dict, **extra) -> dict:
+    """The record of a finished scenario: ``metrics`` is ``compute_metrics``' dict; ``extra`` adds fields
+    (timing, behavior, iterations, fallback ticks)."""
+    return {
+        **identity(planner, scenario.token, scenario.scenario_type, scenario.log_name, scenario.map_name),
+        'status': 'ok',
+        'score': float(metrics['score']),
+        'metrics': metrics['scores'],
+        'statistics': metrics['statistics'],
+        'expert_path': _path((s.x, s.y) for s in scenario.expert_trajectory),
+        'ego_path': _path(history.ego_states[:, :2]),
+        **extra,
+    }
+
+
+def failed_record(base: dict, reason: str) -> dict:
+    return {**{k: base[k] for k in IDENTITY}, 'status': 'failed', 'reason': str(reason)}
+
+
+def _unit(value, where: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DataError(f'{where} must be a finite number, got {value!r}')
+    if not 0.0 <= value <= 1.0:
+        raise DataError(f'{where} = {value!r} is outside [0, 1]')
+
+
+def check_record(data, source) -> dict:
+    """``data`` if it is a valid record, else DataError naming ``source`` and what is wrong."""
+    if not isinstance(data, dict):
+        raise DataError(f'{source}: a result record must be a JSON object, got {type(data).__name__}')
+    for key in (*IDENTITY, 'status'):
+        if not isinstance(data.get(key), str):
+            raise DataError(f'{source}: result record lacks the string field {key!r}')
+    if data['status'] not in STATUSES:
+        raise DataError(f'{source}: status must be one of {", ".join(STATUSES)}, got {data["status"]!r}')
+    if data['status'] == 'failed':
+        if not isinstance(data.get('reason'), str):
+            raise DataError(f'{source}: a failed record needs a string reason')
+        return data
+    _unit(data.get('score'), f'{source}: score')
+    metrics = data.get('metrics')
+    if not isinstance(metrics, dict):
+        raise DataError(f'{source}: an ok record needs a metrics object')
+    for name, value in metrics.items():
+        if value is not None:
+            _unit(value, f'{source}: metrics.{name}')
+    for key in ('expert_path', 'ego_path'):
+        if not isinstance(data.get(key), list):
+            raise DataError(f'{source}: an ok record needs the list {key!r}')
+    return data
+
+
+def write_result(out: Path, record: dict) -> Path:
+    """Check ``record`` and write it to ``OUT/scenarios/<planner>/<token>.json`` (atomically)."""
+    path = scenario_path(out, record.get('planner', ''), record.get('token', ''))
+    return write_json_atomic(path, check_record(record, path))
 
 
 def load_finished(out: Path, planner: str) -> dict[str, dict]:
-    """Results already in OUT for this planner (for --resume); unreadable files are ignored (redone)."""
+    """The valid records in OUT for ``planner``, by token; an unreadable or invalid file is logged and
+    left out (``--resume`` redoes its scenario and overwrites it)."""
     done = {}
-    folder = Path(out) / SCENARIOS_DIR
+    folder = scenario_dir(out, planner)
     if not folder.is_dir():
         return done
     for p in sorted(folder.glob('*.json')):
         try:
-            data = json.loads(p.read_text())
-        except (OSError, ValueError):
+            data = check_record(json.loads(p.read_text()), p)
+        except (OSError, ValueError, DataError) as err:
+            log.warning('ignoring result file %s: %s', p, err)
             continue
-        if data.get('planner') == planner and 'token' in data:
+        if data['planner'] == planner and p.stem == data['token']:
             done[data['token']] = data
     return done
 
@@ -44,8 +153,8 @@ def build_summary(planner: str, split: str | None, results: list[dict]) -> dict:
     return {
         'planner': planner,
         'split': split,
-        'final_score': round(100.0 * agg['final_score'], 6) if ok else None,
-        'per_type': {t: round(100.0 * s, 6) for t, s in agg['per_type'].items()},
+        'final_score': to_percent(agg['final_score']) if ok else None,
+        'per_type': {t: to_percent(s) for t, s in agg['per_type'].items()},
         'per_type_count': agg['per_type_count'],
         'num_scenarios': len(ok),
         'num_failed': len(results) - len(ok),
@@ -60,3 +169,39 @@ def build_summary(planner: str, split: str | None, results: list[dict]) -> dict:
             for r in results
         },
     }
+
+
+class OutputLock:
+    """Exclusive use of an OUT folder for one evaluation; a second one gets a ConfigError naming the holder.
+
+    ``fcntl.flock`` on ``OUT/.lilo-eval.lock``: the kernel releases it when the holder exits or is killed,
+    so a crashed run never leaves OUT locked.
+    """
+
+    def __init__(self, out: Path, what: str):
+        self.path = Path(out) / LOCK_FILE
+        self.what = what
+        self._fd: int | None = None
+
+    def __enter__(self) -> OutputLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 512, 0).decode(errors='replace').strip() or 'another process'
+            os.close(fd)
+            raise ConfigError(
+                f'{self.path.parent} is being written by another evaluation ({holder}); '
+                f'wait for it or use another --out'
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f'pid {os.getpid()}, {self.what}'.encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            os.close(self._fd)  # closing drops the lock
+            self._fd = None

@@ -1,28 +1,53 @@
 """Runs one planner over scenarios on a local process pool (default) or on Ray, with a progress bar.
 
-Each task loads its scenario from the log, simulates, scores and returns a plain dict; the parent writes it
-to ``OUT/scenarios/<token>.json`` as soon as it arrives (atomically), so an interrupted run keeps every
-finished scenario and ``resume=True`` skips them. Results are keyed and sorted by token, so the summary is
-the same whatever the worker kind or the completion order.
+Each task loads its scenario from the log, simulates, scores and returns a plain dict (a record of
+:mod:`~lilo_sim_bridge.evaluation.results`); the parent writes it to ``OUT/scenarios/<planner>/<token>.json``
+as soon as it arrives (atomically), so an interrupted run keeps every finished scenario and ``resume=True``
+skips the ones that finished ``ok`` (a failed one runs again, its cause may be fixed). Results are keyed and
+sorted by token, so the summary is the same whatever the worker kind or the completion order.
+
+Nothing outlives or hangs the run: OUT is locked for the run (:class:`OutputLock`), pool workers watch their
+parent and exit when it dies (even by SIGKILL, which no handler sees), SIGTERM stops the run as Ctrl-C
+does, and ``--ray ADDRESS`` gives up after :data:`RAY_CONNECT_TIMEOUT_S` instead of retrying forever.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import signal
+import socket
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from importlib.metadata import entry_points
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 
 from tqdm import tqdm
 
+from lilo_common.atomic import remove_stale_temps
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
-from lilo_sim_bridge.evaluation.results import SUMMARY, build_summary, load_finished, scenario_path, write_json_atomic
+from lilo_sim_bridge.evaluation.results import (
+    SUMMARY,
+    OutputLock,
+    build_summary,
+    failed_record,
+    load_finished,
+    ok_record,
+    scenario_dir,
+    write_json_atomic,
+    write_result,
+)
 
-PATH_DECIMALS = 2
+#: Seconds ``--ray ADDRESS`` waits for the cluster (TCP reach, then ``ray.init``) before giving up.
+RAY_CONNECT_TIMEOUT_S = 30.0
+#: Seconds a local Ray cluster (``--ray`` without an address) may take to start on a busy machine.
+RAY_START_TIMEOUT_S = 180.0
+#: How often a pool worker checks that its parent is alive.
+PARENT_WATCH_S = 0.5
 
 
 def graph_runner():
@@ -90,21 +115,23 @@ def _run_task(task: dict) -> dict:
         metrics = compute_metrics(history, scenario)
         t2 = time.perf_counter()
     except LiloError as exc:
-        return {**base, 'status': 'failed', 'reason': str(exc)}
+        return failed_record(base, str(exc))
     except Exception as exc:
-        return {**base, 'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'}
-    expert = [[round(s.x, PATH_DECIMALS), round(s.y, PATH_DECIMALS)] for s in scenario.expert_trajectory]
-    ego = [[round(float(x), PATH_DECIMALS), round(float(y), PATH_DECIMALS)] for x, y in history.ego_states[:, :2]]
-    return {
-        **base,
-        'status': 'ok',
-        'score': metrics['score'],
-        'metrics': metrics['scores'],
-        'statistics': metrics['statistics'],
-        'expert_path': expert,
-        'ego_path': ego,
-        'timing': {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing},
-    }
+        return failed_record(base, f'{type(exc).__name__}: {exc}')
+    timing = {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing}
+    return ok_record(task['planner'], scenario, history, metrics, timing=timing)
+
+
+def _watch_parent() -> None:
+    """Pool-worker initializer: exit as soon as the parent is gone (SIGKILL leaves no chance to stop us)."""
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_WATCH_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name='parent-watch', daemon=True).start()
 
 
 def _local(tasks, workers, on_result):
@@ -114,7 +141,7 @@ def _local(tasks, workers, on_result):
         return
     # fork where there is one: the workers start in milliseconds with everything already imported.
     method = 'fork' if 'fork' in get_all_start_methods() else 'spawn'
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method)) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method), initializer=_watch_parent) as pool:
         pending = {pool.submit(run_task, t) for t in tasks}
         try:
             while pending:
@@ -137,23 +164,69 @@ def _ray(tasks, address, on_result):
     started = not ray.is_initialized()
     if started:
         kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
-        try:
-            if address in (None, 'local'):
-                ray.init(num_cpus=min(2, os.cpu_count() or 1), **kwargs)
-            else:
-                ray.init(address=address, **kwargs)
-        except Exception as exc:
-            raise LiloError(f'cannot start or reach Ray ({address or "local"}): {exc}') from None
+        if address in (None, 'local'):
+            _ray_init(ray, address, RAY_START_TIMEOUT_S, num_cpus=min(2, os.cpu_count() or 1), **kwargs)
+        else:
+            _probe(address)
+            _ray_init(ray, address, RAY_CONNECT_TIMEOUT_S, address=address, **kwargs)
     try:
         remote = ray.remote(num_cpus=1)(run_task)
         pending = [remote.remote(t) for t in tasks]
         while pending:
-            done, pending = ray.wait(pending, num_returns=1)
+            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)  # short: signals get through
             for ref in done:
                 on_result(ray.get(ref))
     finally:
         if started:
             ray.shutdown()
+
+
+def _probe(address: str) -> None:
+    """A cluster address that no TCP connection reaches fails at once, naming it (ray.init would retry)."""
+    host, sep, port = address.rpartition(':')
+    if not sep or not port.isdigit() or address.startswith(('ray://', 'auto')):
+        return  # ray:// client addresses and 'auto' are Ray's to resolve (still bounded by _ray_init)
+    try:
+        socket.create_connection((host.strip('[]') or '127.0.0.1', int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        raise LiloError(f'cannot reach Ray at {address}: {err.strerror or err}') from None
+
+
+def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
+    """``ray.init`` bounded by ``timeout_s``; the main thread keeps waiting in short steps,
+    so Ctrl-C and SIGTERM stop it."""
+    outcome: list = []
+
+    def init():
+        try:
+            ray.init(**kwargs)
+            outcome.append(None)
+        except BaseException as exc:  # reported to the waiting thread
+            outcome.append(exc)
+
+    worker = threading.Thread(target=init, name='ray-init', daemon=True)
+    worker.start()
+    deadline = time.monotonic() + timeout_s
+    while worker.is_alive() and time.monotonic() < deadline:
+        worker.join(0.1)
+    if worker.is_alive():
+        raise LiloError(f'cannot start or reach Ray ({address or "local"}): no answer in {timeout_s:g} s')
+    if outcome and outcome[0] is not None:
+        raise LiloError(f'cannot start or reach Ray ({address or "local"}): {outcome[0]}') from None
+
+
+@contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt in the main thread while the run lasts (a `kill` stops it cleanly:
+    the pool shut down, every finished result already on disk)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def evaluate(
@@ -186,10 +259,24 @@ def evaluate(
         graph_runner().graph_planner(planner_name)
     out = Path(out) if out is not None else None
     refs = sorted(refs, key=lambda r: r.token)
+    if out is None:
+        return _evaluate(
+            planner_name, refs, maps_root, workers, None, ray_address, use_ray, False, split, progress, graph
+        )
+    with OutputLock(out, f'planner {planner_name}'):
+        for folder in (out, scenario_dir(out, planner_name)):
+            remove_stale_temps(folder)
+        return _evaluate(
+            planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph
+        )
+
+
+def _evaluate(planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph):
     results: dict[str, dict] = {}
     if resume and out is not None:
         wanted = {r.token for r in refs}
-        results = {t: r for t, r in load_finished(out, planner_name).items() if t in wanted}
+        finished = load_finished(out, planner_name).items()
+        results = {t: r for t, r in finished if t in wanted and r['status'] == 'ok'}
     tasks = [scenario_task(planner_name, r, maps_root, graph) for r in refs if r.token not in results]
     bar = tqdm(
         total=len(refs),
@@ -201,9 +288,9 @@ def evaluate(
     )
 
     def on_result(result: dict) -> None:
-        results[result['token']] = result
         if out is not None:
-            write_json_atomic(scenario_path(out, result['token']), result)
+            write_result(out, result)
+        results[result['token']] = result
         bar.update(1)
         failed = sum(r['status'] != 'ok' for r in results.values())
         if failed:
@@ -211,10 +298,11 @@ def evaluate(
 
     try:
         if tasks:
-            if use_ray:
-                _ray(tasks, ray_address, on_result)
-            else:
-                _local(tasks, workers or os.cpu_count() or 1, on_result)
+            with _terminate_as_interrupt():
+                if use_ray:
+                    _ray(tasks, ray_address, on_result)
+                else:
+                    _local(tasks, workers or os.cpu_count() or 1, on_result)
     finally:
         bar.close()
     summary = build_summary(planner_name, split, list(results.values()))

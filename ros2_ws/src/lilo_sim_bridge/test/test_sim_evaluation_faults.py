@@ -1,0 +1,191 @@
+"""The evaluation under faults: two runs into one OUT, --resume after a fixed failure, junk result files,
+SIGKILL of a pooled run, an unreachable Ray address, SIGTERM, --out below a file, non-finite results."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from lilo_common.cli import main as lilo_main
+from lilo_common.dataset import load_split, maps_root
+from lilo_common.errors import ConfigError, DataError, LiloError
+from lilo_sim_bridge import planner_registry
+from lilo_sim_bridge.evaluation import runner
+from lilo_sim_bridge.evaluation.results import (
+    OutputLock,
+    check_record,
+    load_finished,
+    scenario_dir,
+    to_percent,
+    write_json_atomic,
+)
+from lilo_sim_bridge.evaluation.runner import evaluate
+
+
+def eval_args(data, out, planner='log_replay', *extra):
+    return ['eval', '--planner', planner, '--data', str(data), '--split', 'mini', '--out', str(out), *extra]
+
+
+def test_two_planners_into_one_out_keep_every_record(sim_dataset, tmp_path):
+    refs, roots = load_split(sim_dataset, 'mini'), maps_root(sim_dataset)
+    evaluate('log_replay', refs, roots, workers=1, out=tmp_path, progress=False)
+    evaluate('idm', refs, roots, workers=1, out=tmp_path, progress=False)
+    for planner in ('log_replay', 'idm'):
+        records = load_finished(tmp_path, planner)
+        assert len(records) == 3 and {r['planner'] for r in records.values()} == {planner}
+
+
+def test_a_second_evaluation_into_a_busy_out_is_refused(sim_dataset, tmp_path):
+    refs = load_split(sim_dataset, 'mini')
+    with (
+        OutputLock(tmp_path, 'planner idm'),
+        pytest.raises(ConfigError, match=r'another evaluation \(pid \d+, planner idm'),
+    ):
+        evaluate('log_replay', refs, maps_root(sim_dataset), workers=1, out=tmp_path, progress=False)
+    assert not (tmp_path / 'scenarios').exists()
+    # the lock is gone with its holder
+    evaluate('log_replay', refs[:1], maps_root(sim_dataset), workers=1, out=tmp_path, progress=False)
+
+
+def test_resume_reruns_a_scenario_whose_failure_was_fixed(sim_dataset, tmp_path, monkeypatch):
+    refs, roots = load_split(sim_dataset, 'mini'), maps_root(sim_dataset)
+
+    def broken(scenario):
+        raise DataError('map layer missing (simulated)')
+
+    monkeypatch.setitem(planner_registry.PLANNERS, 'flaky', broken)
+    first = evaluate('flaky', refs, roots, workers=1, out=tmp_path, progress=False)
+    assert first['num_failed'] == 3
+    monkeypatch.setitem(planner_registry.PLANNERS, 'flaky', planner_registry.PLANNERS['log_replay'])
+    again = evaluate('flaky', refs, roots, workers=1, out=tmp_path, resume=True, progress=False)
+    assert again['num_failed'] == 0 and again['failed'] == {} and again['num_scenarios'] == 3
+    assert all(r['status'] == 'ok' and 'reason' not in r for r in load_finished(tmp_path, 'flaky').values())
+
+
+def test_junk_result_files_are_redone_not_a_traceback(sim_dataset, tmp_path, capsys):
+    refs = load_split(sim_dataset, 'mini')
+    folder = scenario_dir(tmp_path, 'log_replay')
+    folder.mkdir(parents=True)
+    (folder / f'{refs[0].token}.json').write_text('[1, 2]')
+    (folder / f'{refs[1].token}.json').write_text(json.dumps({'planner': 'log_replay', 'token': refs[1].token}))
+    (folder / 'stray.json').write_text('[1, 2]')
+    assert lilo_main(eval_args(sim_dataset, tmp_path, 'log_replay', '--workers', '1', '--resume')) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed['num_scenarios'] == 3 and printed['num_failed'] == 0
+    assert set(load_finished(tmp_path, 'log_replay')) == {r.token for r in refs}
+
+
+def test_records_are_checked_and_never_hold_nan(tmp_path):
+    good = {
+        'planner': 'p',
+        'token': 't',
+        'scenario_type': 'x',
+        'log_name': 'l',
+        'map_name': 'm',
+        'status': 'ok',
+        'score': 0.5,
+        'metrics': {'a': 1.0, 'b': None},
+        'expert_path': [],
+        'ego_path': [],
+    }
+    assert check_record(good, 'f') is good
+    for bad, why in (
+        ([1, 2], 'must be a JSON object'),
+        ({k: v for k, v in good.items() if k != 'status'}, "lacks the string field 'status'"),
+        ({**good, 'score': math.nan}, 'score must be a finite number'),
+        ({**good, 'score': 87.0}, r'outside \[0, 1\]'),
+        ({**good, 'status': 'failed'}, 'needs a string reason'),
+    ):
+        with pytest.raises(DataError, match=why):
+            check_record(bad, 'f')
+    with pytest.raises(DataError, match='non-finite'):
+        write_json_atomic(tmp_path / 'x.json', {'score': math.inf})
+    assert not (tmp_path / 'x.json').exists()
+    assert to_percent(0.8765432109) == 87.654321 and to_percent(None) is None
+
+
+def test_out_below_a_regular_file_is_one_clear_line(sim_dataset, tmp_path, capsys):
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    assert lilo_main(eval_args(sim_dataset, blocker / 'out', 'log_replay', '--workers', '1')) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(blocker) in err[0] and 'Not a directory' in err[0]
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f'/proc/{pid}/task/{pid}/children').read_text()
+    except OSError:
+        return []
+    return [int(c) for c in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return False
+    return stat.rsplit(')', 1)[1].split()[0] != 'Z'
+
+
+@pytest.mark.skipif(not Path('/proc/self/task').is_dir(), reason='needs /proc')
+def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along(sim_dataset, tmp_path):
+    cmd = [sys.executable, '-m', 'lilo_common.cli', *eval_args(sim_dataset, tmp_path, 'pdm_closed', '--workers', '2')]
+    parent = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        workers: list[int] = []
+        while len(workers) < 2 and time.monotonic() < deadline and parent.poll() is None:
+            time.sleep(0.1)
+            workers = _children(parent.pid)
+        assert len(workers) >= 2, 'the pool did not start'
+        parent.kill()
+        parent.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers)
+    finally:
+        parent.kill()
+        for w in _children(parent.pid):
+            os.kill(w, signal.SIGKILL)
+
+
+def test_unreachable_ray_address_fails_fast_naming_it(sim_dataset):
+    pytest.importorskip('ray')
+    refs = load_split(sim_dataset, 'mini')[:1]
+    t0 = time.monotonic()
+    with pytest.raises(LiloError, match=r'cannot reach Ray at 127\.0\.0\.1:1'):
+        evaluate('log_replay', refs, maps_root(sim_dataset), use_ray=True, ray_address='127.0.0.1:1', progress=False)
+    assert time.monotonic() - t0 < 10
+
+
+class HangingRay:
+    def init(self, **kwargs):
+        threading.Event().wait()
+
+
+def test_a_hanging_ray_init_gives_up_after_the_timeout():
+    t0 = time.monotonic()
+    with pytest.raises(LiloError, match=r'no answer in 0\.3 s'):
+        runner._ray_init(HangingRay(), '10.0.0.1:6379', 0.3)
+    assert time.monotonic() - t0 < 3
+
+
+def test_sigterm_interrupts_a_hanging_ray_init():
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
+    timer.start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), runner._terminate_as_interrupt():
+        runner._ray_init(HangingRay(), '10.0.0.1:6379', 60)
+    assert time.monotonic() - t0 < 5
+    assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler
