@@ -7,17 +7,24 @@ call. nav_msgs/Odometry and the MarkerArray are encoded for ROS tools only and n
 
 lilo_common sits below the planner and perception packages, so behavior parameters and scene tensors are
 carried generically (a dict and named arrays); the owning package builds its own type from them.
+
+Every decoder (``msg_to_*``, registered in :data:`DECODERS`) raises only :class:`DataError` on a malformed
+message — a value out of its type's range, an unknown enum, a length that does not match, a NaN or infinity
+in a pose — and :func:`decode` does the same for raw CDR bytes. So a node's error policy refuses one bad
+message and keeps running (a seeded fuzz test and ``lilo bench fuzz`` hold every decoder to it).
 """
 
 from __future__ import annotations
 
+import functools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from lilo_common.errors import DataError
-from lilo_common.messages.typestore import make
+from lilo_common.messages.typestore import deserialize, make
 from lilo_common.planning import Trajectory
 from lilo_common.state import EgoState, StateIndex, TrackedObjects, TrafficLights, TrafficLightStatus
 
@@ -58,6 +65,49 @@ _STATE_FIELDS = (
 )
 assert len(_STATE_FIELDS) == StateIndex.size()
 
+#: Decoder of each message type a node decodes: ``DECODERS[typename](msg)``.
+DECODERS: dict[str, Callable] = {}
+#: What a malformed message can raise inside a decoder besides DataError (numpy casts, enums, reshapes).
+_MALFORMED = (ValueError, TypeError, OverflowError, KeyError, IndexError, AttributeError, UnicodeError)
+
+
+def _decoder(typename: str):
+    """Register a decoder and turn whatever a malformed message makes it raise into DataError."""
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def decoder(msg):
+            try:
+                return fn(msg)
+            except DataError:
+                raise
+            except _MALFORMED as err:
+                raise DataError(f'malformed {typename} message: {type(err).__name__}: {err}') from None
+
+        DECODERS[typename] = decoder
+        return decoder
+
+    return wrap
+
+
+def decode(raw: bytes, typename: str):
+    """Raw CDR bytes of ``typename`` to the core type its decoder gives; DataError if malformed."""
+    if typename not in DECODERS:
+        raise DataError(f'no decoder for message type {typename!r}')
+    return DECODERS[typename](deserialize(raw, typename))
+
+
+def _finite(array: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(array)):
+        raise DataError(f'{what} holds NaN or infinity')
+    return array
+
+
+def _int8(values: list[int], what: str) -> np.ndarray:
+    if any(not -128 <= v <= 127 for v in values):
+        raise DataError(f'{what} out of range: {[v for v in values if not -128 <= v <= 127][:3]}')
+    return np.array(values, dtype=np.int8)
+
 
 # --- time ---------------------------------------------------------------------------------------------
 
@@ -95,8 +145,10 @@ def ego_state_to_msg(state: EgoState):
     return make(EGO_STATE, header=header(state.time_us), **dict(zip(_STATE_FIELDS, map(float, state.to_array()))))
 
 
+@_decoder(EGO_STATE)
 def msg_to_ego_state(msg) -> EgoState:
-    return EgoState.from_array(stamp_us(msg), [getattr(msg, name) for name in _STATE_FIELDS])
+    values = _finite(np.array([getattr(msg, name) for name in _STATE_FIELDS], dtype=float), 'ego state')
+    return EgoState.from_array(stamp_us(msg), values)
 
 
 def ego_state_to_odometry(state: EgoState):
@@ -152,15 +204,25 @@ def tracked_objects_to_msg(objects: TrackedObjects, time_us: int):
     return make(TRACKED_OBJECTS, header=header(time_us), objects=items)
 
 
+@_decoder(TRACKED_OBJECTS)
 def msg_to_tracked_objects(msg) -> TrackedObjects:
     objs = msg.objects
     return TrackedObjects(
         tokens=[o.token for o in objs],
         track_tokens=[o.track_id for o in objs],
-        types=np.array([o.type for o in objs], dtype=np.int8),
-        pose=np.array([(o.pose.x, o.pose.y, o.pose.theta) for o in objs], dtype=float).reshape(-1, 3),
-        size=np.array([(o.size.x, o.size.y, o.size.z) for o in objs], dtype=float).reshape(-1, 3),
-        velocity=np.array([(o.velocity.x, o.velocity.y) for o in objs], dtype=float).reshape(-1, 2),
+        types=_int8([int(o.type) for o in objs], 'tracked object type'),
+        pose=_finite(
+            np.array([(o.pose.x, o.pose.y, o.pose.theta) for o in objs], dtype=float).reshape(-1, 3),
+            'tracked object pose',
+        ),
+        size=_finite(
+            np.array([(o.size.x, o.size.y, o.size.z) for o in objs], dtype=float).reshape(-1, 3),
+            'tracked object size',
+        ),
+        velocity=_finite(
+            np.array([(o.velocity.x, o.velocity.y) for o in objs], dtype=float).reshape(-1, 2),
+            'tracked object velocity',
+        ),
     )
 
 
@@ -172,7 +234,12 @@ def traffic_lights_to_msg(lights: TrafficLights, time_us: int):
     return make(TRAFFIC_LIGHTS, header=header(time_us), states=states)
 
 
+@_decoder(TRAFFIC_LIGHTS)
 def msg_to_traffic_lights(msg) -> TrafficLights:
+    known = {int(v) for v in TrafficLightStatus}
+    bad = [int(s.status) for s in msg.states if int(s.status) not in known]
+    if bad:
+        raise DataError(f'traffic light status {bad[0]} is not one of {sorted(known)}')
     return {s.lane_connector_id: TrafficLightStatus(s.status) for s in msg.states}
 
 
@@ -207,8 +274,13 @@ def route_to_msg(info: RouteInfo):
     )
 
 
+@_decoder(ROUTE)
 def msg_to_route(msg) -> RouteInfo:
     goal = (msg.mission_goal.x, msg.mission_goal.y, msg.mission_goal.theta) if msg.has_mission_goal else None
+    if goal is not None:
+        _finite(np.array(goal, dtype=float), 'route mission goal')
+    if int(msg.num_iterations) < 0:
+        raise DataError(f'route num_iterations must be >= 0, got {msg.num_iterations}')
     return RouteInfo(
         msg.scenario_token,
         msg.scenario_type,
@@ -251,6 +323,7 @@ def trajectory_to_msg(
     )
 
 
+@_decoder(TRAJECTORY)
 def msg_to_trajectory(msg) -> Trajectory:
     pts = msg.points
     time_us = np.array([time_us_of(p.stamp) for p in pts], dtype=np.int64)
@@ -295,6 +368,7 @@ def scene_tensors_to_msg(data: SceneTensorsData):
     )
 
 
+@_decoder(SCENE_TENSORS)
 def msg_to_scene_tensors(msg) -> SceneTensorsData:
     tensors, masks = {}, {}
     for t in msg.tensors:
@@ -339,13 +413,17 @@ def embedding_to_msg(data: EmbeddingData):
     )
 
 
+@_decoder(SCENE_EMBEDDING)
 def msg_to_embedding(msg) -> EmbeddingData:
+    probs = _finite(np.asarray(msg.class_probabilities, dtype=np.float32), 'class probabilities')
+    if len(probs) != len(msg.class_names):
+        raise DataError(f'{len(probs)} class probabilities for {len(msg.class_names)} class names')
     return EmbeddingData(
         msg.scenario_token,
         stamp_us(msg),
-        np.asarray(msg.embedding, dtype=np.float32),
+        _finite(np.asarray(msg.embedding, dtype=np.float32), 'scene embedding'),
         list(msg.class_names),
-        np.asarray(msg.class_probabilities, dtype=np.float32),
+        probs,
         msg.checkpoint_hash,
     )
 
@@ -377,6 +455,7 @@ def behavior_command_to_msg(data: BehaviorCommandData):
     )
 
 
+@_decoder(BEHAVIOR_COMMAND)
 def msg_to_behavior_command(msg) -> BehaviorCommandData:
     try:
         parameters = json.loads(msg.parameters_json)
@@ -424,6 +503,7 @@ def scenario_result_to_msg(data: ScenarioResultData):
     )
 
 
+@_decoder(SCENARIO_RESULT)
 def msg_to_scenario_result(msg) -> ScenarioResultData:
     return ScenarioResultData(
         msg.scenario_token,

@@ -15,7 +15,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from lilo_common.errors import ConfigError
+from lilo_common.errors import ConfigError, DataError
 from lilo_common.messages.interfaces import interface_files
 
 SERVICE_SEPARATOR = '---'
@@ -75,7 +75,14 @@ def serialize(msg, typename: str) -> bytes:
 
 
 def deserialize(raw: bytes, typename: str):
-    return typestore().deserialize_cdr(raw, typename)
+    """The message of ``typename`` in CDR bytes ``raw``; DataError (never rosbags' own errors) if malformed."""
+    store = typestore()
+    if typename not in store.types:
+        raise ConfigError(f'unknown message type {typename!r}')
+    try:
+        return store.deserialize_cdr(raw, typename)
+    except Exception as err:  # rosbags' SerdeError, struct/numpy errors on short or garbled buffers
+        raise DataError(f'malformed {typename} bytes ({len(raw)} B): {type(err).__name__}: {err}') from None
 
 
 _NUMPY_DTYPES = {
