@@ -54,7 +54,8 @@ def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
             codecs.behavior_command_to_msg(bad),
             topics.BEHAVIOR_COMMAND.qos,
         )
-    assert 'refused behavior command' in caplog.text and node.behavior.name == 'assertive'
+    assert 'refused /lilo/behavior_command' in caplog.text and node.behavior.name == 'assertive'
+    assert node.refused[topics.BEHAVIOR_COMMAND.name] == 1
     assert active == ['default', 'assertive']
 
 

@@ -39,9 +39,7 @@ class EncoderNode(LiloNode):
         self.pub = host.create_publisher(
             topics.SCENE_EMBEDDING.name, topics.SCENE_EMBEDDING.msgtype, topics.SCENE_EMBEDDING.qos
         )
-        host.create_subscription(
-            topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype, self.on_tensors, topics.SCENE_TENSORS.qos
-        )
+        self.subscribe(topics.SCENE_TENSORS, self.on_tensors)
         self.log.info(
             'encoder checkpoint %s (%s), %d classes', path, self.checkpoint_hash, len(self.embedder.ckpt.classes)
         )

@@ -62,7 +62,7 @@ class PerceptionNode(LiloNode):
             (topics.TRACKED_OBJECTS, self.frames.add_objects),
             (topics.TRAFFIC_LIGHTS, self.frames.add_lights),
         ):
-            host.create_subscription(topic.name, topic.msgtype, self._wrap(handler), topic.qos)
+            self.subscribe(topic, self._wrap(handler))
 
     def _wrap(self, handler):
         def callback(msg):

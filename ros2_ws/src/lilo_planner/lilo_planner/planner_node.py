@@ -13,7 +13,7 @@ The behavior in use is republished (latched) on the active-behavior topic.
 
 from __future__ import annotations
 
-from lilo_common.errors import ConfigError, LiloError
+from lilo_common.errors import ConfigError
 from lilo_common.maps.map_api import get_map_api
 from lilo_common.messages import codecs
 from lilo_common.planning import PlannerInitialization
@@ -75,19 +75,16 @@ class PlannerNode(LiloNode):
         self.trajectory_pub = pub(topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, topics.TRAJECTORY.qos)
         self.proposals_pub = pub(topics.PROPOSALS.name, topics.PROPOSALS.msgtype, topics.PROPOSALS.qos)
         self.active_pub = pub(topics.ACTIVE_BEHAVIOR.name, topics.ACTIVE_BEHAVIOR.msgtype, topics.ACTIVE_BEHAVIOR.qos)
-        sub = host.create_subscription
-        sub(topics.ROUTE.name, topics.ROUTE.msgtype, self.on_route, topics.ROUTE.qos)
-        sub(topics.MAP.name, topics.MAP.msgtype, self.on_map, topics.MAP.qos)
-        sub(
-            topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, self.on_behavior, topics.BEHAVIOR_COMMAND.qos
-        )
+        self.subscribe(topics.ROUTE, self.on_route)
+        self.subscribe(topics.MAP, self.on_map)
+        self.subscribe(topics.BEHAVIOR_COMMAND, self.on_behavior)
         for topic, add in (
             (topics.EGO_STATE, self.frames.add_ego),
             (topics.TRACKED_OBJECTS, self.frames.add_objects),
             (topics.TRAFFIC_LIGHTS, self.frames.add_lights),
         ):
-            sub(topic.name, topic.msgtype, lambda msg, add=add: add(msg) and self.try_plan(), topic.qos)
-        host.create_timer(1.0 / self.params.rate_hz, self.on_timer)
+            self.subscribe(topic, lambda msg, add=add: add(msg) and self.try_plan())
+        self.timer(1.0 / self.params.rate_hz, self.on_timer)
         self.publish_active()
 
     # --- inputs -----------------------------------------------------------------------------------
@@ -103,12 +100,9 @@ class PlannerNode(LiloNode):
         self.planner = None
 
     def on_behavior(self, msg) -> None:
+        """A command that does not decode or hash-check is refused by the error policy (the behavior stays)."""
         data = codecs.msg_to_behavior_command(msg)
-        try:
-            behavior = command_to_behavior(data)
-        except LiloError as err:
-            self.log.error('refused behavior command: %s', err)
-            return
+        behavior = command_to_behavior(data)
         self.log.info(
             'behavior %s from %s%s', behavior.identity, data.source, f': {data.rationale}' if data.rationale else ''
         )

@@ -102,11 +102,9 @@ class SimBridgeNode(LiloNode):
                 topics.SCENARIO_RESULT,
             )
         }
-        host.create_subscription(
-            topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, self.on_trajectory, topics.TRAJECTORY.qos
-        )
+        self.subscribe(topics.TRAJECTORY, self.on_trajectory)
         host.create_service(topics.NEXT_SCENARIO.name, topics.NEXT_SCENARIO.srvtype, self.on_next_scenario)
-        host.create_timer(p.poll_period_s, self.on_poll, steady=True)
+        self.timer(p.poll_period_s, self.on_poll, steady=True)
         self.log.info('%d scenario(s) from %s/%s', len(self.refs), p.data_dir, p.split)
 
     def _publish(self, topic, msg) -> None:

@@ -13,11 +13,19 @@ from __future__ import annotations
 
 import logging
 from abc import ABC, abstractmethod
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from lilo_common.errors import LiloError
+from lilo_common.messages.typestore import deserialize
 from lilo_common.runtime.parameters import Parameters, ParamSpec
+
+
+class NodeFault(LiloError):
+    """A fault the node cannot recover from (its model, map or store is gone): the host stops the node and
+    names it. Anything else a callback raises is one refused message (see :class:`LiloNode`)."""
 
 
 @dataclass(frozen=True)
@@ -82,10 +90,25 @@ class NodeHost(ABC):
         """Ask the host to stop the graph (the last scenario is done, or a fatal error)."""
 
 
-class LiloNode:
-    """Base of the graph's nodes: its ROS name and package, its parameter schema, and the host it runs on.
+def _stamp(msg) -> str:
+    try:
+        stamp = msg.header.stamp
+        return f'{int(stamp.sec) * 1_000_000 + int(stamp.nanosec) // 1000} us'
+    except Exception:  # a message without a header, or a garbled one
+        return 'no stamp'
 
-    Subclasses set ``NAME``, ``PACKAGE`` and ``PARAMETERS`` and create their endpoints in ``__init__``.
+
+class LiloNode:
+    """Base of the graph's nodes: its ROS name and package, its parameter schema, the host it runs on, and
+    THE per-callback error policy.
+
+    Subclasses set ``NAME``, ``PACKAGE`` and ``PARAMETERS`` and create their endpoints in ``__init__``, with
+    :meth:`subscribe` and :meth:`timer`. Both run the callback under the policy: when it raises, the node
+    logs the error with the topic and the message's stamp, counts it in ``refused[topic]``, refuses that one
+    message (or tick) and keeps running. What a refused input leaves undone is the safe outcome: a planner
+    tick that raises publishes no trajectory, and the simulator brakes. Only a :class:`NodeFault` (or a
+    ``MemoryError``) passes through, and the host stops the node naming it (the lockstep graph as
+    ``NodeDied``; under rclpy the process exits with status 2 and the message).
     """
 
     NAME: str = ''
@@ -96,6 +119,45 @@ class LiloNode:
         self.host = host
         self.params = host.params
         self.log = host.logger
+        self.refused: Counter[str] = Counter()
+
+    def subscribe(self, topic, callback: Callable[[Any], None]) -> None:
+        """Subscribe to ``topic`` (a :class:`lilo_common.runtime.topics.Topic`) under the error policy."""
+        name, msgtype = topic.name, topic.msgtype
+
+        def on_message(msg) -> None:
+            try:
+                if isinstance(msg, (bytes, bytearray, memoryview)):  # the rclpy host hands over raw CDR
+                    msg = deserialize(bytes(msg), msgtype)
+                callback(msg)
+            except (NodeFault, MemoryError):
+                raise
+            except Exception as err:
+                self._refuse(name, _stamp(msg), err)
+
+        on_message.takes_raw = True
+        self.host.create_subscription(name, msgtype, on_message, topic.qos)
+
+    def timer(self, period_s: float, callback: Callable[[], None], *, steady: bool = False) -> None:
+        """A host timer under the error policy (a tick that raises is skipped, the next one runs)."""
+        label = f'timer {period_s:g} s'
+
+        def on_tick() -> None:
+            try:
+                callback()
+            except (NodeFault, MemoryError):
+                raise
+            except Exception as err:
+                self._refuse(label, f'at {self.host.now_us()} us', err)
+
+        self.host.create_timer(period_s, on_tick, steady=steady)
+
+    def _refuse(self, source: str, stamp: str, err: Exception) -> None:
+        self.refused[source] += 1
+        detail = str(err) if isinstance(err, LiloError) else f'{type(err).__name__}: {err}'
+        self.log.error(
+            '%s: refused %s (%s; %d refused so far): %s', self.NAME, source, stamp, self.refused[source], detail
+        )
 
     @classmethod
     def param_file_name(cls) -> str:

@@ -121,9 +121,9 @@ class RclpyHost(NodeHost):
         return _RclpyPublisher(self.ros_node.create_publisher(ros_class(msgtype), topic, ros_qos(qos)), msgtype)
 
     def create_subscription(self, topic, msgtype, callback, qos):
-        self.ros_node.create_subscription(
-            ros_class(msgtype), topic, lambda raw: callback(deserialize(raw, msgtype)), ros_qos(qos), raw=True
-        )
+        # A node's own subscriptions (LiloNode.subscribe) decode raw CDR inside their error policy.
+        handler = callback if getattr(callback, 'takes_raw', False) else lambda raw: callback(deserialize(raw, msgtype))
+        self.ros_node.create_subscription(ros_class(msgtype), topic, handler, ros_qos(qos), raw=True)
 
     def create_service(self, name, srvtype, callback):
         from rclpy.serialization import deserialize_message, serialize_message
