@@ -7,7 +7,9 @@ and a run is reproducible file for file. Each log is written by the data layer (
 
 from __future__ import annotations
 
+import json
 import multiprocessing
+import os
 import re
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -15,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lilo_common.atomic import remove_stale_temps, write_text_atomic
 from lilo_common.dataset import MAPS_DIR, SPLITS_DIR
 from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
@@ -53,6 +56,8 @@ def scenario_rng(split: str, seed: int, scenario_type: str, index: int) -> np.ra
 
 
 MAX_DRAWS = 30
+#: Present in a split folder while `lilo data generate` writes it; removed when the last log is written.
+IN_PROGRESS = '.lilo-generating.json'
 
 
 def build_scenario_log(job: Job) -> LogData:
@@ -97,7 +102,10 @@ def generate_split(
     progress: bool = False,
 ) -> list[Path]:
     """Write maps and the split's logs; returns the log paths. Earlier generated logs of the same split and
-    types that this run does not write (another seed, a larger per-type count) are removed."""
+    types that this run does not write (another seed, a larger per-type count) are removed.
+
+    The split folder holds :data:`IN_PROGRESS` from the start until the last log is written, so a run that
+    is interrupted leaves a split that ``lilo data info`` reports as incomplete, never as valid."""
     per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
     jobs = jobs_for(split, out_dir, per_type, seed, types)
     if workers < 1:
@@ -106,6 +114,9 @@ def generate_split(
     write_maps(out)
     db_dir = out / SPLITS_DIR / split
     db_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(db_dir)
+    marker = db_dir / IN_PROGRESS
+    write_text_atomic(marker, json.dumps({'split': split, 'per_type': per_type, 'seed': seed, 'pid': os.getpid()}))
     wanted = {f'{j.log_name}.db' for j in jobs}
     kinds = '|'.join(re.escape(t) for t in types)
     pattern = re.compile(rf'^lilo-{re.escape(split)}-s\d+-({kinds})-\d+\.db$')
@@ -134,4 +145,5 @@ def generate_split(
     finally:
         if bar is not None:
             bar.close()
+    marker.unlink()
     return [db_dir / name for name in sorted(wanted)]

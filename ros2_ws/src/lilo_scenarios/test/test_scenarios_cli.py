@@ -120,3 +120,25 @@ def test_regenerating_replaces_the_earlier_logs_of_the_split(tmp_path):
     generate_split('val14', tmp_path, per_type=1, types=('low_magnitude_speed',))
     names = sorted(p.name for p in (tmp_path / 'splits' / 'val14').iterdir())
     assert names == ['lilo-val14-s0-low_magnitude_speed-00000.db', 'someone-elses.db']
+
+
+def test_an_interrupted_generate_leaves_a_split_info_calls_incomplete(tmp_path, monkeypatch, capsys):
+    from lilo_scenarios import generate
+
+    real, done = generate.run_job, []
+
+    def interrupted(job):
+        if done:
+            raise KeyboardInterrupt
+        done.append(real(job))
+
+    monkeypatch.setattr(generate, 'run_job', interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        generate_split('val14', tmp_path, per_type=2, types=('low_magnitude_speed',))
+    assert len(list((tmp_path / 'splits' / 'val14').glob('*.db'))) == 1
+    assert lilo_main(['data', 'info', str(tmp_path)]) == 2
+    assert "split 'val14' is incomplete" in capsys.readouterr().err
+    monkeypatch.setattr(generate, 'run_job', real)
+    generate_split('val14', tmp_path, per_type=2, types=('low_magnitude_speed',))
+    assert lilo_main(['data', 'info', str(tmp_path), '--json']) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {'val14': {'low_magnitude_speed': 2}}
