@@ -7,7 +7,8 @@
 - Each of 16 steps of 0.5 s (8 s): the lead is the object nearest to the ego footprint among the tracks
   within 40 m and the RED lane connectors of the route, that intersect the path ahead (target speed × 8 s)
   buffered by half the ego width; forward-Euler IDM (δ = 4, :func:`lilo_planner.idm.idm_acceleration`)
-  against it, or against the path end at speed 0 on a free road.
+  against it (an agent's speed projected on the ego heading), or against the path end at speed 0 on a free
+  road. The first step measures from the ego as it is, later ones from the state planned on the path.
 - Output: the 17 centre states converted to the rear axle and resampled every 0.1 s (the simulator and
   nuPlan's InterpolatedTrajectory interpolate the same way).
 """
@@ -150,24 +151,21 @@ class IDMPlanner(AbstractPlanner):
         if self.path is None:
             self._initialize_path(np.array([cx, cy]), ego.speed, footprint)
         obs = planner_input.current_observation
-        # Occupancy map: tracks within the radius, plus red route connectors.
-        geoms, velocities, kinds = [], [], []
+        # Occupancy map: tracks within the radius (agents with their speed and heading; static objects and
+        # red lights stand still), plus red route connectors.
+        geoms, speeds_abs, headings = [], [], []
         if len(obs):
             near = np.hypot(obs.pose[:, 0] - cx, obs.pose[:, 1] - cy) < self.params.occupancy_map_radius
             corners = obs.corners()
             for j in np.flatnonzero(near):
                 geoms.append(shapely.Polygon(corners[j]))
-                if obs.is_agent[j]:
-                    rel = normalize_angle(obs.pose[j, 2] - ch)
-                    velocities.append(float(np.hypot(*obs.velocity[j])) * float(np.cos(rel)))
-                else:
-                    velocities.append(0.0)
-                kinds.append('track')
+                speeds_abs.append(float(np.hypot(*obs.velocity[j])) if obs.is_agent[j] else 0.0)
+                headings.append(float(obs.pose[j, 2]))
         for conn_id, status in planner_input.traffic_lights.items():
             if status == TrafficLightStatus.RED and str(conn_id) in self.candidate_edges:
                 geoms.append(self.map_api.edge(str(conn_id)).polygon)
-                velocities.append(0.0)
-                kinds.append('red_light')
+                speeds_abs.append(0.0)
+                headings.append(0.0)
         geoms_arr = np.array(geoms, dtype=object)
         tree = shapely.STRtree(geoms_arr) if geoms else None
 
@@ -175,15 +173,18 @@ class IDMPlanner(AbstractPlanner):
         velocity = float(ego.vx)
         dt = self.params.planned_trajectory_sample_interval
         progresses, speeds = [progress], [velocity]
-        ego_fp = self._footprint(*self.path.interpolate(progress))
+        # As the devkit: the first step measures from the ego as it is, later ones from the state planned on
+        # the path, whose heading also projects the lead's velocity.
+        ego_fp, ego_heading = footprint, ch
         for _ in range(self.params.planned_trajectory_samples):
             lead_gap, lead_v = None, 0.0
             if tree is not None:
                 hits = tree.query(self._path_polygon(progress, ego_fp), predicate='intersects')
                 if len(hits):
                     d = shapely.distance(ego_fp, geoms_arr[hits])
-                    k = int(np.argmin(d))
-                    lead_gap, lead_v = float(d[k]), velocities[hits[k]]
+                    k = hits[int(np.argmin(d))]
+                    lead_gap = float(np.min(d))
+                    lead_v = speeds_abs[k] * float(np.cos(normalize_angle(headings[k] - ego_heading)))
             if lead_gap is None:  # free road: stop at the path end
                 lead_gap = self.path.length - progress - self.vehicle.length / 2
                 lead_v = 0.0
@@ -202,7 +203,8 @@ class IDMPlanner(AbstractPlanner):
             velocity = max(velocity + float(accel) * dt, 0.0)
             progresses.append(progress)
             speeds.append(velocity)
-            ego_fp = self._footprint(*self.path.interpolate(min(max(progress, 0.0), self.path.length)))
+            planned = self.path.interpolate(min(max(progress, 0.0), self.path.length))
+            ego_fp, ego_heading = self._footprint(*planned), float(planned[2])
         return self._to_trajectory(planner_input.time_us, np.array(progresses), np.array(speeds), dt)
 
     def _to_trajectory(self, now_us: int, progress: np.ndarray, speed: np.ndarray, dt: float) -> Trajectory:
