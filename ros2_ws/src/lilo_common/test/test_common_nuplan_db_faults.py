@@ -145,7 +145,9 @@ def test_common_nuplan_db_unreadable_logs_fail_alone_at_load(tmp_path, good_db):
         assert ref == unreadable_log_ref(ref.db_path) and ref.scenario_type == UNKNOWN_TYPE
         with pytest.raises(DataError, match=f'{ref.db_path}: .*({reasons[name]})'):
             load_scenario(ref, None)
-    assert load_split(None, str(split)) == load_split(None, str(split))  # stable tokens for --resume
+    # stable tokens for --resume, however the folder is spelled
+    relative = os.path.relpath(split)
+    assert {r.token for r in load_split(None, str(split))} == {r.token for r in load_split(None, relative)}
     missing = split / 'gone.db'
     with pytest.raises(DataError, match='log database not found'):
         discover_scenarios([missing], keep_unreadable=True)

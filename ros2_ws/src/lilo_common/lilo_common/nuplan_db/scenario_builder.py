@@ -65,10 +65,11 @@ class ScenarioRef:
 def unreadable_log_ref(db_path) -> ScenarioRef:
     """The stand-in for a log that exists but cannot be read (truncated, not SQLite, a table missing).
 
-    Its token is derived from the path, so a resumed evaluation finds the same one; loading it raises the
-    DataError that made the log unreadable, so an evaluation fails this one entry with that reason.
+    Its token is derived from the absolute path, so a resumed evaluation finds the same one however the
+    dataset folder is spelled; loading it raises the DataError that made the log unreadable, so an evaluation
+    fails this one entry with that reason.
     """
-    digest = hashlib.blake2b(f'unreadable-log/{db_path}'.encode(), digest_size=8).hexdigest()
+    digest = hashlib.blake2b(f'unreadable-log/{Path(db_path).resolve()}'.encode(), digest_size=8).hexdigest()
     return ScenarioRef(str(db_path), digest, UNKNOWN_TYPE, Path(db_path).stem, '', 0)
 
 
