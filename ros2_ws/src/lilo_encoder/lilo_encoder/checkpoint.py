@@ -2,8 +2,10 @@
 
 Saved with ``torch.save`` of a dict of tensors, lists, strings and numbers (written to a temp file, then
 renamed) and loaded with ``torch.load(..., weights_only=True)``. Loading refuses, with a
-:class:`ConfigError`, a checkpoint whose schema version differs from the code's, whose stored config the
-code cannot parse, or whose weights do not fit the model that config describes.
+:class:`ConfigError`, a checkpoint whose schema version differs from the code's, whose stored encoder or
+perception config the code cannot parse or does not accept (a NaN radius, say), or whose weights do not fit
+the model that config describes; and with a :class:`DataError` one whose class names are not in the order
+training gives them (reversed names would silently relabel every prediction).
 """
 
 from __future__ import annotations
@@ -77,6 +79,8 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
     config = EncoderConfig.from_dict(blob.get('config'), source=f'encoder checkpoint {path}')
     perception = PerceptionConfig.from_dict(blob.get('perception'), source=f'encoder checkpoint {path}')
     classes = list(blob.get('classes') or [])
+    excluded = list(blob.get('excluded_types') or [])
+    _check_classes(classes, excluded, config, path)
     model = SceneEncoder(config.model, len(classes))
     try:
         model.load_state_dict(blob['state_dict'], strict=True)
@@ -86,6 +90,20 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
             f'{str(err).splitlines()[0]}'
         ) from err
     model.eval()
-    return EncoderCheckpoint(
-        model, config, perception, classes, list(blob.get('excluded_types') or []), dict(blob.get('metrics') or {})
-    )
+    return EncoderCheckpoint(model, config, perception, classes, excluded, dict(blob.get('metrics') or {}))
+
+
+def _check_classes(classes: list, excluded: list, config: EncoderConfig, path: Path) -> None:
+    """Training orders the classes by the config (:meth:`EncoderConfig.class_order`); any other order (names
+    reversed or shuffled by hand) would relabel every prediction, so it is refused."""
+    if not classes or not all(isinstance(c, str) for c in classes) or len(set(classes)) != len(classes):
+        raise DataError(f'encoder checkpoint {path}: classes must be distinct scenario type names, got {classes!r}')
+    expected = config.class_order(classes)
+    if classes != expected:
+        raise DataError(
+            f'encoder checkpoint {path}: classes are not in the order training gives them '
+            f'(the config order {expected}); got {classes}'
+        )
+    held_out = sorted(set(classes) & set(excluded))
+    if held_out:
+        raise DataError(f'encoder checkpoint {path}: classes {held_out} are also listed as excluded from training')

@@ -1,7 +1,9 @@
 """Encoder configuration: model, loss, features, training and evaluation sections of ``encoder.yaml``.
 
-Each section is a frozen dataclass; unknown or missing keys and bad values raise :class:`ConfigError`
-(a section's ``OPTIONAL_KEYS``, added after checkpoints existed, may be missing: they default to off).
+Each section is a :class:`lilo_common.config.Config` (bounds and finiteness in the field metadata); unknown
+or missing keys and bad values — NaN, infinity, 2.5 epochs, a negative weight decay, a seed 'abc' — raise
+:class:`ConfigError` (a section's ``OPTIONAL_KEYS``, added after checkpoints existed, may be missing: they
+default to off).
 ``SCHEMA_VERSION`` is the version of the checkpoint layout and of the model section's meaning; bump it
 whenever the model code changes in a way that old weights no longer fit.
 """
@@ -15,6 +17,7 @@ from typing import ClassVar
 
 import yaml
 
+from lilo_common.config import Config, setting
 from lilo_common.errors import ConfigError
 
 SCHEMA_VERSION = 1
@@ -25,111 +28,85 @@ def _section(cls, data, name: str, source: str):
         raise ConfigError(f'{source}: section {name!r} must be a mapping, got {type(data).__name__}')
     known = {f.name for f in fields(cls)}
     optional = getattr(cls, 'OPTIONAL_KEYS', frozenset())
-    unknown, missing = sorted(set(data) - known), sorted(known - set(data) - optional)
-    if unknown:
-        raise ConfigError(f'{source}: unknown key(s) in {name!r}: {", ".join(unknown)}')
+    missing = sorted(known - set(data) - optional)
     if missing:
         raise ConfigError(f'{source}: missing key(s) in {name!r}: {", ".join(missing)}')
-    try:
-        return cls(**data)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'{source}: bad value in {name!r}: {err}') from err
-
-
-def _positive(obj, *names):
-    for n in names:
-        v = getattr(obj, n)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0:
-            raise ValueError(f'{n} must be a positive number, got {v!r}')
+    return cls.from_dict(data, source=f'{source}: {name}')
 
 
 @dataclass(frozen=True)
-class ModelConfig:
-    d_model: int = 64
-    embed_dim: int = 64
-    lstm_hidden: int = 64
-    polyline_hidden: int = 64
-    num_layers: int = 2
-    num_heads: int = 4
-    ff_dim: int = 128
-    dropout: float = 0.1
+class ModelConfig(Config):
+    SOURCE: ClassVar[str] = 'encoder config: model'
 
-    def __post_init__(self):
-        _positive(self, 'd_model', 'embed_dim', 'lstm_hidden', 'polyline_hidden', 'num_layers', 'num_heads', 'ff_dim')
+    d_model: int = setting(64, low=1, high=4096, doc='token width of the Transformer')
+    embed_dim: int = setting(64, low=1, high=4096, doc='dimension of the scene embedding z')
+    lstm_hidden: int = setting(64, low=1, high=4096, doc='agent / ego history LSTM hidden size')
+    polyline_hidden: int = setting(64, low=1, high=4096, doc='per-point MLP width before the max-pool')
+    num_layers: int = setting(2, low=1, high=64, doc='Transformer encoder layers')
+    num_heads: int = setting(4, low=1, high=64, doc='attention heads')
+    ff_dim: int = setting(128, low=1, high=16384, doc='Transformer feed-forward width')
+    dropout: float = setting(0.1, low=0.0, high=1.0, high_open=True, doc='dropout probability')
+
+    def validate(self) -> None:
         if self.d_model % self.num_heads:
-            raise ValueError(f'd_model ({self.d_model}) must be divisible by num_heads ({self.num_heads})')
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f'dropout must be in [0, 1), got {self.dropout}')
+            raise ConfigError(
+                f'{self.SOURCE}: d_model ({self.d_model}) must be divisible by num_heads ({self.num_heads})'
+            )
 
 
 @dataclass(frozen=True)
-class LossConfig:
+class LossConfig(Config):
+    SOURCE: ClassVar[str] = 'encoder config: loss'
     #: Keys added after the first checkpoints; absent (older checkpoint or YAML) means the default, i.e. off.
     OPTIONAL_KEYS: ClassVar[frozenset] = frozenset(
         {'contrastive_weight', 'contrastive_temperature', 'contrastive_drop'}
     )
-    lambda_cls: float = 0.5
-    margin_pos: float = 0.1
-    margin_neg: float = 1.0
-    aux_weight: float = 0.0
-    contrastive_weight: float = 0.0
-    contrastive_temperature: float = 0.2
-    contrastive_drop: float = 0.2
+    lambda_cls: float = setting(0.5, low=0.0, high=1000.0, doc='weight of the cross-entropy term')
+    margin_pos: float = setting(0.1, low=0.0, high=2.0, doc='m_p: free cosine distance to the own prototype')
+    margin_neg: float = setting(1.0, low=0.0, high=2.0, doc='m_n: other prototypes pushed at least this far')
+    aux_weight: float = setting(0.0, low=0.0, high=1000.0, doc='scene-statistics read-back weight (0: off)')
+    contrastive_weight: float = setting(0.0, low=0.0, high=1000.0, doc='instance-contrastive weight (0: off)')
+    contrastive_temperature: float = setting(0.2, low=0.0, high=100.0, low_open=True, doc='NT-Xent temperature')
+    contrastive_drop: float = setting(0.2, low=0.0, high=1.0, high_open=True, doc='rows dropped in the view')
 
-    def __post_init__(self):
-        if self.lambda_cls < 0 or self.aux_weight < 0 or self.contrastive_weight < 0:
-            raise ValueError(
-                f'lambda_cls, aux_weight and contrastive_weight must be >= 0, got '
-                f'{self.lambda_cls}, {self.aux_weight}, {self.contrastive_weight}'
-            )
-        _positive(self, 'contrastive_temperature')
-        if not 0.0 <= self.contrastive_drop < 1.0:
-            raise ValueError(f'contrastive_drop must be in [0, 1), got {self.contrastive_drop}')
-        if not 0.0 <= self.margin_pos < self.margin_neg <= 2.0:
-            raise ValueError(f'need 0 <= margin_pos < margin_neg <= 2, got {self.margin_pos}, {self.margin_neg}')
+    def validate(self) -> None:
+        if not self.margin_pos < self.margin_neg:
+            raise ConfigError(f'{self.SOURCE}: need margin_pos < margin_neg, got {self.margin_pos}, {self.margin_neg}')
 
 
 @dataclass(frozen=True)
-class FeatureConfig:
-    iterations: tuple[int, ...] = (0, 10, 20, 30)
+class FeatureConfig(Config):
+    SOURCE: ClassVar[str] = 'encoder config: features'
 
-    def __post_init__(self):
-        its = tuple(int(i) for i in self.iterations)
-        if not its or min(its) < 0:
-            raise ValueError(f'iterations must be a non-empty list of iterations >= 0, got {self.iterations}')
-        object.__setattr__(self, 'iterations', its)
+    iterations: tuple[int, ...] = setting((0, 10, 20, 30), low=0, high=100_000, doc='iterations per scenario')
 
-
-@dataclass(frozen=True)
-class TrainingConfig:
-    seed: int = 0
-    epochs: int = 60
-    batch_size: int = 64
-    learning_rate: float = 0.002
-    weight_decay: float = 0.0001
-    val_fraction: float = 0.2
-    patience: int = 8
-    threads: int = 1
-
-    def __post_init__(self):
-        _positive(self, 'epochs', 'batch_size', 'learning_rate', 'patience', 'threads')
-        if not 0.0 < self.val_fraction < 1.0:
-            raise ValueError(f'val_fraction must be in (0, 1), got {self.val_fraction}')
+    def validate(self) -> None:
+        if not self.iterations:
+            raise ConfigError(f'{self.SOURCE}: iterations must be a non-empty list')
 
 
 @dataclass(frozen=True)
-class EvaluationConfig:
-    knn_k: int = 5
-    dbscan_min_samples: int = 5
-    dbscan_eps: float | None = None
-    projection: str = 'pca'
+class TrainingConfig(Config):
+    SOURCE: ClassVar[str] = 'encoder config: training'
 
-    def __post_init__(self):
-        _positive(self, 'knn_k', 'dbscan_min_samples')
-        if self.dbscan_eps is not None:
-            _positive(self, 'dbscan_eps')
-        if self.projection not in ('pca', 'tsne'):
-            raise ValueError(f"projection must be 'pca' or 'tsne', got {self.projection!r}")
+    seed: int = setting(0, low=0, high=2**32 - 1, doc='torch and data-split seed')
+    epochs: int = setting(60, low=1, high=100_000, doc='maximum epochs (early stopping usually ends sooner)')
+    batch_size: int = setting(64, low=1, high=1_000_000, doc='frames per batch')
+    learning_rate: float = setting(0.002, low=0.0, high=10.0, low_open=True, doc='AdamW learning rate')
+    weight_decay: float = setting(0.0001, low=0.0, high=10.0, doc='AdamW weight decay')
+    val_fraction: float = setting(0.2, low=0.0, high=1.0, low_open=True, high_open=True, doc='held-out scenarios')
+    patience: int = setting(8, low=1, high=100_000, doc='epochs without improvement before stopping')
+    threads: int = setting(1, low=1, high=256, doc='torch CPU threads')
+
+
+@dataclass(frozen=True)
+class EvaluationConfig(Config):
+    SOURCE: ClassVar[str] = 'encoder config: evaluation'
+
+    knn_k: int = setting(5, low=1, high=10_000, doc='neighbours for the kNN accuracy')
+    dbscan_min_samples: int = setting(5, low=1, high=10_000, doc='DBSCAN min_samples')
+    dbscan_eps: float | None = setting(None, low=0.0, high=2.0, low_open=True, doc='None: the k-distance knee')
+    projection: str = setting('pca', choices=('pca', 'tsne'), doc='2-D projection of the report figure')
 
 
 @dataclass(frozen=True)
@@ -142,6 +119,12 @@ class EncoderConfig:
     training: TrainingConfig = field(default_factory=TrainingConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     schema_version: int = SCHEMA_VERSION
+
+    def class_order(self, labels) -> list[str]:
+        """The classifier's class order for these labels: the config's order, then any other labels, sorted."""
+        present = set(labels)
+        known = [t for t in self.scenario_types if t in present]
+        return known + sorted(present - set(known))
 
     def to_dict(self) -> dict:
         d = asdict(self)

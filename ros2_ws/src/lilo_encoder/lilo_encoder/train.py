@@ -46,13 +46,6 @@ def split_by_scenario(
     return np.flatnonzero(~is_held), np.flatnonzero(is_held)
 
 
-def class_list(labels: np.ndarray, config: EncoderConfig) -> list[str]:
-    """Classes in the config's order, then any other labels present, sorted."""
-    present = set(labels.tolist())
-    known = [t for t in config.scenario_types if t in present]
-    return known + sorted(present - set(known))
-
-
 def batch_loss(model: SceneEncoder, batch: dict, labels: torch.Tensor, config: EncoderConfig):
     z, logits = model(batch)
     aux = None
@@ -181,7 +174,7 @@ def train_from_dataset(
         features = features.subset(np.flatnonzero(~np.isin(features.labels, sorted(exclude))))
     if len(features) == 0:
         raise DataError(f'no frames left in {data_dir} split {split} after excluding {sorted(exclude)}')
-    classes = class_list(features.labels, config)
+    classes = config.class_order(features.labels.tolist())
     model, info = train_model(features, classes, config)
     best = info['best']
     metrics = {

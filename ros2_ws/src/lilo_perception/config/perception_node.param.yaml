@@ -2,5 +2,5 @@
 perception_node:
   ros__parameters:
     use_sim_time: true
-    perception_config: ""        # "" = the packaged lilo_perception/config/perception.yaml
+    perception_config: ""        # "" = the defaults of lilo_perception.config.PerceptionConfig
     publish_description: true

@@ -1,18 +1,17 @@
 """Perception configuration: tensor shapes, query radius and motion-description thresholds.
 
-Defaults live in ``config/perception.yaml`` (the paper's shapes); :func:`load_config` reads that file or an
-override and rejects unknown keys and out-of-range values with a :class:`ConfigError`.
+A :class:`lilo_common.config.Config`: the defaults (the paper's shapes) are the fields' defaults, bounds and
+finiteness live in the field metadata, and :func:`load_config` reads a YAML override (unknown keys, NaN,
+infinity and out-of-range values refused with a :class:`ConfigError` naming the file and the key).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from importlib import resources
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-import yaml
-
-from lilo_common.errors import ConfigError
+from lilo_common.config import Config, setting
 
 #: Channels of each tensor's last axis (documented in docs/encoder.md).
 LANE_CHANNELS = ('x', 'y', 'heading', 'tl_green', 'tl_yellow', 'tl_red', 'tl_unknown')
@@ -34,65 +33,37 @@ EGO_CHANNELS = ('x', 'y', 'heading', 'vx', 'vy', 'ax', 'ay', 'yaw_rate')
 
 
 @dataclass(frozen=True)
-class PerceptionConfig:
-    radius_m: float = 80.0
-    max_lanes: int = 40
-    lane_points: int = 50
-    max_crosswalks: int = 5
-    crosswalk_points: int = 30
-    max_route_lanes: int = 10
-    route_lane_points: int = 50
-    max_agents: int = 20
-    history_steps: int = 21
-    dense_spacing_m: float = 1.0
-    lead_lateral_m: float = 1.8
-    lead_range_m: float = 60.0
-    nearby_range_m: float = 30.0
-    max_nearby: int = 6
-    crosswalk_near_m: float = 3.0
-    light_range_m: float = 60.0
+class PerceptionConfig(Config):
+    """M_R 40x50x7, M_C 5x30x3, M_L 10x50x3, H NxTxk with N = 20 agents over T = 21 steps (2 s at 10 Hz + now)."""
 
-    def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            kind = int if f.type in ('int', int) else float
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or (kind is int and not float(value).is_integer())
-            ):
-                raise ConfigError(f'perception config: {f.name} must be a {kind.__name__}, got {value!r}')
-            if value <= 0:
-                raise ConfigError(f'perception config: {f.name} must be positive, got {value!r}')
-            object.__setattr__(self, f.name, kind(value))
-        if self.lane_points < 2 or self.crosswalk_points < 2 or self.route_lane_points < 2:
-            raise ConfigError('perception config: polylines need at least 2 points')
+    SOURCE: ClassVar[str] = 'perception config'
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict, source: str = 'perception config') -> PerceptionConfig:
-        if not isinstance(data, dict):
-            raise ConfigError(f'{source}: expected a mapping of keys, got {type(data).__name__}')
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f'{source}: unknown key(s) {", ".join(unknown)} (known: {", ".join(sorted(known))})')
-        return cls(**data)
-
-
-def default_config_path() -> Path:
-    return Path(str(resources.files('lilo_perception') / 'config' / 'perception.yaml'))
+    radius_m: float = setting(80.0, low=0.0, high=1000.0, low_open=True, doc='map query radius around the ego [m]')
+    max_lanes: int = setting(40, low=1, high=1000, doc='M_R rows: lanes and lane connectors, nearest first')
+    lane_points: int = setting(50, low=2, high=1000, doc='waypoints per lane, along the part inside the radius')
+    max_crosswalks: int = setting(5, low=1, high=1000, doc='M_C rows')
+    crosswalk_points: int = setting(30, low=2, high=1000, doc='points along each crosswalk outline')
+    max_route_lanes: int = setting(10, low=1, high=1000, doc='M_L rows: lanes and connectors of the route')
+    route_lane_points: int = setting(50, low=2, high=1000, doc='waypoints per route lane')
+    max_agents: int = setting(20, low=1, high=1000, doc='H rows: vehicles, pedestrians, bicycles, nearest first')
+    history_steps: int = setting(21, low=1, high=1000, doc='H columns: past steps incl. the current one (0.1 s)')
+    dense_spacing_m: float = setting(
+        1.0, low=0.0, high=100.0, low_open=True, doc='spacing of the per-map centerline cache used for clipping [m]'
+    )
+    lead_lateral_m: float = setting(
+        1.8, low=0.0, high=100.0, low_open=True, doc='an agent this close laterally to the ego path is in-lane [m]'
+    )
+    lead_range_m: float = setting(60.0, low=0.0, high=1000.0, low_open=True, doc='farthest lead agent mentioned [m]')
+    nearby_range_m: float = setting(30.0, low=0.0, high=1000.0, low_open=True, doc='agents this close are listed [m]')
+    max_nearby: int = setting(6, low=1, high=1000, doc='at most this many agents listed')
+    crosswalk_near_m: float = setting(
+        3.0, low=0.0, high=100.0, low_open=True, doc='a pedestrian this close to a crosswalk is at it [m]'
+    )
+    light_range_m: float = setting(
+        60.0, low=0.0, high=1000.0, low_open=True, doc='traffic lights on the route this far ahead are mentioned [m]'
+    )
 
 
 def load_config(path: str | Path | None = None) -> PerceptionConfig:
-    """Read a perception YAML (the packaged defaults when ``path`` is None)."""
-    path = Path(path) if path is not None else default_config_path()
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except OSError as err:
-        raise ConfigError(f'cannot read perception config {path}: {err}') from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f'perception config {path} is not valid YAML: {err}') from err
-    return PerceptionConfig.from_dict(data, source=str(path))
+    """A perception YAML override (the field defaults when ``path`` is None)."""
+    return PerceptionConfig() if path is None else PerceptionConfig.from_yaml(path)
