@@ -5,8 +5,8 @@ proposal paths (``lo``), the IDM minimum gap (``s0``), maximum acceleration (``a
 (``b``), the emergency-brake time-to-collision threshold (``th``), plus the IDM headway time, a scale on the
 lane speed limit and the speed-limit fractions of the longitudinal policies.
 
-It is frozen and validated on construction (a bad value raises :class:`ConfigError` naming the field and the
-value), and it has a stable identity ``name@hash`` where the hash covers the values only, so two presets
+It is a :class:`lilo_common.config.Config` (the one loader: bounds and finiteness in the field metadata, a
+bad value raises :class:`ConfigError` naming the field and the value), and it has a stable identity ``name@hash`` where the hash covers the values only, so two presets
 with the same values but different names still compare equal by :attr:`value_hash`.
 """
 
@@ -14,91 +14,65 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
 from lilo_common.atomic import write_text_atomic
+from lilo_common.config import Config, setting
 from lilo_common.errors import ConfigError
 
 PRESETS_FILE = Path(__file__).with_name('presets.yaml')
 
-#: field -> (low, high) inclusive bounds; tuple fields are bounded per element.
-_RANGES: dict[str, tuple[float, float]] = {
-    'lateral_offsets': (-3.0, 3.0),
-    'min_gap': (0.1, 10.0),
-    'accel_max': (0.1, 5.0),
-    'decel_max': (0.5, 10.0),
-    'ttc_brake_time': (0.0, 5.0),
-    'emergency_brake_speed': (0.0, 30.0),
-    'headway_time': (0.0, 5.0),
-    'target_speed_scale': (0.1, 2.0),
-    'speed_limit_fractions': (0.01, 1.5),
-    'fallback_target_velocity': (1.0, 40.0),
-}
 _MAX_OFFSETS = 6
 _MAX_FRACTIONS = 8
 
 
 @dataclass(frozen=True)
-class BehaviorParameters:
+class BehaviorParameters(Config):
     """One behavior planner. Defaults are PDM-Closed's upstream config (pdm_closed_planner.yaml)."""
 
-    name: str = 'default'
-    lateral_offsets: tuple[float, ...] = (-1.0, 1.0)  # lo [m], besides the centerline
-    min_gap: float = 1.0  # s0 [m]
-    accel_max: float = 1.5  # a_m [m/s^2]
-    decel_max: float = 3.0  # b [m/s^2]
-    ttc_brake_time: float = 2.0  # th [s]: emergency brake trigger
-    emergency_brake_speed: float = 5.0  # brake only at or below [m/s]
-    headway_time: float = 1.5  # T [s]
-    target_speed_scale: float = 1.0  # v0 = scale * fraction * limit
-    speed_limit_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
-    fallback_target_velocity: float = 15.0  # when a lane has no limit [m/s]
+    SOURCE: ClassVar[str] = 'behavior parameters'
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise ConfigError(f'behavior parameter name must be a non-empty string, got {self.name!r}')
-        for f in fields(self):
-            if f.name == 'name':
-                continue
-            value = getattr(self, f.name)
-            low, high = _RANGES[f.name]
-            if f.name in ('lateral_offsets', 'speed_limit_fractions'):
-                items = _as_float_tuple(f.name, value)
-                object.__setattr__(self, f.name, items)
-                limit = _MAX_OFFSETS if f.name == 'lateral_offsets' else _MAX_FRACTIONS
-                if f.name == 'speed_limit_fractions' and not items:
-                    raise ConfigError('behavior parameter speed_limit_fractions must not be empty')
-                if len(items) > limit:
-                    raise ConfigError(f'behavior parameter {f.name} has {len(items)} values, at most {limit} allowed')
-                if len(set(items)) != len(items):
-                    raise ConfigError(f'behavior parameter {f.name} has duplicate values: {list(items)}')
-                if f.name == 'lateral_offsets' and 0.0 in items:
-                    raise ConfigError(
-                        'behavior parameter lateral_offsets must not contain 0 '
-                        '(the centerline is always proposal path 0)'
-                    )
-                for item in items:
-                    if not low <= item <= high:
-                        raise ConfigError(f'behavior parameter {f.name} value {item} is outside [{low}, {high}]')
-            else:
-                number = _as_float(f.name, value)
-                object.__setattr__(self, f.name, number)
-                if not low <= number <= high:
-                    raise ConfigError(f'behavior parameter {f.name} = {number} is outside [{low}, {high}]')
+    name: str = setting('default', doc='preset name (not part of the hash)')
+    lateral_offsets: tuple[float, ...] = setting((-1.0, 1.0), low=-3.0, high=3.0, doc='lo [m], besides the centerline')
+    min_gap: float = setting(1.0, low=0.1, high=10.0, doc='s0 [m]')
+    accel_max: float = setting(1.5, low=0.1, high=5.0, doc='a_m [m/s^2]')
+    decel_max: float = setting(3.0, low=0.5, high=10.0, doc='b [m/s^2]')
+    ttc_brake_time: float = setting(2.0, low=0.0, high=5.0, doc='th [s]: emergency brake trigger')
+    emergency_brake_speed: float = setting(5.0, low=0.0, high=30.0, doc='brake only at or below [m/s]')
+    headway_time: float = setting(1.5, low=0.0, high=5.0, doc='T [s]')
+    target_speed_scale: float = setting(1.0, low=0.1, high=2.0, doc='v0 = scale * fraction * limit')
+    speed_limit_fractions: tuple[float, ...] = setting(
+        (0.2, 0.4, 0.6, 0.8, 1.0), low=0.01, high=1.5, doc='fractions of the limit, one proposal set each'
+    )
+    fallback_target_velocity: float = setting(15.0, low=1.0, high=40.0, doc='when a lane has no limit [m/s]')
+
+    def validate(self) -> None:
+        where = self.SOURCE
+        if not self.name.strip():
+            raise ConfigError(f'{where}: name must be a non-empty string, got {self.name!r}')
+        if not self.speed_limit_fractions:
+            raise ConfigError(f'{where}: speed_limit_fractions must not be empty')
+        for key, limit in (('lateral_offsets', _MAX_OFFSETS), ('speed_limit_fractions', _MAX_FRACTIONS)):
+            items = getattr(self, key)
+            if len(items) > limit:
+                raise ConfigError(f'{where}: {key} has {len(items)} values, at most {limit} allowed')
+            if len(set(items)) != len(items):
+                raise ConfigError(f'{where}: {key} has duplicate values: {list(items)}')
+        if 0.0 in self.lateral_offsets:
+            raise ConfigError(f'{where}: lateral_offsets must not contain 0 (the centerline is always proposal path 0)')
 
     # -- identity ---------------------------------------------------------------------------------------
     def values(self) -> dict[str, Any]:
         """The parameter values without the name, as plain JSON types (lists for tuples)."""
-        d = asdict(self)
+        d = self.to_dict()
         d.pop('name')
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+        return d
 
     @property
     def value_hash(self) -> str:
@@ -123,26 +97,10 @@ class BehaviorParameters:
         return replace(self, **changes)
 
     # -- serialisation ----------------------------------------------------------------------------------
-    def to_dict(self) -> dict[str, Any]:
-        return {'name': self.name, **self.values()}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str = 'behavior parameters') -> BehaviorParameters:
-        if not isinstance(data, dict):
-            raise ConfigError(f'{source}: expected a mapping of behavior parameters, got {type(data).__name__}')
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(
-                f'{source}: unknown behavior parameter(s) {", ".join(unknown)} (known: {", ".join(sorted(known))})'
-            )
-        return cls(**data)
-
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> BehaviorParameters:
         """Load one parameter set from a YAML or JSON file (JSON is valid YAML)."""
-        data = _read_mapping(Path(path))
-        return cls.from_dict(data, source=str(path))
+        return cls.from_yaml(path)
 
     def to_file(self, path: str | os.PathLike) -> None:
         """Write as YAML (or JSON for a ``.json`` suffix), atomically."""
@@ -153,21 +111,6 @@ class BehaviorParameters:
             else yaml.safe_dump(self.to_dict(), sort_keys=False)
         )
         write_text_atomic(path, text)
-
-
-def _as_float(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'behavior parameter {name} must be a number, got {value!r}')
-    number = float(value)
-    if not math.isfinite(number):
-        raise ConfigError(f'behavior parameter {name} must be finite, got {value!r}')
-    return number
-
-
-def _as_float_tuple(name: str, value) -> tuple[float, ...]:
-    if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
-        raise ConfigError(f'behavior parameter {name} must be a list of numbers, got {value!r}')
-    return tuple(_as_float(name, v) for v in value)
 
 
 def _rounded(obj):
@@ -209,6 +152,8 @@ def _packaged_presets() -> dict[str, BehaviorParameters]:
 def _parse_presets(data: dict, source: str) -> dict[str, BehaviorParameters]:
     presets = {}
     for name, values in data.items():
+        if values is not None and not isinstance(values, dict):
+            raise ConfigError(f'{source}: preset {name!r} must be a mapping of behavior parameters, got {values!r}')
         values = dict(values or {})
         if 'name' in values and values['name'] != name:
             raise ConfigError(f'{source}: preset {name!r} carries a different name {values["name"]!r}')

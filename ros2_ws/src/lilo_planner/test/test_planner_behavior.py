@@ -41,7 +41,7 @@ def test_planner_behavior_bad_value_is_refused_with_its_name(field, value):
 def test_planner_behavior_error_names_the_value():
     with pytest.raises(ConfigError, match=r'min_gap = -1\.0'):
         BehaviorParameters(min_gap=-1)
-    with pytest.raises(ConfigError, match='unknown behavior parameter'):
+    with pytest.raises(ConfigError, match='unknown key'):
         BehaviorParameters.from_dict({'min_gapp': 2.0})
 
 
@@ -98,3 +98,13 @@ def test_planner_behavior_bad_files_are_config_errors(tmp_path):
         load_presets(bad)
     with pytest.raises(ConfigError, match='unknown behavior preset'):
         resolve_behavior('no_such_preset')
+
+
+def test_planner_behavior_preset_that_is_not_a_mapping_is_a_config_error(tmp_path):
+    bad = tmp_path / 'presets.yaml'
+    bad.write_text('default: {}\na: 5\n')
+    with pytest.raises(ConfigError, match=r"preset 'a' must be a mapping of behavior parameters, got 5"):
+        load_presets(bad)
+    bad.write_text('default: {min_gap: .nan}\n')
+    with pytest.raises(ConfigError, match=r"preset 'default'.*min_gap must be finite"):
+        load_presets(bad)
