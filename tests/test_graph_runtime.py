@@ -127,11 +127,12 @@ def test_parameters_are_typed_bounded_and_required(tmp_path):
     cases = [
         ({'rate_hz': 30.0}, "'rate_hz' = 30.0 is above"),
         ({'rate_hz': 0.5}, 'below'),
-        ({'name': 'c'}, "'name' = 'c' is not one of"),
+        ({'name': 'c'}, "'name' must be one of a, b, got 'c'"),
         ({'count': 1.5}, "'count' must be an integer"),
         ({'flag': 1}, "'flag' must be true or false"),
         ({'rate_hz': 10}, r'must be a floating-point number \(write 10.0\)'),
-        ({'rate_hz': 'fast'}, "'rate_hz' must be a finite number"),
+        ({'rate_hz': 'fast'}, "'rate_hz' must be a number"),
+        ({'rate_hz': float('nan')}, "'rate_hz' must be finite"),
         ({'extra': 1}, r"unknown parameter\(s\) \['extra'\]"),
     ]
     base = {'rate_hz': 10.0, 'name': 'a', 'count': 0, 'flag': True}

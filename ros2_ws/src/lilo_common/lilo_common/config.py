@@ -94,11 +94,21 @@ def _bounded(value: Any, meta: dict, where: str) -> None:
         raise ConfigError(f'{where} must be one of {", ".join(meta["choices"])}, got {value!r}')
     low, high = meta.get('low'), meta.get('high')
     if low is not None and (value <= low if meta.get('low_open') else value < low):
-        raise ConfigError(f'{where} = {value!r} is below its minimum {low}{" (exclusive)" if meta["low_open"] else ""}')
+        raise ConfigError(
+            f'{where} = {value!r} is below its minimum {low}{" (exclusive)" if meta.get("low_open") else ""}'
+        )
     if high is not None and (value >= high if meta.get('high_open') else value > high):
         raise ConfigError(
-            f'{where} = {value!r} is above its maximum {high}{" (exclusive)" if meta["high_open"] else ""}'
+            f'{where} = {value!r} is above its maximum {high}{" (exclusive)" if meta.get("high_open") else ""}'
         )
+
+
+def check_value(kind: type, value: Any, where: str, **bounds: Any) -> Any:
+    """One scalar converted to ``kind`` and checked against ``bounds`` (the keywords of :func:`setting`);
+    the node parameters use it too, so bounds and finiteness are checked in one place."""
+    out = _scalar(kind, value, where)
+    _bounded(out, bounds, where)
+    return out
 
 
 def check_field(f: dataclasses.Field, value: Any, hints: dict[str, Any], source: str) -> Any:

@@ -8,7 +8,6 @@ hosts use :func:`resolve_parameters`; the rclpy host additionally declares each 
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from lilo_common.config import check_value
 from lilo_common.errors import ConfigError
 
 #: Parameters the hosts own (rclpy declares it itself); allowed in a param file, never in a node schema.
@@ -40,29 +40,16 @@ class ParamSpec:
             raise ConfigError(f'parameter {self.name}: type must be one of bool, int, float, str')
 
     def check(self, value: Any, node: str) -> Any:
-        """The value converted to the parameter's type; ConfigError naming the parameter otherwise."""
+        """The value converted to the parameter's type; ConfigError naming the parameter otherwise.
+
+        Type, finiteness and bounds are :func:`lilo_common.config.check_value`'s (the one validation); on
+        top, as strict as rclpy, a DOUBLE parameter refuses an integer and an INTEGER one a float."""
         where = f'{node}: parameter {self.name!r}'
-        if self.type is bool:
-            if not isinstance(value, bool):
-                raise ConfigError(f'{where} must be true or false, got {value!r}')
-        elif self.type is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f'{where} must be an integer, got {value!r}')
-        elif self.type is float:
-            # As strict as rclpy: a DOUBLE parameter refuses an integer override, so `10` fails on both hosts.
-            if isinstance(value, int) and not isinstance(value, bool):
-                raise ConfigError(f'{where} must be a floating-point number (write {value}.0), got {value!r}')
-            if not isinstance(value, float) or not math.isfinite(value):
-                raise ConfigError(f'{where} must be a finite number, got {value!r}')
-        elif not isinstance(value, str):
-            raise ConfigError(f'{where} must be a string, got {value!r}')
-        if self.minimum is not None and value < self.minimum:
-            raise ConfigError(f'{where} = {value!r} is below its minimum {self.minimum}')
-        if self.maximum is not None and value > self.maximum:
-            raise ConfigError(f'{where} = {value!r} is above its maximum {self.maximum}')
-        if self.choices is not None and value not in self.choices:
-            raise ConfigError(f'{where} = {value!r} is not one of {list(self.choices)}')
-        return value
+        if self.type is float and isinstance(value, int) and not isinstance(value, bool):
+            raise ConfigError(f'{where} must be a floating-point number (write {value}.0), got {value!r}')
+        if self.type is int and isinstance(value, float):
+            raise ConfigError(f'{where} must be an integer, got {value!r}')
+        return check_value(self.type, value, where, low=self.minimum, high=self.maximum, choices=self.choices)
 
 
 class Parameters:
