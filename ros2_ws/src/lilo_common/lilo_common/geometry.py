@@ -18,12 +18,6 @@ def normalize_angle(angle):
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def rotation_matrix(heading):
-    """(..., 2, 2) rotation matrices for the given headings."""
-    c, s = np.cos(heading), np.sin(heading)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-
-
 def to_local(points, origin):
     """Express global (..., 2) points in the frame of ``origin`` = (x, y, heading)."""
     ox, oy, oh = origin

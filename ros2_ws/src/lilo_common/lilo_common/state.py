@@ -62,9 +62,6 @@ class TrafficLightStatus(IntEnum):
     def from_string(cls, text: str) -> TrafficLightStatus:
         return {'green': cls.GREEN, 'yellow': cls.YELLOW, 'red': cls.RED}.get(str(text).lower(), cls.UNKNOWN)
 
-    def to_string(self) -> str:
-        return self.name.lower()
-
 
 class StateIndex(IntEnum):
     """Last-axis layout of batched ego-state arrays (rear axle, body-frame velocity/acceleration)."""

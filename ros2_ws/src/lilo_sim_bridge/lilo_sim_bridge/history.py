@@ -71,17 +71,3 @@ class SimulationHistory:
 
     def ego_state(self, index: int) -> EgoState:
         return EgoState.from_array(int(self.time_us[index]), self.ego_states[index])
-
-    @classmethod
-    def from_ego_states(
-        cls, token: str, planner_name: str, ego_states: list[EgoState], observations: list[TrackedObjects], **kwargs
-    ) -> SimulationHistory:
-        """Build a history from EgoState objects (tests, log replay without the controller)."""
-        return cls(
-            token,
-            planner_name,
-            np.array([s.time_us for s in ego_states], dtype=np.int64),
-            np.stack([s.to_array() for s in ego_states]),
-            list(observations),
-            **kwargs,
-        )

@@ -134,10 +134,6 @@ def clock_msg(time_us: int):
     return make(CLOCK, clock=time_msg(time_us))
 
 
-def time_ns_of(time_us: int) -> int:
-    return int(time_us) * 1000
-
-
 # --- ego ----------------------------------------------------------------------------------------------
 
 
