@@ -17,7 +17,7 @@ from lilo_common.state import EgoState, TrackedObjects, TrafficLightStatus
 
 def test_behavior_command_round_trip_and_hash_check():
     from lilo_planner.behavior import get_preset
-    from lilo_planner.planner_node import behavior_to_command, command_to_behavior
+    from lilo_planner.behavior_command import behavior_to_command, command_to_behavior
 
     cautious = get_preset('cautious')
     data = behavior_to_command(cautious, 'reasoner', 'pedestrians ahead', 5)
@@ -31,7 +31,8 @@ def test_behavior_command_round_trip_and_hash_check():
 
 def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
     from lilo_planner.behavior import get_preset
-    from lilo_planner.planner_node import PlannerNode, behavior_to_command
+    from lilo_planner.behavior_command import behavior_to_command
+    from lilo_planner.planner_node import PlannerNode
 
     graph = LockstepGraph()
     active = []
@@ -60,7 +61,7 @@ def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
 
 
 def test_scene_tensors_round_trip_through_the_perception_adapters():
-    from lilo_perception.perception_node import data_to_scene, scene_to_data
+    from lilo_perception.scene_messages import data_to_scene, scene_to_data
     from lilo_perception.scene_tensors import ARRAY_KEYS, SceneTensors
 
     rng = np.random.default_rng(0)
@@ -165,7 +166,7 @@ def test_perception_node_matches_offline_tensors_at_the_first_iteration(small_da
     from lilo_common.dataset import load_split, maps_root
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_perception.config import load_config
-    from lilo_perception.perception_node import data_to_scene
+    from lilo_perception.scene_messages import data_to_scene
     from lilo_perception.scene_tensors import ARRAY_KEYS, scenario_tensors
 
     graph = build_graph(

@@ -104,19 +104,14 @@ def run_graph(
     return list(graph.nodes['sim_bridge_node'].results)
 
 
-#: Planner names ``lilo eval --graph`` can drive through the planner node (its ``variant`` parameter).
-GRAPH_PLANNERS = ('pdm_closed', 'pdm_closed_faithful')
-
-
 def graph_planner(planner_name: str) -> tuple[str, str]:
     """The planner node's (variant, behavior) for a ``lilo eval`` planner name; ConfigError if it has none."""
-    variant, _, preset = planner_name.partition(':')
-    if variant not in GRAPH_PLANNERS or (preset and variant != 'pdm_closed'):
-        raise ConfigError(
-            f'--graph drives the planner node, which runs {", ".join(GRAPH_PLANNERS)} and '
-            f'pdm_closed:<preset>; not {planner_name!r}'
-        )
-    return variant, preset or 'default'
+    from lilo_planner.variants import parse_planner_name
+
+    try:
+        return parse_planner_name(planner_name)
+    except ConfigError as err:
+        raise ConfigError(f'--graph drives the planner node: {err}') from None
 
 
 def simulate_through_graph(

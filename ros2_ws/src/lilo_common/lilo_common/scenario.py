@@ -20,7 +20,9 @@ if TYPE_CHECKING:
 
 SCENARIO_DURATION_S = 15.0
 SCENARIO_OFFSET_S = -3.0
+#: THE simulation tick and scenario sample interval (nuPlan's 0.1 s), in seconds and microseconds.
 INTERVAL_S = 0.1
+INTERVAL_US = 100_000
 HISTORY_S = 2.0
 
 

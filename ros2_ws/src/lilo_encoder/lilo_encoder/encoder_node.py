@@ -16,7 +16,7 @@ from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
 from lilo_encoder.checkpoint import default_checkpoint_path
 from lilo_encoder.inference import SceneEmbedder, stack_tensors
-from lilo_perception.perception_node import data_to_scene
+from lilo_perception.scene_messages import data_to_scene
 
 
 def file_hash(path: Path) -> str:

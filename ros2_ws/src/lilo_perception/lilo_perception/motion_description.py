@@ -12,13 +12,22 @@ import numpy as np
 import shapely
 
 from lilo_common.geometry import Polyline
-from lilo_perception.config import PerceptionConfig
+from lilo_perception.config import AGENT_CHANNELS, EGO_CHANNELS, LANE_CHANNELS, PerceptionConfig
 from lilo_perception.scene_tensors import SceneTensors
 
 _TYPE_NAMES = ('vehicle', 'pedestrian', 'cyclist')
 _SECTORS = ('ahead', 'ahead-left', 'left', 'behind-left', 'behind', 'behind-right', 'right', 'ahead-right')
 _LIGHT_NAMES = ('green', 'yellow', 'red', 'unknown')
 _TURN_RAD = np.deg2rad(35.0)
+
+# Channel positions, from the channel names the tensors are built with (never literal indices).
+_EGO_VX, _EGO_VY, _EGO_AX = (EGO_CHANNELS.index(c) for c in ('vx', 'vy', 'ax'))
+_AGENT_HEADING, _AGENT_VX, _AGENT_VY = (AGENT_CHANNELS.index(c) for c in ('heading', 'vx', 'vy'))
+_AGENT_TYPES = slice(AGENT_CHANNELS.index('is_vehicle'), AGENT_CHANNELS.index('is_bicycle') + 1)
+_LANE_POSE = slice(0, LANE_CHANNELS.index('heading') + 1)
+_LANE_LIGHTS = slice(LANE_CHANNELS.index('tl_green'), LANE_CHANNELS.index('tl_unknown') + 1)
+assert _TYPE_NAMES == tuple(c.removeprefix('is_').replace('bicycle', 'cyclist') for c in AGENT_CHANNELS[_AGENT_TYPES])
+assert _LIGHT_NAMES == tuple(c.removeprefix('tl_') for c in LANE_CHANNELS[_LANE_LIGHTS])
 
 
 def _sector(x: float, y: float) -> str:
@@ -39,7 +48,7 @@ def _ego_lane(st: SceneTensors) -> Polyline | None:
     """The lane row whose centreline passes closest to the ego with a heading within 45 degrees of it."""
     best, best_d = None, 3.0
     for row in np.flatnonzero(st.lanes_mask[:, 0]):
-        pts = st.lanes[row, :, :3].astype(float)
+        pts = st.lanes[row, :, _LANE_POSE].astype(float)
         i = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
         d = float(np.hypot(pts[i, 0], pts[i, 1]))
         if d < best_d and np.cos(pts[i, 2]) > np.cos(np.pi / 4):
@@ -53,16 +62,16 @@ def _ego_lane(st: SceneTensors) -> Polyline | None:
 def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
     sentences = []
     ego_now = st.ego[-1]
-    speed, accel = float(np.hypot(ego_now[3], ego_now[4])), float(ego_now[5])
+    speed, accel = float(np.hypot(ego_now[_EGO_VX], ego_now[_EGO_VY])), float(ego_now[_EGO_AX])
     state = 'stationary' if speed < 0.3 else f'driving at {speed:.1f} m/s ({speed * 3.6:.0f} km/h)'
     trend = 'accelerating' if accel > 0.3 else 'braking' if accel < -0.3 else 'holding speed'
     sentences.append(f'Ego is {state}, {trend} ({accel:+.1f} m/s^2).')
 
     valid = np.flatnonzero(st.agents_mask[:, -1])
     now = st.agents[valid, -1].astype(float)
-    types = np.argmax(now[:, 8:11], axis=1) if len(valid) else np.zeros(0, dtype=int)
+    types = np.argmax(now[:, _AGENT_TYPES], axis=1) if len(valid) else np.zeros(0, dtype=int)
     dist = np.hypot(now[:, 0], now[:, 1])
-    agent_speed = np.hypot(now[:, 3], now[:, 4])
+    agent_speed = np.hypot(now[:, _AGENT_VX], now[:, _AGENT_VY])
 
     lane = _ego_lane(st)
     if len(valid):
@@ -81,8 +90,8 @@ def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
         gap = float(ahead[lead])
         sentences.append(
             f'Lead {_TYPE_NAMES[types[lead]]} {gap:.0f} m ahead in the ego lane, '
-            f'{_agent_motion(agent_speed[lead], now[lead, 2])} '
-            f'(closing at {speed - agent_speed[lead] * np.cos(now[lead, 2]):+.1f} m/s).'
+            f'{_agent_motion(agent_speed[lead], now[lead, _AGENT_HEADING])} '
+            f'(closing at {speed - agent_speed[lead] * np.cos(now[lead, _AGENT_HEADING]):+.1f} m/s).'
         )
     else:
         sentences.append('No lead agent in the ego lane.')
@@ -93,7 +102,7 @@ def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
         summary = ', '.join(f'{n} {name}{"s" if n > 1 else ""}' for name, n in counts.items() if n)
         items = '; '.join(
             f'{_TYPE_NAMES[types[i]]} {dist[i]:.0f} m {_sector(*now[i, :2])} '
-            f'({_agent_motion(agent_speed[i], now[i, 2])})'
+            f'({_agent_motion(agent_speed[i], now[i, _AGENT_HEADING])})'
             for i in near
         )
         sentences.append(f'Nearby within {cfg.nearby_range_m:.0f} m: {summary} — {items}.')
@@ -121,7 +130,7 @@ def describe_scene(st: SceneTensors, cfg: PerceptionConfig) -> str:
     route_ids = set(st.route_lane_ids)
     light = None
     for row, eid in enumerate(st.lane_ids):
-        tl = st.lanes[row, :, 3:7]
+        tl = st.lanes[row, :, _LANE_LIGHTS]
         if eid in route_ids and tl[0].any():
             start = st.lanes[row, 0, :2].astype(float)
             end = st.lanes[row, -1, :2].astype(float)

@@ -1,7 +1,7 @@
 """perception node: scene tensors and the motion description of every simulated frame.
 
 A thin adapter: frames from the sim_bridge stream (:class:`FrameAssembler`) go through
-:func:`lilo_perception.scene_tensors.build_scene_tensors` and
+:func:`lilo_perception.scene_messages.frame_scene` and
 :func:`lilo_perception.motion_description.describe_scene`; nothing is computed here.
 """
 
@@ -16,23 +16,7 @@ from lilo_common.runtime.parameters import ParamSpec
 from lilo_perception.config import load_config
 from lilo_perception.map_index import map_index_for
 from lilo_perception.motion_description import describe_scene
-from lilo_perception.scene_tensors import SceneTensors, build_scene_tensors
-
-MASK_SUFFIX = '_mask'
-
-
-def scene_to_data(scene: SceneTensors, scenario_token: str, time_us: int) -> codecs.SceneTensorsData:
-    arrays = scene.arrays()
-    tensors = {k: v for k, v in arrays.items() if not k.endswith(MASK_SUFFIX)}
-    masks = {k[: -len(MASK_SUFFIX)]: v for k, v in arrays.items() if k.endswith(MASK_SUFFIX)}
-    return codecs.SceneTensorsData(scenario_token, time_us, tensors, masks)
-
-
-def data_to_scene(data: codecs.SceneTensorsData) -> SceneTensors:
-    """The encoder's input back from a message (the id lists are not carried)."""
-    arrays = dict(data.tensors)
-    arrays.update({k + MASK_SUFFIX: v for k, v in data.masks.items()})
-    return SceneTensors(**arrays)
+from lilo_perception.scene_messages import frame_scene, scene_to_data
 
 
 class PerceptionNode(LiloNode):
@@ -88,10 +72,7 @@ class PerceptionNode(LiloNode):
             self.log.warning('frame %d before any map reference; skipped', frame.time_us)
             return
         route = self.frames.route
-        window = self.frames.planner_input()
-        scene = build_scene_tensors(
-            self.index, window.ego_history, window.observation_history, frame.lights, route.roadblock_ids, self.config
-        )
+        scene = frame_scene(self.index, self.frames, frame.lights, self.config)
         self.tensors_pub.publish(codecs.scene_tensors_to_msg(scene_to_data(scene, route.scenario_token, frame.time_us)))
         if self.params.publish_description:
             self.description_pub.publish(

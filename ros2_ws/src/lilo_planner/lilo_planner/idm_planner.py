@@ -28,8 +28,6 @@ from lilo_common.state import TrafficLightStatus
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.idm import idm_acceleration
 
-OUTPUT_STEP_US = 100_000
-
 
 @dataclass(frozen=True)
 class IDMPlannerParams:

@@ -13,7 +13,6 @@ The behavior in use is republished (latched) on the active-behavior topic.
 
 from __future__ import annotations
 
-from lilo_common.errors import ConfigError
 from lilo_common.maps.map_api import get_map_api
 from lilo_common.messages import codecs
 from lilo_common.planning import PlannerInitialization
@@ -21,30 +20,10 @@ from lilo_common.runtime import topics
 from lilo_common.runtime.frames import FrameAssembler
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
-from lilo_planner.behavior import BehaviorParameters, resolve_behavior
+from lilo_planner.behavior import resolve_behavior
+from lilo_planner.behavior_command import behavior_to_command, command_to_behavior
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
-
-VARIANTS = {'pdm_closed': PDMOptions, 'pdm_closed_faithful': PDMOptions.faithful}
-
-
-def behavior_to_command(
-    behavior: BehaviorParameters, source: str, rationale: str = '', time_us: int = 0
-) -> codecs.BehaviorCommandData:
-    return codecs.BehaviorCommandData(
-        behavior.name, behavior.value_hash, behavior.to_dict(), source, rationale, time_us
-    )
-
-
-def command_to_behavior(data: codecs.BehaviorCommandData) -> BehaviorParameters:
-    """The command's parameters, checked against its hash (ConfigError naming both when they differ)."""
-    behavior = BehaviorParameters.from_dict(
-        {**data.parameters, 'name': data.name}, source=f'behavior command {data.name!r}'
-    )
-    if data.hash and behavior.value_hash != data.hash:
-        raise ConfigError(
-            f'behavior command {data.name!r}: parameters hash to {behavior.value_hash}, the command says {data.hash}'
-        )
-    return behavior
+from lilo_planner.variants import VARIANTS
 
 
 class PlannerNode(LiloNode):
@@ -55,7 +34,7 @@ class PlannerNode(LiloNode):
             'variant',
             str,
             'pdm_closed (fixed quirks) or pdm_closed_faithful (upstream quirks)',
-            choices=tuple(VARIANTS),
+            choices=VARIANTS,
         ),
         ParamSpec('rate_hz', float, 'planning rate on sim time', minimum=0.5, maximum=50.0),
         ParamSpec('behavior', str, 'behavior until a command arrives: a preset name or a YAML/JSON file'),
@@ -152,7 +131,7 @@ class PlannerNode(LiloNode):
             if route is None or self.map_ref is None:
                 self.log.warning('no route or map reference yet; not planning')
                 return None
-            self.planner = PDMClosedPlanner(self.behavior, VARIANTS[self.params.variant]())
+            self.planner = PDMClosedPlanner(self.behavior, PDMOptions.for_variant(self.params.variant))
             self.planner.initialize(
                 PlannerInitialization(route.roadblock_ids, route.mission_goal, get_map_api(*self.map_ref))
             )

@@ -18,10 +18,8 @@ from lilo_common.planning import (
     PlannerInput,
     Trajectory,
 )
-from lilo_common.scenario import Scenario
+from lilo_common.scenario import INTERVAL_US, Scenario
 from lilo_common.state import StateIndex as S
-
-STEP_US = 100_000
 
 
 class LogReplayPlanner(AbstractPlanner):
@@ -44,14 +42,14 @@ class LogReplayPlanner(AbstractPlanner):
         states = self._states[start:stop]
         missing = planner_input.time_us + self.horizon_us - int(times[-1])
         if missing > 0:
-            k = np.arange(1, -(-missing // STEP_US) + 1)
+            k = np.arange(1, -(-missing // INTERVAL_US) + 1)
             last = states[-1]
             speed = np.hypot(last[S.VELOCITY_X], last[S.VELOCITY_Y])
             ext = np.repeat(last[None], len(k), axis=0)
-            ext[:, S.X] += np.cos(last[S.HEADING]) * speed * k * STEP_US * 1e-6
-            ext[:, S.Y] += np.sin(last[S.HEADING]) * speed * k * STEP_US * 1e-6
+            ext[:, S.X] += np.cos(last[S.HEADING]) * speed * k * INTERVAL_US * 1e-6
+            ext[:, S.Y] += np.sin(last[S.HEADING]) * speed * k * INTERVAL_US * 1e-6
             ext[:, S.ACCELERATION_X :] = 0.0
             ext[:, S.VELOCITY_X], ext[:, S.VELOCITY_Y] = speed, 0.0
-            times = np.concatenate([times, times[-1] + k * STEP_US])
+            times = np.concatenate([times, times[-1] + k * INTERVAL_US])
             states = np.concatenate([states, ext])
         return Trajectory(times.astype(np.int64), states)

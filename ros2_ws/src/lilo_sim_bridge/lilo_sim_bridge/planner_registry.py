@@ -11,6 +11,7 @@ from collections.abc import Callable
 from lilo_common.errors import ConfigError
 from lilo_common.planning import AbstractPlanner
 from lilo_common.scenario import Scenario
+from lilo_planner.variants import VARIANTS, parse_planner_name, preset_planner_name
 
 
 def _log_replay(scenario: Scenario) -> AbstractPlanner:
@@ -25,13 +26,14 @@ def _idm(scenario: Scenario) -> AbstractPlanner:
     return IDMPlanner()
 
 
-def _pdm_closed(preset: str = 'default', faithful: bool = False) -> Callable[[Scenario], AbstractPlanner]:
+def _pdm_closed(name: str) -> Callable[[Scenario], AbstractPlanner]:
+    variant, preset = parse_planner_name(name)
+
     def factory(scenario: Scenario) -> AbstractPlanner:
         from lilo_planner.behavior import get_preset
         from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 
-        options = PDMOptions.faithful() if faithful else PDMOptions()
-        return PDMClosedPlanner(get_preset(preset), options)
+        return PDMClosedPlanner(get_preset(preset), PDMOptions.for_variant(variant))
 
     return factory
 
@@ -41,9 +43,8 @@ def _pdm_presets() -> dict[str, Callable[[Scenario], AbstractPlanner]]:
     ``pdm_closed:<preset>`` for each behavior preset of lilo_planner/presets.yaml."""
     from lilo_planner.behavior import load_presets
 
-    out = {'pdm_closed': _pdm_closed(), 'pdm_closed_faithful': _pdm_closed(faithful=True)}
-    out.update({f'pdm_closed:{name}': _pdm_closed(name) for name in load_presets()})
-    return out
+    names = [*VARIANTS, *(preset_planner_name(p) for p in load_presets())]
+    return {name: _pdm_closed(name) for name in names}
 
 
 PLANNERS: dict[str, Callable[[Scenario], AbstractPlanner]] = {

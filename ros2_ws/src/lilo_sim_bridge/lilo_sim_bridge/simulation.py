@@ -24,18 +24,16 @@ from lilo_common.planning import (
     PlannerInput,
     Trajectory,
 )
-from lilo_common.scenario import Scenario
+from lilo_common.scenario import INTERVAL_S, Scenario
 from lilo_common.state import EgoState
 from lilo_sim_bridge.history import HistoryBuffer, SimulationHistory
-
-DT_S = 0.1
 
 
 class SimulationFailure(LiloError):
     """The planner failed the scenario (raised, or returned an invalid trajectory); names the iteration."""
 
 
-def reference_poses(trajectory: Trajectory, now_us: int, dt_s: float = DT_S) -> np.ndarray:
+def reference_poses(trajectory: Trajectory, now_us: int, dt_s: float = INTERVAL_S) -> np.ndarray:
     """(T, 3) trajectory poses at now, now + dt, ... up to its end (heading unwrapped, then wrapped back)."""
     end = int(trajectory.time_us[-1])
     t = now_us + np.arange(int((end - now_us) // int(dt_s * 1e6)) + 1) * int(dt_s * 1e6)
@@ -57,11 +55,13 @@ def check_trajectory(trajectory, now_us: int, min_horizon_s: float = MIN_TRAJECT
         raise InvalidTrajectory(
             f'trajectory ends {ahead:.2f} s after the current time, at least {min_horizon_s:.1f} s is required'
         )
-    if int(trajectory.time_us[0]) > now_us + int(DT_S * 1e6) // 2:
+    if int(trajectory.time_us[0]) > now_us + int(INTERVAL_S * 1e6) // 2:
         raise InvalidTrajectory('trajectory starts after the current time')
 
 
-def stop_trajectory(ego: EgoState, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S, dt_s: float = DT_S) -> Trajectory:
+def stop_trajectory(
+    ego: EgoState, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S, dt_s: float = INTERVAL_S
+) -> Trajectory:
     """The fallback when no valid trajectory came: hold the current pose at zero speed, so the tracker
     brakes the ego to a stop where it is."""
     steps = int(round(min_horizon_s / dt_s))

@@ -21,6 +21,7 @@ import shapely
 
 from lilo_common.geometry import normalize_angle
 from lilo_common.planning import AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
+from lilo_common.scenario import INTERVAL_S
 from lilo_common.state import EgoState
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA
@@ -31,10 +32,10 @@ from lilo_planner.pdm.proposal import CenterlineWindow, ProposalUnroll, StackedP
 from lilo_planner.pdm.scoring import DrivableAreaIndex, PDMScorer, ScoreResult
 from lilo_planner.pdm.simulation import simulate_proposals
 from lilo_planner.route import Route
+from lilo_planner.variants import PDM_CLOSED, PDM_CLOSED_FAITHFUL
 
 PROPOSAL_STEPS = 40
 TRAJECTORY_STEPS = 80
-DT = 0.1
 REPLAN_LATERAL = 1.0  # [m] rear axle off the centerline before a re-plan (fixed variant)
 
 
@@ -47,7 +48,7 @@ class PDMOptions:
     observation_sample_res: int = 2  # forecast maps every 0.2 s, step k reads map k // 2
     raster_resolution: float = 0.2  # drivable-area raster cell [m]
     region_radius: float = 250.0  # drivable area prepared within this radius, re-centred when left
-    name: str = 'pdm_closed'
+    name: str = PDM_CLOSED
 
     @classmethod
     def faithful(cls) -> PDMOptions:
@@ -56,8 +57,13 @@ class PDMOptions:
                 first_step_zero_lead=True, shared_lead_buffer=True, negative_speed=True, half_length_path_end=True
             ),
             centerline_once=True,
-            name='pdm_closed_faithful',
+            name=PDM_CLOSED_FAITHFUL,
         )
+
+    @classmethod
+    def for_variant(cls, variant: str) -> PDMOptions:
+        """The options of a variant name of :mod:`lilo_planner.variants`."""
+        return cls.faithful() if variant == PDM_CLOSED_FAITHFUL else cls()
 
 
 @dataclass
@@ -130,7 +136,7 @@ class PDMClosedPlanner(AbstractPlanner):
 
         cl = self._paths.centerline
         limit = speed_limit if speed_limit is not None else self.behavior.fallback_target_velocity
-        horizon = max(abs(ego.vx), limit * self.behavior.target_speed_scale) * PROPOSAL_STEPS * DT
+        horizon = max(abs(ego.vx), limit * self.behavior.target_speed_scale) * PROPOSAL_STEPS * INTERVAL_S
         window = CenterlineWindow(cl, self._ego_s - 20.0, self._ego_s + 2.0 * horizon + 30.0)
         unroll = ProposalUnroll(
             self._paths,
@@ -141,25 +147,25 @@ class PDMClosedPlanner(AbstractPlanner):
             ego.vx,
             PROPOSAL_STEPS,
             TRAJECTORY_STEPS,
-            DT,
+            INTERVAL_S,
             self.options.quirks,
         )
         poses = unroll.proposal_poses()
         clock.lap('proposals')
         states = simulate_proposals(ego, poses)
         clock.lap('simulation')
-        result = PDMScorer(self._area, DT).score(states, self.observation, window)
+        result = PDMScorer(self._area, INTERVAL_S).score(states, self.observation, window)
         clock.lap('scoring')
 
         best = result.best
         brake = should_brake(
-            result.collision_time_idx[best] * DT,
+            result.collision_time_idx[best] * INTERVAL_S,
             ego.speed,
             self.behavior.ttc_brake_time,
             self.behavior.emergency_brake_speed,
         )
         if brake:
-            out = brake_trajectory(ego, TRAJECTORY_STEPS, DT)
+            out = brake_trajectory(ego, TRAJECTORY_STEPS, INTERVAL_S)
         else:
             out = np.zeros((TRAJECTORY_STEPS + 1, S.size()))
             out[:, :3] = unroll.extend(best)
@@ -168,7 +174,7 @@ class PDMClosedPlanner(AbstractPlanner):
         clock.lap('output')
         self.last = StepRecord(best, brake, result.scores, result, speed_limit, lane, states[..., :2])
         self._iteration += 1
-        time_us = planner_input.time_us + (np.arange(TRAJECTORY_STEPS + 1) * DT * 1e6).astype(np.int64)
+        time_us = planner_input.time_us + (np.arange(TRAJECTORY_STEPS + 1) * INTERVAL_S * 1e6).astype(np.int64)
         return Trajectory(time_us, out)
 
     # -- per-scenario preparation -----------------------------------------------------------------------
