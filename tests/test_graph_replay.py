@@ -125,3 +125,16 @@ def test_encoder_reproduces_its_recorded_embeddings(bag, tmp_path):
         assert a.time_us == b.time_us and a.class_names == b.class_names
         np.testing.assert_allclose(a.embedding, b.embedding, rtol=0, atol=EMBEDDING_ATOL)
         np.testing.assert_allclose(a.class_probabilities, b.class_probabilities, rtol=0, atol=EMBEDDING_ATOL)
+
+
+def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):
+    import shutil
+
+    from lilo_common.errors import DataError
+
+    copy = tmp_path / BAGS[0].name
+    shutil.copytree(BAGS[0], copy)
+    mcap = next(copy.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    with pytest.raises(DataError, match=rf'{copy.name}: cannot read the bag \(truncated or corrupt\)'):
+        read_bag(copy)

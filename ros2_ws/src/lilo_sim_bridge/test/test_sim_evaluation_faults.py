@@ -138,16 +138,19 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path('/proc/self/task').is_dir(), reason='needs /proc')
-def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along(sim_dataset, tmp_path):
+def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps_its_records(sim_dataset, tmp_path):
     cmd = [sys.executable, '-m', 'lilo_common.cli', *eval_args(sim_dataset, tmp_path, 'pdm_closed', '--workers', '2')]
     parent = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    folder = scenario_dir(tmp_path, 'pdm_closed')
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         workers: list[int] = []
-        while len(workers) < 2 and time.monotonic() < deadline and parent.poll() is None:
-            time.sleep(0.1)
-            workers = _children(parent.pid)
-        assert len(workers) >= 2, 'the pool did not start'
+        while time.monotonic() < deadline and parent.poll() is None:
+            workers = _children(parent.pid) or workers
+            if len(workers) >= 2 and list(folder.glob('[!.]*.json')):
+                break
+            time.sleep(0.05)
+        assert len(workers) >= 2 and parent.poll() is None, 'the pool did not start, or the run ended first'
         parent.kill()
         parent.wait()
         deadline = time.monotonic() + 10
@@ -158,6 +161,23 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along(sim_dataset, tmp
         parent.kill()
         for w in _children(parent.pid):
             os.kill(w, signal.SIGKILL)
+    committed = {p.name: p.stat().st_mtime_ns for p in folder.glob('[!.]*.json')}
+    assert committed and len(load_finished(tmp_path, 'pdm_closed')) == len(committed)
+    refs = load_split(sim_dataset, 'mini')
+    summary = evaluate('pdm_closed', refs, maps_root(sim_dataset), workers=1, out=tmp_path, resume=True, progress=False)
+    assert summary['num_scenarios'] + summary['num_failed'] == 3
+    assert {
+        n: t for n, t in ((p.name, p.stat().st_mtime_ns) for p in folder.glob('[!.]*.json')) if n in committed
+    } == committed
+    assert not list(folder.glob('.*.tmp*'))
+
+
+def test_a_missing_map_fails_each_scenario_naming_it(sim_dataset, tmp_path):
+    empty = tmp_path / 'maps'
+    empty.mkdir()
+    summary = evaluate('log_replay', load_split(sim_dataset, 'mini'), empty, workers=1, out=tmp_path, progress=False)
+    assert summary['num_failed'] == 3 and summary['final_score'] is None
+    assert all('sim-test-town' in why for why in summary['failed'].values())
 
 
 def test_unreachable_ray_address_fails_fast_naming_it(sim_dataset):

@@ -29,15 +29,20 @@ class BagMessage:
 
 
 def read_bag(path: str | Path) -> list[BagMessage]:
-    """Every message of the bag in recorded order."""
+    """Every message of the bag in recorded order; DataError naming the bag if it is truncated or corrupt."""
     path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise DataError(f'{path} is not a rosbag2 folder (no metadata.yaml)')
-    with Reader(path) as reader:
-        return [
-            BagMessage(conn.topic, conn.msgtype, t, deserialize(raw, conn.msgtype))
-            for conn, t, raw in reader.messages()
-        ]
+    try:
+        with Reader(path) as reader:
+            return [
+                BagMessage(conn.topic, conn.msgtype, t, deserialize(raw, conn.msgtype))
+                for conn, t, raw in reader.messages()
+            ]
+    except DataError as err:
+        raise DataError(f'{path}: {err}') from None
+    except Exception as err:  # rosbags' ReaderError and the MCAP/SQLite errors beneath it
+        raise DataError(f'{path}: cannot read the bag (truncated or corrupt): {type(err).__name__}: {err}') from None
 
 
 def replay(

@@ -134,7 +134,7 @@ def load_finished(out: Path, planner: str) -> dict[str, dict]:
     folder = scenario_dir(out, planner)
     if not folder.is_dir():
         return done
-    for p in sorted(folder.glob('*.json')):
+    for p in sorted(folder.glob('[!.]*.json')):  # not the hidden temp files of a write in progress
         try:
             data = check_record(json.loads(p.read_text()), p)
         except (OSError, ValueError, DataError) as err:
