@@ -21,5 +21,12 @@ setup(
     description='Scenario memory bank, clustering and planner generation; memory node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={},
+    entry_points={
+        'console_scripts': [
+            'memory_node = lilo_memory.memory_node:main',
+        ],
+        'lilo.commands': [
+            'memory = lilo_memory.cli:register',
+        ],
+    },
 )

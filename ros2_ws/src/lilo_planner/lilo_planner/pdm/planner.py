@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -61,6 +61,16 @@ class PDMOptions:
 
 
 @dataclass
+class PDMShared:
+    """Behavior-independent work of one scenario, shared by the planners that drive it one after another
+    (the memory's grid search): the repaired route with its red-light geometry, keyed by the route and the
+    first pose, and each drivable-area raster, keyed by its centre. Entries are read-only once built."""
+
+    routes: dict = field(default_factory=dict)
+    areas: dict = field(default_factory=dict)
+
+
+@dataclass
 class StepRecord:
     """What the last planning step decided (for tests, logging and the benchmark)."""
 
@@ -74,9 +84,15 @@ class StepRecord:
 
 
 class PDMClosedPlanner(AbstractPlanner):
-    def __init__(self, behavior: BehaviorParameters | None = None, options: PDMOptions = PDMOptions()):
+    def __init__(
+        self,
+        behavior: BehaviorParameters | None = None,
+        options: PDMOptions = PDMOptions(),
+        shared: PDMShared | None = None,
+    ):
         self.behavior = behavior or get_preset('default')
         self.options = options
+        self.shared = shared if shared is not None else PDMShared()
         self.name = options.name
         self.timings: dict[str, float] = defaultdict(float)  # seconds per stage, summed over steps
         self.last = StepRecord()
@@ -110,12 +126,16 @@ class PDMClosedPlanner(AbstractPlanner):
         clock = _Clock(self.timings)
         ego = planner_input.current_state
         if self._iteration == 0:
-            self.route = self.route.corrected((ego.x, ego.y, ego.heading))
-            self._red_lights = {
-                e: red_light_geometry(self.map_api.lane_connectors[e])
-                for e in self.route.lane_ids
-                if e in self.map_api.lane_connectors
-            }
+            key = (self.map_api.name, tuple(self.route.roadblock_ids), ego.x, ego.y, ego.heading)
+            if key not in self.shared.routes:
+                route = self.route.corrected((ego.x, ego.y, ego.heading))
+                red = {
+                    e: red_light_geometry(self.map_api.lane_connectors[e])
+                    for e in route.lane_ids
+                    if e in self.map_api.lane_connectors
+                }
+                self.shared.routes[key] = (route, red)
+            self.route, self._red_lights = self.shared.routes[key]
             clock.lap('route')
         self._prepare_area(ego)
         clock.lap('area')
@@ -178,6 +198,10 @@ class PDMClosedPlanner(AbstractPlanner):
         if self._area is not None and self._area.covers(box):
             return
         r = self.options.region_radius
+        key = (self.map_api.name, tuple(self.route.lane_ids), ego.x, ego.y, r, self.options.raster_resolution)
+        if key in self.shared.areas:
+            self._area = self.shared.areas[key]
+            return
         disk = shapely.Point(ego.x, ego.y).buffer(r, quad_segs=4)
         tokens, polygons = [], []
         for layer in (self.map_api.lanes, self.map_api.lane_connectors, self.map_api.carpark_areas):
@@ -190,6 +214,7 @@ class PDMClosedPlanner(AbstractPlanner):
         self._area = DrivableAreaIndex(
             polygons, tokens, self.route.lane_set, inters, bounds, self.options.raster_resolution
         )
+        self.shared.areas[key] = self._area
 
     def _starting_lane(self, ego: EgoState) -> str | None:
         """Route lane under the rear axle with the smallest heading error; else under the centre; else nearest."""

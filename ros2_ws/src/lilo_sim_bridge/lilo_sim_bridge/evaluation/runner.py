@@ -107,15 +107,16 @@ def _run_task(task: dict) -> dict:
     }
 
 
-def _local(tasks, workers, on_result):
+def run_local(tasks, workers, on_result, fn=run_task):
+    """``fn`` over plain-dict tasks on a local process pool (in this process for one worker)."""
     if workers <= 1:
         for task in tasks:
-            on_result(run_task(task))
+            on_result(fn(task))
         return
     # fork where there is one: the workers start in milliseconds with everything already imported.
     method = 'fork' if 'fork' in get_all_start_methods() else 'spawn'
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method)) as pool:
-        pending = {pool.submit(run_task, t) for t in tasks}
+        pending = {pool.submit(fn, t) for t in tasks}
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -127,7 +128,8 @@ def _local(tasks, workers, on_result):
             raise
 
 
-def _ray(tasks, address, on_result):
+def run_on_ray(tasks, address, on_result, fn=run_task):
+    """``fn`` over plain-dict tasks on Ray at ``address`` (None or 'local': a local 2-CPU cluster)."""
     os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
     os.environ.setdefault('RAY_DEDUP_LOGS', '0')
     try:
@@ -145,7 +147,7 @@ def _ray(tasks, address, on_result):
         except Exception as exc:
             raise LiloError(f'cannot start or reach Ray ({address or "local"}): {exc}') from None
     try:
-        remote = ray.remote(num_cpus=1)(run_task)
+        remote = ray.remote(num_cpus=1)(fn)
         pending = [remote.remote(t) for t in tasks]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
@@ -212,9 +214,9 @@ def evaluate(
     try:
         if tasks:
             if use_ray:
-                _ray(tasks, ray_address, on_result)
+                run_on_ray(tasks, ray_address, on_result)
             else:
-                _local(tasks, workers or os.cpu_count() or 1, on_result)
+                run_local(tasks, workers or os.cpu_count() or 1, on_result)
     finally:
         bar.close()
     summary = build_summary(planner_name, split, list(results.values()))

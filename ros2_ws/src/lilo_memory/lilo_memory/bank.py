@@ -1,0 +1,614 @@
+"""The memory bank: one SQLite file (WAL) is the truth; the vector index and cluster view are derived on load.
+
+Tables: ``meta`` (format marker, schema version, encoder identity, embedding size, the memory's config and
+its density parameters), ``experiences`` (one row per experienced scenario: token, log, embedding, motion
+description, scenario type for reports only, cluster and core flag, when added), ``results`` (the cache:
+one row per (scenario, behavior values, code version) with CLS-NR and the metric breakdown), ``clusters``
+(size, proven behavior, validation split and scores) and ``cluster_events`` (merges, splits, guard
+decisions). Each write is one transaction, so a committed record survives ``kill -9`` of the writer
+(``synchronous=NORMAL`` in WAL mode; ``FULL`` for power loss). Readers in other processes keep serving
+while a writer evolves: :meth:`MemoryBank.refresh` reloads the derived view when ``PRAGMA data_version``
+says another connection committed.
+
+A file that is not a memory (foreign SQLite, corrupt bytes, another schema version) is refused with a
+:class:`DataError` and never written to; :meth:`MemoryBank.create` never overwrites an existing file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lilo_common.errors import ConfigError, DataError
+from lilo_memory.config import MemoryConfig
+from lilo_memory.index import VectorIndex, unit
+from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_planner.behavior import BehaviorParameters, get_preset
+
+FORMAT = 'lilo-memory'
+SCHEMA_VERSION = 1
+NOISE = -1
+
+_SCHEMA = """
+CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE experiences(
+    id INTEGER PRIMARY KEY,
+    token TEXT NOT NULL UNIQUE,
+    log_name TEXT NOT NULL,
+    db_path TEXT NOT NULL,
+    map_name TEXT NOT NULL,
+    scenario_type TEXT NOT NULL,
+    split TEXT NOT NULL,
+    embedding BLOB NOT NULL,
+    description TEXT NOT NULL,
+    cluster_id INTEGER NOT NULL DEFAULT -1,
+    is_core INTEGER NOT NULL DEFAULT 0,
+    added_at REAL NOT NULL
+);
+CREATE TABLE results(
+    token TEXT NOT NULL,
+    behavior_hash TEXT NOT NULL,
+    code_version TEXT NOT NULL,
+    behavior_json TEXT NOT NULL,
+    status TEXT NOT NULL,
+    score REAL,
+    metrics_json TEXT NOT NULL,
+    created_at REAL NOT NULL,
+    PRIMARY KEY(token, behavior_hash, code_version)
+);
+CREATE TABLE clusters(
+    id INTEGER PRIMARY KEY,
+    size INTEGER NOT NULL,
+    members_hash TEXT NOT NULL,
+    evolved_members_hash TEXT,
+    proven_json TEXT,
+    proven_gain REAL NOT NULL DEFAULT 0,
+    default_val_score REAL,
+    proven_val_score REAL,
+    tuning_tokens TEXT NOT NULL DEFAULT '[]',
+    validation_tokens TEXT NOT NULL DEFAULT '[]',
+    updated_at REAL NOT NULL
+);
+CREATE TABLE cluster_events(seq INTEGER PRIMARY KEY, at REAL NOT NULL, kind TEXT NOT NULL, detail TEXT NOT NULL);
+"""
+_TABLES = {'meta', 'experiences', 'results', 'clusters', 'cluster_events'}
+
+
+@dataclass(frozen=True)
+class Experience:
+    """What one add stores (the embedding must come from the memory's encoder)."""
+
+    token: str
+    log_name: str
+    db_path: str
+    map_name: str
+    scenario_type: str  # reports only
+    split: str
+    embedding: np.ndarray
+    description: str = ''
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One cached closed-loop result: CLS-NR on 0-100 (None when the simulation failed)."""
+
+    token: str
+    behavior: BehaviorParameters
+    code_version: str
+    status: str
+    score: float | None
+    metrics: dict
+
+
+@dataclass
+class ClusterInfo:
+    id: int
+    size: int
+    members_hash: str
+    evolved_members_hash: str | None
+    proven: BehaviorParameters | None
+    proven_gain: float
+    default_val_score: float | None
+    proven_val_score: float | None
+    tuning_tokens: list[str]
+    validation_tokens: list[str]
+
+    def to_dict(self) -> dict:
+        return {
+            'id': self.id,
+            'size': self.size,
+            'proven_behavior': self.proven.to_dict() if self.proven else None,
+            'proven_identity': self.proven.identity if self.proven else None,
+            'proven_gain': self.proven_gain,
+            'default_validation_score': self.default_val_score,
+            'proven_validation_score': self.proven_val_score,
+            'tuning': len(self.tuning_tokens),
+            'validation': len(self.validation_tokens),
+            'evolved': self.evolved_members_hash == self.members_hash,
+        }
+
+
+def _connect(path: Path, readonly: bool, synchronous: str) -> sqlite3.Connection:
+    uri = f'file:{path}?mode={"ro" if readonly else "rw"}'
+    conn = sqlite3.connect(uri, uri=True, timeout=30.0, isolation_level=None, check_same_thread=False)
+    conn.execute('PRAGMA busy_timeout=30000')
+    if not readonly:
+        conn.execute(f'PRAGMA synchronous={synchronous}')
+    return conn
+
+
+class MemoryBank:
+    """A memory on disk plus its derived in-process view (index, records, clusters). See the module doc."""
+
+    def __init__(self, path: Path, conn: sqlite3.Connection, readonly: bool):
+        self.path = path
+        self._conn = conn
+        self.readonly = readonly
+        meta = dict(conn.execute('SELECT key, value FROM meta'))
+        self.encoder_hash = meta['encoder_hash']
+        self.encoder_path = meta.get('encoder_path', '')
+        self.dim = int(meta['dim'])
+        self.config = MemoryConfig.from_dict(json.loads(meta['config']), source=f'{path}: stored memory config')
+        self._version = None
+        self._load()
+
+    # -- open / create ----------------------------------------------------------------------------------
+    @classmethod
+    def create(
+        cls, path, encoder_hash: str, dim: int, config: MemoryConfig | None = None, encoder_path: str = ''
+    ) -> MemoryBank:
+        path = Path(path)
+        if path.exists():
+            raise DataError(f'{path} already exists; a memory is never overwritten (choose another path)')
+        if not encoder_hash:
+            raise ConfigError('a memory needs the identity (hash) of its encoder checkpoint')
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f'.{path.name}.init')
+        tmp.unlink(missing_ok=True)
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.execute('PRAGMA journal_mode=WAL')
+            conn.executescript(_SCHEMA)
+            rows = {
+                'format': FORMAT,
+                'schema_version': str(SCHEMA_VERSION),
+                'encoder_hash': encoder_hash,
+                'encoder_path': str(encoder_path),
+                'dim': str(int(dim)),
+                'config': json.dumps((config or MemoryConfig()).to_dict(), sort_keys=True),
+                'created_at': repr(time.time()),
+            }
+            conn.executemany('INSERT INTO meta VALUES (?, ?)', rows.items())
+        finally:
+            conn.close()
+        tmp.replace(path)  # the memory appears complete or not at all
+        return cls.open(path)
+
+    @classmethod
+    def open(cls, path, readonly: bool = False) -> MemoryBank:
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f'memory {path} does not exist (create one with `lilo memory init`)')
+        with open(path, 'rb') as f:
+            if f.read(16) != b'SQLite format 3\x00':
+                raise DataError(f'{path} is not a LiloDriver memory (not an SQLite database)')
+        conn = None
+        try:
+            conn = _connect(path, readonly, 'NORMAL')
+            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            if not _TABLES <= tables:
+                raise DataError(
+                    f'{path} is not a LiloDriver memory (lacks tables {", ".join(sorted(_TABLES - tables))})'
+                )
+            meta = dict(conn.execute('SELECT key, value FROM meta'))
+            if meta.get('format') != FORMAT:
+                raise DataError(f'{path} is not a LiloDriver memory (format {meta.get("format")!r})')
+            if meta.get('schema_version') != str(SCHEMA_VERSION):
+                raise DataError(
+                    f'memory {path} has schema version {meta.get("schema_version")}, the code reads {SCHEMA_VERSION}'
+                )
+            if not readonly and conn.execute('PRAGMA journal_mode').fetchone()[0] != 'wal':
+                conn.execute('PRAGMA journal_mode=WAL')
+            bank = cls(path, conn, readonly)
+        except sqlite3.DatabaseError as err:
+            if conn is not None:
+                conn.close()
+            raise DataError(f'{path} is not a readable LiloDriver memory: {err}') from None
+        except BaseException:
+            if conn is not None:
+                conn.close()
+            raise
+        if not readonly:
+            conn.execute(f'PRAGMA synchronous={bank.config.synchronous}')
+        return bank
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> MemoryBank:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- derived view -----------------------------------------------------------------------------------
+    def _load(self) -> None:
+        """Rebuild index, per-record arrays and cluster table from SQLite."""
+        conn = self._conn
+        conn.execute('BEGIN')
+        try:
+            self._version = conn.execute('PRAGMA data_version').fetchone()[0]
+            rows = conn.execute(
+                'SELECT id, token, scenario_type, embedding, description, cluster_id, is_core, split, log_name, '
+                'db_path, map_name FROM experiences ORDER BY id'
+            ).fetchall()
+            results = conn.execute(
+                'SELECT token, behavior_json, score FROM results WHERE status = ? AND code_version = ?',
+                ('ok', self.code_version),
+            ).fetchall()
+            clusters = conn.execute('SELECT * FROM clusters ORDER BY id').fetchall()
+            meta = dict(conn.execute('SELECT key, value FROM meta'))
+        finally:
+            conn.execute('COMMIT')
+        n = len(rows)
+        self.ids = [r[0] for r in rows]
+        self.tokens = [r[1] for r in rows]
+        self.types = [r[2] for r in rows]
+        self.descriptions = [r[4] for r in rows]
+        self.labels = np.array([r[5] for r in rows], np.int64)
+        self.core = np.array([bool(r[6]) for r in rows], bool)
+        self.splits = [r[7] for r in rows]
+        self.refs = [(r[8], r[9], r[10]) for r in rows]
+        self.row_of = {t: i for i, t in enumerate(self.tokens)}
+        kind = self.config.index
+        if kind == 'auto':
+            kind = 'hnsw' if n >= self.config.hnsw_from else 'exact'
+        self.index = VectorIndex(self.dim, kind, self.config.hnsw_m, self.config.hnsw_ef_search)
+        if n:
+            self.index.add(np.stack([np.frombuffer(r[3], np.float32) for r in rows]))
+        self._best: dict[str, tuple[BehaviorParameters, float]] = {}
+        self._default: dict[str, float] = {}
+        default_hash = get_preset('default').value_hash
+        for token, bjson, score in results:
+            behavior = BehaviorParameters.from_dict(json.loads(bjson))
+            if behavior.value_hash == default_hash:
+                self._default[token] = score
+            best = self._best.get(token)
+            if best is None or score > best[1] or (score == best[1] and behavior.value_hash == default_hash):
+                self._best[token] = (behavior, score)
+        self.clusters = {c[0]: _cluster_row(c) for c in clusters}
+        self.eps = float(meta['eps']) if 'eps' in meta else None
+        self.min_samples = int(meta['min_samples']) if 'min_samples' in meta else None
+        self.density_rule = meta.get('density_rule')
+        self.clustered_rows = int(meta.get('clustered_rows', 0))
+        self.next_cluster_id = int(meta.get('next_cluster_id', 0))
+
+    def refresh(self) -> bool:
+        """Reload the derived view if another connection committed since; True when it did."""
+        if self._conn.execute('PRAGMA data_version').fetchone()[0] != self._version:
+            self._load()
+            return True
+        return False
+
+    @property
+    def code_version(self) -> str:
+        from lilo_memory.code_version import code_version
+
+        return code_version()
+
+    def __len__(self) -> int:
+        return len(self.tokens)
+
+    # -- writes -----------------------------------------------------------------------------------------
+    def _writable(self) -> None:
+        if self.readonly:
+            raise DataError(f'memory {self.path} is open read-only')
+
+    def check_embedding(self, embedding: np.ndarray, encoder_hash: str | None, what: str) -> np.ndarray:
+        if encoder_hash is not None and encoder_hash != self.encoder_hash:
+            raise ConfigError(
+                f'{what}: embedding comes from encoder {encoder_hash!r}, memory {self.path} holds embeddings of '
+                f'encoder {self.encoder_hash!r}; embed with that checkpoint or start a new memory'
+            )
+        v = np.asarray(embedding, np.float32).reshape(-1)
+        if v.shape[0] != self.dim:
+            raise ConfigError(f'{what}: embedding has {v.shape[0]} dimensions, memory {self.path} holds {self.dim}')
+        return unit(v)
+
+    def add(self, exp: Experience, encoder_hash: str, result: SimResult | None = None) -> str:
+        """Store one experience (and optionally its first result) in one durable transaction; returns its id.
+
+        An experience whose token is already stored is refused (one record per scenario)."""
+        self._writable()
+        v = self.check_embedding(exp.embedding, encoder_hash, f'experience {exp.token}')
+        conn = self._conn
+        conn.execute('BEGIN IMMEDIATE')
+        try:
+            if conn.execute('SELECT 1 FROM experiences WHERE token = ?', (exp.token,)).fetchone():
+                raise DataError(f'memory {self.path} already holds scenario {exp.token}')
+            cur = conn.execute(
+                'INSERT INTO experiences(token, log_name, db_path, map_name, scenario_type, split, embedding, '
+                'description, added_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)',
+                (
+                    exp.token,
+                    exp.log_name,
+                    exp.db_path,
+                    exp.map_name,
+                    exp.scenario_type,
+                    exp.split,
+                    v.tobytes(),
+                    exp.description,
+                    time.time(),
+                ),
+            )
+            if result is not None:
+                self._put_result(result)
+            conn.execute('COMMIT')
+        except BaseException:
+            conn.execute('ROLLBACK')
+            raise
+        exp_id = cur.lastrowid
+        self.ids.append(exp_id)
+        self.tokens.append(exp.token)
+        self.types.append(exp.scenario_type)
+        self.descriptions.append(exp.description)
+        self.splits.append(exp.split)
+        self.refs.append((exp.log_name, exp.db_path, exp.map_name))
+        self.row_of[exp.token] = len(self.tokens) - 1
+        self.labels = np.append(self.labels, NOISE)
+        self.core = np.append(self.core, False)
+        self.index.add(v[None])
+        if result is not None:
+            self._note_result(result)
+        self._version = conn.execute('PRAGMA data_version').fetchone()[0]
+        return str(exp_id)
+
+    def _put_result(self, r: SimResult) -> None:
+        self._conn.execute(
+            'INSERT OR REPLACE INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
+            (
+                r.token,
+                r.behavior.value_hash,
+                r.code_version,
+                json.dumps(r.behavior.to_dict(), sort_keys=True),
+                r.status,
+                r.score,
+                json.dumps(r.metrics, sort_keys=True),
+                time.time(),
+            ),
+        )
+
+    def _note_result(self, r: SimResult) -> None:
+        if r.status != 'ok' or r.code_version != self.code_version:
+            return
+        if r.behavior.value_hash == get_preset('default').value_hash:
+            self._default[r.token] = r.score
+        best = self._best.get(r.token)
+        if best is None or r.score > best[1]:
+            self._best[r.token] = (r.behavior, r.score)
+
+    def put_results(self, results: list[SimResult]) -> None:
+        """Cache simulation results (one transaction)."""
+        self._writable()
+        conn = self._conn
+        conn.execute('BEGIN IMMEDIATE')
+        try:
+            for r in results:
+                self._put_result(r)
+            conn.execute('COMMIT')
+        except BaseException:
+            conn.execute('ROLLBACK')
+            raise
+        for r in results:
+            self._note_result(r)
+
+    def cached(self, token: str, behavior: BehaviorParameters, code_version: str | None = None) -> SimResult | None:
+        row = self._conn.execute(
+            'SELECT status, score, metrics_json FROM results WHERE token = ? AND behavior_hash = ? AND code_version = ?',
+            (token, behavior.value_hash, code_version or self.code_version),
+        ).fetchone()
+        if row is None:
+            return None
+        return SimResult(token, behavior, code_version or self.code_version, row[0], row[1], json.loads(row[2]))
+
+    def results_of(self, token: str) -> list[SimResult]:
+        """Every cached result of one scenario (any code version), best first."""
+        rows = self._conn.execute(
+            'SELECT behavior_json, code_version, status, score, metrics_json FROM results WHERE token = ? '
+            'ORDER BY score DESC',
+            (token,),
+        ).fetchall()
+        return [
+            SimResult(token, BehaviorParameters.from_dict(json.loads(b)), cv, st, sc, json.loads(m))
+            for b, cv, st, sc, m in rows
+        ]
+
+    def count_results(self) -> int:
+        return self._conn.execute('SELECT COUNT(*) FROM results').fetchone()[0]
+
+    def set_density(self, eps: float, min_samples: int, rule: str) -> None:
+        self._writable()
+        self._conn.execute('BEGIN IMMEDIATE')
+        try:
+            self._conn.executemany(
+                'INSERT OR REPLACE INTO meta VALUES (?, ?)',
+                [('eps', repr(float(eps))), ('min_samples', str(int(min_samples))), ('density_rule', rule)],
+            )
+            self._conn.execute('COMMIT')
+        except BaseException:
+            self._conn.execute('ROLLBACK')
+            raise
+        self.eps, self.min_samples = float(eps), int(min_samples)
+
+    def save_clustering(
+        self, labels: np.ndarray, core: np.ndarray, events: list[tuple[str, dict]], next_cluster_id: int
+    ) -> None:
+        """Store the cluster and core flag of the first ``len(labels)`` records, sync the cluster rows
+        (membership hashes; a cluster that disappeared is deleted), note how many records are clustered and
+        the next unused cluster id (ids are never reused), and log the events, in one transaction."""
+        self._writable()
+        labels = np.asarray(labels, np.int64)
+        core = np.asarray(core, bool)
+        conn = self._conn
+        now = time.time()
+        conn.execute('BEGIN IMMEDIATE')
+        try:
+            m = len(labels)
+            changed = np.flatnonzero((labels != self.labels[:m]) | (core != self.core[:m]))
+            conn.executemany(
+                'UPDATE experiences SET cluster_id = ?, is_core = ? WHERE id = ?',
+                [(int(labels[i]), int(core[i]), self.ids[i]) for i in changed],
+            )
+            live = set(int(c) for c in np.unique(labels) if c != NOISE)
+            for cid in set(self.clusters) - live:
+                conn.execute('DELETE FROM clusters WHERE id = ?', (cid,))
+            for cid in sorted(live):
+                members = sorted(self.tokens[i] for i in np.flatnonzero(labels == cid))
+                mh = members_hash(members)
+                if cid in self.clusters:
+                    conn.execute(
+                        'UPDATE clusters SET size = ?, members_hash = ?, updated_at = ? WHERE id = ?',
+                        (len(members), mh, now, cid),
+                    )
+                else:
+                    conn.execute(
+                        'INSERT INTO clusters(id, size, members_hash, updated_at) VALUES (?, ?, ?, ?)',
+                        (cid, len(members), mh, now),
+                    )
+            conn.executemany(
+                'INSERT INTO cluster_events(at, kind, detail) VALUES (?, ?, ?)',
+                [(now, kind, json.dumps(detail, sort_keys=True)) for kind, detail in events],
+            )
+            conn.executemany(
+                'INSERT OR REPLACE INTO meta VALUES (?, ?)',
+                [('clustered_rows', str(m)), ('next_cluster_id', str(int(next_cluster_id)))],
+            )
+            conn.execute('COMMIT')
+        except BaseException:
+            conn.execute('ROLLBACK')
+            raise
+        self._load()
+
+    def save_cluster_decision(self, info: ClusterInfo, events: list[tuple[str, dict]] = ()) -> None:
+        """Store what evolving one cluster decided (proven behavior, split, validation scores)."""
+        self._writable()
+        conn = self._conn
+        now = time.time()
+        conn.execute('BEGIN IMMEDIATE')
+        try:
+            conn.execute(
+                'UPDATE clusters SET evolved_members_hash = ?, proven_json = ?, proven_gain = ?, '
+                'default_val_score = ?, proven_val_score = ?, tuning_tokens = ?, validation_tokens = ?, '
+                'updated_at = ? WHERE id = ?',
+                (
+                    info.evolved_members_hash,
+                    json.dumps(info.proven.to_dict(), sort_keys=True) if info.proven else None,
+                    info.proven_gain,
+                    info.default_val_score,
+                    info.proven_val_score,
+                    json.dumps(info.tuning_tokens),
+                    json.dumps(info.validation_tokens),
+                    now,
+                    info.id,
+                ),
+            )
+            conn.executemany(
+                'INSERT INTO cluster_events(at, kind, detail) VALUES (?, ?, ?)',
+                [(now, kind, json.dumps(detail, sort_keys=True)) for kind, detail in events],
+            )
+            conn.execute('COMMIT')
+        except BaseException:
+            conn.execute('ROLLBACK')
+            raise
+        self.clusters[info.id] = info
+
+    def events(self) -> list[dict]:
+        rows = self._conn.execute('SELECT seq, at, kind, detail FROM cluster_events ORDER BY seq').fetchall()
+        return [{'seq': s, 'at': a, 'kind': k, **json.loads(d)} for s, a, k, d in rows]
+
+    # -- reads ------------------------------------------------------------------------------------------
+    def embeddings(self) -> np.ndarray:
+        return self.index.vectors
+
+    def best_of(self, token: str) -> tuple[BehaviorParameters, float]:
+        """The best behavior tried on a record and its CLS-NR (the default and NaN when none was tried)."""
+        return self._best.get(token, (get_preset('default'), math.nan))
+
+    def search(self, embedding: np.ndarray, k: int | None = None, encoder_hash: str | None = None) -> Retrieval:
+        """The ``k`` nearest records by cosine (nearest first) and the query's cluster: that of the nearest
+        core record within eps among the ``max(k, min_samples)`` nearest (DBSCAN's border rule)."""
+        k = int(k or self.config.k)
+        q = self.check_embedding(embedding, encoder_hash, 'query')
+        want = max(k, self.min_samples or 0)
+        rows, dists = self.index.search(q, want)
+        neighbours = []
+        for row, dist in zip(rows[:k], dists[:k], strict=True):
+            token = self.tokens[row]
+            best, best_score = self.best_of(token)
+            neighbours.append(
+                Neighbour(
+                    experience_id=str(self.ids[row]),
+                    scenario_token=token,
+                    scenario_type=self.types[row],
+                    distance=float(max(dist, 0.0)),
+                    cluster_id=int(self.labels[row]),
+                    best_behavior=best,
+                    best_score=float(best_score),
+                    default_score=float(self._default.get(token, math.nan)),
+                    description=self.descriptions[row],
+                )
+            )
+        cluster_id = NOISE
+        if self.eps is not None:
+            for row, dist in zip(rows, dists, strict=True):
+                if dist <= self.eps and self.core[row] and self.labels[row] != NOISE:
+                    cluster_id = int(self.labels[row])
+                    break
+        info = self.clusters.get(cluster_id)
+        proven = info.proven if info else None
+        return Retrieval(tuple(neighbours), cluster_id, proven, float(info.proven_gain) if proven else 0.0)
+
+    def info(self) -> dict:
+        """Summary for ``lilo memory info --json``."""
+        return {
+            'path': str(self.path),
+            'records': len(self),
+            'encoder_hash': self.encoder_hash,
+            'dim': self.dim,
+            'index': self.index.kind,
+            'eps': self.eps,
+            'min_samples': self.min_samples,
+            'density_rule': self.density_rule,
+            'noise': int(np.sum(self.labels == NOISE)),
+            'results_cached': self.count_results(),
+            'code_version': self.code_version,
+            'splits': {s: self.splits.count(s) for s in sorted(set(self.splits))},
+            'clusters': [c.to_dict() for c in sorted(self.clusters.values(), key=lambda c: c.id)],
+        }
+
+
+def members_hash(tokens: list[str]) -> str:
+    return hashlib.sha256('\n'.join(sorted(tokens)).encode()).hexdigest()[:16]
+
+
+def _cluster_row(c) -> ClusterInfo:
+    (cid, size, mh, emh, pj, gain, dval, pval, tt, vt, _updated) = c
+    return ClusterInfo(
+        cid,
+        size,
+        mh,
+        emh,
+        BehaviorParameters.from_dict(json.loads(pj)) if pj else None,
+        float(gain),
+        dval,
+        pval,
+        json.loads(tt),
+        json.loads(vt),
+    )

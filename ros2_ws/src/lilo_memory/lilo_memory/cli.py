@@ -1,0 +1,164 @@
+"""`lilo memory init|add|evolve|search|info|report`: the memory bank from the command line.
+
+Heavy modules are imported inside the handlers so that ``lilo --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def _print(data, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(data, indent=1, sort_keys=True, default=str))
+    else:
+        for key, value in data.items():
+            print(f'{key}: {value}')
+
+
+def _init(args) -> int:
+    from lilo_memory.config import MemoryConfig
+    from lilo_memory.operations import init_memory
+
+    cfg = MemoryConfig.from_yaml(args.config) if args.config else MemoryConfig()
+    with init_memory(args.out, Path(args.encoder), cfg) as bank:
+        _print({'memory': str(bank.path), 'encoder_hash': bank.encoder_hash, 'dim': bank.dim}, args.json)
+    return 0
+
+
+def _add(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.operations import add_from_dataset
+
+    with MemoryBank.open(args.memory) as bank:
+        out = add_from_dataset(
+            bank, args.data, args.split, args.types, args.per_type, not args.no_simulate, args.workers or 1
+        )
+    _print(out, args.json)
+    return 0
+
+
+def _evolve(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.evolve import evolve
+
+    with MemoryBank.open(args.memory) as bank:
+        out = evolve(
+            bank,
+            args.data,
+            grid=args.grid,
+            halving=args.halving,
+            workers=args.workers,
+            use_ray=args.ray,
+            ray_address=args.ray_address,
+        )
+    _print(out, args.json)
+    return 0
+
+
+def _search(args) -> int:
+    from dataclasses import asdict
+
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.operations import search_scenario
+
+    with MemoryBank.open(args.memory, readonly=True) as bank:
+        r = search_scenario(bank, args.data, args.scenario, args.split, args.k)
+    data = asdict(r)
+    for n, nb in zip(data['neighbours'], r.neighbours, strict=True):
+        n['best_behavior'] = nb.best_behavior.identity
+    data['proven_behavior'] = r.proven_behavior.identity if r.proven_behavior else None
+    if args.json:
+        print(json.dumps(data, indent=1, sort_keys=True))
+    else:
+        print(f'cluster {r.cluster_id}, proven behavior {data["proven_behavior"]} (+{r.proven_gain:.2f})')
+        for n in r.neighbours:
+            print(
+                f'  {n.distance:.4f} {n.scenario_token} [{n.scenario_type}] cluster {n.cluster_id} '
+                f'best {n.best_behavior.identity} {n.best_score:.1f} (default {n.default_score:.1f})'
+            )
+    return 0
+
+
+def _info(args) -> int:
+    from lilo_memory.bank import MemoryBank
+
+    with MemoryBank.open(args.memory, readonly=True) as bank:
+        info = bank.info()
+    if args.json:
+        print(json.dumps(info, indent=1, sort_keys=True))
+    else:
+        for key in ('path', 'records', 'encoder_hash', 'index', 'eps', 'min_samples', 'noise', 'results_cached'):
+            print(f'{key}: {info[key]}')
+        for c in info['clusters']:
+            print(f'  cluster {c["id"]}: {c["size"]} records, proven {c["proven_identity"]} (+{c["proven_gain"]:.2f})')
+    return 0
+
+
+def _report(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.report import write_report
+
+    with MemoryBank.open(args.memory, readonly=True) as bank:
+        paths = write_report(bank, Path(args.out))
+    for p in paths:
+        print(p)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        'memory',
+        help='the memory bank: init, add, evolve, search, info, report',
+        description='Memory bank of experienced scenarios, their clusters and proven behaviors.',
+    )
+    sub = p.add_subparsers(dest='memory_command', metavar='ACTION', required=True)
+
+    def common(q, memory=True, data=False):
+        if memory:
+            q.add_argument('--memory', required=True, help='memory file (SQLite)')
+        if data:
+            q.add_argument('--data', required=True, help='dataset folder (DIR/maps, DIR/splits/<split>/*.db)')
+        q.add_argument('--json', action='store_true', help='print JSON')
+
+    q = sub.add_parser('init', help='create an empty memory for an encoder checkpoint')
+    q.add_argument('--encoder', required=True, help='encoder checkpoint (.pt) whose embeddings the memory holds')
+    q.add_argument('--out', required=True, help='memory file to create (never overwritten)')
+    q.add_argument('--config', help='memory config YAML (MemoryConfig fields); default: the built-in defaults')
+    common(q, memory=False)
+    q.set_defaults(func=_init)
+
+    q = sub.add_parser('add', help="add a split's scenarios (embedded, driven with the default behavior)")
+    common(q, data=True)
+    q.add_argument('--split', required=True, help='split name (or a folder of .db logs)')
+    q.add_argument('--types', nargs='*', metavar='TYPE', help='only these scenario types')
+    q.add_argument('--per-type', type=int, help='at most this many scenarios per type')
+    q.add_argument('--no-simulate', action='store_true', help='store the experiences without a default drive')
+    q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
+    q.set_defaults(func=_add)
+
+    q = sub.add_parser('evolve', help='cluster, then prove a behavior per changed cluster (grid search)')
+    common(q, data=True)
+    q.add_argument('--grid', default='default', help='packaged grid name (default, small) or a grid YAML file')
+    q.add_argument('--halving', action='store_true', help='successive halving instead of the full grid')
+    q.add_argument('--workers', type=int, help='local simulation processes (default: CPU count)')
+    q.add_argument('--ray', action='store_true', help='simulate on Ray instead of the local pool')
+    q.add_argument('--ray-address', help='Ray cluster address (default: a local 2-CPU cluster)')
+    q.set_defaults(func=_evolve)
+
+    q = sub.add_parser('search', help='the k nearest records and the cluster of one dataset scenario')
+    common(q, data=True)
+    q.add_argument('--scenario', required=True, help='scenario token')
+    q.add_argument('--split', help='split holding the scenario (default: the record of that token)')
+    q.add_argument('--k', type=int, help="neighbours (default: the memory's k)")
+    q.set_defaults(func=_search)
+
+    q = sub.add_parser('info', help='records, clusters, proven behaviors and validation scores')
+    common(q)
+    q.set_defaults(func=_info)
+
+    q = sub.add_parser('report', help='a picture of the embedding space with clusters, and a table')
+    common(q)
+    q.add_argument('--out', required=True, help='folder for clusters.png and clusters.md')
+    q.set_defaults(func=_report)

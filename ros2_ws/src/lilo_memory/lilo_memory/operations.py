@@ -1,0 +1,87 @@
+"""What the CLI and the node do with a memory, as plain functions: create it for an encoder, add the
+scenarios of a dataset split (embedded, then driven once with the default behavior, which is the
+experience), and look a dataset scenario up."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lilo_common.dataset import load_split
+from lilo_common.errors import DataError
+from lilo_encoder.encoder_node import file_hash
+from lilo_memory.bank import MemoryBank
+from lilo_memory.config import MemoryConfig
+from lilo_memory.experiences import embed_refs
+from lilo_memory.retrieval import Retrieval
+from lilo_planner.behavior import get_preset
+
+
+def init_memory(path, encoder: Path, config: MemoryConfig | None = None) -> MemoryBank:
+    """A new, empty memory bound to the encoder checkpoint ``encoder`` (its file hash is the identity)."""
+    from lilo_encoder.checkpoint import load_checkpoint
+
+    encoder = Path(encoder).resolve()
+    ckpt = load_checkpoint(encoder)
+    return MemoryBank.create(path, file_hash(encoder), ckpt.config.model.embed_dim, config, str(encoder))
+
+
+def embedder_for(bank: MemoryBank, threads: int = 1):
+    """The memory's own encoder (refused if the checkpoint file changed since the memory was made)."""
+    from lilo_encoder.inference import SceneEmbedder
+
+    path = Path(bank.encoder_path)
+    if not path.is_file():
+        raise DataError(f'encoder checkpoint {path} of memory {bank.path} does not exist')
+    if file_hash(path) != bank.encoder_hash:
+        raise DataError(
+            f'encoder checkpoint {path} changed since memory {bank.path} was made (hash {file_hash(path)}, '
+            f'memory {bank.encoder_hash}); its embeddings would not be comparable'
+        )
+    return SceneEmbedder(path, threads=threads)
+
+
+def add_from_dataset(
+    bank: MemoryBank,
+    data_dir,
+    split: str,
+    types=None,
+    per_type: int | None = None,
+    simulate: bool = True,
+    workers: int = 1,
+) -> dict:
+    """Add the split's scenarios not yet in the memory; with ``simulate`` each is also driven with the
+    default behavior first (cached, so evolve reuses it). Returns counts and the clustering events."""
+    from lilo_memory.evolve import CachedSimulator, update_clusters
+
+    refs = [r for r in load_split(data_dir, split, types=types, per_type=per_type) if r.token not in bank.row_of]
+    exps = embed_refs(refs, data_dir, embedder_for(bank), bank.config.embed_iteration, split)
+    for exp in exps:
+        bank.add(exp, bank.encoder_hash)
+    simulated = 0
+    if simulate and exps:
+        sim = CachedSimulator(bank, str(data_dir), workers)
+        sim.scores([get_preset('default')], [e.token for e in exps])
+        simulated = sim.stats.simulated
+    events = update_clusters(bank)
+    return {
+        'added': len(exps),
+        'records': len(bank),
+        'simulated': simulated,
+        'cluster_events': [{'kind': k, **d} for k, d in events],
+    }
+
+
+def search_scenario(bank: MemoryBank, data_dir, token: str, split: str | None, k: int | None) -> Retrieval:
+    """Embed one dataset scenario with the memory's encoder and look it up (it is not added)."""
+    from lilo_memory.experiences import resolve_ref
+
+    if split is not None:
+        refs = load_split(data_dir, split, tokens=[token])
+    elif token in bank.row_of:
+        refs = [resolve_ref(bank, token, data_dir)]
+    else:
+        raise DataError(f'scenario {token} is not in memory {bank.path}; name its --split in {data_dir}')
+    if not refs:
+        raise DataError(f'no scenario {token} in split {split} of {data_dir}')
+    exp = embed_refs(refs[:1], data_dir, embedder_for(bank), bank.config.embed_iteration, split or '')[0]
+    return bank.search(exp.embedding, k, bank.encoder_hash)

@@ -1,0 +1,92 @@
+"""Several PDM-Closed behaviors on one scenario: the planner-generation task of the memory's grid search.
+
+A task names one scenario and a list of :class:`BehaviorParameters` (as dicts, so it crosses process and
+Ray boundaries). The scenario is loaded once, and what does not depend on the behavior is built once and
+shared by every candidate: the map API (cached per process), the repaired route with its red-light
+geometry and the drivable-area raster (:class:`~lilo_planner.pdm.planner.PDMShared`). Each candidate then
+runs the same closed loop and metrics as :func:`lilo_sim_bridge.evaluation.runner.run_task`, and returns the
+same result fields plus the behavior.
+"""
+
+from __future__ import annotations
+
+import time
+
+from lilo_common.errors import LiloError
+from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
+from lilo_sim_bridge.evaluation.runner import run_local, run_on_ray
+
+
+def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True) -> dict:
+    """A plain-dict task; ``share=False`` rebuilds the behavior-independent work per candidate (to measure)."""
+    return {
+        'maps_root': str(maps_root),
+        'db_path': str(ref.db_path),
+        'token': ref.token,
+        'scenario_type': ref.scenario_type,
+        'log_name': ref.log_name,
+        'map_name': ref.map_name,
+        'timestamp_us': ref.timestamp_us,
+        'behaviors': [b.to_dict() for b in behaviors],
+        'share': share,
+    }
+
+
+def run_behaviors_task(task: dict) -> list[dict]:
+    """One result dict per behavior: status, score (0-1), metrics, timing; a failure names its reason."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run(task)
+
+
+def _run(task: dict) -> list[dict]:
+    from lilo_planner.behavior import BehaviorParameters
+    from lilo_planner.pdm.planner import PDMClosedPlanner, PDMShared
+    from lilo_sim_bridge.metrics import compute_metrics
+    from lilo_sim_bridge.simulation import run_simulation
+
+    base = {k: task[k] for k in ('token', 'scenario_type', 'log_name', 'map_name')}
+    ref = ScenarioRef(
+        task['db_path'], task['token'], task['scenario_type'], task['log_name'], task['map_name'], task['timestamp_us']
+    )
+    t0 = time.perf_counter()
+    try:
+        scenario = load_scenario(ref, task['maps_root'])
+    except LiloError as exc:
+        return [{**base, 'behavior': b, 'status': 'failed', 'reason': str(exc)} for b in task['behaviors']]
+    load_s = time.perf_counter() - t0
+    shared = PDMShared() if task.get('share', True) else None
+    out = []
+    for data in task['behaviors']:
+        t1 = time.perf_counter()
+        try:
+            planner = PDMClosedPlanner(BehaviorParameters.from_dict(data), shared=shared or PDMShared())
+            history = run_simulation(scenario, planner)
+            metrics = compute_metrics(history, scenario)
+        except LiloError as exc:
+            out.append({**base, 'behavior': data, 'status': 'failed', 'reason': str(exc)})
+            continue
+        except Exception as exc:
+            out.append({**base, 'behavior': data, 'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'})
+            continue
+        out.append(
+            {
+                **base,
+                'behavior': data,
+                'status': 'ok',
+                'score': metrics['score'],
+                'metrics': metrics['scores'],
+                'timing': {'load_s': load_s, 'run_s': time.perf_counter() - t1},
+            }
+        )
+        load_s = 0.0  # paid once per task
+    return out
+
+
+def evaluate_behaviors(tasks: list[dict], on_result, workers: int = 1, use_ray: bool = False, ray_address=None):
+    """Run tasks on the runner's local pool (or Ray); ``on_result`` gets each task's list as it finishes."""
+    if use_ray:
+        run_on_ray(tasks, ray_address, on_result, fn=run_behaviors_task)
+    else:
+        run_local(tasks, workers, on_result, fn=run_behaviors_task)
