@@ -32,6 +32,7 @@ def density_rule(vectors: np.ndarray, eps_quantile: float = 0.9) -> tuple[float,
     n = len(vectors)
     min_samples = max(3, round(math.log(max(n, 2))))
     k = min(min_samples - 1, n - 1)
+    vectors = np.asarray(vectors, np.float64)
     sample = vectors[np.linspace(0, n - 1, min(n, KNEE_SAMPLE)).astype(int)]
     sims = sample @ vectors.T  # (m, n); each sample row meets itself once
     kth_sim = np.partition(sims, n - 1 - k, axis=1)[:, n - 1 - k]  # k-th largest besides itself
@@ -42,7 +43,10 @@ def density_rule(vectors: np.ndarray, eps_quantile: float = 0.9) -> tuple[float,
     y = (curve - curve[0]) / (curve[-1] - curve[0])
     gap = x - y  # distance below the chord of a convex increasing curve
     knee = int(np.argmax(gap))
-    eps = curve[knee] if gap[knee] > 1e-3 else np.quantile(curve, eps_quantile)
+    if gap[knee] <= 1e-3:
+        return float(max(np.quantile(curve, eps_quantile), 1e-6)), int(min_samples)
+    # halfway to the next k-distance, so that no pair sits exactly on the radius (float rounding would decide)
+    eps = 0.5 * (curve[knee] + curve[min(knee + 1, len(curve) - 1)])
     return float(max(eps, 1e-6)), int(min_samples)
 
 
@@ -53,6 +57,7 @@ def batch_dbscan(vectors: np.ndarray, eps: float, min_samples: int) -> tuple[np.
     n = len(vectors)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, bool)
+    vectors = np.asarray(vectors, np.float64)
     db = DBSCAN(eps=eps, min_samples=min_samples, metric='cosine', algorithm='brute').fit(vectors)
     core = np.zeros(n, bool)
     core[db.core_sample_indices_] = True
@@ -65,7 +70,7 @@ class IncrementalDBSCAN:
     def __init__(self, eps: float, min_samples: int, dim: int):
         self.eps = float(eps)
         self.min_samples = int(min_samples)
-        self.vectors = np.zeros((0, dim), np.float32)
+        self.vectors = np.zeros((0, dim), np.float64)
         self.counts = np.zeros(0, np.int64)
         self.labels = np.zeros(0, np.int64)
         self.core = np.zeros(0, bool)
@@ -75,7 +80,7 @@ class IncrementalDBSCAN:
     @classmethod
     def from_state(cls, vectors, labels, core, eps, min_samples) -> IncrementalDBSCAN:
         """Resume from a stored clustering (neighbour counts are recomputed from the vectors)."""
-        vectors = np.asarray(vectors, np.float32)
+        vectors = np.asarray(vectors, np.float64)
         state = cls(eps, min_samples, vectors.shape[1])
         state.vectors = vectors.copy()
         if len(vectors):
@@ -90,7 +95,7 @@ class IncrementalDBSCAN:
 
     def insert(self, v: np.ndarray) -> int:
         """Insert one unit vector; returns its label."""
-        v = np.asarray(v, np.float32).reshape(-1)
+        v = np.asarray(v, np.float64).reshape(-1)
         p = len(self.vectors)
         self.vectors = np.vstack([self.vectors, v[None]])
         self.counts = np.append(self.counts, 0)
