@@ -326,49 +326,60 @@ class MemoryBank:
         """Store one experience (and optionally its first result) in one durable transaction; returns its id.
 
         An experience whose token is already stored is refused (one record per scenario)."""
+        return self.add_many([exp], encoder_hash, [result] if result is not None else [])[0]
+
+    def add_many(self, exps: list[Experience], encoder_hash: str, results: list[SimResult] = ()) -> list[str]:
+        """Store experiences (and results) in one durable transaction: all of them or none."""
         self._writable()
-        v = self.check_embedding(exp.embedding, encoder_hash, f'experience {exp.token}')
+        vectors = [self.check_embedding(e.embedding, encoder_hash, f'experience {e.token}') for e in exps]
         conn = self._conn
         conn.execute('BEGIN IMMEDIATE')
         try:
-            if conn.execute('SELECT 1 FROM experiences WHERE token = ?', (exp.token,)).fetchone():
-                raise DataError(f'memory {self.path} already holds scenario {exp.token}')
-            cur = conn.execute(
-                'INSERT INTO experiences(token, log_name, db_path, map_name, scenario_type, split, embedding, '
-                'description, added_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)',
-                (
-                    exp.token,
-                    exp.log_name,
-                    exp.db_path,
-                    exp.map_name,
-                    exp.scenario_type,
-                    exp.split,
-                    v.tobytes(),
-                    exp.description,
-                    time.time(),
-                ),
-            )
-            if result is not None:
+            ids = []
+            for exp, v in zip(exps, vectors, strict=True):
+                if (
+                    exp.token in self.row_of
+                    or conn.execute('SELECT 1 FROM experiences WHERE token = ?', (exp.token,)).fetchone()
+                ):
+                    raise DataError(f'memory {self.path} already holds scenario {exp.token}')
+                cur = conn.execute(
+                    'INSERT INTO experiences(token, log_name, db_path, map_name, scenario_type, split, embedding, '
+                    'description, added_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)',
+                    (
+                        exp.token,
+                        exp.log_name,
+                        exp.db_path,
+                        exp.map_name,
+                        exp.scenario_type,
+                        exp.split,
+                        v.tobytes(),
+                        exp.description,
+                        time.time(),
+                    ),
+                )
+                ids.append(cur.lastrowid)
+            for result in results:
                 self._put_result(result)
             conn.execute('COMMIT')
         except BaseException:
             conn.execute('ROLLBACK')
             raise
-        exp_id = cur.lastrowid
-        self.ids.append(exp_id)
-        self.tokens.append(exp.token)
-        self.types.append(exp.scenario_type)
-        self.descriptions.append(exp.description)
-        self.splits.append(exp.split)
-        self.refs.append((exp.log_name, exp.db_path, exp.map_name))
-        self.row_of[exp.token] = len(self.tokens) - 1
-        self.labels = np.append(self.labels, NOISE)
-        self.core = np.append(self.core, False)
-        self.index.add(v[None])
-        if result is not None:
+        for exp, exp_id in zip(exps, ids, strict=True):
+            self.ids.append(exp_id)
+            self.tokens.append(exp.token)
+            self.types.append(exp.scenario_type)
+            self.descriptions.append(exp.description)
+            self.splits.append(exp.split)
+            self.refs.append((exp.log_name, exp.db_path, exp.map_name))
+            self.row_of[exp.token] = len(self.tokens) - 1
+        self.labels = np.append(self.labels, np.full(len(exps), NOISE))
+        self.core = np.append(self.core, np.zeros(len(exps), bool))
+        if vectors:
+            self.index.add(np.stack(vectors))
+        for result in results:
             self._note_result(result)
         self._version = conn.execute('PRAGMA data_version').fetchone()[0]
-        return str(exp_id)
+        return [str(i) for i in ids]
 
     def _put_result(self, r: SimResult) -> None:
         self._conn.execute(

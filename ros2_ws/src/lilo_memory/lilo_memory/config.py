@@ -25,7 +25,7 @@ class MemoryConfig(Config):
         0.9, low=0.5, high=1.0, doc='knee rule fallback: this quantile of the k-distances when no knee is found'
     )
     index: str = setting('auto', choices=('auto', 'exact', 'hnsw'), doc='vector index; auto: exact up to hnsw_from')
-    hnsw_from: int = setting(200_000, low=1, high=100_000_000, doc='records from which auto builds an HNSW index')
+    hnsw_from: int = setting(10_000, low=1, high=100_000_000, doc='records from which auto builds an HNSW index')
     hnsw_m: int = setting(32, low=4, high=128, doc='HNSW graph degree')
     hnsw_ef_search: int = setting(64, low=8, high=4096, doc='HNSW search beam')
     validation_fraction: float = setting(

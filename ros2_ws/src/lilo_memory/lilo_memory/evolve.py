@@ -163,7 +163,8 @@ def evolve_cluster(bank: MemoryBank, cid: int, sim: CachedSimulator, grid: Grid,
     cfg = bank.config
     default = get_preset('default')
     info = bank.clusters[cid]
-    members = sorted(bank.tokens[i] for i in np.flatnonzero(bank.labels == cid))
+    # experiences stored without a log (the node's add service) cannot be simulated: retrieval only
+    members = sorted(bank.tokens[i] for i in np.flatnonzero(bank.labels == cid) if bank.refs[i][1])
     tuning, val = split_members(members, cfg.validation_fraction, cfg.min_validation, cfg.seed)
     decision = {'cluster': cid, 'size': len(members), 'tuning': len(tuning), 'validation': len(val)}
     events: list[tuple[str, dict]] = []

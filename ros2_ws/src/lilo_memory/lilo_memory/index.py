@@ -1,11 +1,12 @@
 """The vector index over the memory's unit embeddings: derived from SQLite, rebuilt on load, never stored.
 
-Exact search is a float32 matrix-vector product plus ``argpartition``. On this 2-core machine it costs about
-2-10 ms at 100k records (memory bandwidth bound, 25 MB per query at D = 64), so above ``hnsw_from`` records
-(or with ``index: hnsw``) the index is faiss' ``IndexHNSWFlat`` with inner-product metric: measured by
-``lilo bench memory`` at recall@10 >= 0.99 against exact and p99 well under 1 ms (docs/memory.md). faiss was
-chosen over usearch and hnswlib because it is the one the local package index carries and because one
-library gives both the exact ``IndexFlatIP`` reference and HNSW with the same metric.
+Exact search is a float32 matrix-vector product plus ``argpartition``. It is memory-bandwidth bound (25 MB
+per query at 100k records, D = 64) and measured 10-24 ms p50 at 100k on this busy 2-core machine, so from
+``hnsw_from`` records (default 10k; or always with ``index: hnsw``) the index is faiss' ``IndexHNSWFlat``
+with the inner-product metric (M = 32, efConstruction = 64, efSearch = 64): ``lilo bench memory`` measures
+its p50/p99 and recall@10 against exact search (docs/memory.md). faiss was chosen over usearch and hnswlib
+because it is the one the local package index carries, and one library gives both the exact reference and
+HNSW with the same metric. The HNSW graph is rebuilt from SQLite on load (about 25 s at 100k here).
 
 Cosine distance on unit vectors is ``1 - dot``.
 """
