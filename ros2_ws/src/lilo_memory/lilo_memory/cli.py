@@ -107,6 +107,18 @@ def _report(args) -> int:
     return 0
 
 
+def _measure(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.measure import measure
+
+    with MemoryBank.open(args.memory, readonly=args.scratch is None) as bank:
+        out = measure(
+            bank, args.data, args.query_split, args.types, args.per_type, args.scratch, args.grid, args.workers or 2
+        )
+    print(json.dumps(out, indent=1, sort_keys=True))
+    return 0
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'memory',
@@ -157,6 +169,16 @@ def register(subparsers) -> None:
     q = sub.add_parser('info', help='records, clusters, proven behaviors and validation scores')
     common(q)
     q.set_defaults(func=_info)
+
+    q = sub.add_parser('measure', help='cluster purity, kNN accuracy and headroom recovered on a query split')
+    common(q, data=True)
+    q.add_argument('--query-split', required=True, help='split whose scenarios are looked up (never stored)')
+    q.add_argument('--types', nargs='*', metavar='TYPE', help='focus types (default: all)')
+    q.add_argument('--per-type', type=int, help='at most this many query scenarios per type')
+    q.add_argument('--scratch', help='scratch memory caching the query simulations; given: measure headroom')
+    q.add_argument('--grid', default='default', help='grid whose best candidate is the oracle')
+    q.add_argument('--workers', type=int, help='simulation processes (default 2)')
+    q.set_defaults(func=_measure)
 
     q = sub.add_parser('report', help='a picture of the embedding space with clusters, and a table')
     common(q)
