@@ -6,13 +6,15 @@ then: Q look-ups with k = 8 through ``MemoryBank.search`` (the full Retrieval, H
 exact search besides it for comparison), A single-record adds, each its own committed transaction, and
 evolve on S scenarios (one per type) of a freshly generated dataset with the small grid (no cache: every pair simulated).
 The last line is one JSON object with ``retrieval_p50_ms``, ``retrieval_p99_ms``, ``add_p99_ms``,
-``recall_at_10``, ``evolve_sims_per_min`` and the exact-search figures.
+``recall_at_10``, ``evolve_sims_per_min``, the exact-search figures, and the CPU-time p99 of look-ups and
+adds beside the wall-clock ones (on a shared machine the wall-clock tail is the scheduler's).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -60,11 +62,12 @@ def _retrieval(args, folder: Path) -> dict:
     t0 = time.perf_counter()
     bank = MemoryBank.open(path)  # the index is rebuilt from SQLite on load
     load_s = time.perf_counter() - t0
-    times, recall_hits = [], 0
+    times, cpu, recall_hits = [], [], 0
     for q in queries:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         bank.search(q, 8)
         times.append(time.perf_counter() - t)
+        cpu.append(time.thread_time() - c)
     exact_times = []
     for q in queries:
         t = time.perf_counter()
@@ -73,12 +76,13 @@ def _retrieval(args, folder: Path) -> dict:
     for q in queries[:200]:
         truth = set(exact_search(bank.embeddings(), q, 10)[0])
         recall_hits += len(truth & set(bank.index.search(q, 10)[0]))
-    add_times = []
+    add_times, add_cpu = [], []
     extra = _embeddings(args.adds, args.dim, 2)
     for i, v in enumerate(extra):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         bank.add(_exp(args.entries + i, v), ENC)
         add_times.append(time.perf_counter() - t)
+        add_cpu.append(time.thread_time() - c)
     p50, p99 = _ms(times)
     e50, e99 = _ms(exact_times)
     a50, a99 = _ms(add_times)
@@ -89,8 +93,11 @@ def _retrieval(args, folder: Path) -> dict:
         'retrieval_p99_ms': p99,
         'exact_p50_ms': e50,
         'exact_p99_ms': e99,
+        'retrieval_cpu_p99_ms': _ms(cpu)[1],
         'add_p50_ms': a50,
         'add_p99_ms': a99,
+        'add_cpu_p99_ms': _ms(add_cpu)[1],
+        'load_average': os.getloadavg()[0],
         'synchronous': cfg.synchronous,
         'recall_at_10': recall_hits / (10 * min(200, len(queries))),
         'fill_s': fill_s,

@@ -239,7 +239,9 @@ def evolve(
     )
     decisions = []
     for cid in sorted(todo):
+        before, t1 = sim.stats.simulated, time.perf_counter()
         decisions.append(evolve_cluster(bank, cid, sim, grid, halving))
+        decisions[-1].update(simulated=sim.stats.simulated - before, seconds=time.perf_counter() - t1)
         log.info('cluster %d: %s', cid, decisions[-1]['reason'])
     seconds = time.perf_counter() - t0
     return {
