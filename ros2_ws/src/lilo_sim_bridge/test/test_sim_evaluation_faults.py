@@ -197,7 +197,7 @@ class HangingRay:
 def test_a_hanging_ray_init_gives_up_after_the_timeout():
     t0 = time.monotonic()
     with pytest.raises(LiloError, match=r'no answer in 0\.3 s'):
-        runner._ray_init(HangingRay(), '10.0.0.1:6379', 0.3)
+        runner._ray_init(HangingRay(), '127.0.0.1:6379', 0.3)
     assert time.monotonic() - t0 < 3
 
 
@@ -206,6 +206,6 @@ def test_sigterm_interrupts_a_hanging_ray_init():
     timer.start()
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt), runner._terminate_as_interrupt():
-        runner._ray_init(HangingRay(), '10.0.0.1:6379', 60)
+        runner._ray_init(HangingRay(), '127.0.0.1:6379', 60)
     assert time.monotonic() - t0 < 5
     assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler
