@@ -27,7 +27,7 @@ def test_bad_grid_files_are_refused(tmp_path):
     with pytest.raises(ConfigError, match='unknown grid key'):
         load_grid(str(bad))
     bad.write_text('axes: {min_gap: [99.0]}\n')
-    with pytest.raises(ConfigError, match='outside'):
+    with pytest.raises(ConfigError, match='above its maximum'):
         load_grid(str(bad))
 
 

@@ -195,26 +195,33 @@ def _probe(address: str) -> None:
 
 
 def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
-    """``ray.init`` bounded by ``timeout_s``; the main thread keeps waiting in short steps,
-    so Ctrl-C and SIGTERM stop it."""
-    outcome: list = []
+    """``ray.init`` bounded by ``timeout_s``, in the calling thread.
 
-    def init():
-        try:
-            ray.init(**kwargs)
-            outcome.append(None)
-        except BaseException as exc:  # reported to the waiting thread
-            outcome.append(exc)
+    Ray's driver must start in the thread that later shuts it down: one started from a helper thread is
+    terminated by Ray's core worker a minute after ``ray.shutdown()`` ("Failed to connect to GCS"). So the
+    bound is a timer signal, which (like SIGINT, and SIGTERM under :func:`_terminate_as_interrupt`) interrupts
+    the wait in the main thread. Off the main thread there are no signals; :func:`_probe` still fails an
+    unreachable address at once.
+    """
+    where = f'cannot start or reach Ray ({address or "local"})'
 
-    worker = threading.Thread(target=init, name='ray-init', daemon=True)
-    worker.start()
-    deadline = time.monotonic() + timeout_s
-    while worker.is_alive() and time.monotonic() < deadline:
-        worker.join(0.1)
-    if worker.is_alive():
-        raise LiloError(f'cannot start or reach Ray ({address or "local"}): no answer in {timeout_s:g} s')
-    if outcome and outcome[0] is not None:
-        raise LiloError(f'cannot start or reach Ray ({address or "local"}): {outcome[0]}') from None
+    def expire(signum, frame):
+        raise LiloError(f'{where}: no answer in {timeout_s:g} s')
+
+    on_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGALRM, expire) if on_main else None
+    if on_main:
+        signal.setitimer(signal.ITIMER_REAL, timeout_s)
+    try:
+        ray.init(**kwargs)
+    except LiloError:
+        raise
+    except Exception as exc:
+        raise LiloError(f'{where}: {exc}') from None
+    finally:
+        if on_main:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
 
 
 @contextmanager
