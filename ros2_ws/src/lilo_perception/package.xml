@@ -9,6 +9,10 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lilo_msgs</exec_depend>
   <exec_depend>lilo_common</exec_depend>
+  <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

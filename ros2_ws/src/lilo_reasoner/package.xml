@@ -9,7 +9,15 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lilo_msgs</exec_depend>
   <exec_depend>lilo_common</exec_depend>
+  <exec_depend>lilo_perception</exec_depend>
+  <exec_depend>lilo_encoder</exec_depend>
+  <exec_depend>lilo_planner</exec_depend>
+  <exec_depend>lilo_sim_bridge</exec_depend>
   <exec_depend>lilo_memory</exec_depend>
+  <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): llama-cpp-python (optional backend) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

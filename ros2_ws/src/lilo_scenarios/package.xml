@@ -7,6 +7,11 @@
   <maintainer email="maintainers@lilodriver.org">LiloDriver maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>lilo_common</exec_depend>
+  <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -9,10 +9,13 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lilo_msgs</exec_depend>
   <exec_depend>lilo_common</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>lilo_planner</exec_depend>
+  <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): ray, threadpoolctl -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>
