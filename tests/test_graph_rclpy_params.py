@@ -1,6 +1,7 @@
-"""The rclpy host's parameter declaration, against a stand-in for the few rclpy pieces it touches (no ROS
-here): every schema parameter is declared typed and read-only without a default, a value missing from the
-param file is refused with its name, and the same range checks as on the lockstep host apply."""
+"""The rclpy host against a stand-in for the few rclpy pieces it touches (no ROS here): every schema
+parameter is declared typed, ranged and read-only without a default, a value missing from the param file is
+refused with its name, unknown param-file keys are refused as on the lockstep host, the same range checks
+apply, and the process spins one SingleThreadedExecutor and destroys its node even when close() raises."""
 
 import sys
 import types
@@ -11,6 +12,7 @@ import pytest
 import yaml
 
 from lilo_common.errors import ConfigError
+from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import load_param_file, package_config_file
 
 
@@ -26,9 +28,17 @@ class FakeNode:
     """Like rclpy's Node for declare_parameter(name, Parameter.Type, descriptor) + get_parameter."""
 
     overrides: ClassVar[dict] = {}
+    events: ClassVar[list] = []
 
-    def __init__(self):
+    def __init__(self, name=''):
         self.declared = {}
+        self.name = name
+
+    def get_logger(self):
+        return types.SimpleNamespace(info=lambda m: None, warning=lambda m: None, error=lambda m: None)
+
+    def destroy_node(self):
+        self.events.append(('destroy_node', self.name))
 
     def declare_parameter(self, name, kind, descriptor):
         value = self.overrides.get(name)
@@ -43,6 +53,17 @@ class FakeNode:
         return types.SimpleNamespace(value=self.overrides[name])
 
 
+class FakeExecutor:
+    def add_node(self, node):
+        FakeNode.events.append(('add_node', node.name))
+
+    def spin_once(self, timeout_sec=None):
+        FakeNode.events.append(('spin_once', timeout_sec))
+
+    def shutdown(self):
+        FakeNode.events.append(('executor_shutdown',))
+
+
 @pytest.fixture()
 def fake_rclpy(monkeypatch):
     Type = Enum('Type', 'BOOL INTEGER DOUBLE STRING')
@@ -54,8 +75,20 @@ def fake_rclpy(monkeypatch):
         ),
         'rclpy.parameter': types.SimpleNamespace(Parameter=types.SimpleNamespace(Type=Type)),
         'rcl_interfaces': types.ModuleType('rcl_interfaces'),
-        'rcl_interfaces.msg': types.SimpleNamespace(ParameterDescriptor=types.SimpleNamespace),
+        'rcl_interfaces.msg': types.SimpleNamespace(
+            ParameterDescriptor=types.SimpleNamespace,
+            FloatingPointRange=types.SimpleNamespace,
+            IntegerRange=types.SimpleNamespace,
+        ),
+        'rclpy.node': types.SimpleNamespace(Node=FakeNode),
+        'rclpy.executors': types.SimpleNamespace(
+            SingleThreadedExecutor=FakeExecutor, ExternalShutdownException=type('ExternalShutdown', (Exception,), {})
+        ),
     }
+    modules['rclpy'].init = lambda args=None: FakeNode.events.append(('init', args))
+    modules['rclpy'].ok = lambda: True
+    modules['rclpy'].try_shutdown = lambda: FakeNode.events.append(('try_shutdown',))
+    FakeNode.events = []
     for name, module in modules.items():
         monkeypatch.setitem(sys.modules, name, module)
     return Type
@@ -117,3 +150,62 @@ def test_every_node_param_file_satisfies_its_schema():
         # the clock source runs on wall time, every other node on /clock
         assert values['use_sim_time'] is (cls is not SimBridgeNode), cls.NAME
         assert set(yaml.safe_load(path.read_text())) == {cls.NAME}
+
+
+def test_descriptors_carry_the_schema_ranges(fake_rclpy):
+    from lilo_common.runtime.rclpy_host import declare_parameters
+    from lilo_sim_bridge.sim_bridge_node import SimBridgeNode
+
+    cls, values = planner_values()
+    node = FakeNode()
+    node.overrides = values
+    declare_parameters(node, cls)
+    rate = node.declared['rate_hz'][1].floating_point_range[0]
+    assert (rate.from_value, rate.to_value, rate.step) == (0.5, 50.0, 0.0)
+    assert 'pdm_closed_faithful' in node.declared['variant'][1].additional_constraints
+    assert not hasattr(node.declared['behavior'][1], 'floating_point_range')
+    per_type = next(s for s in SimBridgeNode.PARAMETERS if s.name == 'per_type')
+    from lilo_common.runtime.rclpy_host import parameter_descriptor
+
+    ranged = parameter_descriptor(per_type).integer_range[0]
+    assert (ranged.from_value, ranged.to_value) == (0, 2**63 - 1)
+
+
+def test_unknown_param_file_keys_are_refused_like_on_the_lockstep_host(fake_rclpy, tmp_path):
+    from lilo_common.runtime.rclpy_host import params_files, refuse_unknown_parameters
+
+    cls, values = planner_values()
+    good = tmp_path / 'planner.yaml'
+    good.write_text(yaml.safe_dump({cls.NAME: {'ros__parameters': {**values, 'use_sim_time': True}}}))
+    other = tmp_path / 'other.yaml'
+    other.write_text(yaml.safe_dump({'sim_bridge_node': {'ros__parameters': {'split': 'val14'}}}))
+    args = ['planner_node', '--ros-args', '--params-file', str(good), '-p', 'x:=1', '--params-file', str(other)]
+    assert params_files(args) == [str(good), str(other)]
+    refuse_unknown_parameters(cls, args)  # the other node's section is not ours to judge
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'rate_hz_typo': 10.0}}}))
+    with pytest.raises(ConfigError, match=r"bad.yaml sets unknown parameter\(s\) \['rate_hz_typo'\]"):
+        refuse_unknown_parameters(cls, ['--ros-args', '--params-file', str(bad)])
+
+
+class Failing(LiloNode):
+    """Asks to stop at once; its close() raises."""
+
+    NAME = 'failing_node'
+
+    def __init__(self, host):
+        super().__init__(host)
+        host.request_shutdown('test')
+
+    def close(self):
+        FakeNode.events.append(('close',))
+        raise RuntimeError('close failed')
+
+
+def test_one_executor_spins_and_the_node_is_destroyed_even_when_close_raises(fake_rclpy):
+    from lilo_common.runtime.rclpy_host import run_node
+
+    with pytest.raises(RuntimeError, match='close failed'):
+        run_node(Failing, ['failing_node'])
+    names = [e[0] for e in FakeNode.events]
+    assert names == ['init', 'add_node', 'close', 'executor_shutdown', 'destroy_node', 'try_shutdown']

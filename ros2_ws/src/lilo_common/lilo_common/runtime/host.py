@@ -47,6 +47,15 @@ class Publisher(ABC):
     @abstractmethod
     def publish(self, msg) -> None: ...
 
+    @abstractmethod
+    def subscription_count(self) -> int:
+        """Subscriptions matched with this publisher now (rclpy: ``get_subscription_count``)."""
+
+    @abstractmethod
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        """True once every reliable subscriber has received what was published (rclpy's
+        ``wait_for_all_acked``); False if that did not happen within ``timeout_s`` (0: just ask)."""
+
 
 class NodeHost(ABC):
     """What a node may use. ``params`` holds the node's validated parameters."""

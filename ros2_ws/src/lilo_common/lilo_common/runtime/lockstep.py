@@ -11,8 +11,11 @@ queue is drained completely — including everything the callbacks publish in tu
 So a published message always reaches its subscribers before the next tick. Sim-time timers that are due
 fire after the queue is empty, then the queue is drained again, and so on until the graph is quiescent.
 
-Transient-local (latched) publications are kept and handed to later transient-local subscribers, QoS pairs
-that ROS would not match are refused, and the first exception in a node's callback stops the graph as
+Transient-local (latched) publications are kept per publisher (as DDS keeps them per writer: two nodes
+latching on one topic each keep their last sample) and handed to later transient-local subscribers; a
+publisher's subscription count and its acknowledgement state (nothing it published still queued) are what
+rclpy's ``get_subscription_count`` and ``wait_for_all_acked`` report. QoS pairs that ROS would not match are
+refused, and the first exception in a node's callback stops the graph as
 :class:`NodeDied` naming the node.
 """
 
@@ -57,8 +60,7 @@ class _Topic:
     msgtype: str
     subscriptions: list[_Subscription] = field(default_factory=list)
     publisher_qos: list[QoS] = field(default_factory=list)
-    latched: deque = field(default_factory=deque)
-    latched_qos: QoS | None = None
+    latched: dict[int, tuple[QoS, deque]] = field(default_factory=dict)  # publisher id -> its last samples
 
 
 @dataclass
@@ -81,7 +83,15 @@ class _Publisher(Publisher):
         self._graph, self._topic, self._qos, self._node = graph, topic, qos, node
 
     def publish(self, msg) -> None:
-        self._graph._publish(self._topic, self._qos, msg, self._node)
+        self._graph._publish(self._topic, self._qos, msg, self._node, id(self))
+
+    def subscription_count(self) -> int:
+        return len(self._topic.subscriptions)
+
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        # Delivery happens when the graph settles, never while a callback waits, so there is nothing to wait
+        # for: acknowledged means none of this publisher's messages is still queued.
+        return not any(item[3] == id(self) for item in self._graph._queue)
 
 
 class LockstepHost(NodeHost):
@@ -108,8 +118,9 @@ class LockstepHost(NodeHost):
         sub = _Subscription(self.name, callback, qos)
         t.subscriptions.append(sub)
         if qos.transient_local:
-            for msg in t.latched:
-                self._graph._queue.append((t, msg, [sub]))
+            for _qos, msgs in t.latched.values():
+                for msg in msgs:
+                    self._graph._queue.append((t, msg, [sub], None))
 
     def create_service(self, name, srvtype, callback):
         message_class(srvtype + '_Request')
@@ -185,8 +196,9 @@ class LockstepGraph:
         Like a transient-local subscriber, a new tap first receives the latched messages already published."""
         self._taps.append(callback)
         for topic in self._topics.values():
-            for msg in topic.latched:
-                callback(topic.name, topic.msgtype, msg, self.steady_ns, topic.latched_qos)
+            for qos, msgs in topic.latched.values():
+                for msg in msgs:
+                    callback(topic.name, topic.msgtype, msg, self.steady_ns, qos)
 
     def topics(self) -> dict[str, str]:
         return {name: t.msgtype for name, t in self._topics.items()}
@@ -195,7 +207,7 @@ class LockstepGraph:
 
     def publish(self, topic: str, msgtype: str, msg, qos: QoS) -> None:
         """Publish from outside any node (bag replay, tests)."""
-        self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep')
+        self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep', None)
         self._settle()
 
     def call_service(self, name: str, request):
@@ -248,7 +260,7 @@ class LockstepGraph:
                 f'subscription QoS ({sub.describe()})'
             )
 
-    def _publish(self, topic: _Topic, qos: QoS, msg, node: str) -> None:
+    def _publish(self, topic: _Topic, qos: QoS, msg, node: str, publisher: int | None) -> None:
         if getattr(msg, '__msgtype__', None) != topic.msgtype:
             raise ConfigError(
                 f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
@@ -262,13 +274,11 @@ class LockstepGraph:
                         timer.next_ns = new_ns
             self.ros_time_ns = new_ns
         if qos.transient_local:
-            topic.latched_qos = qos
-            topic.latched.append(msg)
-            while len(topic.latched) > qos.depth:
-                topic.latched.popleft()
+            kept = topic.latched.setdefault(publisher, (qos, deque(maxlen=qos.depth)))[1]
+            kept.append(msg)
         for tap in self._taps:
             tap(topic.name, topic.msgtype, msg, self.steady_ns, qos)
-        self._queue.append((topic, msg, None))
+        self._queue.append((topic, msg, None, publisher))
 
     def _guard(self, node: str, callback, *args):
         try:
@@ -281,7 +291,7 @@ class LockstepGraph:
     def _settle(self) -> None:
         while True:
             while self._queue:
-                topic, msg, only = self._queue.popleft()
+                topic, msg, only, _publisher = self._queue.popleft()
                 for sub in only or list(topic.subscriptions):
                     self._guard(sub.node, sub.callback, msg)
             due = [t for t in self._timers if t.on_sim_time and t.next_ns <= self.ros_time_ns]

@@ -6,10 +6,16 @@ publications go out as CDR bytes (``Publisher.publish`` accepts serialized messa
 created with ``raw=True`` and decoded by the typestore, and service requests/responses are converted
 through ``rclpy.serialization``. Both sides encode from the same ``.msg`` files, so the bytes agree.
 
-Parameters: each one in the node's schema is declared with its ``Parameter.Type`` and no default (read
+Parameters: each one in the node's schema is declared with its ``Parameter.Type``, its range
+(``FloatingPointRange``/``IntegerRange``, so ``ros2 param describe`` shows it) and no default (read
 only), so a value missing from ``--params-file`` raises ``ParameterUninitializedException``, reported
 with the parameter's name; types and ranges are then checked by the same
-:func:`~lilo_common.runtime.parameters.resolve_parameters` the lockstep host uses.
+:func:`~lilo_common.runtime.parameters.resolve_parameters` the lockstep host uses. rclpy ignores keys of a
+param file that no one declares; like the lockstep host, this host refuses them (a misspelt key would
+otherwise silently leave its parameter at the file's other value).
+
+Spinning: one ``SingleThreadedExecutor`` per process; the node's ``close()`` and ``destroy_node()`` run on
+every exit path, ``destroy_node`` even when ``close`` raises.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import time
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.messages.typestore import deserialize, serialize
 from lilo_common.runtime.host import LiloNode, NodeHost, Publisher, QoS
-from lilo_common.runtime.parameters import Parameters, resolve_parameters
+from lilo_common.runtime.parameters import HOST_PARAMETERS, Parameters, load_param_file, resolve_parameters
 
 ROS_UNAVAILABLE = (
     'rclpy is not importable here (no ROS 2 Jazzy environment sourced). Run the graph in one '
@@ -67,10 +73,68 @@ class _RclpyPublisher(Publisher):
     def publish(self, msg) -> None:
         self._publisher.publish(serialize(msg, self._msgtype))
 
+    def subscription_count(self) -> int:
+        return self._publisher.get_subscription_count()
+
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        from rclpy.duration import Duration
+
+        return self._publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
+
+
+def parameter_descriptor(spec):
+    """The ``ParameterDescriptor`` of one schema parameter: read only, described, and ranged when bounded."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    descriptor = ParameterDescriptor(description=spec.description, read_only=True)
+    if spec.choices:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    if spec.type in (int, float) and (spec.minimum is not None or spec.maximum is not None):
+        # ROS ranges are closed on both ends; an open end becomes the type's extreme.
+        if spec.type is int:
+            low = int(spec.minimum) if spec.minimum is not None else -(2**63)
+            high = int(spec.maximum) if spec.maximum is not None else 2**63 - 1
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=0)]
+        else:
+            low = float(spec.minimum) if spec.minimum is not None else -sys.float_info.max
+            high = float(spec.maximum) if spec.maximum is not None else sys.float_info.max
+            descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    return descriptor
+
+
+def params_files(args: list[str] | None) -> list[str]:
+    """The ``--params-file`` paths among the ROS arguments of ``args`` (in order)."""
+    args = list(args or [])
+    files, in_ros = [], False
+    for i, arg in enumerate(args):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
+
+
+def refuse_unknown_parameters(node_cls: type[LiloNode], args: list[str] | None) -> None:
+    """ConfigError naming the file and key when a ``--params-file`` sets a parameter the node lacks."""
+    known = {s.name for s in node_cls.PARAMETERS} | set(HOST_PARAMETERS)
+    for path in params_files(args):
+        try:
+            values = load_param_file(path, node_cls.NAME)
+        except ConfigError as err:
+            if 'has no ros__parameters for node' in str(err):
+                continue  # a file for other nodes only
+            raise
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(
+                f'{node_cls.NAME}: parameter file {path} sets unknown parameter(s) {unknown}; known: {sorted(known)}'
+            )
+
 
 def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
     """Declare the node's schema on ``ros_node`` and read it back validated."""
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
     from rclpy.parameter import Parameter
 
@@ -82,9 +146,8 @@ def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
     }
     values, missing = {}, []
     for spec in node_cls.PARAMETERS:
-        descriptor = ParameterDescriptor(description=spec.description, read_only=True)
         try:
-            ros_node.declare_parameter(spec.name, types[spec.type], descriptor)
+            ros_node.declare_parameter(spec.name, types[spec.type], parameter_descriptor(spec))
             values[spec.name] = ros_node.get_parameter(spec.name).value
         except ParameterUninitializedException:
             missing.append(spec.name)
@@ -178,27 +241,37 @@ class _RosLogger:
 
 
 def run_node(node_cls: type[LiloNode], args: list[str] | None = None) -> int:
-    """Spin one node with the Jazzy shutdown pattern; the process exit code."""
+    """Spin one node with the Jazzy shutdown pattern on one SingleThreadedExecutor; the process exit code."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=args)
     host = None
+    executor = None
     code = 0
     try:
+        refuse_unknown_parameters(node_cls, args)
         host = RclpyHost(node_cls)
+        executor = SingleThreadedExecutor()
+        executor.add_node(host.ros_node)
         while rclpy.ok() and host.shutdown_reason is None:
-            rclpy.spin_once(host.ros_node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except LiloError as err:
         print(f'{node_cls.NAME}: error: {err}', file=sys.stderr)
         code = 2
     finally:
-        if host is not None:
-            host.node.close()
-            host.ros_node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if host is not None:
+                try:
+                    host.node.close()
+                finally:
+                    if executor is not None:
+                        executor.shutdown()
+                    host.ros_node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
     return code
 
 
