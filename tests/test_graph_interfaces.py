@@ -8,6 +8,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from lilo_bringup.graph_runner import build_graph, run_graph
+from lilo_bringup.nodes import default_nodes
 from lilo_bringup.regression_bags import seeded_checkpoint
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import CLOCK_QOS, LATCHED, STREAM
@@ -41,20 +42,21 @@ def test_doc_lists_exactly_the_topics_and_services_in_code():
         assert services[s.name][1] == s.srvtype and (services[s.name][4] == 'slot') == (s.name in topics.SLOT_SERVICES)
 
 
-def test_recorded_bag_decodes_with_mcap_and_holds_every_live_topic(small_dataset, tmp_path):
+def test_recorded_bag_decodes_with_mcap_and_holds_every_live_and_display_topic(small_dataset, tmp_path):
     checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
     graph = build_graph(
         small_dataset,
         'val14',
         per_type=1,
         types=['stopping_with_lead'],
+        nodes=default_nodes(with_optional=True),
         max_iterations=3,
         overrides={'encoder_node': {'checkpoint': str(checkpoint)}},
     )
     bag = tmp_path / 'run'
-    results = run_graph(graph, record=bag)
+    results = run_graph(graph, record=bag, record_tensors=True)
     assert len(results) == 1 and results[0].iterations == 3
-    assert (bag / 'metadata.yaml').is_file() and not (tmp_path / 'run.partial').exists()
+    assert (bag / 'metadata.yaml').is_file() and sorted(p.name for p in tmp_path.iterdir()) == ['run', 'seeded.pt']
     meta = (bag / 'metadata.yaml').read_text()
     assert 'storage_identifier: mcap' in meta and re.search(r'^\s*version: 9$', meta, re.M)
 
@@ -78,7 +80,7 @@ def test_recorded_bag_decodes_with_mcap_and_holds_every_live_topic(small_dataset
         '/lilo/ego/odometry',
     ):
         assert stamps[topic] == ticks, topic
-    live = {r[0]: r[1] for r in doc_rows('topic') if r[7] == 'live'}
+    live = {r[0]: r[1] for r in doc_rows('topic') if r[7] in ('live', 'display')}
     assert set(seen) == set(live)
     for topic, msgtype in live.items():
         assert seen[topic][0] == msgtype

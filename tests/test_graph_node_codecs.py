@@ -35,9 +35,20 @@ def test_planner_node_takes_valid_commands_and_refuses_others(caplog):
 
     graph = LockstepGraph()
     active = []
-    graph.tap(lambda topic, _t, msg, _s, _q: topic == topics.ACTIVE_BEHAVIOR.name and active.append(msg.name))
+    stamps = []
+
+    def on_active(topic, _t, msg, _s, _q):
+        if topic == topics.ACTIVE_BEHAVIOR.name:
+            active.append(msg.name)
+            stamps.append(codecs.time_us_of(msg.header.stamp))
+
+    graph.tap(on_active)
     node = graph.add_node(PlannerNode)
-    assert node.behavior.name == 'default' and active == ['default']
+    # Nothing to stamp before a scenario: the behavior in use is announced when the route opens one.
+    assert node.behavior.name == 'default' and active == []
+    route = codecs.RouteInfo('tok', 'type', 'log', [], None, 10, 1_600_000_000_000_000)
+    graph.publish(topics.ROUTE.name, topics.ROUTE.msgtype, codecs.route_to_msg(route), topics.ROUTE.qos)
+    assert active == ['default'] and stamps == [route.time_us]
     good = behavior_to_command(get_preset('assertive'), 'reasoner')
     graph.publish(
         topics.BEHAVIOR_COMMAND.name,

@@ -42,7 +42,9 @@ def bridge(graph, small_dataset, **overrides):
         'per_type': 1,
         'scenario_types': TYPE,
         'max_iterations': 5,
-        'start_delay_s': 0.0,
+        'wait_for_nodes': '',
+        'min_subscriptions': 0,
+        'wait_for_recorder': False,
         'trajectory_timeout_s': 0.05,
         **overrides,
     }

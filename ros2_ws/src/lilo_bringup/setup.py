@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'lilo_bringup'
@@ -9,7 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
+    package_data={package_name: ['*.yaml', '**/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='LiloDriver maintainers',
@@ -18,6 +22,9 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
+        'console_scripts': [
+            'viz_node = lilo_bringup.viz_node:main',
+        ],
         'lilo.graph': [
             'runner = lilo_bringup.graph_runner',
         ],

@@ -1,10 +1,11 @@
-"""Run the node graph (sim_bridge, perception, encoder, planner) on the lockstep host, in one process.
+"""Run the node graph (sim_bridge and the nodes of :mod:`lilo_bringup.nodes`) on the lockstep host, in one process.
 
 This is the ROS-less path of ``scripts/bringup.sh --inprocess`` and of ``lilo eval --graph``: the same node
 classes ``ros2 run`` starts, with their packages' param files, on simulated clocks. ``--record DIR``
-writes every publication to a rosbag2 (MCAP). Prints each scenario's CLS-NR score as it finishes.
+writes every publication to a rosbag2 (MCAP, zstd chunks; the scene tensors only with ``--record-tensors``).
+Prints each scenario's CLS-NR score as it finishes.
 
-    python -m lilo_bringup.graph_runner --data DIR --split val14 --per-type 1 [--record BAG]
+    python -m lilo_bringup.graph_runner --data DIR --split val14 --per-type 1 [--record BAG] [--viz]
 """
 
 from __future__ import annotations
@@ -16,31 +17,21 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from lilo_bringup.nodes import NODES, SIM_BRIDGE, default_nodes, node
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_common.runtime.recorder import BagRecorder
 
-#: Nodes besides sim_bridge, in the order they are added (and so called back on a shared topic).
-OPTIONAL_NODES = ('perception', 'encoder', 'planner')
 
-
-def node_class(name: str) -> type:
-    """Imported on demand: the encoder pulls in torch, which a planner-only graph does not need."""
-    if name == 'perception':
-        from lilo_perception.perception_node import PerceptionNode
-
-        return PerceptionNode
-    if name == 'encoder':
-        from lilo_encoder.encoder_node import EncoderNode
-
-        return EncoderNode
-    if name == 'planner':
-        from lilo_planner.planner_node import PlannerNode
-
-        return PlannerNode
-    raise ConfigError(f'unknown node {name!r}; known: {", ".join(OPTIONAL_NODES)}')
+def bridge_wiring(keys) -> dict:
+    """sim_bridge's handshake parameters for a graph of ``keys``: whom to wait for, how many subscriptions."""
+    members = [node(k) for k in keys]
+    return {
+        'wait_for_nodes': ','.join(n.executable for n in members if n.acknowledges),
+        'min_subscriptions': sum(n.frame_subscriber for n in members),
+    }
 
 
 def build_graph(
@@ -50,18 +41,19 @@ def build_graph(
     per_type: int | None = None,
     types: list[str] | None = None,
     tokens: list[str] | None = None,
-    nodes=OPTIONAL_NODES,
+    nodes=None,
     max_iterations: int = 0,
     output_dir: str | Path | None = None,
     overrides: dict[str, dict] | None = None,
 ) -> LockstepGraph:
-    """A lockstep graph holding sim_bridge and ``nodes``; ``overrides`` maps a node name to parameter values."""
-    from lilo_sim_bridge.sim_bridge_node import SimBridgeNode
-
+    """A lockstep graph holding sim_bridge and ``nodes`` (keys of :data:`lilo_bringup.nodes.NODES`; default:
+    every installed one); ``overrides`` maps a node name to parameter values."""
     overrides = overrides or {}
+    keys = default_nodes() if nodes is None else tuple(nodes)
+    order = [n.key for n in NODES]
     graph = LockstepGraph()
-    for name in nodes:
-        cls = node_class(name)
+    for key in sorted(keys, key=lambda k: order.index(node(k).key)):
+        cls = node(key).load()
         graph.add_node(cls, overrides.get(cls.NAME))
     bridge = {
         'data_dir': str(data_dir),
@@ -70,23 +62,29 @@ def build_graph(
         'scenario_types': ','.join(types or []),
         'scenario_tokens': ','.join(tokens or []),
         'max_iterations': int(max_iterations),
-        'start_delay_s': 0.0,
         'auto_advance': True,
         'shutdown_when_done': True,
         'output_dir': str(output_dir or ''),
+        'wait_for_recorder': False,  # the lockstep recorder is a tap: it sees every publication
+        **bridge_wiring(keys),
     }
-    bridge.update(overrides.get(SimBridgeNode.NAME, {}))
-    graph.add_node(SimBridgeNode, bridge)
+    bridge.update(overrides.get(SIM_BRIDGE.executable, {}))
+    graph.add_node(SIM_BRIDGE.load(), bridge)
     return graph
+
+
+#: Left out of a bag unless asked for: the scene tensors are most of its size.
+HEAVY_TOPICS = (topics.SCENE_TENSORS.name,)
 
 
 def run_graph(
     graph: LockstepGraph,
     record: str | Path | None = None,
     on_result: Callable[[codecs.ScenarioResultData], None] | None = None,
+    record_tensors: bool = False,
 ) -> list[codecs.ScenarioResultData]:
     """Spin ``graph`` until sim_bridge has run every scenario; the results in scenario order."""
-    recorder = BagRecorder(record) if record else None
+    recorder = BagRecorder(record, exclude=() if record_tensors else HEAVY_TOPICS) if record else None
     if recorder is not None:
         graph.tap(recorder.record)
     if on_result is not None:
@@ -156,8 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--tokens', nargs='+', default=None)
     parser.add_argument('--max-iterations', type=int, default=0, help='ticks per scenario (0: all)')
     parser.add_argument('--record', default=None, metavar='BAGDIR', help='write every topic to a rosbag2 (MCAP)')
+    parser.add_argument('--record-tensors', action='store_true', help='keep the scene tensors in the bag')
+    parser.add_argument('--viz', action='store_true', help='add the display node (/tf and scene markers)')
     parser.add_argument('--out', default=None, help='write OUT/scenarios/<token>.json')
-    parser.add_argument('--without', nargs='+', default=[], choices=OPTIONAL_NODES, help='leave these nodes out')
+    parser.add_argument('--without', nargs='+', default=[], choices=[n.key for n in NODES], help='leave nodes out')
     parser.add_argument('--checkpoint', default=None, help='encoder checkpoint (default: the packaged one)')
     parser.add_argument('--behavior', default=None, help='planner behavior preset or file')
     parser.add_argument('-v', '--verbose', action='store_true', help='log every node message')
@@ -173,7 +173,10 @@ def main(argv: list[str] | None = None) -> int:
         'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
         'planner_node': {'behavior': args.behavior} if args.behavior else {},
     }
-    nodes = [n for n in OPTIONAL_NODES if n not in args.without]
+    nodes = [n for n in default_nodes(with_optional=args.viz) if n not in args.without]
+    absent = [n.key for n in NODES if not n.available and not n.optional]
+    if absent:
+        print(f'graph_runner: not installed, running without: {", ".join(absent)}', file=sys.stderr)
     try:
         graph = build_graph(
             args.data,
@@ -186,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             output_dir=args.out,
             overrides=overrides,
         )
-        results = run_graph(graph, args.record, on_result=print_result)
+        results = run_graph(graph, args.record, on_result=print_result, record_tensors=args.record_tensors)
     except LiloError as err:
         print(f'graph_runner: error: {err}', file=sys.stderr)
         return 2

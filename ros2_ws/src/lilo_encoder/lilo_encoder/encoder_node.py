@@ -14,6 +14,7 @@ from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import Readiness
 from lilo_encoder.checkpoint import default_checkpoint_path
 from lilo_encoder.inference import SceneEmbedder, stack_tensors
 from lilo_perception.perception_node import data_to_scene
@@ -45,6 +46,7 @@ class EncoderNode(LiloNode):
         self.log.info(
             'encoder checkpoint %s (%s), %d classes', path, self.checkpoint_hash, len(self.embedder.ckpt.classes)
         )
+        Readiness(host).up()
 
     def on_tensors(self, msg) -> None:
         data = codecs.msg_to_scene_tensors(msg)

@@ -2,7 +2,8 @@
 
 A thin adapter: frames from the sim_bridge stream (:class:`FrameAssembler`) go through
 :func:`lilo_perception.scene_tensors.build_scene_tensors` and
-:func:`lilo_perception.motion_description.describe_scene`; nothing is computed here.
+:func:`lilo_perception.motion_description.describe_scene`; nothing is computed here. It acknowledges each
+scenario on ``/lilo/graph/ready`` once the route and the map index are in.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from lilo_common.runtime import topics
 from lilo_common.runtime.frames import FrameAssembler
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import Readiness
 from lilo_perception.config import load_config
 from lilo_perception.map_index import map_index_for
 from lilo_perception.motion_description import describe_scene
@@ -48,6 +50,7 @@ class PerceptionNode(LiloNode):
         self.config = load_config(self.params.perception_config or None)
         self.frames = FrameAssembler(window=self.config.history_steps)
         self.map_ref = None
+        self.map_token = ''
         self.index = None
         self.tensors_pub = host.create_publisher(
             topics.SCENE_TENSORS.name, topics.SCENE_TENSORS.msgtype, topics.SCENE_TENSORS.qos
@@ -63,6 +66,8 @@ class PerceptionNode(LiloNode):
             (topics.TRAFFIC_LIGHTS, self.frames.add_lights),
         ):
             host.create_subscription(topic.name, topic.msgtype, self._wrap(handler), topic.qos)
+        self.readiness = Readiness(host)
+        self.readiness.up()
 
     def _wrap(self, handler):
         def callback(msg):
@@ -74,6 +79,7 @@ class PerceptionNode(LiloNode):
 
     def on_route(self, msg):
         self.frames.reset(codecs.msg_to_route(msg))
+        self.acknowledge()
 
     def on_map(self, msg):
         ref = (msg.map_root, msg.map_name)
@@ -82,6 +88,13 @@ class PerceptionNode(LiloNode):
             self.index = map_index_for(
                 get_map_api(msg.map_root, msg.map_name), self.config.dense_spacing_m, self.config.crosswalk_points
             )
+        self.map_token = msg.scenario_token
+        self.acknowledge()
+
+    def acknowledge(self) -> None:
+        route = self.frames.route
+        if route is not None and self.index is not None and route.scenario_token == self.map_token:
+            self.readiness.scenario(route.scenario_token)
 
     def process(self, frame) -> None:
         if self.index is None:

@@ -8,7 +8,13 @@ was planned from, which is how sim_bridge matches it to its tick.
 
 Behavior: the ``behavior`` parameter (a preset name or a parameters file) until a valid command arrives on
 the behavior-command topic; a command whose parameters do not hash to its ``hash`` is refused and logged.
-The behavior in use is republished (latched) on the active-behavior topic.
+The behavior in use is republished (latched) on the active-behavior topic, stamped with the scenario time
+it took effect (the route's first iteration, or the command's arrival on the sim clock).
+
+Readiness: once the route and the map reference of a scenario are in, the node initialises its planner for
+it and acknowledges the scenario on ``/lilo/graph/ready``; before the first acknowledgement it plans once
+with a throwaway planner (:func:`lilo_planner.warmup.warm_up`), so the compiled kernels are warm when
+sim_bridge sends the first iteration.
 """
 
 from __future__ import annotations
@@ -21,8 +27,10 @@ from lilo_common.runtime import topics
 from lilo_common.runtime.frames import FrameAssembler
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import Readiness
 from lilo_planner.behavior import BehaviorParameters, resolve_behavior
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
+from lilo_planner.warmup import warm_up
 
 VARIANTS = {'pdm_closed': PDMOptions, 'pdm_closed_faithful': PDMOptions.faithful}
 
@@ -68,6 +76,9 @@ class PlannerNode(LiloNode):
         self.behavior_source = 'default'
         self.frames = FrameAssembler()
         self.map_ref: tuple[str, str] | None = None
+        self.map_token = ''
+        self.acknowledged = ''
+        self.warm = False
         self.planner: PDMClosedPlanner | None = None
         self.planned_us: int | None = None
         self.due = False
@@ -88,7 +99,8 @@ class PlannerNode(LiloNode):
         ):
             sub(topic.name, topic.msgtype, lambda msg, add=add: add(msg) and self.try_plan(), topic.qos)
         host.create_timer(1.0 / self.params.rate_hz, self.on_timer)
-        self.publish_active()
+        self.readiness = Readiness(host)
+        self.readiness.up()
 
     # --- inputs -----------------------------------------------------------------------------------
 
@@ -97,10 +109,30 @@ class PlannerNode(LiloNode):
         self.planner = None
         self.planned_us = None
         self.due = False
+        self.publish_active(self.frames.route.time_us)
+        self.acknowledge()
 
     def on_map(self, msg) -> None:
         self.map_ref = (msg.map_root, msg.map_name)
+        self.map_token = msg.scenario_token
         self.planner = None
+        self.acknowledge()
+
+    def acknowledge(self) -> None:
+        """Initialise for the scenario once its route and map are in (warming the kernels the first time)."""
+        route = self.frames.route
+        if route is None or self.map_ref is None or route.scenario_token != self.map_token:
+            return
+        if self.acknowledged == route.scenario_token:
+            return
+        warmup_s, detail = 0.0, ''
+        if not self.warm:
+            options = VARIANTS[self.params.variant]()
+            warmup_s = warm_up(self.behavior, options, get_map_api(*self.map_ref), route.roadblock_ids)
+            self.warm, detail = True, 'PDM-Closed kernels compiled'
+        self._ensure_planner()
+        self.acknowledged = route.scenario_token
+        self.readiness.scenario(route.scenario_token, warmup_s, detail)
 
     def on_behavior(self, msg) -> None:
         data = codecs.msg_to_behavior_command(msg)
@@ -115,13 +147,11 @@ class PlannerNode(LiloNode):
         self.behavior, self.behavior_source = behavior, data.source or 'operator'
         if self.planner is not None:
             self.planner.set_behavior(behavior)
-        self.publish_active()
+        self.publish_active(self.host.now_us())
 
-    def publish_active(self) -> None:
+    def publish_active(self, time_us: int) -> None:
         self.active_pub.publish(
-            codecs.behavior_command_to_msg(
-                behavior_to_command(self.behavior, self.behavior_source, time_us=self.host.now_us())
-            )
+            codecs.behavior_command_to_msg(behavior_to_command(self.behavior, self.behavior_source, time_us=time_us))
         )
 
     # --- planning ---------------------------------------------------------------------------------

@@ -12,7 +12,11 @@ sim_bridge_node:
     max_iterations: 0            # 0 = whole scenarios (nuPlan: 150 ticks)
     poll_period_s: 0.01          # how often the bridge checks for the planner's trajectory
     trajectory_timeout_s: 2.0    # brake when the planner has not answered within this time
-    start_delay_s: 3.0           # let the other processes subscribe before the first scenario
+    wait_for_nodes: "planner_node"  # up, and acknowledging each scenario, before it starts (bringup sets all)
+    min_subscriptions: 1         # matched subscriptions per frame-stream topic before the first scenario
+    wait_for_recorder: false     # true: every topic also needs the bag recorder's subscription
+    ready_timeout_s: 120.0       # a cold start compiles the planner's kernels (about 6 s) and loads torch
+    result_ack_timeout_s: 10.0   # wait this long for the last scenario result to be acknowledged
     auto_advance: true           # else call /lilo/sim_bridge/next_scenario (std_srvs/Trigger)
     shutdown_when_done: true
     output_dir: ""               # "" = do not write per-scenario metric files

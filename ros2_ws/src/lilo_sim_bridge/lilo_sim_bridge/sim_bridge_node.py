@@ -2,8 +2,16 @@
 
 A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop ``run_simulation`` uses):
 
-- a scenario starts by publishing the map reference and the route (latched), the logged history frames
-  (ego state, tracked objects, traffic lights; they fill the planner's 2 s buffer), then iteration 0;
+- before a scenario starts, every node named in ``wait_for_nodes`` must be up (``lilo_msgs/NodeReady``),
+  each frame-stream topic (clock, ego state, objects, lights, route, map) must have ``min_subscriptions``
+  matched subscriptions (``get_subscription_count`` on ROS) and, with ``wait_for_recorder``, every published
+  topic one more (the bag recorder's), so nothing published at the start is lost;
+- a scenario starts by publishing ``/clock`` at its first iteration's time (so ``use_sim_time`` nodes and a
+  recorder have a time before anything else arrives), the map reference and the route (latched), and the
+  logged history frames (ego state, tracked objects, traffic lights; they fill the planner's 2 s buffer);
+  iteration 0 follows once each node in ``wait_for_nodes`` has acknowledged the scenario (the planner
+  acknowledges after initialising for the route and, the first time, warming its compiled kernels: the
+  first ticks never brake because a cold numba cache made the planner slow);
 - each published iteration is ``/clock`` + ego state (lilo_msgs/EgoState and nav_msgs/Odometry) + tracked
   objects + traffic lights, all stamped with the iteration's log time;
 - a steady-time poll waits for the planner's trajectory stamped with that time. When it comes and is valid,
@@ -11,8 +19,9 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
   (holds the pose at zero speed through the same controller) and the reason is logged;
 - at the end the scenario's metrics (:func:`lilo_sim_bridge.metrics.compute_metrics`) are published on the
   scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<token>.json``;
-- the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one the node
-  requests shutdown when ``shutdown_when_done``.
+- the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one, when
+  ``shutdown_when_done``, the node waits until every subscriber acknowledged the last scenario result
+  (``wait_for_all_acked``, at most ``result_ack_timeout_s``) and then requests shutdown.
 """
 
 from __future__ import annotations
@@ -27,11 +36,17 @@ from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import ReadinessTracker
 from lilo_sim_bridge.evaluation.results import write_json_atomic
 from lilo_sim_bridge.metrics import compute_metrics
 from lilo_sim_bridge.simulation import ClosedLoop
 
 SCORE_SCALE = 100.0  # CLS-NR is reported 0-100
+#: What every node driving or perceiving the loop subscribes to.
+FRAME_TOPICS = tuple(
+    t.name
+    for t in (topics.CLOCK, topics.EGO_STATE, topics.TRACKED_OBJECTS, topics.TRAFFIC_LIGHTS, topics.ROUTE, topics.MAP)
+)
 
 
 def _csv(text: str) -> list[str] | None:
@@ -54,10 +69,20 @@ class SimBridgeNode(LiloNode):
         ParamSpec(
             'trajectory_timeout_s', float, 'brake when no trajectory came within this time', minimum=0.001, maximum=60.0
         ),
+        ParamSpec('wait_for_nodes', str, 'comma-separated nodes that must be up and acknowledge each scenario'),
+        ParamSpec('min_subscriptions', int, 'matched subscriptions each frame-stream topic needs first', minimum=0),
+        ParamSpec('wait_for_recorder', bool, 'every published topic needs one more subscription (a bag recorder)'),
         ParamSpec(
-            'start_delay_s',
+            'ready_timeout_s',
             float,
-            'steady seconds before the first scenario (let nodes connect)',
+            'give up when the graph is not ready within this time',
+            minimum=0.1,
+            maximum=3600.0,
+        ),
+        ParamSpec(
+            'result_ack_timeout_s',
+            float,
+            'wait at most this long for the last result to be acknowledged',
             minimum=0.0,
             maximum=600.0,
         ),
@@ -85,7 +110,13 @@ class SimBridgeNode(LiloNode):
         self.trajectory = None
         self.trajectory_meta = ('', '', '')
         self.published_at = 0.0
-        self.start_at = host.steady_s() + p.start_delay_s
+        self.wait_for_nodes = _csv(p.wait_for_nodes) or []
+        self.readiness = ReadinessTracker(host)
+        self.waiting_since = host.steady_s()
+        self.awaiting_ack = False
+        self.last_wait_log = -1e9
+        self.closing: tuple[str, float] | None = None
+        self.last_clock_us: int | None = None
         self.waiting_for_trigger = not p.auto_advance
         self.results: list[codecs.ScenarioResultData] = []
         self.last_history = None  # the SimulationHistory of the last finished scenario (lilo eval --graph)
@@ -113,6 +144,39 @@ class SimBridgeNode(LiloNode):
     def _publish(self, topic, msg) -> None:
         self.pubs[topic.name].publish(msg)
 
+    def _publish_clock(self, time_us: int) -> None:
+        if time_us != self.last_clock_us:
+            self._publish(topics.CLOCK, codecs.clock_msg(time_us))
+            self.last_clock_us = time_us
+
+    # --- readiness --------------------------------------------------------------------------------
+
+    def not_ready(self, token: str | None = None) -> list[str]:
+        """What the graph still lacks: nodes not up (or not acknowledging ``token``), unmatched topics."""
+        missing = self.readiness.missing(self.wait_for_nodes, token)
+        if token is None:
+            for name, pub in self.pubs.items():
+                need = (self.params.min_subscriptions if name in FRAME_TOPICS else 0) + self.params.wait_for_recorder
+                if pub.subscription_count() < need:
+                    missing.append(f'{name} ({pub.subscription_count()}/{need} subscriptions)')
+        return missing
+
+    def _waiting(self, missing: list[str], what: str) -> bool:
+        """Log what is missing every 5 s; past ``ready_timeout_s`` give up (True: stop waiting)."""
+        now = self.host.steady_s()
+        if now - self.waiting_since > self.params.ready_timeout_s:
+            self.log.error('%s: still missing after %.1f s: %s', what, self.params.ready_timeout_s, ', '.join(missing))
+            self.host.request_shutdown(f'graph not ready: {", ".join(missing)}')
+            return True
+        if now - self.last_wait_log >= 5.0:
+            self.log.info('%s: waiting for %s', what, ', '.join(missing))
+            self.last_wait_log = now
+        return False
+
+    def _close(self, reason: str) -> None:
+        """Stop once the results are acknowledged (the last one must not die with the process)."""
+        self.closing = (reason, self.host.steady_s())
+
     # --- scenario lifecycle -----------------------------------------------------------------------
 
     def on_next_scenario(self, request):
@@ -121,6 +185,9 @@ class SimBridgeNode(LiloNode):
             return make(response, success=False, message=f'scenario {self.loop.scenario.token} is still running')
         if self.next_index >= len(self.refs):
             return make(response, success=False, message='no scenarios left')
+        missing = self.not_ready()
+        if missing:
+            return make(response, success=False, message='graph not ready: ' + ', '.join(missing))
         self.waiting_for_trigger = False
         self.start_next()
         if self.loop is None:
@@ -133,7 +200,7 @@ class SimBridgeNode(LiloNode):
             if self.next_index >= len(self.refs):
                 self.waiting_for_trigger = True
                 if self.params.shutdown_when_done:
-                    self.host.request_shutdown(f'all {len(self.refs)} scenario(s) done')
+                    self._close(f'all {len(self.refs)} scenario(s) done')
                 return
             ref = self.refs[self.next_index]
             self.next_index += 1
@@ -146,6 +213,7 @@ class SimBridgeNode(LiloNode):
         self.log.info(
             'scenario %d/%d: %s (%s)', self.next_index, len(self.refs), scenario.token, scenario.scenario_type
         )
+        self._publish_clock(t0)
         self._publish(
             topics.MAP, codecs.map_reference_to_msg(scenario.token, str(self.maps_root), scenario.map_name, t0)
         )
@@ -168,7 +236,10 @@ class SimBridgeNode(LiloNode):
             self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(scenario.ego_states[k].with_time(t)))
             self._publish(topics.TRACKED_OBJECTS, codecs.tracked_objects_to_msg(scenario.tracked_objects[k], t))
             self._publish(topics.TRAFFIC_LIGHTS, codecs.traffic_lights_to_msg(scenario.traffic_lights[k], t))
-        self.publish_iteration()
+        self.awaiting_ack = bool(self.wait_for_nodes)
+        self.waiting_since = self.host.steady_s()
+        if not self.awaiting_ack:
+            self.publish_iteration()
 
     def _iterations(self) -> int:
         total = self.loop.scenario.num_iterations - 1
@@ -179,7 +250,7 @@ class SimBridgeNode(LiloNode):
         t = loop.now_us
         ego = loop.ego.with_time(t)
         self.trajectory = None
-        self._publish(topics.CLOCK, codecs.clock_msg(t))
+        self._publish_clock(t)
         self._publish(topics.EGO_STATE, codecs.ego_state_to_msg(ego))
         self._publish(topics.EGO_ODOMETRY, codecs.ego_state_to_odometry(ego))
         self._publish(
@@ -197,11 +268,31 @@ class SimBridgeNode(LiloNode):
 
     def on_poll(self) -> None:
         now = self.host.steady_s()
+        if self.closing is not None:
+            reason, since = self.closing
+            if self.pubs[topics.SCENARIO_RESULT.name].wait_for_all_acked(0.0):
+                self.host.request_shutdown(reason)
+            elif now - since > self.params.result_ack_timeout_s:
+                self.log.warning('scenario results not acknowledged within %.1f s', self.params.result_ack_timeout_s)
+                self.host.request_shutdown(reason)
+            return
         if self.loop is None:
-            if not self.waiting_for_trigger and now >= self.start_at:
-                self.start_next()
+            if not self.waiting_for_trigger:
+                missing = self.not_ready()
+                if not missing:
+                    self.start_next()
+                else:
+                    self._waiting(missing, 'first scenario' if self.next_index == 0 else 'next scenario')
             return
         loop = self.loop
+        if self.awaiting_ack:
+            missing = self.not_ready(loop.scenario.token)
+            if missing:
+                self._waiting(missing, f'scenario {loop.scenario.token}')
+                return
+            self.awaiting_ack = False
+            self.publish_iteration()
+            return
         if self.trajectory is None:
             if now - self.published_at < self.params.trajectory_timeout_s:
                 return
@@ -270,7 +361,7 @@ class SimBridgeNode(LiloNode):
         else:
             self.waiting_for_trigger = True
             if self.next_index >= len(self.refs) and self.params.shutdown_when_done:
-                self.host.request_shutdown(f'all {len(self.refs)} scenario(s) done')
+                self._close(f'all {len(self.refs)} scenario(s) done')
 
 
 def main(args=None) -> int:

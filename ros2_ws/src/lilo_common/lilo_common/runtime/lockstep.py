@@ -86,7 +86,10 @@ class _Publisher(Publisher):
         self._graph._publish(self._topic, self._qos, msg, self._node, id(self))
 
     def subscription_count(self) -> int:
-        return len(self._topic.subscriptions)
+        # rclpy's TimeSource subscribes every use_sim_time node to /clock; the lockstep host drives their
+        # clocks itself, so it counts them the same way.
+        clock_users = len(self._graph.sim_time_nodes) if self._topic.name == CLOCK_TOPIC else 0
+        return len(self._topic.subscriptions) + clock_users
 
     def wait_for_all_acked(self, timeout_s: float) -> bool:
         # Delivery happens when the graph settles, never while a callback waits, so there is nothing to wait
@@ -157,6 +160,7 @@ class LockstepGraph:
         self.ros_time_ns = 0
         self.shutdown_reason: str | None = None
         self.nodes: dict[str, LiloNode] = {}
+        self.sim_time_nodes: set[str] = set()
         self._topics: dict[str, _Topic] = {}
         self._services: dict[str, tuple[str, Callable, str]] = {}
         self._timers: list[_Timer] = []
@@ -181,6 +185,8 @@ class LockstepGraph:
         values.update(overrides or {})
         params = resolve_parameters(node_cls.PARAMETERS, values, node_cls.NAME)
         host = LockstepHost(self, node_cls.NAME, params, bool(values.get('use_sim_time', False)))
+        if host.use_sim_time:
+            self.sim_time_nodes.add(node_cls.NAME)
         try:
             node = node_cls(host)
         except Exception as err:

@@ -2,21 +2,42 @@
 
 Connections carry the message definition and RIHS01 hash from the shared typestore and the publisher's
 offered QoS, so ``ros2 bag info`` and the mcap library see the same schema a ROS recorder would write.
+
+The bag's timeline is sim time. A message is logged at the newest ``/clock`` time seen, so ``ros2 bag info``
+shows the scenario's own date and ``ros2 bag play`` (with ``--clock``) replays at real speed. Scenarios come
+from different logs, so ``/clock`` may jump back when the next one starts; the recorder then shifts the rest
+of the bag by a constant offset so that it continues :data:`SCENARIO_GAP_NS` after the last message, and
+log times stay strictly increasing (ties get the next nanosecond): every reader replays the messages in
+publication order. Within a scenario, log time minus the shift equals ``/clock``; the shifts are listed in
+the metadata's ``custom_data`` (``lilo.clock_offsets_ns``). Messages published before the first ``/clock``
+(latched node state) are logged at the first ``/clock`` time.
+
+Chunks are compressed with zstd (MCAP storage-level compression, which rosbag2's mcap plugin reads; the
+metadata's rosbag2 ``compression_mode`` stays empty, as for ``ros2 bag record --storage-preset-profile
+zstd_fast``). ``exclude`` leaves topics out (the scene tensors are most of a bag's size).
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
+from lilo_common.atomic import write_text_atomic
 from lilo_common.errors import ConfigError
+from lilo_common.messages.codecs import CLOCK, time_us_of
 from lilo_common.messages.typestore import serialize, typestore
 from lilo_common.runtime.host import QoS
 
 BAG_VERSION = 9
+ROS_DISTRO = 'jazzy'
+#: Where the next scenario starts on the bag's timeline after /clock jumped back (one 10 Hz tick).
+SCENARIO_GAP_NS = 100_000_000
+CLOCK_TOPIC = '/clock'
 _ZERO = QosTime(0, 0)
 
 
@@ -34,47 +55,98 @@ def offered_qos(qos: QoS) -> Qos:
     )
 
 
+class SimTimeline:
+    """Log times from ``/clock``: equal to sim time up to a per-scenario shift, strictly increasing."""
+
+    def __init__(self, gap_ns: int = SCENARIO_GAP_NS):
+        self.gap_ns = gap_ns
+        self.clock_ns: int | None = None
+        self.offset_ns = 0
+        self.offsets: list[tuple[int, int]] = []  # (sim time where a shift starts, shift)
+        self.last_ns = -1
+
+    def on_clock(self, clock_ns: int) -> None:
+        if self.clock_ns is not None and clock_ns + self.offset_ns <= self.last_ns:
+            self.offset_ns = self.last_ns + self.gap_ns - clock_ns
+            self.offsets.append((clock_ns, self.offset_ns))
+        self.clock_ns = clock_ns
+
+    def stamp(self) -> int:
+        """The log time of a message published now (requires a /clock first)."""
+        self.last_ns = max(self.clock_ns + self.offset_ns, self.last_ns + 1)
+        return self.last_ns
+
+
 class BagRecorder:
     """Write every message handed to :meth:`record`; the bag appears complete at ``path`` on :meth:`close`.
 
-    The bag is written to ``<path>.partial`` and renamed at the end, so an interrupted run leaves no bag
-    that looks complete.
+    The bag is written into a hidden folder beside ``path`` under its final name (so the storage file and
+    the rosbag2 metadata that the MCAP file embeds already name ``<name>.mcap``) and renamed at the end: an
+    interrupted run leaves no bag that looks complete.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, exclude: tuple[str, ...] | set[str] = ()):
         self.path = Path(path)
         if self.path.exists():
             raise ConfigError(f'bag {self.path} already exists; choose a new folder')
-        self._partial = self.path.with_name(self.path.name + '.partial')
-        if self._partial.exists():
-            shutil.rmtree(self._partial)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = Writer(self._partial, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self.exclude = set(exclude)
+        self._staging = self.path.with_name(f'.{self.path.name}.partial')
+        if self._staging.exists():
+            shutil.rmtree(self._staging)
+        self._staging.mkdir(parents=True)
+        self._writer = Writer(self._staging / self.path.name, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
+        self._jazzy_metadata()
         self._connections = {}
-        self._last_ns = -1
+        self._pending: list[tuple[str, str, object, QoS]] = []
+        self.timeline = SimTimeline()
         self.count = 0
 
-    def record(self, topic: str, msgtype: str, msg, time_ns: int, qos: QoS) -> None:
-        """Write one message. Bag times are made strictly increasing (ties and the backward clock jump
-        between scenarios get the next nanosecond), so every reader replays them in publication order."""
-        time_ns = max(int(time_ns), self._last_ns + 1)
-        self._last_ns = time_ns
+    def _jazzy_metadata(self) -> None:
+        """rosbags writes ``ros_distro: rosbags`` into both metadata copies; a Jazzy recorder writes jazzy."""
+        storage = self._writer.storage
+        close = storage.close
+
+        def close_as_jazzy(version, metadata):
+            close(version, metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}'))
+
+        storage.close = close_as_jazzy
+
+    def record(self, topic: str, msgtype: str, msg, _time_ns: int, qos: QoS) -> None:
+        """Write one message at the bag's sim-time timeline (the tap's steady time is not used)."""
+        if topic in self.exclude:
+            return
+        if msgtype == CLOCK and topic == CLOCK_TOPIC:
+            self.timeline.on_clock(time_us_of(msg.clock) * 1000)
+            pending, self._pending = self._pending, []
+            for item in pending:
+                self._write(*item)
+        if self.timeline.clock_ns is None:
+            self._pending.append((topic, msgtype, msg, qos))
+            return
+        self._write(topic, msgtype, msg, qos)
+
+    def _write(self, topic, msgtype, msg, qos) -> None:
         conn = self._connections.get(topic)
         if conn is None:
             conn = self._writer.add_connection(
                 topic, msgtype, typestore=typestore(), offered_qos_profiles=[offered_qos(qos)]
             )
             self._connections[topic] = conn
-        self._writer.write(conn, time_ns, serialize(msg, msgtype))
+        self._writer.write(conn, self.timeline.stamp(), serialize(msg, msgtype))
         self.count += 1
 
     def close(self) -> None:
+        if self._pending:  # no /clock ever came: keep what was published, at time zero
+            self.timeline.on_clock(0)
+            for item in self._pending:
+                self._write(*item)
+        if self.timeline.offsets:
+            self._writer.set_custom_data('lilo.clock_offsets_ns', json.dumps(self.timeline.offsets))
         self._writer.close()
-        # rosbags names the storage file after the folder; keep ROS's <name>/<name>_0.mcap-style consistency.
-        for item in self._partial.iterdir():
-            if item.name.startswith(self._partial.name):
-                item.rename(self._partial / item.name.replace(self._partial.name, self.path.name, 1))
-        meta = self._partial / 'metadata.yaml'
-        meta.write_text(meta.read_text().replace(self._partial.name, self.path.name))
-        self._partial.rename(self.path)
+        inner = self._staging / self.path.name
+        meta = inner / 'metadata.yaml'
+        write_text_atomic(meta, meta.read_text().replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}'))
+        inner.rename(self.path)
+        self._staging.rmdir()

@@ -40,6 +40,12 @@ BEHAVIOR_COMMAND = Topic('/lilo/behavior_command', c.BEHAVIOR_COMMAND, LATCHED)
 ACTIVE_BEHAVIOR = Topic('/lilo/planner/active_behavior', c.BEHAVIOR_COMMAND, LATCHED)
 TRAJECTORY = Topic('/lilo/planner/trajectory', c.TRAJECTORY, STREAM)
 PROPOSALS = Topic('/lilo/planner/proposals', c.MARKER_ARRAY, QoS(depth=1))
+#: Each node's readiness (latched per publisher, as DDS keeps transient-local samples per writer).
+READY = Topic('/lilo/graph/ready', 'lilo_msgs/msg/NodeReady', LATCHED)
+#: What Foxglove / RViz draw: map -> base_link, and the scene as markers (viz node).
+TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', QoS(depth=100))
+SCENE_MARKERS = Topic('/lilo/viz/scene', c.MARKER_ARRAY, QoS(depth=1))
+MAP_MARKERS = Topic('/lilo/viz/map', c.MARKER_ARRAY, LATCHED)
 # Slots for the memory and reasoner nodes (not produced by the current graph).
 MEMORY_RETRIEVAL = Topic('/lilo/memory/retrieval', c.MEMORY_RETRIEVAL, STREAM)
 
@@ -63,6 +69,10 @@ TOPICS = (
     ACTIVE_BEHAVIOR,
     TRAJECTORY,
     PROPOSALS,
+    READY,
+    TF,
+    SCENE_MARKERS,
+    MAP_MARKERS,
     MEMORY_RETRIEVAL,
 )
 SERVICES = (NEXT_SCENARIO, ADD_EXPERIENCE, EVOLVE_MEMORY)

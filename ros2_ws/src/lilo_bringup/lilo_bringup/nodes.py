@@ -1,0 +1,93 @@
+"""The graph's nodes, in one place: the graph runner, ``scripts/bringup.sh``, the colcon test and the docs all
+read this table, so adding a node is one row here (plus its package's console script).
+
+``python -m lilo_bringup.nodes`` prints one line per node for bringup.sh:
+``key executable package available frame_subscriber acknowledges``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from dataclasses import dataclass
+
+from lilo_common.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class GraphNode:
+    key: str  # the name --without takes
+    executable: str  # the ROS node name, console script and param-file stem (config/<executable>.param.yaml)
+    package: str
+    module: str
+    class_name: str
+    frame_subscriber: bool  # subscribes the simulator's frame stream (sim_bridge waits for the match)
+    acknowledges: bool  # acknowledges each scenario on /lilo/graph/ready (sim_bridge waits for it)
+    optional: bool = False  # left out unless asked for (display only)
+
+    @property
+    def available(self) -> bool:
+        """Whether its module is installed (the memory and reasoner nodes arrive with their packages)."""
+        try:
+            return importlib.util.find_spec(self.module) is not None
+        except ModuleNotFoundError:
+            return False
+
+    def load(self) -> type:
+        """The node class, imported on demand (the encoder pulls in torch, a planner-only graph does not)."""
+        if not self.available:
+            raise ConfigError(f'node {self.key}: module {self.module} is not installed')
+        return getattr(importlib.import_module(self.module), self.class_name)
+
+
+SIM_BRIDGE = GraphNode(
+    'sim_bridge', 'sim_bridge_node', 'lilo_sim_bridge', 'lilo_sim_bridge.sim_bridge_node', 'SimBridgeNode', False, False
+)
+#: Every node besides sim_bridge, in the order the lockstep host adds them (and so calls them back on a
+#: shared topic): perception -> encoder -> memory -> reasoner -> planner, as data flows in one tick.
+NODES = (
+    GraphNode(
+        'perception',
+        'perception_node',
+        'lilo_perception',
+        'lilo_perception.perception_node',
+        'PerceptionNode',
+        True,
+        True,
+    ),
+    GraphNode('encoder', 'encoder_node', 'lilo_encoder', 'lilo_encoder.encoder_node', 'EncoderNode', False, False),
+    # memory: subscribes the embedding, publishes MemoryRetrieval, serves add_experience and evolve
+    GraphNode('memory', 'memory_node', 'lilo_memory', 'lilo_memory.memory_node', 'MemoryNode', False, False),
+    # reasoner: subscribes the motion description and the retrieval, publishes the behavior command every 15 s
+    GraphNode(
+        'reasoner', 'reasoner_node', 'lilo_reasoner', 'lilo_reasoner.reasoner_node', 'ReasonerNode', False, False
+    ),
+    GraphNode('planner', 'planner_node', 'lilo_planner', 'lilo_planner.planner_node', 'PlannerNode', True, True),
+    # viz: display only (not counted as a frame subscriber: missing its first frames costs nothing)
+    GraphNode('viz', 'viz_node', 'lilo_bringup', 'lilo_bringup.viz_node', 'VizNode', False, False, optional=True),
+)
+BY_KEY = {n.key: n for n in (SIM_BRIDGE, *NODES)}
+
+
+def node(key: str) -> GraphNode:
+    try:
+        return BY_KEY[key]
+    except KeyError:
+        raise ConfigError(f'unknown node {key!r}; known: {", ".join(BY_KEY)}') from None
+
+
+def default_nodes(with_optional: bool = False) -> tuple[str, ...]:
+    """The keys of every installed node (the display node only when asked for)."""
+    return tuple(n.key for n in NODES if n.available and (with_optional or not n.optional))
+
+
+def main(argv: list[str] | None = None) -> int:
+    for n in (SIM_BRIDGE, *NODES):
+        flags = (n.available, n.frame_subscriber, n.acknowledges, n.optional)
+        print(n.key, n.executable, n.package, *(int(f) for f in flags))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))

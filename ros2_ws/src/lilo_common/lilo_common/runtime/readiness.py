@@ -1,0 +1,63 @@
+"""The graph's readiness handshake: nodes announce that they are up and that they are ready for a scenario.
+
+On a ROS graph a node's subscriptions match asynchronously and its first callbacks may be slow (a cold numba
+cache makes the first PDM-Closed call take seconds); a simulator that starts ticking at once would brake
+through those ticks and score differently from the lockstep host. So every node publishes
+``lilo_msgs/NodeReady`` (latched, one sample per node) once it is constructed and again for each scenario
+once it has what the scenario needs; sim_bridge publishes the scenario's map, route and history, and starts
+its first iteration only when each node it waits for has acknowledged that scenario.
+"""
+
+from __future__ import annotations
+
+from lilo_common.messages import codecs
+from lilo_common.messages.typestore import make
+from lilo_common.runtime import topics
+from lilo_common.runtime.host import NodeHost
+
+NODE_READY = topics.READY.msgtype
+
+
+class Readiness:
+    """A node's readiness publisher: :meth:`up` after construction, :meth:`scenario` per scenario."""
+
+    def __init__(self, host: NodeHost):
+        self.host = host
+        self._pub = host.create_publisher(topics.READY.name, topics.READY.msgtype, topics.READY.qos)
+
+    def up(self, warmup_s: float = 0.0, detail: str = '') -> None:
+        self._publish('', warmup_s, detail)
+
+    def scenario(self, token: str, warmup_s: float = 0.0, detail: str = '') -> None:
+        self._publish(token, warmup_s, detail)
+
+    def _publish(self, token: str, warmup_s: float, detail: str) -> None:
+        self._pub.publish(
+            make(
+                NODE_READY,
+                stamp=codecs.time_msg(self.host.now_us()),
+                node=self.host.name,
+                scenario_token=token,
+                warmup_s=float(warmup_s),
+                detail=detail,
+            )
+        )
+        if warmup_s > 0 or detail:
+            self.host.logger.info('ready%s (%.2f s warm-up) %s', f' for {token}' if token else '', warmup_s, detail)
+
+
+class ReadinessTracker:
+    """sim_bridge's view: the last announcement of every node, and who is still missing for a scenario."""
+
+    def __init__(self, host: NodeHost):
+        self.last: dict[str, tuple[str, float]] = {}
+        host.create_subscription(topics.READY.name, topics.READY.msgtype, self.on_ready, topics.READY.qos)
+
+    def on_ready(self, msg) -> None:
+        self.last[msg.node] = (msg.scenario_token, float(msg.warmup_s))
+
+    def missing(self, nodes: list[str], token: str | None = None) -> list[str]:
+        """The ``nodes`` not up yet (``token`` None) or that have not acknowledged scenario ``token``."""
+        if token is None:
+            return [n for n in nodes if n not in self.last]
+        return [n for n in nodes if self.last.get(n, ('',))[0] != token]
