@@ -1,20 +1,23 @@
 #!/usr/bin/env bash
-# Start the LiloDriver node graph (sim_bridge, perception, encoder, planner) and drive scenarios to the end.
+# Start the LiloDriver node graph (sim_bridge + the nodes of lilo_bringup/nodes.py) and drive scenarios to the end.
 #
-#   scripts/bringup.sh --data DIR --split S --per-type N [--record BAGDIR] [--inprocess | --ros]
-#                      [--types T ...] [--max-iterations K] [--checkpoint PT] [--without NODE ...]
+#   scripts/bringup.sh --data DIR --split S --per-type N [--record BAGDIR [--record-tensors]] [--inprocess | --ros]
+#                      [--types T ...] [--max-iterations K] [--checkpoint PT] [--without NODE ...] [--viz]
 #
-# With ROS 2 Jazzy sourced (rclpy importable, `ros2` on PATH, the workspace built and sourced) every node
-# runs in its own process: `ros2 run <pkg> <exe> --ros-args --params-file <share>/<pkg>/config/<exe>.param.yaml`,
-# and --record runs `ros2 bag record -s mcap`. Otherwise (or with --inprocess) the same graph runs in one
-# process on the lockstep host (python -m lilo_bringup.graph_runner). Each scenario's score is printed
-# as it finishes. Ctrl-C stops every node; a node that exits early is reported by name.
+# With ROS 2 Jazzy sourced (rclpy importable, `ros2` on PATH, the workspace built and sourced) every node runs
+# in its own process: `ros2 run <pkg> <exe> --ros-args --params-file <share>/<pkg>/config/<exe>.param.yaml`;
+# --record runs `ros2 bag record -a -s mcap --storage-preset-profile zstd_fast` (wall-clock receive times,
+# no --use-sim-time) and sim_bridge waits for its subscriptions. Otherwise (or with --inprocess) the same
+# graph runs in one process on the lockstep host. Each scenario's score is printed as it finishes. Ctrl-C
+# stops every node (SIGINT, then SIGTERM, then SIGKILL after a grace period); a node that exits early is
+# reported by name.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
-usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 
-MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT=
+MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT= VIZ=0 TENSORS=0
+GRACE_S=${LILO_STOP_GRACE_S:-10}
 TYPES=() WITHOUT=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -22,8 +25,10 @@ while [[ $# -gt 0 ]]; do
     --split) SPLIT=$2; shift 2 ;;
     --per-type) PER_TYPE=$2; shift 2 ;;
     --record) RECORD=$2; shift 2 ;;
+    --record-tensors) TENSORS=1; shift ;;
     --max-iterations) MAX_IT=$2; shift 2 ;;
     --checkpoint) CHECKPOINT=$2; shift 2 ;;
+    --viz) VIZ=1; shift ;;
     --inprocess) MODE=inprocess; shift ;;
     --ros) MODE=ros; shift ;;
     --types) shift; while [[ $# -gt 0 && $1 != --* ]]; do TYPES+=("$1"); shift; done ;;
@@ -43,27 +48,55 @@ fi
 if [[ $MODE == inprocess ]]; then
   args=(--data "$DATA" --split "$SPLIT" --per-type "$PER_TYPE" --max-iterations "$MAX_IT")
   [[ -n $RECORD ]] && args+=(--record "$RECORD")
+  [[ $TENSORS == 1 ]] && args+=(--record-tensors)
+  [[ $VIZ == 1 ]] && args+=(--viz)
   [[ -n $CHECKPOINT ]] && args+=(--checkpoint "$CHECKPOINT")
   [[ ${#TYPES[@]} -gt 0 ]] && args+=(--types "${TYPES[@]}")
   [[ ${#WITHOUT[@]} -gt 0 ]] && args+=(--without "${WITHOUT[@]}")
-  echo "bringup: lockstep host (one process): sim_bridge + perception + encoder + planner" >&2
+  echo "bringup: lockstep host (one process)" >&2
   exec "$PY" -m lilo_bringup.graph_runner "${args[@]}"
 fi
 
 # --- ROS mode: one process per node --------------------------------------------------------------------
 command -v ros2 >/dev/null 2>&1 || { echo "bringup: --ros needs ROS 2 Jazzy sourced (ros2 not on PATH)" >&2; exit 2; }
-declare -A PKG=([sim_bridge_node]=lilo_sim_bridge [perception_node]=lilo_perception
-                [encoder_node]=lilo_encoder [planner_node]=lilo_planner)
-ORDER=(perception_node encoder_node planner_node sim_bridge_node)
+skip() { local n; for n in "${WITHOUT[@]}"; do [[ $n == "$1" ]] && return 0; done; return 1; }
+
+# The node table (lilo_bringup/nodes.py): key executable package available frame_subscriber acknowledges optional
+TABLE=$("$PY" -m lilo_bringup.nodes) || { echo "bringup: cannot read the node table (lilo_bringup)" >&2; exit 2; }
+declare -A PKG=()
+ORDER=() WAIT=() MIN_SUBS=0
+while read -r key exe pkg available frame ack optional; do
+  [[ $key == sim_bridge ]] && { PKG[$exe]=$pkg; continue; }
+  skip "$key" && continue
+  [[ $optional == 1 && $VIZ == 0 ]] && continue
+  if [[ $available == 0 ]]; then echo "bringup: $exe is not installed; running without it" >&2; continue; fi
+  PKG[$exe]=$pkg
+  ORDER+=("$exe")
+  [[ $ack == 1 ]] && WAIT+=("$exe")
+  MIN_SUBS=$((MIN_SUBS + frame))
+done <<< "$TABLE"
+ORDER+=(sim_bridge_node)   # the clock source last: it waits for the others anyway
+
 declare -A PIDS=()
 # Job control: each node runs in its own process group and keeps the default SIGINT action (background jobs
 # of a non-interactive shell would ignore it), so Ctrl-C reaches this script and it stops each group.
 set -m
-skip() { local n; for n in "${WITHOUT[@]}"; do [[ "${n}_node" == "$1" ]] && return 0; done; return 1; }
 
+# alive: whether any process of any node's group still runs (the group leader may be gone while the node lives)
+alive() { local name; for name in "${!PIDS[@]}"; do kill -0 -- "-${PIDS[$name]}" 2>/dev/null && return 0; done; return 1; }
+
+# stop_all: SIGINT to every node's process group (the Jazzy shutdown path: close, destroy_node), SIGTERM to
+# what is still running after GRACE_S seconds, SIGKILL after another GRACE_S.
 stop_all() {
-  local name
-  for name in "${!PIDS[@]}"; do kill -INT -- "-${PIDS[$name]}" 2>/dev/null; done
+  local name sig waited
+  for sig in INT TERM KILL; do
+    for name in "${!PIDS[@]}"; do kill "-$sig" -- "-${PIDS[$name]}" 2>/dev/null; done
+    [[ $sig == KILL ]] && break
+    waited=0
+    while alive && (( waited < GRACE_S * 10 )); do sleep 0.1; waited=$((waited + 1)); done
+    alive || break
+    echo "bringup: still running after ${GRACE_S}s, sending SIG$( [[ $sig == INT ]] && echo TERM || echo KILL )" >&2
+  done
   for name in "${!PIDS[@]}"; do wait "${PIDS[$name]}" 2>/dev/null; done
 }
 trap 'echo "bringup: Ctrl-C, stopping every node" >&2; stop_all; exit 130' INT TERM
@@ -76,17 +109,22 @@ start() {
   PIDS[$name]=$!
 }
 
+RECORDING=false
 if [[ -n $RECORD ]]; then
-  start rosbag ros2 bag record -s mcap -o "$RECORD" -a --use-sim-time
+  RECORDING=true
+  rec=(ros2 bag record -a -s mcap --storage-preset-profile zstd_fast -o "$RECORD")
+  [[ $TENSORS == 0 ]] && rec+=(--exclude-topics /lilo/perception/scene_tensors)
+  start rosbag "${rec[@]}"
 fi
 for exe in "${ORDER[@]}"; do
-  skip "$exe" && continue
   pkg=${PKG[$exe]}
   params="$(ros2 pkg prefix "$pkg")/share/$pkg/config/$exe.param.yaml"
   extra=()
   case $exe in
     sim_bridge_node)
-      extra=(-p "data_dir:=$DATA" -p "split:=$SPLIT" -p "per_type:=$PER_TYPE" -p "max_iterations:=$MAX_IT")
+      extra=(-p "data_dir:=$DATA" -p "split:=$SPLIT" -p "per_type:=$PER_TYPE" -p "max_iterations:=$MAX_IT"
+             -p "wait_for_nodes:=$(IFS=,; echo "${WAIT[*]}")" -p "min_subscriptions:=$MIN_SUBS"
+             -p "wait_for_recorder:=$RECORDING")
       [[ ${#TYPES[@]} -gt 0 ]] && extra+=(-p "scenario_types:=$(IFS=,; echo "${TYPES[*]}")") ;;
     encoder_node) [[ -n $CHECKPOINT ]] && extra=(-p "checkpoint:=$CHECKPOINT") ;;
   esac

@@ -1,6 +1,7 @@
 """scripts/bringup.sh: the in-process path prints scores; the ROS path (exercised with a stand-in `ros2` on
-PATH) starts one `ros2 run ... --params-file` process per node, reports a node that dies by name, and stops
-every node cleanly on Ctrl-C."""
+PATH) starts one `ros2 run ... --params-file` process per installed node of lilo_bringup/nodes.py, wires
+sim_bridge's handshake, records without --use-sim-time, reports a node that dies by name, stops every node
+cleanly on Ctrl-C and escalates to SIGTERM and SIGKILL when a node does not stop."""
 
 import os
 import signal
@@ -12,9 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from lilo_bringup.nodes import NODES as GRAPH_NODES
+
 REPO = Path(__file__).resolve().parents[1]
 BRINGUP = REPO / 'scripts' / 'bringup.sh'
-NODES = ('perception_node', 'encoder_node', 'planner_node', 'sim_bridge_node')
+NODES = tuple(n.executable for n in GRAPH_NODES if n.available and not n.optional) + ('sim_bridge_node',)
 
 
 @pytest.fixture()
@@ -22,8 +25,11 @@ def fake_ros(tmp_path):
     node = tmp_path / 'fake_node.py'
     node.write_text(
         textwrap.dedent("""
-        import os, sys, time
+        import os, signal, sys, time
         name = sys.argv[1]
+        if os.environ.get("FAKE_STUBBORN") == name:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
         print(f"{name} up {' '.join(sys.argv[2:])}", flush=True)
         start = time.time()
         try:
@@ -76,16 +82,25 @@ def test_every_node_gets_its_own_process_and_param_file(fake_ros):
     proc = start({**fake_ros, 'FAKE_FINISH': '1'}, '--record', '/tmp/x')
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out
+    packages = {n.executable: n.package for n in GRAPH_NODES} | {'sim_bridge_node': 'lilo_sim_bridge'}
     for exe in NODES:
-        pkg = {
-            'perception_node': 'lilo_perception',
-            'encoder_node': 'lilo_encoder',
-            'planner_node': 'lilo_planner',
-            'sim_bridge_node': 'lilo_sim_bridge',
-        }[exe]
+        pkg = packages[exe]
         assert f'[{exe}] {exe} up --ros-args --params-file ' in out
         assert f'/prefix/{pkg}/share/{pkg}/config/{exe}.param.yaml' in out
-    assert 'data_dir:=/data' in out and 'per_type:=2' in out and '[rosbag] rosbag up record -s mcap -o /tmp/x' in out
+    assert 'data_dir:=/data' in out and 'per_type:=2' in out
+    # the recorder stamps receive time (no --use-sim-time), compresses chunks and skips the scene tensors
+    assert (
+        '[rosbag] rosbag up record -a -s mcap --storage-preset-profile zstd_fast -o /tmp/x '
+        '--exclude-topics /lilo/perception/scene_tensors'
+    ) in out
+    assert '--use-sim-time' not in out
+    # sim_bridge waits for the acknowledging nodes, the frame subscribers and the recorder
+    acks = ','.join(n.executable for n in GRAPH_NODES if n.available and n.acknowledges and not n.optional)
+    subs = sum(n.frame_subscriber for n in GRAPH_NODES if n.available and not n.optional)
+    assert f'wait_for_nodes:={acks} -p min_subscriptions:={subs} -p wait_for_recorder:=true' in out
+    for n in GRAPH_NODES:
+        if not n.available:
+            assert f'bringup: {n.executable} is not installed; running without it' in out
     assert 'sim_bridge finished every scenario' in out
     assert all(f'[{exe}] {exe} stopped cleanly' in out for exe in NODES if exe != 'sim_bridge_node')
 
@@ -138,3 +153,17 @@ def test_inprocess_run_prints_each_score(small_dataset):
     assert proc.returncode == 0, proc.stderr
     assert 'stopping_with_lead' in proc.stdout and ' score ' in proc.stdout
     assert '1 scenario(s), mean score' in proc.stdout
+
+
+def test_a_node_that_ignores_sigint_and_sigterm_is_killed_after_the_grace_period(fake_ros):
+    proc = start({**fake_ros, 'FAKE_STUBBORN': 'planner_node', 'LILO_STOP_GRACE_S': '1'})
+    wait_for_nodes(proc, len(NODES))
+    time.sleep(0.3)
+    began = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert 'still running after 1s, sending SIGTERM' in out and 'still running after 1s, sending SIGKILL' in out
+    assert '[planner_node] planner_node stopped cleanly' not in out
+    assert '[perception_node] perception_node stopped cleanly' in out
+    assert time.monotonic() - began < 30
