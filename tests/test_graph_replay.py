@@ -1,10 +1,12 @@
 """Rosbag-replay regression: each node under test gets the recorded inputs and must reproduce the recorded
-outputs within the stated tolerances. The bags are in tests/bags (see lilo_bringup/regression_bags.py);
+outputs within the stated tolerances, and the closed loop must reproduce each bag's recorded ScenarioResult
+(a whole scenario, a real CLS-NR score). The bags are in tests/bags (see lilo_bringup/regression_bags.py);
 re-record them with scripts/record_regression_bags.sh after an intended behavior change.
 
 Tolerances: trajectories 1e-6 (m, rad, m/s; the planner is deterministic, this only absorbs BLAS
-differences between machines), scene tensors 1e-5 (float32 values), embeddings and class probabilities
-1e-4 (torch CPU kernels), motion descriptions exactly.
+differences between machines), embeddings and class probabilities 1e-4 (torch CPU kernels; the bags do not
+hold the scene tensors, so the encoder is fed by the perception node from the recorded frames, and a
+changed tensor shows up in the embeddings), motion descriptions exactly, the score 1e-6.
 """
 
 from dataclasses import replace
@@ -20,8 +22,8 @@ from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_common.runtime.replay import read_bag, replay
 
 TRAJECTORY_ATOL = 1e-6
-TENSOR_ATOL = 1e-5
 EMBEDDING_ATOL = 1e-4
+SCORE_ATOL = 1e-6
 
 FRAME_INPUTS = {
     topics.CLOCK.name,
@@ -91,33 +93,19 @@ def test_the_planner_check_fails_when_the_output_changes(bag, small_dataset):
         assert_trajectories_match(changed, expected)
 
 
-def test_perception_reproduces_its_recorded_tensors_and_descriptions(bag, small_dataset):
-    from lilo_perception.perception_node import PerceptionNode
-
-    out = run_node(
-        PerceptionNode, bag, FRAME_INPUTS, {topics.SCENE_TENSORS.name, topics.MOTION_DESCRIPTION.name}, small_dataset
-    )
-    got, want = out[topics.SCENE_TENSORS.name], recorded(bag, topics.SCENE_TENSORS.name)
-    assert len(got) == len(want) > 0
-    for g, w in zip(got, want):
-        a, b = codecs.msg_to_scene_tensors(g), codecs.msg_to_scene_tensors(w)
-        assert a.time_us == b.time_us and a.tensors.keys() == b.tensors.keys() and a.masks.keys() == b.masks.keys()
-        for name in a.tensors:
-            np.testing.assert_allclose(a.tensors[name], b.tensors[name], rtol=0, atol=TENSOR_ATOL, err_msg=name)
-        for name in a.masks:
-            np.testing.assert_array_equal(a.masks[name], b.masks[name], err_msg=name)
-    assert [m.text for m in out[topics.MOTION_DESCRIPTION.name]] == [
-        m.text for m in recorded(bag, topics.MOTION_DESCRIPTION.name)
-    ]
-
-
-def test_encoder_reproduces_its_recorded_embeddings(bag, tmp_path):
+def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embeddings(bag, small_dataset, tmp_path):
     from lilo_encoder.encoder_node import EncoderNode
+    from lilo_perception.perception_node import PerceptionNode
 
     checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
     graph = LockstepGraph()
+    graph.add_node(PerceptionNode)
     graph.add_node(EncoderNode, {'checkpoint': str(checkpoint)})
-    out = replay(graph, bag, {topics.SCENE_TENSORS.name}, {topics.SCENE_EMBEDDING.name})
+    outputs = {topics.MOTION_DESCRIPTION.name, topics.SCENE_EMBEDDING.name}
+    out = replay(graph, bag, FRAME_INPUTS, outputs, remap_maps(small_dataset / 'maps'))
+    assert [m.text for m in out[topics.MOTION_DESCRIPTION.name]] == [
+        m.text for m in recorded(bag, topics.MOTION_DESCRIPTION.name)
+    ]
     got, want = out[topics.SCENE_EMBEDDING.name], recorded(bag, topics.SCENE_EMBEDDING.name)
     assert len(got) == len(want) > 0
     for g, w in zip(got, want):
@@ -125,3 +113,32 @@ def test_encoder_reproduces_its_recorded_embeddings(bag, tmp_path):
         assert a.time_us == b.time_us and a.class_names == b.class_names
         np.testing.assert_allclose(a.embedding, b.embedding, rtol=0, atol=EMBEDDING_ATOL)
         np.testing.assert_allclose(a.class_probabilities, b.class_probabilities, rtol=0, atol=EMBEDDING_ATOL)
+
+
+def recorded_result(bag) -> codecs.ScenarioResultData:
+    (result,) = recorded(bag, topics.SCENARIO_RESULT.name)
+    return codecs.msg_to_scenario_result(result)
+
+
+def assert_results_match(got: codecs.ScenarioResultData, want: codecs.ScenarioResultData):
+    assert (got.scenario_token, got.iterations, got.fallback_ticks) == (want.scenario_token, want.iterations, 0)
+    assert abs(got.score - want.score) <= SCORE_ATOL, f'score {got.score} != recorded {want.score}'
+    assert got.metrics.keys() == want.metrics.keys()
+    for name, value in want.metrics.items():
+        assert abs(got.metrics[name] - value) <= SCORE_ATOL, name
+
+
+def test_the_closed_loop_reproduces_the_recorded_score(bag, small_dataset):
+    from lilo_bringup.graph_runner import build_graph, run_graph
+
+    want = recorded_result(bag)
+    assert want.score > 0 and want.iterations >= 140  # a whole scenario with a real score
+    graph = build_graph(small_dataset, 'val14', tokens=[want.scenario_token], nodes=['planner'])
+    (got,) = run_graph(graph)
+    assert_results_match(got, want)
+
+
+def test_the_score_check_fails_when_the_score_changes(bag):
+    want = recorded_result(bag)
+    with pytest.raises(AssertionError, match='score'):
+        assert_results_match(replace(want, score=want.score - 0.01, fallback_ticks=0), want)

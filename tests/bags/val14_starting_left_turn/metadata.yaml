@@ -3,25 +3,25 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 90000000
+    nanoseconds: 14900000009
   files:
   - duration:
-      nanoseconds: 90000000
-    message_count: 144
+      nanoseconds: 14900000009
+    message_count: 1419
     path: val14_starting_left_turn.mcap
     starting_time:
-      nanoseconds_since_epoch: 0
-  message_count: 144
+      nanoseconds_since_epoch: 1625144673500000000
+  message_count: 1419
   relative_file_paths:
   - val14_starting_left_turn.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 1625144673500000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1
+  - message_count: 5
     topic_metadata:
-      name: /lilo/planner/active_behavior
+      name: /lilo/graph/ready
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
@@ -39,9 +39,32 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: lilo_msgs/msg/BehaviorCommand
+      type: lilo_msgs/msg/NodeReady
       type_description_hash: 
-        RIHS01_0ff4823aa9b67e9d5f4fa4a3c9ce448ec2e4bd430a11d609d43643aab0766339
+        RIHS01_aea1d582bd2ce4e7438f1ab05fd6e434998b236ace1cbf14344755df0f384e6d
+  - message_count: 150
+    topic_metadata:
+      name: /clock
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: best_effort
+      serialization_format: cdr
+      type: rosgraph_msgs/msg/Clock
+      type_description_hash: 
+        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
   - message_count: 1
     topic_metadata:
       name: /lilo/map
@@ -88,7 +111,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/Route
       type_description_hash: 
         RIHS01_19ddcacf9ef364c48fa35075145bce2525049e25c1e8de080a8cfa41fb5bba89
-  - message_count: 28
+  - message_count: 170
     topic_metadata:
       name: /lilo/ego/state
       offered_qos_profiles:
@@ -111,7 +134,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/EgoState
       type_description_hash: 
         RIHS01_52d0dd6c2b73f54688eb6996d46bccdc3a5257071490af5c7cc744ef9bf22879
-  - message_count: 28
+  - message_count: 170
     topic_metadata:
       name: /lilo/tracked_objects
       offered_qos_profiles:
@@ -134,7 +157,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/TrackedObjectArray
       type_description_hash: 
         RIHS01_56721dbdf939220baca15a97f89eb540fd176120d0f51f56ed93caf1694c1c0e
-  - message_count: 28
+  - message_count: 170
     topic_metadata:
       name: /lilo/traffic_lights
       offered_qos_profiles:
@@ -157,16 +180,16 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/TrafficLightStateArray
       type_description_hash: 
         RIHS01_f0f4fcc070bae92fd02f2bc3112516da78f73381c192f4f97a951ee76fcb9c28
-  - message_count: 8
+  - message_count: 1
     topic_metadata:
-      name: /clock
+      name: /lilo/planner/active_behavior
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
           nsec: 0
           sec: 0
         depth: 1
-        durability: volatile
+        durability: transient_local
         history: keep_last
         lifespan:
           nsec: 0
@@ -175,12 +198,12 @@ rosbag2_bagfile_information:
         liveliness_lease_duration:
           nsec: 0
           sec: 0
-        reliability: best_effort
+        reliability: reliable
       serialization_format: cdr
-      type: rosgraph_msgs/msg/Clock
+      type: lilo_msgs/msg/BehaviorCommand
       type_description_hash: 
-        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 8
+        RIHS01_0ff4823aa9b67e9d5f4fa4a3c9ce448ec2e4bd430a11d609d43643aab0766339
+  - message_count: 150
     topic_metadata:
       name: /lilo/ego/odometry
       offered_qos_profiles:
@@ -203,30 +226,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 8
-    topic_metadata:
-      name: /lilo/perception/scene_tensors
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 50
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: lilo_msgs/msg/SceneTensors
-      type_description_hash: 
-        RIHS01_77bdc4f5f01681ff6404e15555fb0da61cfaf4b8c2192a3b4608b870cc1e2202
-  - message_count: 8
+  - message_count: 150
     topic_metadata:
       name: /lilo/perception/motion_description
       offered_qos_profiles:
@@ -249,30 +249,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/MotionDescription
       type_description_hash: 
         RIHS01_33b2a3ed3d01274e932fff95eca378dbddaa84cc60c539dd05e15aeabaac36b1
-  - message_count: 8
-    topic_metadata:
-      name: /lilo/encoder/embedding
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 50
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: lilo_msgs/msg/SceneEmbedding
-      type_description_hash: 
-        RIHS01_0d5cf538f7c546c5842a710a3f5c2faa46763ed1de7c4ba786d96806f20717fe
-  - message_count: 8
+  - message_count: 150
     topic_metadata:
       name: /lilo/planner/trajectory
       offered_qos_profiles:
@@ -295,7 +272,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/Trajectory
       type_description_hash: 
         RIHS01_976b18ae49584344bf0b7998d631e1faac3981d9bb8b19fe9bcfbe4ffe44a120
-  - message_count: 8
+  - message_count: 150
     topic_metadata:
       name: /lilo/planner/proposals
       offered_qos_profiles:
@@ -318,6 +295,29 @@ rosbag2_bagfile_information:
       type: visualization_msgs/msg/MarkerArray
       type_description_hash: 
         RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 150
+    topic_metadata:
+      name: /lilo/encoder/embedding
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 50
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: lilo_msgs/msg/SceneEmbedding
+      type_description_hash: 
+        RIHS01_0d5cf538f7c546c5842a710a3f5c2faa46763ed1de7c4ba786d96806f20717fe
   - message_count: 1
     topic_metadata:
       name: /lilo/scenario_result

@@ -1,10 +1,12 @@
 """The committed rosbag-replay regression bags: what they hold and how they are (re-)recorded.
 
-Each bag is one short closed-loop run of the whole graph (sim_bridge, perception, encoder, planner) on one
-scenario of the generated ``val14`` split (1 scenario per type, the generator's default seed — the same
-data as the tests' ``small_dataset`` fixture), cut after :data:`TICKS` ticks so the bags stay small. The
-encoder runs an untrained model initialised from :data:`CHECKPOINT_SEED`, so the bags do not depend on a
-trained checkpoint being present; the replay test rebuilds the same weights.
+Each bag is one closed-loop run of the whole graph (every installed node of :mod:`lilo_bringup.nodes`) over
+one whole scenario of the generated ``val14`` split (1 scenario per type, the generator's default seed — the
+same data as the tests' ``small_dataset`` fixture), so its ``ScenarioResult`` carries the real CLS-NR score
+the replay test compares against. The scene tensors are not recorded (they would be most of each bag; the
+replay rebuilds them through the perception node and checks the embeddings computed from them). The encoder
+runs an untrained model initialised from :data:`CHECKPOINT_SEED`, so the bags do not depend on a trained
+checkpoint being present; the replay test rebuilds the same weights.
 
 Re-record after an intended behavior change with ``scripts/record_regression_bags.sh``.
 """
@@ -17,7 +19,6 @@ from pathlib import Path
 
 SPLIT = 'val14'
 SCENARIO_TYPES = ('starting_left_turn', 'waiting_for_pedestrian_to_cross')
-TICKS = 8
 CHECKPOINT_SEED = 0
 BAGS_DIR = Path(__file__).resolve().parents[4] / 'tests' / 'bags'
 
@@ -63,7 +64,6 @@ def record_regression_bags(data_dir: str | Path, out_dir: str | Path = BAGS_DIR)
                 SPLIT,
                 per_type=1,
                 types=[scenario_type],
-                max_iterations=TICKS,
                 overrides={'encoder_node': {'checkpoint': str(checkpoint)}},
             )
             run_graph(graph, record=target)

@@ -213,7 +213,14 @@ class LockstepGraph:
 
     def publish(self, topic: str, msgtype: str, msg, qos: QoS) -> None:
         """Publish from outside any node (bag replay, tests)."""
-        self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep', None)
+        self.publish_burst([(topic, msgtype, msg, qos)])
+
+    def publish_burst(self, items) -> None:
+        """Publish ``(topic, msgtype, msg, qos)`` items as one callback would: all queued, then delivered, then
+        the timers that came due. Bag replay sends each simulator tick this way, so a node sees the tick's
+        messages before its timer fires, exactly as when the tick was recorded."""
+        for topic, msgtype, msg, qos in items:
+            self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep', None)
         self._settle()
 
     def call_service(self, name: str, request):

@@ -47,11 +47,21 @@ def replay(
     outputs: set[str],
     transform: Callable[[BagMessage], Any] | None = None,
 ) -> dict[str, list]:
-    """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``."""
+    """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``.
+
+    The inputs go out in bursts, one per simulator tick (a new burst at each ``/clock``), as sim_bridge
+    published them within one callback: the nodes see a tick's frame before their timers fire."""
     qos = {t.name: t.qos for t in topics.TOPICS}
     collected: dict[str, list] = {name: [] for name in outputs}
     graph.tap(lambda topic, _type, msg, _t, _q: topic in collected and collected[topic].append(msg))
+    burst = []
     for item in messages:
-        if item.topic in inputs:
-            graph.publish(item.topic, item.msgtype, transform(item) if transform else item.msg, qos[item.topic])
+        if item.topic not in inputs:
+            continue
+        if item.topic == topics.CLOCK.name and burst:
+            graph.publish_burst(burst)
+            burst = []
+        burst.append((item.topic, item.msgtype, transform(item) if transform else item.msg, qos[item.topic]))
+    if burst:
+        graph.publish_burst(burst)
     return collected
