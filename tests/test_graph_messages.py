@@ -158,3 +158,27 @@ def test_lilo_msgs_depends_on_every_package_its_files_use():
     assert used <= declared, used - declared
     assert all(f'<depend>{pkg}</depend>' in package_xml and f'find_package({pkg} REQUIRED)' in cmake for pkg in used)
     assert '<member_of_group>rosidl_interface_packages</member_of_group>' in package_xml
+
+
+def test_interfaces_avoid_deprecated_types_and_every_file_is_built():
+    import re
+    from pathlib import Path
+
+    from lilo_common.messages.typestore import typestore
+
+    root = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'src' / 'lilo_msgs'
+    files = sorted((root / 'msg').glob('*.msg')) + sorted((root / 'srv').glob('*.srv'))
+    # common_interfaces: "Deprecated as of Foxy and will potentially be removed in any following release"
+    assert not [
+        f.name for f in files if any(line.startswith('geometry_msgs/Pose2D') for line in f.read_text().splitlines())
+    ]
+    store = typestore()
+    for f in files:
+        name = f'lilo_msgs/{f.parent.name}/{f.stem}'
+        assert (name + '_Request' if f.suffix == '.srv' else name) in store.types, name
+    # the glob that lists them for rosidl is re-evaluated at build time, so a new file is never missed
+    cmake = (root / 'CMakeLists.txt').read_text()
+    globs = re.findall(r'file\(GLOB \w+( CONFIGURE_DEPENDS)?', cmake)
+    assert globs == [' CONFIGURE_DEPENDS'] * 2
+    pose = store.types['lilo_msgs/msg/TrackedObject'].__dataclass_fields__['pose'].type
+    assert 'PlanarPose' in str(pose)

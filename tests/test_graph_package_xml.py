@@ -4,7 +4,6 @@ library either as a rosdep key that exists (rosdistro's rosdep/python.yaml, Ubun
 pip part, which requirements.txt pins and docs/deploy.md installs."""
 
 import ast
-import re
 import sys
 from pathlib import Path
 
@@ -100,17 +99,6 @@ def test_manifest_is_valid_format_3_ament_python(pkg):
 def test_lilo_common_depends_on_every_interface_package_of_the_contract():
     used = {t.msgtype.split('/')[0] for t in topics.TOPICS} | {s.srvtype.split('/')[0] for s in topics.SERVICES}
     assert used - exec_depends('lilo_common') == set()
-
-
-def test_lilo_msgs_depends_on_what_its_files_use():
-    m = parse_package(str(SRC / 'lilo_msgs' / 'package.xml'))
-    build = {d.name for d in m.build_depends}
-    used = set()
-    for path in (SRC / 'lilo_msgs').glob('*/*.*'):
-        used |= set(re.findall(r'^\s*([a-z_]+)/\w+', path.read_text(), re.M))
-    assert used - {'lilo_msgs'} <= build
-    cmake = (SRC / 'lilo_msgs' / 'CMakeLists.txt').read_text()
-    assert all(f'find_package({p} REQUIRED)' in cmake for p in used - {'lilo_msgs'})
 
 
 def test_the_pip_part_is_pinned_and_documented():

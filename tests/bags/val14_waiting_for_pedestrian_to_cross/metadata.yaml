@@ -110,7 +110,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lilo_msgs/msg/Route
       type_description_hash: 
-        RIHS01_19ddcacf9ef364c48fa35075145bce2525049e25c1e8de080a8cfa41fb5bba89
+        RIHS01_db7be4c4d8186bf08ef36cc382d77c215d2774d4f3109c8820b8c22151a1f450
   - message_count: 170
     topic_metadata:
       name: /lilo/ego/state
@@ -156,7 +156,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lilo_msgs/msg/TrackedObjectArray
       type_description_hash: 
-        RIHS01_56721dbdf939220baca15a97f89eb540fd176120d0f51f56ed93caf1694c1c0e
+        RIHS01_88ca3be39eb0df341ad2d03431f9c0b56bb43d093eecc168b6bd4cba56f071e3
   - message_count: 170
     topic_metadata:
       name: /lilo/traffic_lights

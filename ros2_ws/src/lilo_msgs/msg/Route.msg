@@ -5,5 +5,5 @@ string scenario_type
 string log_name
 string[] roadblock_ids
 bool has_mission_goal
-geometry_msgs/Pose2D mission_goal  # rear axle, map frame; meaningful only when has_mission_goal
+PlanarPose mission_goal       # rear axle, map frame; meaningful only when has_mission_goal
 uint32 num_iterations         # iterations the simulator will run for this scenario

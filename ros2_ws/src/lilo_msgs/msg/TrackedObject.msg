@@ -10,6 +10,6 @@ uint8 GENERIC_OBJECT=6
 string track_id               # stable across frames (nuPlan track token)
 string token                  # this frame's detection (nuPlan lidar_box token)
 uint8 type                    # one of the constants above (nuPlan TrackedObjectType)
-geometry_msgs/Pose2D pose     # box centre x, y (m) and heading theta (rad), map frame
+PlanarPose pose               # box centre x, y (m) and heading (rad), map frame
 geometry_msgs/Vector3 size    # length (x), width (y), height (z), m
 geometry_msgs/Vector3 velocity  # m/s, map frame (z unused)

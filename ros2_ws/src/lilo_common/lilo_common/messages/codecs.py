@@ -1,7 +1,7 @@
 """Codecs between LiloDriver's core types and the graph's messages (rosbags typestore classes).
 
 Every pair round-trips exactly: times are integer microseconds carried as (sec, nanosec), headings travel
-as plain floats (geometry_msgs/Pose2D, lilo_msgs/EgoState) rather than quaternions, so a node that decodes
+as plain floats (lilo_msgs/PlanarPose, lilo_msgs/EgoState) rather than quaternions, so a node that decodes
 what another encoded sees bit-identical values and the graph gives the same closed-loop scores as a direct
 call. nav_msgs/Odometry and the MarkerArray are encoded for ROS tools only and never decoded by a node.
 
@@ -132,10 +132,10 @@ def tracked_objects_to_msg(objects: TrackedObjects, time_us: int):
             token=objects.tokens[i],
             type=int(objects.types[i]),
             pose=make(
-                'geometry_msgs/msg/Pose2D',
+                'lilo_msgs/msg/PlanarPose',
                 x=float(objects.pose[i, 0]),
                 y=float(objects.pose[i, 1]),
-                theta=float(objects.pose[i, 2]),
+                heading=float(objects.pose[i, 2]),
             ),
             size=make(
                 'geometry_msgs/msg/Vector3',
@@ -158,7 +158,7 @@ def msg_to_tracked_objects(msg) -> TrackedObjects:
         tokens=[o.token for o in objs],
         track_tokens=[o.track_id for o in objs],
         types=np.array([o.type for o in objs], dtype=np.int8),
-        pose=np.array([(o.pose.x, o.pose.y, o.pose.theta) for o in objs], dtype=float).reshape(-1, 3),
+        pose=np.array([(o.pose.x, o.pose.y, o.pose.heading) for o in objs], dtype=float).reshape(-1, 3),
         size=np.array([(o.size.x, o.size.y, o.size.z) for o in objs], dtype=float).reshape(-1, 3),
         velocity=np.array([(o.velocity.x, o.velocity.y) for o in objs], dtype=float).reshape(-1, 2),
     )
@@ -202,13 +202,13 @@ def route_to_msg(info: RouteInfo):
         log_name=info.log_name,
         roadblock_ids=list(info.roadblock_ids),
         has_mission_goal=info.mission_goal is not None,
-        mission_goal=make('geometry_msgs/msg/Pose2D', x=float(goal[0]), y=float(goal[1]), theta=float(goal[2])),
+        mission_goal=make('lilo_msgs/msg/PlanarPose', x=float(goal[0]), y=float(goal[1]), heading=float(goal[2])),
         num_iterations=int(info.num_iterations),
     )
 
 
 def msg_to_route(msg) -> RouteInfo:
-    goal = (msg.mission_goal.x, msg.mission_goal.y, msg.mission_goal.theta) if msg.has_mission_goal else None
+    goal = (msg.mission_goal.x, msg.mission_goal.y, msg.mission_goal.heading) if msg.has_mission_goal else None
     return RouteInfo(
         msg.scenario_token,
         msg.scenario_type,
