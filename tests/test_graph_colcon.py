@@ -1,5 +1,7 @@
-"""colcon (colcon-core + colcon-ros from PyPI) builds the ament_python packages on a ROS-less machine and
-installs each node's console script where ``ros2 run`` looks for it (lib/<pkg>/<exe>)."""
+"""colcon (colcon-core + colcon-ros from PyPI) builds the ament_python packages on a ROS-less machine,
+installs each node's console script where ``ros2 run`` looks for it (lib/<pkg>/<exe>) for every node of
+lilo_bringup/nodes.py whose package is in the workspace, and writes the install/setup.bash that
+docker/entrypoint.sh sources (colcon-bash, pinned in requirements.txt)."""
 
 import os
 import shutil
@@ -9,14 +11,12 @@ from pathlib import Path
 
 import pytest
 
+from lilo_bringup.nodes import NODES as GRAPH_NODES
+from lilo_bringup.nodes import SIM_BRIDGE
+
 REPO = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name('colcon')
-NODES = {
-    'lilo_sim_bridge': 'sim_bridge_node',
-    'lilo_perception': 'perception_node',
-    'lilo_encoder': 'encoder_node',
-    'lilo_planner': 'planner_node',
-}
+NODES = [(n.package, n.executable) for n in (SIM_BRIDGE, *GRAPH_NODES) if n.available]
 
 
 @pytest.mark.skipif(not COLCON.exists(), reason='colcon is not installed in this environment')
@@ -51,7 +51,10 @@ def test_colcon_build_installs_every_node_script(tmp_path):
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     install = tmp_path / 'install'
-    for pkg, exe in NODES.items():
+    entrypoint = (REPO / 'docker' / 'entrypoint.sh').read_text()
+    assert 'install/setup.bash' in entrypoint and (install / 'setup.bash').is_file()
+    assert len(NODES) >= 5  # sim_bridge, perception, encoder, planner, viz (+ memory, reasoner when merged)
+    for pkg, exe in NODES:
         script = install / pkg / 'lib' / pkg / exe
         assert script.is_file() and os.access(script, os.X_OK), f'{script} missing'
         assert (install / pkg / 'share' / pkg / 'config' / f'{exe}.param.yaml').is_file()
