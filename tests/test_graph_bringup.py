@@ -167,3 +167,9 @@ def test_a_node_that_ignores_sigint_and_sigterm_is_killed_after_the_grace_period
     assert '[planner_node] planner_node stopped cleanly' not in out
     assert '[perception_node] perception_node stopped cleanly' in out
     assert time.monotonic() - began < 30
+
+
+def test_the_deploy_docs_name_every_node_of_the_table():
+    text = (REPO / 'docs' / 'deploy.md').read_text()
+    for n in GRAPH_NODES:
+        assert n.key in text, n.key
