@@ -151,3 +151,52 @@ def test_parameters_are_typed_bounded_and_required(tmp_path):
         load_param_file(path, 'n1')
     with pytest.raises(ConfigError, match='cannot read parameter file'):
         load_param_file(tmp_path / 'missing.yaml', 'n1')
+
+
+def test_latched_samples_are_kept_per_publisher_and_acks_follow_delivery(tmp_path):
+    class Announcer(LiloNode):
+        """Two of these latch on one topic, as every node does on /lilo/graph/ready."""
+
+        PARAMETERS = ()
+
+        def __init__(self, host):
+            super().__init__(host)
+            self.pub = host.create_publisher('/ready', STRING, LATCHED)
+            self.pub.publish(make(STRING, data=f'{self.NAME} old'))
+            self.pub.publish(make(STRING, data=f'{self.NAME} up'))
+
+    first = type('First', (Announcer,), {'NAME': 'first'})
+    second = type('Second', (Announcer,), {'NAME': 'second'})
+    graph = LockstepGraph()
+    a = graph.add_node(first, {})
+    graph.add_node(second, {})
+
+    acked_in_callback = []
+
+    class Late(LiloNode):
+        NAME = 'late'
+
+        def __init__(self, host):
+            super().__init__(host)
+            self.seen = []
+            host.create_subscription('/ready', STRING, self.on, LATCHED)
+
+        def on(self, msg):
+            self.seen.append(msg.data)
+            # while this callback runs, nothing of a's is still queued once its sample was delivered
+            acked_in_callback.append(a.pub.wait_for_all_acked(0.0))
+
+    late = graph.add_node(Late, {})
+    # DDS keeps the last sample of each writer (depth 1), not the last sample of the topic
+    assert late.seen == ['first up', 'second up'] and a.pub.subscription_count() == 1
+    assert acked_in_callback == [True, True]
+    a.pub.publish(make(STRING, data='queued'))  # queued until the graph next settles: not acknowledged yet
+    assert not a.pub.wait_for_all_acked(0.0) and late.seen[-1] == 'second up'
+    graph.publish('/other', STRING, make(STRING, data='x'), STREAM)
+    assert late.seen[-1] == 'queued' and a.pub.wait_for_all_acked(0.0)
+    graph2 = LockstepGraph()
+    echo = graph2.add_node(Echo, param_file=write_params(tmp_path, 'echo', {'use_sim_time': True, 'rate_hz': 10.0}))
+    graph2.add_node(Source, param_file=write_params(tmp_path, 'source', {'period_s': 0.01}))
+    # the sim-time node counts as a /clock subscriber, as rclpy's TimeSource subscribes it
+    assert graph2.endpoints('echo')['subscribes'] == {'/data', '/latched'} and echo.pub.subscription_count() == 1
+    assert graph2.nodes['source'].clock.subscription_count() == 1

@@ -60,6 +60,7 @@ class _Topic:
     msgtype: str
     subscriptions: list[_Subscription] = field(default_factory=list)
     publisher_qos: list[QoS] = field(default_factory=list)
+    publishers: list[str] = field(default_factory=list)  # node names, in creation order
     latched: dict[int, tuple[QoS, deque]] = field(default_factory=dict)  # publisher id -> its last samples
 
 
@@ -112,6 +113,7 @@ class LockstepHost(NodeHost):
         for sub in t.subscriptions:
             self._graph._check_qos(t, qos, sub.qos)
         t.publisher_qos.append(qos)
+        t.publishers.append(self.name)
         return _Publisher(self._graph, t, qos, self.name)
 
     def create_subscription(self, topic, msgtype, callback, qos):
@@ -208,6 +210,14 @@ class LockstepGraph:
 
     def topics(self) -> dict[str, str]:
         return {name: t.msgtype for name, t in self._topics.items()}
+
+    def endpoints(self, node: str) -> dict[str, set[str]]:
+        """What ``node`` publishes, subscribes to and serves (``ros2 node info``): the graph's wiring."""
+        return {
+            'publishes': {n for n, t in self._topics.items() if node in t.publishers},
+            'subscribes': {n for n, t in self._topics.items() if any(s.node == node for s in t.subscriptions)},
+            'services': {n for n, (_type, _cb, owner) in self._services.items() if owner == node},
+        }
 
     # --- running ----------------------------------------------------------------------------------
 
