@@ -76,6 +76,8 @@ while read -r key exe pkg available frame ack optional; do
   MIN_SUBS=$((MIN_SUBS + frame))
 done <<< "$TABLE"
 ORDER+=(sim_bridge_node)   # the clock source last: it waits for the others anyway
+WAIT_FOR=$(IFS=,; echo "${WAIT[*]}")
+[[ -n $WAIT_FOR ]] || WAIT_FOR="''"   # rcl reads -p values as YAML: an empty value would not be a string
 
 declare -A PIDS=()
 # Job control: each node runs in its own process group and keeps the default SIGINT action (background jobs
@@ -123,7 +125,7 @@ for exe in "${ORDER[@]}"; do
   case $exe in
     sim_bridge_node)
       extra=(-p "data_dir:=$DATA" -p "split:=$SPLIT" -p "per_type:=$PER_TYPE" -p "max_iterations:=$MAX_IT"
-             -p "wait_for_nodes:=$(IFS=,; echo "${WAIT[*]}")" -p "min_subscriptions:=$MIN_SUBS"
+             -p "wait_for_nodes:=$WAIT_FOR" -p "min_subscriptions:=$MIN_SUBS"
              -p "wait_for_recorder:=$RECORDING")
       [[ ${#TYPES[@]} -gt 0 ]] && extra+=(-p "scenario_types:=$(IFS=,; echo "${TYPES[*]}")") ;;
     encoder_node) [[ -n $CHECKPOINT ]] && extra=(-p "checkpoint:=$CHECKPOINT") ;;

@@ -126,6 +126,13 @@ def test_ctrl_c_stops_every_node(fake_ros):
     assert 'encoder_node up' not in out
 
 
+def test_without_acknowledging_nodes_sim_bridge_waits_for_none(fake_ros):
+    proc = start({**fake_ros, 'FAKE_FINISH': '1'}, '--without', 'planner', 'perception')
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert "wait_for_nodes:='' -p min_subscriptions:=0 -p wait_for_recorder:=false" in out
+
+
 def test_inprocess_run_prints_each_score(small_dataset):
     proc = subprocess.run(
         [
