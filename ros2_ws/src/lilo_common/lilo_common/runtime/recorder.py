@@ -12,9 +12,11 @@ publication order. Within a scenario, log time minus the shift equals ``/clock``
 the metadata's ``custom_data`` (``lilo.clock_offsets_ns``). Messages published before the first ``/clock``
 (latched node state) are logged at the first ``/clock`` time.
 
-Chunks are compressed with zstd (MCAP storage-level compression, which rosbag2's mcap plugin reads; the
-metadata's rosbag2 ``compression_mode`` stays empty, as for ``ros2 bag record --storage-preset-profile
-zstd_fast``). ``exclude`` leaves topics out (the scene tensors are most of a bag's size).
+Chunks are compressed with zstd: MCAP storage-level compression, the one rosbags' MCAP writer offers
+(``CompressionMode.STORAGE``; the mcap library would also write lz4), and one of the three chunk
+compressions rosbag2 Jazzy's mcap plugin reads (none, lz4, zstd: ``rosbag2_storage_mcap/src/mcap_storage.cpp``).
+The metadata's rosbag2 ``compression_mode`` stays empty, as for ``ros2 bag record --storage-preset-profile
+zstd_fast``. ``exclude`` leaves topics out (the scene tensors are most of a bag's size).
 """
 
 from __future__ import annotations
