@@ -11,8 +11,11 @@ queue is drained completely — including everything the callbacks publish in tu
 So a published message always reaches its subscribers before the next tick. Sim-time timers that are due
 fire after the queue is empty, then the queue is drained again, and so on until the graph is quiescent.
 
-Transient-local (latched) publications are kept and handed to later transient-local subscribers, QoS pairs
-that ROS would not match are refused, and the first exception in a node's callback stops the graph as
+Transient-local (latched) publications are kept per publisher (as DDS keeps them per writer: two nodes
+latching on one topic each keep their last sample) and handed to later transient-local subscribers; a
+publisher's subscription count and its acknowledgement state (nothing it published still queued) are what
+rclpy's ``get_subscription_count`` and ``wait_for_all_acked`` report. QoS pairs that ROS would not match are
+refused, and the first exception in a node's callback stops the graph as
 :class:`NodeDied` naming the node.
 """
 
@@ -57,8 +60,8 @@ class _Topic:
     msgtype: str
     subscriptions: list[_Subscription] = field(default_factory=list)
     publisher_qos: list[QoS] = field(default_factory=list)
-    latched: deque = field(default_factory=deque)
-    latched_qos: QoS | None = None
+    publishers: list[str] = field(default_factory=list)  # node names, in creation order
+    latched: dict[int, tuple[QoS, deque]] = field(default_factory=dict)  # publisher id -> its last samples
 
 
 @dataclass
@@ -81,7 +84,18 @@ class _Publisher(Publisher):
         self._graph, self._topic, self._qos, self._node = graph, topic, qos, node
 
     def publish(self, msg) -> None:
-        self._graph._publish(self._topic, self._qos, msg, self._node)
+        self._graph._publish(self._topic, self._qos, msg, self._node, id(self))
+
+    def subscription_count(self) -> int:
+        # rclpy's TimeSource subscribes every use_sim_time node to /clock; the lockstep host drives their
+        # clocks itself, so it counts them the same way.
+        clock_users = len(self._graph.sim_time_nodes) if self._topic.name == CLOCK_TOPIC else 0
+        return len(self._topic.subscriptions) + clock_users
+
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        # Delivery happens when the graph settles, never while a callback waits, so there is nothing to wait
+        # for: acknowledged means none of this publisher's messages is still queued.
+        return not any(item[3] == id(self) for item in self._graph._queue)
 
 
 class LockstepHost(NodeHost):
@@ -99,6 +113,7 @@ class LockstepHost(NodeHost):
         for sub in t.subscriptions:
             self._graph._check_qos(t, qos, sub.qos)
         t.publisher_qos.append(qos)
+        t.publishers.append(self.name)
         return _Publisher(self._graph, t, qos, self.name)
 
     def create_subscription(self, topic, msgtype, callback, qos):
@@ -108,8 +123,9 @@ class LockstepHost(NodeHost):
         sub = _Subscription(self.name, callback, qos)
         t.subscriptions.append(sub)
         if qos.transient_local:
-            for msg in t.latched:
-                self._graph._queue.append((t, msg, [sub]))
+            for _qos, msgs in t.latched.values():
+                for msg in msgs:
+                    self._graph._queue.append((t, msg, [sub], None))
 
     def create_service(self, name, srvtype, callback):
         message_class(srvtype + '_Request')
@@ -146,6 +162,7 @@ class LockstepGraph:
         self.ros_time_ns = 0
         self.shutdown_reason: str | None = None
         self.nodes: dict[str, LiloNode] = {}
+        self.sim_time_nodes: set[str] = set()
         self._topics: dict[str, _Topic] = {}
         self._services: dict[str, tuple[str, Callable, str]] = {}
         self._timers: list[_Timer] = []
@@ -170,6 +187,8 @@ class LockstepGraph:
         values.update(overrides or {})
         params = resolve_parameters(node_cls.PARAMETERS, values, node_cls.NAME)
         host = LockstepHost(self, node_cls.NAME, params, bool(values.get('use_sim_time', False)))
+        if host.use_sim_time:
+            self.sim_time_nodes.add(node_cls.NAME)
         try:
             node = node_cls(host)
         except Exception as err:
@@ -185,17 +204,33 @@ class LockstepGraph:
         Like a transient-local subscriber, a new tap first receives the latched messages already published."""
         self._taps.append(callback)
         for topic in self._topics.values():
-            for msg in topic.latched:
-                callback(topic.name, topic.msgtype, msg, self.steady_ns, topic.latched_qos)
+            for qos, msgs in topic.latched.values():
+                for msg in msgs:
+                    callback(topic.name, topic.msgtype, msg, self.steady_ns, qos)
 
     def topics(self) -> dict[str, str]:
         return {name: t.msgtype for name, t in self._topics.items()}
+
+    def endpoints(self, node: str) -> dict[str, set[str]]:
+        """What ``node`` publishes, subscribes to and serves (``ros2 node info``): the graph's wiring."""
+        return {
+            'publishes': {n for n, t in self._topics.items() if node in t.publishers},
+            'subscribes': {n for n, t in self._topics.items() if any(s.node == node for s in t.subscriptions)},
+            'services': {n for n, (_type, _cb, owner) in self._services.items() if owner == node},
+        }
 
     # --- running ----------------------------------------------------------------------------------
 
     def publish(self, topic: str, msgtype: str, msg, qos: QoS) -> None:
         """Publish from outside any node (bag replay, tests)."""
-        self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep')
+        self.publish_burst([(topic, msgtype, msg, qos)])
+
+    def publish_burst(self, items) -> None:
+        """Publish ``(topic, msgtype, msg, qos)`` items as one callback would: all queued, then delivered, then
+        the timers that came due. Bag replay sends each simulator tick this way, so a node sees the tick's
+        messages before its timer fires, exactly as when the tick was recorded."""
+        for topic, msgtype, msg, qos in items:
+            self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep', None)
         self._settle()
 
     def call_service(self, name: str, request):
@@ -248,7 +283,7 @@ class LockstepGraph:
                 f'subscription QoS ({sub.describe()})'
             )
 
-    def _publish(self, topic: _Topic, qos: QoS, msg, node: str) -> None:
+    def _publish(self, topic: _Topic, qos: QoS, msg, node: str, publisher: int | None) -> None:
         if getattr(msg, '__msgtype__', None) != topic.msgtype:
             raise ConfigError(
                 f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
@@ -262,13 +297,11 @@ class LockstepGraph:
                         timer.next_ns = new_ns
             self.ros_time_ns = new_ns
         if qos.transient_local:
-            topic.latched_qos = qos
-            topic.latched.append(msg)
-            while len(topic.latched) > qos.depth:
-                topic.latched.popleft()
+            kept = topic.latched.setdefault(publisher, (qos, deque(maxlen=qos.depth)))[1]
+            kept.append(msg)
         for tap in self._taps:
             tap(topic.name, topic.msgtype, msg, self.steady_ns, qos)
-        self._queue.append((topic, msg, None))
+        self._queue.append((topic, msg, None, publisher))
 
     def _guard(self, node: str, callback, *args):
         try:
@@ -281,7 +314,7 @@ class LockstepGraph:
     def _settle(self) -> None:
         while True:
             while self._queue:
-                topic, msg, only = self._queue.popleft()
+                topic, msg, only, _publisher = self._queue.popleft()
                 for sub in only or list(topic.subscriptions):
                     self._guard(sub.node, sub.callback, msg)
             due = [t for t in self._timers if t.on_sim_time and t.next_ns <= self.ros_time_ns]
