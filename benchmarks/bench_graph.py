@@ -26,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     from lilo_common.dataset import load_split, maps_root
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_planner.pdm.planner import PDMClosedPlanner
+    from lilo_sim_bridge.evaluation.results import to_percent
     from lilo_sim_bridge.metrics import compute_metrics
     from lilo_sim_bridge.simulation import run_simulation
 
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
             scenario = load_scenario(ref, maps_root(data))
             history = run_simulation(scenario, PDMClosedPlanner())
             ticks += len(history)
-            direct.append(100.0 * compute_metrics(history, scenario)['score'])
+            direct.append(to_percent(compute_metrics(history, scenario)['score']))
         t_direct = time.perf_counter() - t0
 
         def graph_run(nodes, overrides=None):

@@ -115,3 +115,15 @@ def test_only_a_node_fault_stops_the_node_and_it_is_named():
     assert node.refused[topics.ROUTE.name] == 1
     with pytest.raises(NodeDied, match=r'node fragile died: the memory store is gone \(simulated\)'):
         route('fatal')
+
+
+def test_the_sim_bridge_node_writes_the_evaluation_record_schema(small_dataset, tmp_path):
+    from lilo_sim_bridge.evaluation.results import check_record, load_finished, to_percent
+
+    graph, _planner, bridge = graph_with_planner(small_dataset, iterations=5, output_dir=str(tmp_path))
+    graph.spin()
+    (result,) = bridge.results
+    (record,) = load_finished(tmp_path, 'pdm_closed').values()
+    assert check_record(record, 'node record') is record and record['status'] == 'ok'
+    assert record['token'] == result.scenario_token and to_percent(record['score']) == result.score
+    assert record['fallback_ticks'] == result.fallback_ticks and record['behavior'].startswith('default@')

@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--tokens', nargs='+', default=None)
     parser.add_argument('--max-iterations', type=int, default=0, help='ticks per scenario (0: all)')
     parser.add_argument('--record', default=None, metavar='BAGDIR', help='write every topic to a rosbag2 (MCAP)')
-    parser.add_argument('--out', default=None, help='write OUT/scenarios/<token>.json')
+    parser.add_argument('--out', default=None, help='write OUT/scenarios/<planner>/<token>.json')
     parser.add_argument('--without', nargs='+', default=[], choices=OPTIONAL_NODES, help='leave these nodes out')
     parser.add_argument('--checkpoint', default=None, help='encoder checkpoint (default: the packaged one)')
     parser.add_argument('--behavior', default=None, help='planner behavior preset or file')

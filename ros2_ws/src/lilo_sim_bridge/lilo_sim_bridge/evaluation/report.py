@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from lilo_common.atomic import atomic_path, write_text_atomic
+from lilo_sim_bridge.evaluation.results import to_percent
 from lilo_sim_bridge.metrics import METRIC_NAMES
 
 SHORT = {
@@ -95,7 +96,7 @@ def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:
     ax.plot(*expert[0], 'ko', ms=4)
     ax.set_aspect('equal')
     ax.legend(loc='best', fontsize=8)
-    ax.set_title(f'{result["scenario_type"]} {result["token"]}  score {100 * result["score"]:.1f}', fontsize=9)
+    ax.set_title(f'{result["scenario_type"]} {result["token"]}  score {to_percent(result["score"]):.1f}', fontsize=9)
     _save(fig, path)
     plt.close(fig)
 
@@ -131,7 +132,7 @@ def write_report(
             draw_paths(r, out / 'figures' / name, maps_root, (db_paths or {}).get(r['token']))
             bad = ', '.join(f'{SHORT[m]} {r["metrics"][m]:.2f}' for m in METRIC_NAMES if r['metrics'][m] < 1.0)
             lines += [
-                f'- `{r["token"]}` ({r["scenario_type"]}): {100 * r["score"]:.1f} — {bad or "all 1"}',
+                f'- `{r["token"]}` ({r["scenario_type"]}): {to_percent(r["score"]):.1f} — {bad or "all 1"}',
                 '',
                 f'  ![{r["token"]}](figures/{name})',
                 '',
