@@ -127,3 +127,45 @@ def test_the_sim_bridge_node_writes_the_evaluation_record_schema(small_dataset, 
     assert check_record(record, 'node record') is record and record['status'] == 'ok'
     assert record['token'] == result.scenario_token and to_percent(record['score']) == result.score
     assert record['fallback_ticks'] == result.fallback_ticks and record['behavior'].startswith('default@')
+
+
+class _FakeRosNode:
+    def __init__(self):
+        self.handlers = {}
+
+    def create_subscription(self, msg_class, topic, handler, qos, raw=False):
+        assert raw
+        self.handlers[topic] = handler
+
+
+class _EgoListener(LiloNode):
+    NAME = 'ego_listener'
+
+    def __init__(self, host):
+        super().__init__(host)
+        self.got = []
+        self.subscribe(topics.EGO_STATE, lambda msg: self.got.append(codecs.msg_to_ego_state(msg)))
+
+
+def test_under_rclpy_a_garbled_message_is_refused_not_fatal(monkeypatch, caplog):
+    """The rclpy host hands raw CDR to the node's policy, so even a message that does not deserialize is one
+    refused message (rclpy itself is not installed here: a stand-in node records the raw handler)."""
+    from lilo_common.messages.fuzz import sample_messages
+    from lilo_common.messages.typestore import serialize
+    from lilo_common.runtime import rclpy_host
+    from lilo_common.runtime.parameters import Parameters
+
+    monkeypatch.setattr(rclpy_host, 'ros_class', lambda msgtype: msgtype)
+    monkeypatch.setattr(rclpy_host, 'ros_qos', lambda qos: qos)
+    host = object.__new__(rclpy_host.RclpyHost)
+    host.ros_node, host.name, host.params = _FakeRosNode(), 'ego_listener', Parameters({})
+    host.logger = logging.getLogger('lilo.ego_listener')
+    node = _EgoListener(host)
+    handler = host.ros_node.handlers[topics.EGO_STATE.name]
+    raw = serialize(sample_messages()[codecs.EGO_STATE], codecs.EGO_STATE)
+    with caplog.at_level(logging.ERROR, logger='lilo.ego_listener'):
+        handler(raw)
+        handler(raw[:9])
+        handler(raw)
+    assert len(node.got) == 2 and node.refused[topics.EGO_STATE.name] == 1
+    assert 'malformed lilo_msgs/msg/EgoState bytes' in caplog.text
