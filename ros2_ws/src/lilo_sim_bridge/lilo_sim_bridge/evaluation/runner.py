@@ -20,7 +20,7 @@ import socket
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from importlib.metadata import entry_points
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
@@ -259,19 +259,17 @@ def evaluate(
         graph_runner().graph_planner(planner_name)
     out = Path(out) if out is not None else None
     refs = sorted(refs, key=lambda r: r.token)
-    if out is None:
-        return _evaluate(
-            planner_name, refs, maps_root, workers, None, ray_address, use_ray, False, split, progress, graph
-        )
-    with OutputLock(out, f'planner {planner_name}'):
-        for folder in (out, scenario_dir(out, planner_name)):
-            remove_stale_temps(folder)
+    with OutputLock(out, f'planner {planner_name}') if out is not None else nullcontext():
+        if out is not None:
+            for folder in (out, scenario_dir(out, planner_name)):
+                remove_stale_temps(folder)
         return _evaluate(
             planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph
         )
 
 
 def _evaluate(planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph):
+    """The body of :func:`evaluate`, run while OUT is locked."""
     results: dict[str, dict] = {}
     if resume and out is not None:
         wanted = {r.token for r in refs}
