@@ -76,6 +76,16 @@ def test_render_from_cli(small_dataset, tmp_path, capsys):
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
+def test_render_below_a_regular_file_is_one_clear_line(small_dataset, tmp_path, capsys):
+    token = load_split(small_dataset, 'val14', types=['starting_left_turn'])[0].token
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    argv = ['data', 'render', str(small_dataset), '--scenario', token, '--out', str(blocker / 'x.png')]
+    assert lilo_main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('lilo data: error: ') and str(blocker) in err[0]
+
+
 @pytest.mark.parametrize(
     'argv, message',
     [
