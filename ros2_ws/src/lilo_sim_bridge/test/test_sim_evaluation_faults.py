@@ -21,7 +21,6 @@ from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_sim_bridge import planner_registry
 from lilo_sim_bridge.evaluation import runner
 from lilo_sim_bridge.evaluation.results import (
-    OutputLock,
     check_record,
     load_finished,
     scenario_dir,
@@ -45,14 +44,30 @@ def test_two_planners_into_one_out_keep_every_record(sim_dataset, tmp_path):
 
 
 def test_a_second_evaluation_into_a_busy_out_is_refused(sim_dataset, tmp_path):
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            '-c',
+            'import sys, time\n'
+            'from lilo_sim_bridge.evaluation.results import OutputLock\n'
+            'OutputLock(sys.argv[1], "planner idm").__enter__()\n'
+            'print("held", flush=True)\n'
+            'time.sleep(120)\n',
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     refs = load_split(sim_dataset, 'mini')
-    with (
-        OutputLock(tmp_path, 'planner idm'),
-        pytest.raises(ConfigError, match=r'another evaluation \(pid \d+, planner idm'),
-    ):
-        evaluate('log_replay', refs, maps_root(sim_dataset), workers=1, out=tmp_path, progress=False)
-    assert not (tmp_path / 'scenarios').exists()
-    # the lock is gone with its holder
+    try:
+        assert holder.stdout.readline().strip() == 'held'
+        with pytest.raises(ConfigError, match=rf'another evaluation \(pid {holder.pid}, planner idm'):
+            evaluate('log_replay', refs, maps_root(sim_dataset), workers=1, out=tmp_path, progress=False)
+        assert not (tmp_path / 'scenarios').exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # the lock is gone with its holder, even one killed
     evaluate('log_replay', refs[:1], maps_root(sim_dataset), workers=1, out=tmp_path, progress=False)
 
 

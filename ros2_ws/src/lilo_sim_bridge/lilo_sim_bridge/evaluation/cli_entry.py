@@ -9,7 +9,7 @@ from pathlib import Path
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import ConfigError, DataError
 from lilo_sim_bridge.evaluation.report import write_report
-from lilo_sim_bridge.evaluation.results import load_finished
+from lilo_sim_bridge.evaluation.results import OutputLock, load_finished
 from lilo_sim_bridge.evaluation.runner import evaluate
 
 
@@ -26,6 +26,12 @@ def run_eval_command(args: argparse.Namespace) -> int:
         )
     roots = maps_root(args.data)
     out = Path(args.out)
+    with OutputLock(out, f'lilo eval --planner {args.planner}'):
+        return _evaluate_and_report(args, refs, roots, out)
+
+
+def _evaluate_and_report(args, refs, roots, out: Path) -> int:
+    """The evaluation, then its report, with OUT locked throughout (no other run writes between them)."""
     summary = evaluate(
         args.planner,
         refs,

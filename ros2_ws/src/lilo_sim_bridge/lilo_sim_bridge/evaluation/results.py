@@ -20,6 +20,7 @@ import logging
 import math
 import os
 from pathlib import Path
+from typing import ClassVar
 
 from lilo_common.atomic import write_text_atomic
 from lilo_common.errors import ConfigError, DataError
@@ -175,15 +176,23 @@ class OutputLock:
     """Exclusive use of an OUT folder for one evaluation; a second one gets a ConfigError naming the holder.
 
     ``fcntl.flock`` on ``OUT/.lilo-eval.lock``: the kernel releases it when the holder exits or is killed,
-    so a crashed run never leaves OUT locked.
+    so a crashed run never leaves OUT locked. Re-entrant within a process (``lilo eval`` holds it around the
+    evaluation and the report, and the evaluation takes it again).
     """
 
+    _held: ClassVar[dict[Path, int]] = {}
+
     def __init__(self, out: Path, what: str):
-        self.path = Path(out) / LOCK_FILE
+        self.path = Path(out).absolute() / LOCK_FILE
         self.what = what
         self._fd: int | None = None
+        self._nested = False
 
     def __enter__(self) -> OutputLock:
+        if self.path in self._held:
+            self._held[self.path] += 1
+            self._nested = True
+            return self
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
@@ -198,9 +207,14 @@ class OutputLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f'pid {os.getpid()}, {self.what}'.encode(), 0)
         self._fd = fd
+        self._held[self.path] = 1
         return self
 
     def __exit__(self, *exc) -> None:
+        self._held[self.path] -= 1
+        if self._nested:
+            return
+        del self._held[self.path]
         if self._fd is not None:
             os.ftruncate(self._fd, 0)
             os.close(self._fd)  # closing drops the lock
