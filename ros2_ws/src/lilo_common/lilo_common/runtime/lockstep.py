@@ -12,7 +12,9 @@ So a published message always reaches its subscribers before the next tick. Sim-
 fire after the queue is empty, then the queue is drained again, and so on until the graph is quiescent.
 
 Transient-local (latched) publications are kept and handed to later transient-local subscribers, QoS pairs
-that ROS would not match are refused, and the first exception in a node's callback stops the graph as
+that ROS would not match are refused, and an exception that leaves a node's callback — a
+:class:`~lilo_common.runtime.host.NodeFault`, or any error of a callback registered on the host directly
+rather than through the node's error policy (``LiloNode.subscribe``/``timer``) — stops the graph as
 :class:`NodeDied` naming the node.
 """
 
