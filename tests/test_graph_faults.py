@@ -169,3 +169,21 @@ def test_under_rclpy_a_garbled_message_is_refused_not_fatal(monkeypatch, caplog)
         handler(raw)
     assert len(node.got) == 2 and node.refused[topics.EGO_STATE.name] == 1
     assert 'malformed lilo_msgs/msg/EgoState bytes' in caplog.text
+
+
+def test_a_scenario_whose_scoring_fails_is_a_failed_record_and_the_graph_goes_on(
+    small_dataset, tmp_path, monkeypatch, caplog
+):
+    from lilo_sim_bridge import sim_bridge_node
+    from lilo_sim_bridge.evaluation.results import load_finished
+
+    def broken(history, scenario):
+        raise ValueError('metric bug (simulated)')
+
+    monkeypatch.setattr(sim_bridge_node, 'compute_metrics', broken)
+    graph, _planner, bridge = graph_with_planner(small_dataset, iterations=3, output_dir=str(tmp_path))
+    with caplog.at_level(logging.ERROR, logger='lilo.sim_bridge_node'):
+        assert graph.spin() == 'all 1 scenario(s) done'
+    assert bridge.results == [] and 'metric bug (simulated)' in caplog.text
+    (record,) = load_finished(tmp_path, 'pdm_closed').values()
+    assert record['status'] == 'failed' and record['reason'] == 'ValueError: metric bug (simulated)'

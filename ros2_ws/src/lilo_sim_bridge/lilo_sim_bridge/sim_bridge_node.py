@@ -28,7 +28,7 @@ from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
-from lilo_sim_bridge.evaluation.results import ok_record, to_percent, write_result
+from lilo_sim_bridge.evaluation.results import failed_record, identity, ok_record, to_percent, write_result
 from lilo_sim_bridge.metrics import compute_metrics
 from lilo_sim_bridge.simulation import ClosedLoop
 
@@ -220,7 +220,22 @@ class SimBridgeNode(LiloNode):
             self.publish_iteration()
 
     def finish(self) -> None:
+        """Score and report the scenario, then go on; a scenario whose scoring fails is a failed record (with
+        ``output_dir``) and an error naming it, never a lost result or a stopped graph."""
         loop, self.loop = self.loop, None
+        try:
+            self._report(loop)
+        except Exception as err:
+            scenario = loop.scenario
+            reason = str(err) if isinstance(err, LiloError) else f'{type(err).__name__}: {err}'
+            self.log.error('scenario %s failed: %s', scenario.token, reason)
+            if self.params.output_dir:
+                planner = self.trajectory_meta[0] or 'unknown'
+                base = identity(planner, scenario.token, scenario.scenario_type, scenario.log_name, scenario.map_name)
+                write_result(Path(self.params.output_dir), failed_record(base, reason))
+        self._advance()
+
+    def _report(self, loop: ClosedLoop) -> None:
         scenario = loop.scenario
         planner_name, behavior_name, behavior_hash = self.trajectory_meta
         self.last_history = loop.history(planner_name or 'unknown')
@@ -258,6 +273,8 @@ class SimBridgeNode(LiloNode):
                 fallback_ticks=loop.fallback_ticks,
             )
             write_result(Path(self.params.output_dir), record)
+
+    def _advance(self) -> None:
         if self.params.auto_advance:
             self.start_next()
         else:
