@@ -3,6 +3,7 @@ SIGKILL of a pooled run, an unreachable Ray address, SIGTERM, --out below a file
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
@@ -21,6 +22,7 @@ from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_sim_bridge import planner_registry
 from lilo_sim_bridge.evaluation import runner
 from lilo_sim_bridge.evaluation.results import (
+    LOCK_FILE,
     check_record,
     load_finished,
     scenario_dir,
@@ -152,6 +154,35 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(')', 1)[1].split()[0] != 'Z'
 
 
+def _holders(path: Path) -> list[str]:
+    """The processes with ``path`` open (for the failure message)."""
+    found = []
+    for fd_dir in Path('/proc').glob('[0-9]*/fd'):
+        try:
+            if any(os.readlink(fd) == str(path) for fd in fd_dir.iterdir()):
+                found.append((fd_dir.parent / 'cmdline').read_text().replace('\0', ' ')[:120])
+        except OSError:
+            continue
+    return found
+
+
+def _lock_frees(path: Path, timeout_s: float) -> bool:
+    """Whether the advisory lock on ``path`` can be taken within ``timeout_s`` (a dying process releases it
+    when the kernel has closed its files)."""
+    deadline = time.monotonic() + timeout_s
+    with open(path) as f:
+        while True:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    return False
+                time.sleep(0.1)
+            else:
+                fcntl.flock(f, fcntl.LOCK_UN)
+                return True
+
+
 @pytest.mark.skipif(not Path('/proc/self/task').is_dir(), reason='needs /proc')
 def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps_its_records(sim_dataset, tmp_path):
     cmd = [sys.executable, '-m', 'lilo_common.cli', *eval_args(sim_dataset, tmp_path, 'pdm_closed', '--workers', '2')]
@@ -172,6 +203,7 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps
         while any(_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not any(_alive(w) for w in workers)
+        assert _lock_frees(tmp_path / LOCK_FILE, 10.0), f'OUT still locked by {_holders(tmp_path / LOCK_FILE)}'
     finally:
         parent.kill()
         for w in _children(parent.pid):
