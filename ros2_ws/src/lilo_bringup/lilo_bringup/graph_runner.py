@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--record', default=None, metavar='BAGDIR', help='write every topic to a rosbag2 (MCAP)')
     parser.add_argument('--record-tensors', action='store_true', help='keep the scene tensors in the bag')
     parser.add_argument('--viz', action='store_true', help='add the display node (/tf and scene markers)')
-    parser.add_argument('--out', default=None, help='write OUT/scenarios/<token>.json')
+    parser.add_argument('--out', default=None, help='write OUT/scenarios/<planner>/<token>.json')
     parser.add_argument('--without', nargs='+', default=[], choices=[n.key for n in NODES], help='leave nodes out')
     parser.add_argument('--checkpoint', default=None, help='encoder checkpoint (default: the packaged one)')
     parser.add_argument('--behavior', default=None, help='planner behavior preset or file')

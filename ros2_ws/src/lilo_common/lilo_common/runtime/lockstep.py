@@ -15,7 +15,9 @@ Transient-local (latched) publications are kept per publisher (as DDS keeps them
 latching on one topic each keep their last sample) and handed to later transient-local subscribers; a
 publisher's subscription count and its acknowledgement state (nothing it published still queued) are what
 rclpy's ``get_subscription_count`` and ``wait_for_all_acked`` report. QoS pairs that ROS would not match are
-refused, and the first exception in a node's callback stops the graph as
+refused, and an exception that leaves a node's callback — a
+:class:`~lilo_common.runtime.host.NodeFault`, or any error of a callback registered on the host directly
+rather than through the node's error policy (``LiloNode.subscribe``/``timer``) — stops the graph as
 :class:`NodeDied` naming the node.
 """
 
