@@ -3,7 +3,7 @@
 `lilo bench memory [--entries N] [--dim D] [--queries Q] [--adds A] [--evolve-scenarios S] [--workers W]`.
 The bank is filled with N synthetic unit embeddings (clustered, like scene embeddings: :func:`_embeddings`) in one transaction,
 then: Q look-ups with k = 8 through ``MemoryBank.search`` (the full Retrieval, HNSW at N >= hnsw_from and
-exact search besides it for comparison), A single-record adds, each its own committed transaction, and
+exact faiss search besides it for comparison), A single-record adds, each its own committed transaction, and
 evolve on S scenarios (one per type) of a freshly generated dataset with the small grid (no cache: every pair simulated).
 The last line is one JSON object with ``retrieval_p50_ms``, ``retrieval_p99_ms``, ``add_p99_ms``,
 ``recall_at_10``, ``evolve_sims_per_min``, the exact-search figures, and the CPU-time p99 of look-ups and
@@ -23,7 +23,7 @@ import numpy as np
 
 from lilo_memory.bank import Experience, MemoryBank
 from lilo_memory.config import MemoryConfig
-from lilo_memory.index import exact_search, unit
+from lilo_memory.index import VectorIndex, exact_search, unit
 
 ENC = 'bench-encoder'
 
@@ -68,10 +68,11 @@ def _retrieval(args, folder: Path) -> dict:
         bank.search(q, 8)
         times.append(time.perf_counter() - t)
         cpu.append(time.thread_time() - c)
-    exact_times = []
+    exact, exact_times = VectorIndex(args.dim, 'exact'), []
+    exact.add(bank.embeddings())
     for q in queries:
         t = time.perf_counter()
-        exact_search(bank.embeddings(), q, 8)
+        exact.search(q, 8)
         exact_times.append(time.perf_counter() - t)
     for q in queries[:200]:
         truth = set(exact_search(bank.embeddings(), q, 10)[0])

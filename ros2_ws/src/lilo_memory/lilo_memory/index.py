@@ -1,12 +1,12 @@
 """The vector index over the memory's unit embeddings: derived from SQLite, rebuilt on load, never stored.
 
-Exact search is a float32 matrix-vector product plus ``argpartition``. It is memory-bandwidth bound (25 MB
-per query at 100k records, D = 64) and measured 10-24 ms p50 at 100k on this busy 2-core machine, so from
-``hnsw_from`` records (default 10k; or always with ``index: hnsw``) the index is faiss' ``IndexHNSWFlat``
-with the inner-product metric (M = 32, efConstruction = 64, efSearch = 64): ``lilo bench memory`` measures
-its p50/p99 and recall@10 against exact search (docs/memory.md). faiss was chosen over usearch and hnswlib
+Both kinds are faiss indexes, single-threaded: ``IndexFlatIP`` (exact) up to ``hnsw_from`` records (default
+10k), ``IndexHNSWFlat`` with the inner-product metric (M = 32, efConstruction = 64, efSearch = 64) from there,
+or always with ``index: hnsw``. Exact search is memory-bandwidth bound (25 MB per query at 100k records,
+D = 64) and far over the 1 ms target at 100k on this shared 2-core machine; ``lilo bench memory`` measures
+both and HNSW's recall@10 against exact search (docs/memory.md). faiss was chosen over usearch and hnswlib
 because it is the one the local package index carries, and one library gives both the exact reference and
-HNSW with the same metric. The HNSW graph is rebuilt from SQLite on load (about 25 s at 100k here).
+HNSW with the same metric. The index is rebuilt from SQLite on load (HNSW: about 25-60 s at 100k here).
 
 Cosine distance on unit vectors is ``1 - dot``.
 """
@@ -28,16 +28,19 @@ class VectorIndex:
         self.kind = kind
         self._data = np.zeros((0, self.dim), np.float32)
         self._n = 0
-        self._hnsw = None
+        try:
+            import faiss
+        except ImportError as exc:
+            raise ConfigError(f'the vector index needs faiss-cpu: {exc}') from None
+        # One thread: a look-up is far too small to split, and on a loaded machine a second thread that
+        # waits for its time slice turns a 0.1 ms search into tens of milliseconds (measured).
+        faiss.omp_set_num_threads(1)
         if kind == 'hnsw':
-            try:
-                import faiss
-            except ImportError as exc:
-                raise ConfigError(f'the hnsw vector index needs faiss-cpu: {exc}') from None
-            faiss.omp_set_num_threads(1)
-            self._hnsw = faiss.IndexHNSWFlat(self.dim, hnsw_m, faiss.METRIC_INNER_PRODUCT)
-            self._hnsw.hnsw.efConstruction = max(40, 2 * hnsw_m)
-            self._hnsw.hnsw.efSearch = ef_search
+            self._faiss = faiss.IndexHNSWFlat(self.dim, hnsw_m, faiss.METRIC_INNER_PRODUCT)
+            self._faiss.hnsw.efConstruction = max(40, 2 * hnsw_m)
+            self._faiss.hnsw.efSearch = ef_search
+        else:
+            self._faiss = faiss.IndexFlatIP(self.dim)
 
     def __len__(self) -> int:
         return self._n
@@ -58,8 +61,7 @@ class VectorIndex:
             self._data = grown
         self._data[self._n : need] = vectors
         self._n = need
-        if self._hnsw is not None:
-            self._hnsw.add(vectors)
+        self._faiss.add(vectors)
 
     def search(self, query: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(row indices, cosine distances) of the ``k`` nearest rows, nearest first."""
@@ -67,15 +69,14 @@ class VectorIndex:
         if k <= 0:
             return np.zeros(0, np.int64), np.zeros(0, np.float32)
         q = np.ascontiguousarray(query, dtype=np.float32).reshape(1, self.dim)
-        if self._hnsw is not None:
-            sims, rows = self._hnsw.search(q, k)
-            keep = rows[0] >= 0
-            return rows[0][keep].astype(np.int64), (1.0 - sims[0][keep]).astype(np.float32)
-        return exact_search(self.vectors, q[0], k)
+        sims, rows = self._faiss.search(q, k)
+        keep = rows[0] >= 0
+        return rows[0][keep].astype(np.int64), (1.0 - sims[0][keep]).astype(np.float32)
 
 
 def exact_search(matrix: np.ndarray, query: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Exact cosine k-NN of a unit ``query`` among unit rows of ``matrix`` (the reference for recall)."""
+    """Exact cosine k-NN of a unit ``query`` among unit rows of ``matrix`` in numpy (the reference for
+    recall and tests; ties by row)."""
     sims = matrix @ query
     k = min(k, len(sims))
     top = np.argpartition(-sims, k - 1)[:k] if k < len(sims) else np.arange(len(sims))
