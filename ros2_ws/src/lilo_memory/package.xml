@@ -10,6 +10,9 @@
   <exec_depend>lilo_msgs</exec_depend>
   <exec_depend>lilo_common</exec_depend>
   <exec_depend>lilo_encoder</exec_depend>
+  <exec_depend>lilo_planner</exec_depend>
+  <exec_depend>lilo_sim_bridge</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>
