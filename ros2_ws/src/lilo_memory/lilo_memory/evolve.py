@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lilo_common.errors import ConfigError
 from lilo_memory.bank import NOISE, ClusterInfo, MemoryBank, SimResult
 from lilo_memory.clustering import IncrementalDBSCAN, batch_dbscan, density_rule, stable_labels
 from lilo_memory.experiences import resolve_ref
@@ -237,6 +238,9 @@ def evolve(
         if clusters is not None
         else [c.id for c in bank.clusters.values() if c.evolved_members_hash != c.members_hash]
     )
+    unknown = sorted(set(todo) - set(bank.clusters))
+    if unknown:
+        raise ConfigError(f'memory {bank.path} has no cluster {unknown} (clusters: {sorted(bank.clusters)})')
     decisions = []
     for cid in sorted(todo):
         before, t1 = sim.stats.simulated, time.perf_counter()
