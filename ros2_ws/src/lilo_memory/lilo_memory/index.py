@@ -6,7 +6,9 @@ or always with ``index: hnsw``. Exact search is memory-bandwidth bound (25 MB pe
 D = 64) and far over the 1 ms target at 100k on this shared 2-core machine; ``lilo bench memory`` measures
 both and HNSW's recall@10 against exact search (docs/memory.md). faiss was chosen over usearch and hnswlib
 because it is the one the local package index carries, and one library gives both the exact reference and
-HNSW with the same metric. The index is rebuilt from SQLite on load (HNSW: about 25-60 s at 100k here).
+HNSW with the same metric. The index is rebuilt from SQLite on load (HNSW: 33-111 s at 100k here), on one
+thread on purpose: faiss builds the graph deterministically only single-threaded, and the same memory must
+give the same neighbours.
 
 Cosine distance on unit vectors is ``1 - dot``.
 """
