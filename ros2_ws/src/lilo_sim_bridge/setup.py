@@ -28,5 +28,8 @@ setup(
         'lilo.commands': [
             'eval = lilo_sim_bridge.cli.eval_cmd:register',
         ],
+        'lilo.scorers': [
+            'pdm_closed = lilo_sim_bridge.evaluation.scorers:pdm_closed',
+        ],
     },
 )

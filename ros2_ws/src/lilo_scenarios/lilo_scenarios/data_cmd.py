@@ -1,7 +1,8 @@
 """`lilo data generate|info|render`: the synthetic nuPlan-format benchmark on disk.
 
-- ``generate --split S --out DIR [--per-type N] [--seed S] [--workers N]``: writes DIR/maps and
-  DIR/splits/<split>/*.db (each file to a temporary name first), with a progress bar.
+- ``generate --split S --out DIR [--per-type N] [--seed S] [--workers N] [--pool-factor F]``: writes
+  DIR/maps and DIR/splits/<split>/*.db (each file to a temporary name first), with a progress bar; the
+  hard splits are selected from F x N candidates per type scored by PDM-Closed (selection.json).
 - ``info DIR [--json]``: scenarios per split and type (``--json``: the last line is one JSON object).
 - ``render DIR --scenario TOKEN --out FILE.png``: draws one scenario.
 """
@@ -19,6 +20,7 @@ from lilo_common.errors import DataError
 
 def register(subparsers) -> None:
     from lilo_scenarios.generate import SPLITS
+    from lilo_scenarios.selection import POOL_FACTOR
 
     p = subparsers.add_parser('data', help='generate, inspect and render the synthetic nuPlan-format benchmark')
     sub = p.add_subparsers(dest='data_command', metavar='ACTION', required=True)
@@ -35,6 +37,12 @@ def register(subparsers) -> None:
     g.add_argument('--seed', type=int, default=0, help='base seed (default 0)')
     g.add_argument(
         '--workers', type=int, default=min(2, os.cpu_count() or 1), help='worker processes (default: min(2, CPUs))'
+    )
+    g.add_argument(
+        '--pool-factor',
+        type=int,
+        default=POOL_FACTOR,
+        help=f'hard splits: candidates generated and scored per kept scenario (default {POOL_FACTOR})',
     )
     g.set_defaults(func=_generate)
 
@@ -57,7 +65,13 @@ def _generate(args) -> int:
         raise DataError(f'{args.out}: exists and is not a folder')
 
     paths = generate_split(
-        args.split, args.out, per_type=args.per_type, seed=args.seed, workers=args.workers, progress=True
+        args.split,
+        args.out,
+        per_type=args.per_type,
+        seed=args.seed,
+        workers=args.workers,
+        progress=True,
+        pool_factor=args.pool_factor,
     )
     print(f'wrote {len(paths)} scenarios of split {args.split} to {args.out / SPLITS_DIR / args.split}')
     return 0

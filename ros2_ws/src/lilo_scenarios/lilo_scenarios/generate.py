@@ -1,14 +1,17 @@
 """Generate a benchmark split into a dataset folder: DIR/maps (every town) and DIR/splits/<split>/*.db.
 
 Scenario ``k`` of type ``t`` in split ``p`` with seed ``S`` draws from ``numpy.random.default_rng([S,
-split_id(p), type_id(t), k])``: the three splits use disjoint seed streams, so they never share a scenario,
+split_id(p), type_id(t), k])``: the four splits use disjoint seed streams, so they never share a scenario,
 and a run is reproducible file for file. Each log is written by the data layer (temp file + rename).
+``train`` and ``val14`` are random draws; ``test14-hard`` and ``learn14-hard`` are selected from a pool of
+candidates scored by PDM-Closed (:mod:`lilo_scenarios.selection`).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import re
+import shutil
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +26,18 @@ from lilo_common.nuplan_db.writer import write_log
 from lilo_scenarios.log_builder import build_log, ego_columns, simulate_situation
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.quality import expert_problems
+from lilo_scenarios.selection import POOL_FACTOR, pool_dir, select_split
 from lilo_scenarios.situations import SCENARIO_TYPES, build_situation
 from lilo_scenarios.towns import TOWNS, build_town
 
-#: Split name -> (seed-stream id, hard variant, default scenarios per type).
-SPLITS = {'train': (0, False, 100), 'val14': (1, False, 20), 'test14-hard': (2, True, 20)}
+#: Split name -> (seed-stream id, hard variant, default scenarios per type, selected from a scored pool).
+#: ``learn14-hard`` is the hard pool the memory may learn from; ``test14-hard`` is for scoring only.
+SPLITS = {
+    'train': (0, False, 100, False),
+    'val14': (1, False, 20, False),
+    'test14-hard': (2, True, 20, True),
+    'learn14-hard': (3, True, 20, True),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,8 +58,13 @@ def write_maps(data_dir) -> list[Path]:
     return write_maps_root(Path(data_dir) / MAPS_DIR, [network_to_map(build_town(name)) for name in TOWNS])
 
 
+def seed_sequence(split: str, seed: int, scenario_type: str, index: int) -> list[int]:
+    """The entropy of scenario ``index`` of a type in a split (recorded in selection.json)."""
+    return [seed, SPLITS[split][0], SCENARIO_TYPES.index(scenario_type), index]
+
+
 def scenario_rng(split: str, seed: int, scenario_type: str, index: int) -> np.random.Generator:
-    return np.random.default_rng([seed, SPLITS[split][0], SCENARIO_TYPES.index(scenario_type), index])
+    return np.random.default_rng(seed_sequence(split, seed, scenario_type, index))
 
 
 MAX_DRAWS = 30
@@ -73,7 +88,7 @@ def run_job(job: Job) -> tuple[str, str]:
     return job.log_name, job.scenario_type
 
 
-def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES) -> list[Job]:
+def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES, db_dir=None) -> list[Job]:
     if split not in SPLITS:
         raise ConfigError(f'unknown split {split!r} (choose from {", ".join(SPLITS)})')
     if per_type < 1:
@@ -83,7 +98,7 @@ def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES
     unknown = [t for t in types if t not in SCENARIO_TYPES]
     if unknown:
         raise ConfigError(f'unknown scenario type(s): {", ".join(unknown)}')
-    db_dir = str(Path(out_dir) / SPLITS_DIR / split)
+    db_dir = str(db_dir or Path(out_dir) / SPLITS_DIR / split)
     return [Job(split, seed, t, k, db_dir) for k in range(per_type) for t in types]
 
 
@@ -95,23 +110,52 @@ def generate_split(
     workers: int = 1,
     types=SCENARIO_TYPES,
     progress: bool = False,
+    pool_factor: int = POOL_FACTOR,
+    scorer=None,
 ) -> list[Path]:
     """Write maps and the split's logs; returns the log paths. Earlier generated logs of the same split and
-    types that this run does not write (another seed, a larger per-type count) are removed."""
+    types that this run does not write (another seed, a larger per-type count) are removed. A selected
+    split first generates ``pool_factor`` x ``per_type`` candidates per type into its pool folder, then keeps
+    the ``per_type`` that ``scorer`` (default: the ``pdm_closed`` entry point) scores lowest."""
     per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
     jobs = jobs_for(split, out_dir, per_type, seed, types)
     if workers < 1:
         raise ConfigError(f'--workers must be at least 1, got {workers}')
+    if pool_factor < 1:
+        raise ConfigError(f'--pool-factor must be at least 1, got {pool_factor}')
     out = Path(out_dir)
     write_maps(out)
     db_dir = out / SPLITS_DIR / split
     db_dir.mkdir(parents=True, exist_ok=True)
+    selected = SPLITS[split][3]
+    if selected:
+        pool = pool_dir(out, split)
+        shutil.rmtree(pool, ignore_errors=True)
+        pool.mkdir(parents=True)
+        jobs = jobs_for(split, out_dir, per_type * pool_factor, seed, types, db_dir=pool)
     wanted = {f'{j.log_name}.db' for j in jobs}
     kinds = '|'.join(re.escape(t) for t in types)
     pattern = re.compile(rf'^lilo-{re.escape(split)}-s\d+-({kinds})-\d+\.db$')
     for old in db_dir.glob('*.db'):
-        if pattern.match(old.name) and old.name not in wanted:
+        if pattern.match(old.name) and (selected or old.name not in wanted):
             old.unlink()
+    _run_jobs(jobs, workers, progress, split)
+    if not selected:
+        return [db_dir / name for name in sorted(wanted)]
+    candidates = [
+        {
+            'log_name': j.log_name,
+            'scenario_type': j.scenario_type,
+            'index': j.index,
+            'seed': seed_sequence(split, seed, j.scenario_type, j.index),
+            'path': str(Path(j.db_dir) / f'{j.log_name}.db'),
+        }
+        for j in jobs
+    ]
+    return select_split(split, out, candidates, per_type, seed, workers, scorer)
+
+
+def _run_jobs(jobs: list[Job], workers: int, progress: bool, split: str) -> None:
     bar = None
     if progress:
         from tqdm import tqdm
@@ -134,4 +178,3 @@ def generate_split(
     finally:
         if bar is not None:
             bar.close()
-    return [db_dir / name for name in sorted(wanted)]

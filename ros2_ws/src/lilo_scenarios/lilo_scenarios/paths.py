@@ -116,7 +116,9 @@ def extend_forward(
     rng: np.random.Generator,
     turn_weights=(('straight', 0.6), ('left', 0.2), ('right', 0.2)),
 ) -> list[int]:
-    """Append successors (choosing turns by weight) until the edges cover ``length`` metres or end."""
+    """Append successors (choosing turns by weight) until the edges cover ``length`` metres, counted from the
+    start of ``edges[0]``, or reach the map edge. Where a vehicle starts further along, what it needs is
+    :func:`extend_path` (a path that stopped at a stop line would make its vehicle vanish there)."""
     edges = list(edges)
     total = sum(net.edges[e].baseline.length for e in edges)
     weights = dict(turn_weights)
@@ -129,6 +131,28 @@ def extend_forward(
         edges.append(nxt)
         total += net.edges[nxt].baseline.length
     return edges
+
+
+def extend_path(
+    net: Network,
+    path: Path,
+    length: float,
+    rng: np.random.Generator,
+    turn_weights=(('straight', 0.6), ('left', 0.2), ('right', 0.2)),
+) -> Path:
+    """``path`` with successors appended (turns chosen by weight) until it is at least ``length`` metres long
+    or ends at the map edge (an edge without successors); the path itself when it already is."""
+    last = path.pieces[-1].edge
+    if path.length >= length or not net.edges[last].successors:
+        return path
+    extra = extend_forward(net, [last], length - path.length + net.edges[last].baseline.length, rng, turn_weights)[1:]
+    chunks, pieces, s_path = [path.line.xy], list(path.pieces), path.length
+    for edge in extra:
+        baseline = net.edges[edge].baseline
+        pieces.append(Piece(edge, s_path, s_path + baseline.length, 0.0))
+        chunks.append(baseline.xy)
+        s_path += baseline.length
+    return Path(Polyline(np.vstack(chunks)), pieces)
 
 
 def extend_backward(net: Network, edges: list[int], length: float, rng: np.random.Generator) -> list[int]:

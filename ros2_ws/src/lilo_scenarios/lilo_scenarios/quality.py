@@ -1,10 +1,10 @@
-"""Acceptance check of a simulated situation: the logged expert must be a driver worth imitating.
+"""Acceptance check of a simulated situation: the logged expert is a human who does not crash.
 
 A draw is rejected (and the situation drawn again from the same random stream) when the expert's box
-touches any other object, when its motion leaves nuPlan's comfort bounds over the frames a scenario
-uses (history and iterations, at 10 Hz), or when its motion does not show the scenario type (a
-high_lateral_acceleration without lateral acceleration, a stopping_with_lead without a stop, ...). Everything else (lights, yielding, gaps, speed limits) is the
-expert's own driving; this only catches the rare draw whose agents leave it no clean way out.
+touches any other object, or when its motion does not show the scenario type (a high_lateral_acceleration
+below the 2.6 m/s^2 it was drawn at, a stopping_with_lead without a stop, ...). Like nuPlan's experts, it
+may speed a little, cut a corner, brake hard or pass close (its style, ``situations.EXPERT_STYLES``): such
+draws are kept, so the expert loses points where nuPlan's does (comfort included).
 """
 
 from __future__ import annotations
@@ -12,9 +12,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from lilo_common.comfort import is_comfortable
 from lilo_common.geometry import box_polygons
-from lilo_common.state import StateIndex
 from lilo_common.vehicle import PACIFICA
 from lilo_scenarios.situations import Situation
 from lilo_scenarios.traffic import Rollout
@@ -23,23 +21,15 @@ from lilo_scenarios.traffic import Rollout
 SCENARIO_FRAMES = slice(10, 351, 2)
 
 
-def expert_states(ego_rows: np.ndarray) -> np.ndarray:
-    """(F, 11) StateIndex array from LogData ego rows (x, y, z, heading, vx, vy, ax, ay)."""
-    st = np.zeros((len(ego_rows), StateIndex.size()))
-    st[:, StateIndex.X], st[:, StateIndex.Y], st[:, StateIndex.HEADING] = ego_rows[:, 0], ego_rows[:, 1], ego_rows[:, 3]
-    st[:, StateIndex.VELOCITY_X], st[:, StateIndex.VELOCITY_Y] = ego_rows[:, 4], ego_rows[:, 5]
-    st[:, StateIndex.ACCELERATION_X], st[:, StateIndex.ACCELERATION_Y] = ego_rows[:, 6], ego_rows[:, 7]
-    return st
-
-
 def _signature(scenario_type: str, v: np.ndarray, lat: np.ndarray) -> str | None:
     """Why the expert's motion over the 15 s window does not show its type (None when it does)."""
     checks = {
-        'high_lateral_acceleration': (np.abs(lat).max() > 2.0, 'no lateral acceleration above 2 m/s^2'),
+        'high_lateral_acceleration': (np.abs(lat).max() >= 2.6, 'no lateral acceleration of 2.6 m/s^2'),
         'high_magnitude_speed': (v.mean() > 15.0, 'mean speed not above 15 m/s'),
         'low_magnitude_speed': (v.mean() < 5.0 and v.max() < 8.0, 'not a low-speed stretch'),
         'stationary_in_traffic': (np.median(v) < 0.5, 'not stationary most of the time'),
         'stopping_with_lead': (v.min() < 1.0 < v.max(), 'no stop behind the lead'),
+        'waiting_for_pedestrian_to_cross': (v.min() < 1.0, 'no stop for the walkers'),
     }
     ok, why = checks.get(scenario_type, (True, ''))
     return None if ok else why
@@ -52,8 +42,6 @@ def expert_problems(sit: Situation, rollout: Rollout, ego_rows: np.ndarray) -> l
     if why:
         problems.append(f'{sit.scenario_type}: {why}')
     frames = np.arange(rollout.pose.shape[1])[SCENARIO_FRAMES]
-    if not bool(is_comfortable(expert_states(ego_rows[frames]), 0.1)):
-        problems.append('expert outside the comfort bounds')
     pose = rollout.pose[0, frames]
     cx = pose[:, 0] + PACIFICA.rear_axle_to_center * np.cos(pose[:, 2])
     cy = pose[:, 1] + PACIFICA.rear_axle_to_center * np.sin(pose[:, 2])

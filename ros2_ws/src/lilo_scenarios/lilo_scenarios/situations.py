@@ -20,7 +20,15 @@ import shapely
 from lilo_common.geometry import Polyline
 from lilo_common.vehicle import PACIFICA
 from lilo_scenarios.network import Network
-from lilo_scenarios.paths import Path, Piece, connector_to, extend_backward, extend_forward, path_from_edges
+from lilo_scenarios.paths import (
+    Path,
+    Piece,
+    connector_to,
+    extend_backward,
+    extend_forward,
+    extend_path,
+    path_from_edges,
+)
 from lilo_scenarios.towns import TOWNS, build_town
 from lilo_scenarios.traffic import Driver, Pedestrian, StaticObject, Vehicle
 from lilo_scenarios.walkers import Walk, walk
@@ -49,6 +57,15 @@ T_ANCHOR = ANCHOR_FRAME * 0.05
 LOG_S = (NUM_FRAMES - 1) * 0.05
 
 
+#: The logged expert is a human, drawn per scenario (nuPlan's expert loses points too): a careful driver;
+#: one who speeds a little (desired speed x1.05-1.13, at most 8 % over the limit, and quicker in bends);
+#: one who cuts corners (its path smoothed with sigma 3.5-5 m instead of 2.5 m); one who brakes hard
+#: (comfortable deceleration 3-4 m/s^2, up to 5-6 with jerk 4-6 m/s^3, a shorter headway); one who
+#: follows and passes close (headway 0.9-1.3 s, standstill gap 1.8-2.4 m, 0.7-1.0 m to walkers).
+MAX_EXPERT_SPEED_FACTOR = 1.08
+EXPERT_STYLES = {'careful': 0.5, 'speeding': 0.2, 'corner_cutting': 0.1, 'hard_braking': 0.1, 'close': 0.1}
+
+
 @dataclass(slots=True, eq=False)
 class Situation:
     town: str
@@ -58,6 +75,7 @@ class Situation:
     pedestrians: list[Pedestrian] = field(default_factory=list)
     statics: list[StaticObject] = field(default_factory=list)
     light_offsets: dict[int, float] = field(default_factory=dict)
+    expert_style: str = 'careful'
 
     @property
     def ego(self) -> Vehicle:
@@ -80,7 +98,9 @@ class _Ctx:
         return float(self.rng.uniform(lo, hi))
 
     # -- drivers and vehicles -------------------------------------------------------------------------
-    def expert_driver(self, **kw) -> Driver:
+    def expert_driver(self, style: str = 'careful', **kw) -> Driver:
+        """The logged human: a careful base driver, the situation's overrides ``kw``, then its style's
+        habits (:data:`EXPERT_STYLES`)."""
         u = self.u
         base = dict(
             a_max=u(1.1, 1.5),
@@ -97,6 +117,14 @@ class _Ctx:
             ped_margin=1.4,
         )
         base.update(kw)
+        if style == 'speeding':
+            base['speed_factor'] = min(base['speed_factor'] * u(1.05, 1.13), MAX_EXPERT_SPEED_FACTOR)
+            base['lat_acc'] *= 1.15
+            base['a_max'] *= 1.2
+        elif style == 'hard_braking':
+            base.update(b=u(3.0, 4.0), brake_max=u(5.0, 6.0), jerk_max=u(4.0, 6.0), headway=base['headway'] * 0.75)
+        elif style == 'close':
+            base.update(headway=u(0.9, 1.3), s0=u(1.8, 2.4), ped_margin=u(0.7, 1.0), ped_horizon_s=2.5)
         return Driver(**base)
 
     def agent_driver(self, **kw) -> Driver:
@@ -118,14 +146,17 @@ class _Ctx:
     def ego(self, path: Path, s: float, v: float, **driver) -> Vehicle:
         if s < 0.0 or path.length - s < v * LOG_S + 40.0:
             raise Retry('the ego path is too short for the log')
+        names, weights = zip(*EXPERT_STYLES.items())
+        style = names[int(self.rng.choice(len(names), p=np.array(weights)))]
+        self.sit.expert_style = style
         ego = Vehicle(
-            smooth_path(path),
+            smooth_path(path, self.u(3.5, 5.0) if style == 'corner_cutting' else 2.5),
             max(s, 0.0),
             v,
             PACIFICA.length,
             PACIFICA.width,
             PACIFICA.height,
-            self.expert_driver(**driver),
+            self.expert_driver(style, **driver),
             expert=True,
         )
         self.sit.vehicles.insert(0, ego)
@@ -477,11 +508,12 @@ def high_lateral_acceleration(ctx: _Ctx) -> None:
     def curvature(lane):
         return np.abs(np.gradient(np.unwrap(lane.baseline.heading), lane.baseline.s))
 
-    # Lanes with a bend sharp enough for > 2.2 m/s^2 at the speed limit, leading into the town.
+    # Lanes with a bend sharp enough for 3.6 m/s^2 at the speed limit (so 3.3 at 96 % of it), leading
+    # into the town.
     lanes = ctx.lanes(
         lambda e: (
             bool(e.successors)
-            and e.speed_limit**2 * float(np.convolve(curvature(e), np.ones(9) / 9, mode='same').max()) > 2.2
+            and e.speed_limit**2 * float(np.convolve(curvature(e), np.ones(9) / 9, mode='same').max()) > 3.6
         )
     )
     if not lanes:
@@ -490,7 +522,7 @@ def high_lateral_acceleration(ctx: _Ctx) -> None:
     kappa = curvature(lane)
     s_apex = float(lane.baseline.s[int(np.argmax(np.convolve(kappa, np.ones(9) / 9, mode='same')))])
     lat = ctx.u(2.6, 3.3)
-    v = min(lane.speed_limit, math.sqrt(lat / max(kappa.max(), 1e-3))) * 0.95
+    v = min(lane.speed_limit, math.sqrt(lat / max(kappa.max(), 1e-3)))
     path, s_lane = ctx.path_around([lane.id], v * T_ANCHOR + 60.0, v * (LOG_S - T_ANCHOR) + 100.0)
     s_event = s_lane + s_apex - v * ctx.u(1.0, 3.0)
     ctx.ego(path, s_event - v * T_ANCHOR, v, lat_acc=lat, yaw_rate=0.55, speed_factor=ctx.u(0.96, 1.0), plan_decel=0.7)
@@ -713,6 +745,16 @@ def changing_lane(ctx: _Ctx) -> None:
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
 
 
+def reach_map_edge(ctx: _Ctx) -> None:
+    """Extend every moving agent's path until it reaches the map edge or outlasts the log at its top speed,
+    so that agents leave the log only at the map edge (or out of sensor range), never at a stop line."""
+    top = max(e.speed_limit for e in ctx.net.lanes())
+    for veh in ctx.sit.vehicles[1:]:
+        if not veh.parked:
+            reach = veh.s + veh.front + max(veh.v, top * max(veh.driver.speed_factor, 1.0)) * LOG_S + 30.0
+            veh.path = extend_path(ctx.net, veh.path, reach, ctx.rng)
+
+
 SITUATIONS = {name: globals()[name] for name in SCENARIO_TYPES}
 
 #: Towns each type may use (types that need a feature only some towns have are restricted to them).
@@ -729,5 +771,6 @@ def build_situation(scenario_type: str, rng: np.random.Generator, hard: bool, at
             SITUATIONS[scenario_type](ctx)
         except Retry:
             continue
+        reach_map_edge(ctx)
         return ctx.sit
     raise RuntimeError(f'could not place a {scenario_type} situation in {attempts} attempts')

@@ -1,5 +1,6 @@
-"""The logged expert of every generated scenario drives like a careful human: comfortable, within speed
-limits, inside the drivable area, keeping gaps; walkers cross in front of it where the type says so."""
+"""The logged expert of every generated scenario drives like a human (``situations.EXPERT_STYLES``): mostly
+comfortable, at most 8 % over the speed limit, inside the drivable area, keeping gaps; walkers cross in
+front of it where the type says so."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from lilo_common.geometry import to_local
 from lilo_common.nuplan_db.scenario_builder import load_scenario
 from lilo_common.state import AgentType
 from lilo_common.vehicle import PACIFICA
+from lilo_scenarios.situations import MAX_EXPERT_SPEED_FACTOR
 
 
 @pytest.fixture(scope='module')
@@ -27,9 +29,10 @@ def test_every_type_is_there(scenarios):
     assert len({s.scenario_type for s in scenarios}) == 14
 
 
-def test_expert_within_comfort_bounds(scenarios):
-    for sc in scenarios:
-        assert bool(is_comfortable(_states(sc)[sc.history_len :], 0.1)), sc.scenario_type
+def test_expert_mostly_within_comfort_bounds(scenarios):
+    """Half the experts are careful drivers; hard brakers and speeders may leave the bounds."""
+    comfortable = [bool(is_comfortable(_states(sc)[sc.history_len :], 0.1)) for sc in scenarios]
+    assert sum(comfortable) >= len(scenarios) // 2, comfortable
 
 
 def test_expert_within_speed_limits(scenarios):
@@ -46,7 +49,7 @@ def test_expert_within_speed_limits(scenarios):
                 else:
                     limits.append(edge.speed_limit_mps)
             if limits and all(limits):
-                assert speed <= max(limits) + 1e-6, (sc.scenario_type, speed, limits)
+                assert speed <= MAX_EXPERT_SPEED_FACTOR * max(limits) + 1e-6, (sc.scenario_type, speed, limits)
 
 
 def test_expert_inside_drivable_area_and_on_route(scenarios):
@@ -64,7 +67,8 @@ def test_expert_inside_drivable_area_and_on_route(scenarios):
 
 
 def test_expert_keeps_a_time_gap_to_vehicles_ahead(scenarios):
-    """Vehicles in the ego's lane corridor ahead: bumper gap / ego speed stays above nuPlan's 0.95 s."""
+    """Vehicles in the ego's lane corridor ahead: bumper gap / ego speed stays above 0.6 s (a close
+    follower's headway is 0.9-1.3 s; the careful expert's 1.6-2.0 s)."""
     for sc in scenarios:
         for k in range(sc.num_iterations):
             ego, objs = sc.ego_at(k), sc.objects_at(k)
@@ -74,7 +78,7 @@ def test_expert_keeps_a_time_gap_to_vehicles_ahead(scenarios):
             ahead = (local[:, 0] > 0) & (np.abs(local[:, 1]) < 1.5) & (objs.types == AgentType.VEHICLE)
             if ahead.any():
                 gap = (local[ahead, 0] - objs.size[ahead, 0] / 2 - PACIFICA.front_length).min()
-                assert gap / ego.speed > 0.95, (sc.scenario_type, k, gap, ego.speed)
+                assert gap / ego.speed > 0.6, (sc.scenario_type, k, gap, ego.speed)
 
 
 def test_walkers_cross_in_front_of_the_ego_and_it_yields(scenarios):
@@ -106,6 +110,6 @@ def test_scenario_types_show_their_situation(scenarios):
     stopping = speeds['stopping_with_lead']
     assert stopping.min() < 0.5 * stopping.max()
     lateral = max(abs(e.ay) for e in by_type['high_lateral_acceleration'].expert_trajectory)
-    assert lateral > 2.0
+    assert lateral >= 2.6
     long_vehicle = by_type['behind_long_vehicle'].objects_at(0)
     assert (long_vehicle.size[:, 0] > 9.0).any()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sqlite3
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ import shapely
 from lilo_common.dataset import load_split, maps_root, split_db_paths
 from lilo_common.maps.map_api import get_map_api
 from lilo_common.nuplan_db.scenario_builder import load_scenario
-from lilo_scenarios.generate import generate_split, scenario_rng
+from lilo_scenarios.generate import SPLITS, generate_split, scenario_rng
 from lilo_scenarios.log_builder import BOX_RANGE_M
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.towns import TOWNS, build_town
@@ -117,8 +118,10 @@ def test_lights_cover_the_signalized_connectors_in_sensor_range(small_dataset):
 
 def test_splits_never_share_a_scenario(small_dataset, tmp_path):
     types = ('changing_lane', 'waiting_for_pedestrian_to_cross')
-    for split in ('train', 'test14-hard'):
-        generate_split(split, tmp_path, per_type=1, seed=0, workers=1, types=types)
+    generate_split('train', tmp_path, per_type=1, seed=0, workers=1, types=types)
+    # selection is not what this test is about: keep the one candidate of each type without scoring it
+    unscored = lambda paths, maps, workers: {Path(p).stem: 0.0 for p in paths}  # noqa: E731
+    generate_split('test14-hard', tmp_path, per_type=1, seed=0, workers=1, types=types, pool_factor=1, scorer=unscored)
     starts, tokens = {}, {}
     for root, split in ((small_dataset, 'val14'), (tmp_path, 'train'), (tmp_path, 'test14-hard')):
         for ref in load_split(root, split, types=list(types)):
@@ -128,5 +131,5 @@ def test_splits_never_share_a_scenario(small_dataset, tmp_path):
     assert len(set(tokens.values())) == len(tokens) == 6
     for t in types:
         assert len({starts[(s, t)] for s in ('val14', 'train', 'test14-hard')}) == 3
-    draws = {s: scenario_rng(s, 0, 'changing_lane', 0).random(4).tolist() for s in ('val14', 'train', 'test14-hard')}
-    assert len({tuple(v) for v in draws.values()}) == 3
+    draws = {s: scenario_rng(s, 0, 'changing_lane', 0).random(4).tolist() for s in SPLITS}
+    assert len({tuple(v) for v in draws.values()}) == len(SPLITS) == 4
