@@ -23,11 +23,11 @@ from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
 from lilo_common.nuplan_db.log_data import LogData
 from lilo_common.nuplan_db.writer import write_log
-from lilo_scenarios.log_builder import build_log, ego_columns, simulate_situation
+from lilo_scenarios.log_builder import build_log, ego_columns
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.quality import expert_problems
 from lilo_scenarios.selection import POOL_FACTOR, pool_dir, select_split
-from lilo_scenarios.situations import SCENARIO_TYPES, build_situation
+from lilo_scenarios.situations import SCENARIO_TYPES, build_situation, simulate_situation
 from lilo_scenarios.towns import TOWNS, build_town
 
 #: Split name -> (seed-stream id, hard variant, default scenarios per type, selected from a scored pool).

@@ -15,22 +15,13 @@ import numpy as np
 
 from lilo_common.nuplan_db.log_data import BOX_COLUMNS, LogData, ScenarioTag, Scene, Track
 from lilo_common.nuplan_db.writer import make_tokens
-from lilo_scenarios.situations import ANCHOR_FRAME, NUM_FRAMES, Situation
-from lilo_scenarios.traffic import DT, Rollout, simulate
+from lilo_scenarios.situations import ANCHOR_FRAME, NUM_FRAMES, Situation, light_status
+from lilo_scenarios.traffic import DT, Rollout
 
 BOX_RANGE_M = 110.0
 #: Scene boundaries (first frames); the anchor (frame 110) lies in scene 2, the only valid one.
 SCENE_STARTS = (0, 20, 40, 200, 280)
 _EPOCH_US = 1_622_548_800_000_000  # 2021-06-01 12:00 UTC, like nuPlan's logging period
-
-
-def light_status(sit: Situation, num_frames: int = NUM_FRAMES) -> dict[tuple[int, int], np.ndarray]:
-    t = np.arange(num_frames) * DT
-    out = {}
-    for iid, inter in sit.net.intersections.items():
-        for slot in range(inter.plan.slots):
-            out[(iid, slot)] = inter.plan.status(slot, t, sit.light_offsets[iid])
-    return out
 
 
 def ego_columns(rollout: Rollout) -> np.ndarray:
@@ -42,10 +33,6 @@ def ego_columns(rollout: Rollout) -> np.ndarray:
     ego[:, 0], ego[:, 1], ego[:, 3] = pose[:, 0], pose[:, 1], pose[:, 2]
     ego[:, 4], ego[:, 6], ego[:, 7] = v, a, v * yaw_rate
     return ego
-
-
-def simulate_situation(sit: Situation) -> Rollout:
-    return simulate(sit.net, sit.vehicles, sit.pedestrians, sit.statics, light_status(sit), NUM_FRAMES)
 
 
 def build_log(sit: Situation, rollout: Rollout, log_name: str) -> LogData:

@@ -106,7 +106,16 @@ def path_from_edges(net: Network, edges: list[int], lane_changes: dict[int, tupl
         chunks.append(e.baseline.xy)
         s_path += e.baseline.length
         i += 1
-    return Path(Polyline(np.vstack(chunks)), pieces)
+    return Path(Polyline(join_chunks(chunks)), pieces)
+
+
+def join_chunks(chunks: list[np.ndarray]) -> np.ndarray:
+    """Concatenated baselines without the duplicated joint points (a repeated point would give its joint
+    a heading of atan2(0, 0) = 0, a curvature spike, and a vehicle crawling through it)."""
+    out = [chunks[0]]
+    for chunk in chunks[1:]:
+        out.append(chunk[1:] if np.allclose(chunk[0], out[-1][-1], atol=1e-6) else chunk)
+    return np.vstack(out)
 
 
 def extend_forward(
@@ -152,7 +161,7 @@ def extend_path(
         pieces.append(Piece(edge, s_path, s_path + baseline.length, 0.0))
         chunks.append(baseline.xy)
         s_path += baseline.length
-    return Path(Polyline(np.vstack(chunks)), pieces)
+    return Path(Polyline(join_chunks(chunks)), pieces)
 
 
 def extend_backward(net: Network, edges: list[int], length: float, rng: np.random.Generator) -> list[int]:

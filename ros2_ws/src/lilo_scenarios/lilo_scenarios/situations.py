@@ -29,8 +29,8 @@ from lilo_scenarios.paths import (
     extend_path,
     path_from_edges,
 )
-from lilo_scenarios.towns import TOWNS, build_town
-from lilo_scenarios.traffic import Driver, Pedestrian, StaticObject, Vehicle
+from lilo_scenarios.towns import SHOULDER_W, TOWNS, build_town
+from lilo_scenarios.traffic import DT, Driver, Pedestrian, Rollout, StaticObject, Vehicle, simulate
 from lilo_scenarios.walkers import Walk, walk
 
 #: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order.
@@ -75,11 +75,28 @@ class Situation:
     pedestrians: list[Pedestrian] = field(default_factory=list)
     statics: list[StaticObject] = field(default_factory=list)
     light_offsets: dict[int, float] = field(default_factory=dict)
+    #: permissive phases: (intersection, slot) -> the slot whose lights it shows (opposite arms green together)
+    shared_phase: dict[tuple[int, int], int] = field(default_factory=dict)
     expert_style: str = 'careful'
 
     @property
     def ego(self) -> Vehicle:
         return self.vehicles[0]
+
+
+def light_status(sit: Situation, num_frames: int = NUM_FRAMES) -> dict[tuple[int, int], np.ndarray]:
+    """(intersection, slot) -> (F,) light status ('green'/'yellow'/'red') of the situation's log."""
+    t = np.arange(num_frames) * DT
+    out = {}
+    for iid, inter in sit.net.intersections.items():
+        for slot in range(inter.plan.slots):
+            shown = sit.shared_phase.get((iid, slot), slot)
+            out[(iid, slot)] = inter.plan.status(shown, t, sit.light_offsets[iid])
+    return out
+
+
+def simulate_situation(sit: Situation) -> Rollout:
+    return simulate(sit.net, sit.vehicles, sit.pedestrians, sit.statics, light_status(sit), NUM_FRAMES)
 
 
 class Retry(Exception):
@@ -91,6 +108,8 @@ class _Ctx:
         self.rng, self.hard = rng, hard
         self.net = build_town(town)
         self.sit = Situation(town, scenario_type, self.net)
+        self.gap_acceptance: tuple[int, float] | None = None  # (connector, from time): see accept_gap
+        self.column: set[Vehicle] = set()  # the oncoming column (see add_oncoming)
         for iid, inter in sorted(self.net.intersections.items()):
             self.sit.light_offsets[iid] = float(rng.uniform(0.0, inter.plan.cycle_s))
 
@@ -169,8 +188,23 @@ class _Ctx:
             dims = (self.u(4.3, 5.3), self.u(1.8, 2.05), self.u(1.45, 1.95))
         driver = kw.pop('driver', None) or self.agent_driver()
         veh = Vehicle(path, s, v, *dims, driver=driver, **kw)
+        if not veh.parked:
+            self.humanize(veh)
         self.sit.vehicles.append(veh)
         return veh
+
+    def humanize(self, veh: Vehicle) -> None:
+        """Half the agents drift off the centreline (0.15-0.5 m, hard 0.2-0.7 m, over 50-150 m) and half
+        let their desired speed wander (+-3-12 % over 6-15 s), as people do."""
+        if self.rng.random() < 0.5:
+            amp = self.u(0.2, 0.7) if self.hard else self.u(0.15, 0.5)
+            veh.drift = (amp, self.u(50.0, 150.0), self.u(0.0, 2 * math.pi))
+        if self.rng.random() < 0.5:
+            veh.driver.speed_wobble = (self.u(0.03, 0.12), self.u(6.0, 15.0), self.u(0.0, 2 * math.pi))
+
+    def chance(self, normal: float, hard: float) -> bool:
+        """True with probability ``normal`` (``hard`` in the hard splits)."""
+        return bool(self.rng.random() < (hard if self.hard else normal))
 
     def lead_on(self, ego: Vehicle, path: Path, gap: float, v: float, **kw) -> Vehicle:
         """A vehicle ahead of the ego on ``path`` (the ego's own edges), ``gap`` metres bumper to bumper."""
@@ -250,7 +284,8 @@ def _edge_offset(path: Path, edge: int) -> float:
 def add_background(ctx: _Ctx, centre: np.ndarray, count: int, radius: float = 110.0) -> None:
     """Vehicles on the lanes within ``radius`` of ``centre``, spaced along their lanes, on random forward
     paths, a quarter of those on multi-lane roads changing lanes (more vehicles in the hard split), plus
-    the odd construction barrier or cone on a sidewalk."""
+    the odd construction barrier or cone on a sidewalk, and, off the ego's own lanes, sometimes a cyclist
+    (kerb side or in the lane), a double-parked car and a walker lingering at the kerb."""
     net, rng = ctx.net, ctx.rng
     count = int(round(count * (1.5 if ctx.hard else 1.0))) + 4
     add_street_furniture(ctx, centre)
@@ -283,6 +318,20 @@ def add_background(ctx: _Ctx, centre: np.ndarray, count: int, radius: float = 11
         ctx.car(path, s, ctx.u(0.5, 0.85) * lane.speed_limit)
         occupied.setdefault(lane.id, []).append(s)
         count -= 1
+    own = set(ctx.sit.ego.path.edges())
+    kerb_lanes = [e for e in lanes if e not in own and net.edges[e].right is None and net.edges[e].kind == 'lane']
+    for _ in range(int(ctx.chance(0.35, 0.5)) + int(ctx.chance(0.1, 0.25))):
+        if kerb_lanes:
+            lane = net.edges[ctx.pick(kerb_lanes)]
+            s = ctx.u(5.0, max(lane.baseline.length - 20.0, 6.0))
+            if not any(abs(s - o) < 10.0 for o in occupied.get(lane.id, [])):
+                add_cyclist(ctx, lane.id, s, kerb=ctx.rng.random() < 0.7)
+                occupied.setdefault(lane.id, []).append(s)
+    if ctx.chance(0.15, 0.3):
+        add_double_parked(ctx, centre, own)
+    if kerb_lanes and ctx.chance(0.25, 0.4):
+        lane = net.edges[ctx.pick(kerb_lanes)]
+        add_kerb_lingerer(ctx, lane.id, ctx.u(8.0, max(lane.baseline.length - 10.0, 9.0)))
 
 
 def add_street_furniture(ctx: _Ctx, centre: np.ndarray) -> None:
@@ -362,6 +411,259 @@ def lane_point(lane, s: float, lateral: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
+# the long tail: ingredients that make driving hard, added to the situations below
+
+
+def add_cyclist(ctx: _Ctx, lane_id: int, s: float, kerb: bool) -> Vehicle:
+    """A cyclist (nuPlan category ``bicycle``) riding at 3.5-6.5 m/s on ``lane_id`` from ``s``: near the kerb
+    (0.5 m from the lane's right edge) or in the lane (0.3-0.8 m right of its centre)."""
+    lane = ctx.net.edges[lane_id]
+    path = path_from_edges(ctx.net, extend_forward(ctx.net, [lane_id], 300.0, ctx.rng))
+    v = ctx.u(3.5, 6.5)
+    driver = ctx.agent_driver(a_max=ctx.u(0.6, 1.0), b=ctx.u(1.5, 2.5), headway=1.5, lat_acc=2.0)
+    lateral = -(lane.width / 2 - 0.5) if kerb else -ctx.u(0.3, 0.8)
+    dims = (ctx.u(1.7, 1.9), ctx.u(0.6, 0.7), ctx.u(1.6, 1.8))
+    bike = Vehicle(path, s, v, *dims, driver=driver, category='bicycle', lateral=lateral)
+    bike.v0_schedule = [(0.0, v)]
+    ctx.humanize(bike)
+    if bike.drift is not None:  # riders wobble less than they would need to leave the lane
+        bike.drift = (min(bike.drift[0], 0.3), *bike.drift[1:])
+    ctx.sit.vehicles.append(bike)
+    return bike
+
+
+def add_red_light_runner(ctx: _Ctx, iid: int, ego_slot: int, t_green: float) -> Vehicle | None:
+    """A car on a crossing approach that ignores its red and crosses its stop line 0.5 s before to 1.5 s
+    after the ego's green (hard: up to 2.5 s after), at 80-100 % of the limit."""
+    net = ctx.net
+    inter = net.intersections[iid]
+    options = []
+    for lane, slot in sorted(inter.approaches.items()):
+        conn = connector_to(net, lane, 'straight')
+        if slot != ego_slot and conn is not None:
+            options.append((lane, conn))
+    if not options:
+        return None
+    lane, conn = ctx.pick(options)
+    v = net.edges[lane].speed_limit * ctx.u(0.8, 1.0)
+    t_cross = t_green + (ctx.u(-0.5, 2.5) if ctx.hard else ctx.u(-0.5, 1.5))
+    edges = extend_backward(net, [lane, conn], v * t_cross + 20.0, ctx.rng)
+    path = path_from_edges(net, extend_forward(net, edges, 600.0, ctx.rng))
+    s_stop = _edge_offset(path, conn)
+    s0 = s_stop - v * t_cross
+    if s0 < 2.0:
+        return None
+    driver = ctx.agent_driver(ignores_lights=True, speed_factor=1.0, a_max=ctx.u(1.5, 2.5))
+    return ctx.car(path, s0, v, driver=driver)
+
+
+def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -> None:
+    """An unprotected left turn: the opposite approach shares the ego's green (a permissive phase) and a
+    column of oncoming cars (0-2 queued at the line of each lane, then, on one lane or sometimes two, more
+    arriving 2-6 s apart, with one gap of 6-9 s) drives straight through it."""
+    net = ctx.net
+    inter = net.intersections[iid]
+    h_ego = float(net.edges[lane_id].baseline.heading[-1])
+    flowing = None  # the one oncoming lane with a moving column (the others have their queue only)
+    for lane, opp_slot in sorted(inter.approaches.items()):
+        h = float(net.edges[lane].baseline.heading[-1])
+        conn = connector_to(net, lane, 'straight')
+        if opp_slot == slot or conn is None or abs(math.remainder(h - h_ego - math.pi, 2 * math.pi)) > 0.5:
+            continue
+        ctx.sit.shared_phase[(iid, opp_slot)] = slot
+        length = net.edges[lane].baseline.length
+        path = path_from_edges(net, extend_forward(net, [lane, conn], length + 500.0, ctx.rng))
+        v = net.edges[lane].speed_limit * ctx.u(0.7, 0.9)
+        pos = length - 1.5 - ctx.u(0.0, 3.0)
+        for _ in range(int(ctx.rng.integers(0, 3))):  # queued at the red before the green
+            car = ctx.car(path, 0.0, 0.0)
+            ctx.column.add(car)
+            car.s = pos - car.length / 2
+            pos -= car.length + ctx.u(2.0, 3.0)
+        if flowing is not None and ctx.rng.random() < 0.7:
+            continue
+        flowing = lane
+        # then a moving column, spaced in time at the line, with one gap of 6-9 s a human would take
+        t = t_green + ctx.u(1.0, 3.0)
+        green = net.intersections[iid].plan.green_s
+        gap_from = t_green + ctx.u(3.0, max(green - 7.0, 3.5))
+        gap = (gap_from, gap_from + ctx.u(6.0, 9.0))
+        while pos > 10.0:
+            s0 = length - v * t
+            if s0 < pos - 8.0 and s0 > 5.0 and not gap[0] < t < gap[1]:
+                ctx.column.add(ctx.car(path, s0, v))
+                pos = s0 - 6.0
+            t += ctx.u(2.0, 6.0)
+            if length - v * t < 5.0:
+                break
+
+
+def accept_gap(ctx: _Ctx) -> None:
+    """The expert of an unprotected turn waits at the line until the conflict area of its connector stays
+    clear of other vehicles long enough for it to pull through from a standstill (its gap acceptance).
+    The other vehicles' motion does not depend on a waiting ego, so a rollout with the ego held at the
+    line shows when the gaps come, and one with the ego released shows how long it needs at each point
+    of its turn. Background cars that fill the oncoming column's gap are left out of the situation (and
+    the rollout redone, as their followers then move up)."""
+    conn, t_from = ctx.gap_acceptance
+    ego, net = ctx.sit.ego, ctx.net
+    s_line = _edge_offset(ego.path, conn)
+    line = net.edges[conn].baseline
+    pts = line.interpolate(np.arange(0.0, line.length, 2.0))[:, :2]
+    reach = 2.0 + PACIFICA.length / 2
+    t_go = t_from + ctx.u(0.6, 1.2)
+    hold = (0.0, LOG_S + 1.0, s_line - 0.5)
+    for _ in range(4):
+        ego.virtual_stops.append(hold)
+        rollout = simulate_situation(ctx.sit)
+        ego.virtual_stops.remove(hold)
+        # released once it has (almost) stopped at the line, not before the green and its reaction time
+        slow = np.flatnonzero(rollout.speed[0, int(t_go / DT) :] < 0.5)
+        k_ref = int(t_go / DT) + (int(slow[0]) if len(slow) else 0)
+        # the ego released from the line at k_ref: frames (relative to k_ref) it spends near each point,
+        # with 0.5 s of margin either side
+        ego.virtual_stops.append((0.0, k_ref * DT, s_line - 0.5))
+        released = simulate_situation(ctx.sit)
+        ego.virtual_stops.pop()
+        pose = released.pose[0]
+        centre = pose[:, :2] + PACIFICA.rear_axle_to_center * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], -1)
+        windows = []
+        for j, p in enumerate(pts):
+            near = np.flatnonzero(np.linalg.norm(centre[k_ref:] - p, axis=1) < reach)
+            if len(near):
+                windows.append((j, max(int(near[0]) - 10, 0), int(near[-1]) + 11))
+        if not windows:
+            raise Retry('the ego does not get through its turn')
+        # the turn starts while the ego's light is green and at least 4 s before the log ends
+        conn_edge = net.edges[conn]
+        green = light_status(ctx.sit)[(conn_edge.intersection, conn_edge.signal_slot)] == 'green'
+        not_green = np.flatnonzero(~green[k_ref:])
+        last = min(NUM_FRAMES - int(4.0 / DT), k_ref + (int(not_green[0]) if len(not_green) else NUM_FRAMES))
+        per_vehicle = {}  # vehicle -> near[j, k]: within reach of connector point j at frame k
+        for i, veh in enumerate(ctx.sit.vehicles[1:], start=1):
+            if conn not in veh.path.edges():
+                near = np.linalg.norm(rollout.pose[i, None, :, :2] - pts[:, None], axis=-1) < 2.0 + veh.length / 2
+                if near.any():
+                    per_vehicle[veh] = near
+
+        k = _first_gap(list(per_vehicle.values()), windows, k_ref, last)
+        k_column = _first_gap([o for v, o in per_vehicle.items() if v in ctx.column], windows, k_ref, last)
+        if k < last and k <= k_column + int(1.0 / DT):
+            ego.virtual_stops.append((0.0, k * DT, s_line - 0.5))
+            return
+        if k_column >= last:
+            break
+        gone = {v for v, occ in per_vehicle.items() if _blocked(occ, windows, k_column)}
+        ctx.sit.vehicles = [v for v in ctx.sit.vehicles if v not in gone]
+    raise Retry('no gap in the oncoming traffic for the unprotected turn')
+
+
+def _blocked(occupied: np.ndarray, windows, k: int) -> bool:
+    """Whether an ego released at frame ``k`` meets ``occupied[j, frame]`` within its window at any point."""
+    return any(occupied[j, k + lo : k + hi].any() for j, lo, hi in windows)
+
+
+def _first_gap(occupancies: list[np.ndarray], windows, k_from: int, k_last: int) -> int:
+    """The first release frame from ``k_from`` (up to ``k_last``) that none of ``occupancies`` blocks."""
+    if not occupancies:
+        return k_from
+    occupied = np.logical_or.reduce(occupancies)
+    k = k_from
+    while k < k_last and _blocked(occupied, windows, k):
+        k += 1
+    return k
+
+
+def _kerb_offset(lane) -> float:
+    """Lateral offset (negative: right) of the kerb from a rightmost lane's baseline."""
+    return -(lane.width / 2 + SHOULDER_W)
+
+
+def add_jaywalker(ctx: _Ctx, ego: Vehicle, t_arrive: float, occluder: bool = True) -> Pedestrian | None:
+    """A walker who steps into the road away from any crosswalk, from behind a van or bus parked on the kerb
+    (``occluder``), and crosses the ego's roadblock; it reaches the ego's lane 1.8-3.5 s (hard: 1.2-2.5 s)
+    before the ego would get there at its current speed."""
+    net = ctx.net
+    s_x = ego.s + ego.front + ego.v * t_arrive
+    lane_id = ego.path.piece_at(s_x).edge
+    lane = net.edges[lane_id]
+    if lane.kind != 'lane':
+        return None
+    rb = net.roadblocks[lane.roadblock]
+    right = net.edges[rb.lanes[-1]]
+    xy = ego.path.line.interpolate(s_x)[None, :2]
+    s_r = float(right.baseline.project(xy)[0][0])
+    if s_r < 15.0 or s_r > right.baseline.length - 10.0:
+        return None
+    kerb = _kerb_offset(right)
+    if occluder:
+        long = ctx.rng.random() < 0.35
+        car = ctx.car(path_from_edges(net, [right.id]), 0.0, 0.0, long=long, parked=True, lateral=kerb + 0.3)
+        car.s = s_r - 1.0 - car.length / 2
+    # from the sidewalk, just ahead of the occluder, across every lane of the roadblock
+    width = sum(net.edges[e].width for e in rb.lanes)
+    a = lane_point(right, s_r, kerb - 1.0)
+    b = lane_point(right, s_r + ctx.u(-2.0, 2.0), right.width / 2 + width + 1.0)
+    speed = ctx.u(1.2, 2.0)  # a brisk step, some run
+    to_lane = abs(float(right.baseline.project(a[None])[1][0]) - float(lane.baseline.project(xy)[1][0]))
+    to_lane = max(to_lane - lane.width / 2 - 0.3, 0.0)
+    lead = ctx.u(1.2, 2.5) if ctx.hard else ctx.u(1.8, 3.5)
+    start = t_arrive - lead - to_lane / speed - speed / 0.8 / 2
+    if start < 0.5:
+        return None
+    ped = walk(Walk(np.stack([a, b]), speed=speed, start_time=start, accel=0.8), NUM_FRAMES)
+    ctx.sit.pedestrians.append(ped)
+    return ped
+
+
+def add_kerb_lingerer(ctx: _Ctx, lane_id: int, s: float) -> Pedestrian:
+    """A walker who comes to the kerb of a rightmost lane at ``s`` and lingers there 4-12 s (looking, on the
+    phone) before walking on along the sidewalk."""
+    lane = ctx.net.edges[lane_id]
+    kerb = _kerb_offset(lane)
+    a = lane_point(lane, s - ctx.u(3.0, 6.0), kerb - 2.0)
+    b = lane_point(lane, s, kerb - 0.45)
+    c = lane_point(lane, s + ctx.u(3.0, 8.0), kerb - 1.5)
+    line_ab = float(np.linalg.norm(b - a))
+    spec = Walk(np.stack([a, b, c]), speed=ctx.u(0.9, 1.4), start_time=ctx.u(0.0, 3.0))
+    spec.pauses = [(line_ab, ctx.u(4.0, 12.0))]
+    ped = walk(spec, NUM_FRAMES)
+    ctx.sit.pedestrians.append(ped)
+    return ped
+
+
+def stop_and_go(ctx: _Ctx, veh: Vehicle, v: float, t_from: float) -> None:
+    """A stop-and-go wave through ``veh``: 2-3 stops of 1-3 s, 4-7 s apart, from ``t_from`` on (each braking
+    at 2.5-4 m/s^2 from about ``v``)."""
+    t = t_from
+    for _ in range(int(ctx.rng.integers(2, 4))):
+        decel = ctx.u(2.5, 4.0)
+        s_stop = veh.s + v * t * 0.8 + v * v / (2 * decel)
+        veh.virtual_stops.append((t, t + ctx.u(1.0, 3.0) + v / decel, s_stop))
+        t += ctx.u(4.0, 7.0) + v / decel
+    veh.driver.b = max(veh.driver.b, 3.0)
+
+
+def add_double_parked(ctx: _Ctx, centre: np.ndarray, avoid: set[int]) -> None:
+    """A car standing double-parked in a lane near ``centre`` (not one of ``avoid``), cones behind it."""
+    lanes = ctx.lanes(
+        lambda e: (
+            e.id not in avoid
+            and e.baseline.length > 60.0
+            and shapely.distance(e.polygon, shapely.Point(centre)) < 60.0
+            and e.right is None
+        )
+    )
+    if not lanes:
+        return
+    lane = ctx.net.edges[ctx.pick(lanes)]
+    s = ctx.u(20.0, lane.baseline.length - 20.0)
+    car = ctx.car(path_from_edges(ctx.net, [lane.id]), s, 0.0, parked=True, lateral=ctx.u(-0.9, -0.3))
+    xy = lane_point(lane, s - car.length / 2 - 3.0, -0.6)
+    add_cones(ctx, xy, float(lane.baseline.interpolate(s)[2]) + math.pi, 2, 1.5)
+
+
+# ---------------------------------------------------------------------------------------------------------
 # the situations
 
 
@@ -379,7 +681,8 @@ def _intersection_start(ctx: _Ctx, turn: str) -> None:
     path, s_lane = ctx.path_around([lane, conn], 80.0, 260.0)
     s_stop = s_lane + net.edges[lane].baseline.length
     waiting = ctx.rng.random() < 0.7
-    queue = int(ctx.rng.integers(0, 2)) if waiting else 0
+    permissive = turn == 'left' and ctx.chance(0.5, 0.7)
+    queue = int(ctx.rng.integers(0, 2)) if waiting and not permissive else 0
     # Waiting: the green comes so that the ego pulls into the intersection around the anchor.
     t_green = T_ANCHOR - ctx.u(1.5, 3.0) - 1.5 * queue if waiting else ctx.u(0.5, 3.0)
     ctx.green_at(iid, slot, t_green)
@@ -394,6 +697,11 @@ def _intersection_start(ctx: _Ctx, turn: str) -> None:
         ctx.ego(path, pos - 3.5 - PACIFICA.front_length - ctx.u(0.0, 12.0), ctx.u(0.0, 2.5), **brisk)
     else:
         ctx.ego(path, s_stop - v0 * ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 0.5), v0, **brisk)
+    if permissive:
+        add_oncoming(ctx, iid, lane, slot, t_green)
+        ctx.gap_acceptance = (conn, t_green)
+    if turn != 'right' and ctx.chance(0.2, 0.4):
+        add_red_light_runner(ctx, iid, slot, t_green)
     if turn in ('left', 'right') and ctx.rng.random() < (0.6 if ctx.hard else 0.35):
         for _s_cw, cw in crosswalks_on(ctx, path, s_stop + 8.0, s_stop + 45.0)[:1]:
             crossing_walk(
@@ -436,12 +744,13 @@ def stopping_with_lead(ctx: _Ctx) -> None:
     gap = (ctx.u(10.0, 16.0) if ctx.hard else ctx.u(16.0, 28.0)) + v * 0.6
     lead = ctx.lead_on(ego, path, gap, v)
     lead.v0_schedule = [(0.0, v)]
-    decel = ctx.u(3.0, 4.5) if ctx.hard else ctx.u(1.5, 3.0)
+    decel = ctx.u(3.5, 6.0) if ctx.hard else ctx.u(1.5, 3.5)
     t_brake = T_ANCHOR - ctx.u(0.0, 1.5)
     s_brake = lead.s + v * t_brake
     stop_s = s_brake + v * v / (2 * decel) + 2.0
     lead.virtual_stops.append((t_brake, t_brake + ctx.u(7.0, 11.0), stop_s))
     lead.driver.b = max(lead.driver.b, decel)
+    lead.driver.brake_max = max(lead.driver.brake_max, decel + 0.5)
     add_background(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(0, 4)))
 
@@ -450,11 +759,21 @@ def following_lane_with_lead(ctx: _Ctx) -> None:
     v = ctx.u(7.0, 13.0)
     path, s_anchor, lane = _free_lane_start(ctx, v, pred=lambda e: e.speed_limit > 10.0)
     ego = ctx.ego(path, s_anchor - v * T_ANCHOR, v)
-    lead = ctx.lead_on(ego, path, ctx.u(1.0, 1.6) * v + 6.0, v * ctx.u(0.95, 1.05))
-    sched = []
-    for _ in range(int(ctx.rng.integers(1, 4))):
-        sched.append((ctx.u(0.0, LOG_S), ctx.u(0.6, 1.0) * ctx.net.edges[lane].speed_limit))
-    lead.v0_schedule = sorted(sched)
+    gap = ctx.u(1.0, 1.6) * v + 6.0
+    if ctx.chance(0.15, 0.25):  # the lead is a cyclist riding in the lane
+        bike = add_cyclist(ctx, lane, 0.0, kerb=False)
+        bike.path = path
+        bike.s = _path_s(path, ego.path, ego.s) + ego.front + gap * 0.6 + bike.length / 2
+    else:
+        lead = ctx.lead_on(ego, path, gap, v * ctx.u(0.95, 1.05))
+        sched = []
+        for _ in range(int(ctx.rng.integers(1, 4))):
+            sched.append((ctx.u(0.0, LOG_S), ctx.u(0.6, 1.0) * ctx.net.edges[lane].speed_limit))
+        lead.v0_schedule = sorted(sched)
+        if ctx.chance(0.25, 0.45):
+            stop_and_go(ctx, lead, v, ctx.u(T_ANCHOR - 2.0, T_ANCHOR + 1.0))
+    if ctx.chance(0.15, 0.3):
+        add_jaywalker(ctx, ego, ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 4.0))
     centre = path.line.interpolate(s_anchor)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
@@ -497,6 +816,10 @@ def low_magnitude_speed(ctx: _Ctx) -> None:
     lead.v0_schedule = [(0.0, slow)]
     if ctx.rng.random() < 0.5:
         lead.virtual_stops.append((ctx.u(3.0, 8.0), ctx.u(9.0, 13.0), lead.s + ctx.u(8.0, 20.0)))
+    rightmost = ctx.net.edges[ctx.net.roadblocks[ctx.net.edges[lane].roadblock].lanes[-1]]
+    if ctx.chance(0.3, 0.5):
+        s_lane = float(rightmost.baseline.project(path.line.interpolate(ego.s)[None, :2])[0][0])
+        add_kerb_lingerer(ctx, rightmost.id, min(s_lane + ctx.u(5.0, 25.0), rightmost.baseline.length - 5.0))
     centre = path.line.interpolate(s_anchor)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(1, 5)))
@@ -562,7 +885,8 @@ def traversing_pickup_dropoff(ctx: _Ctx) -> None:
     lane_path = path_from_edges(net, [lane.id])
     s = bay.s_start + ctx.u(1.0, 4.0)
     while s < bay.s_end - 5.0:
-        car = ctx.car(lane_path, s, 0.0, parked=True, lateral=bay.offset + ctx.u(-0.2, 0.3))
+        bus = ctx.rng.random() < (0.3 if ctx.hard else 0.15) and s + 16.0 < bay.s_end
+        car = ctx.car(lane_path, s, 0.0, long=bus, parked=True, lateral=bay.offset + ctx.u(-0.2, 0.3))
         car.s = s + car.length / 2
         s += car.length + ctx.u(1.5, 6.0)
         if ctx.rng.random() < 0.25:
@@ -578,6 +902,10 @@ def traversing_pickup_dropoff(ctx: _Ctx) -> None:
         b = lane_point(lane, s_p + ctx.u(-3.0, 3.0), bay.offset - 3.2)
         pts = np.stack([a, b]) if ctx.rng.random() < 0.5 else np.stack([b, a])
         ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.8, 1.3), start_time=ctx.u(0.0, 8.0)), NUM_FRAMES))
+    if ctx.chance(0.35, 0.6):  # one steps out between the parked cars and crosses the road
+        add_jaywalker(ctx, ctx.sit.ego, ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 4.0), occluder=False)
+    if ctx.chance(0.25, 0.4):
+        add_kerb_lingerer(ctx, lane.id, ctx.u(bay.s_start, bay.s_end))
     if multi and not double:
         other = net.edges[rb.lanes[0]]
         ctx.car(
@@ -616,6 +944,10 @@ def waiting_for_pedestrian_to_cross(ctx: _Ctx) -> None:
             pauses.append((to_lane * ctx.u(0.4, 0.8), ctx.u(0.5, 1.5)))  # and on the way
         t_start = t_arrive - lead - to_lane / speed - sum(p for _, p in pauses) + k * ctx.u(0.5, 2.5)
         crossing_walk(ctx, cw, max(t_start, 0.0), speed, reverse, ctx.u(-1.2, 1.2), pauses)
+    if ctx.chance(0.3, 0.5):  # and one who waits at the kerb beside it without crossing
+        rightmost = net.edges[rb.lanes[-1]]
+        s_r = float(rightmost.baseline.project(ego_xy[None])[0][0])
+        add_kerb_lingerer(ctx, rightmost.id, s_r - ctx.u(3.0, 6.0))
     add_background(ctx, ego_xy, int(ctx.rng.integers(3, 8)))
     add_sidewalk_walkers(ctx, ego_xy, int(ctx.rng.integers(1, 4)))
 
@@ -671,8 +1003,13 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
     density = ctx.u(1.3, 1.8) if ctx.hard else ctx.u(0.9, 1.3)
     # Same lane: a lead; other lanes of the group: a packed column around the ego, from which one car
     # may cut in ahead of the ego around the anchor.
-    ctx.lead_on(ego, path, v * ctx.u(1.0, 1.5) + 4.0, v)
+    lead = ctx.lead_on(ego, path, v * ctx.u(1.0, 1.5) + 4.0, v)
+    if ctx.chance(0.2, 0.35):
+        stop_and_go(ctx, lead, v, ctx.u(T_ANCHOR - 2.0, T_ANCHOR + 2.0))
     cut_in = ctx.rng.random() < (0.7 if ctx.hard else 0.4)
+    # how far ahead of the ego it cuts in: closer than 10 m in 60 % of hard and 25 % of normal cut-ins
+    close = ctx.chance(0.25, 0.6)
+    window = (4.0, 10.0) if close else (10.0, 35.0)
     for other in rb.lanes:
         if other == lane_id:
             continue
@@ -680,9 +1017,9 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
         pos = s_ego_lane + ctx.u(-20.0, 0.0)
         for _ in range(int(4 * density)):
             ahead = pos - s_ego_lane
-            if cut_in and other in (lane.left, lane.right) and 10.0 < ahead < 35.0:
+            if cut_in and other in (lane.left, lane.right) and window[0] < ahead < window[1]:
                 cut_in = False
-                length = ctx.u(30.0, 45.0)
+                length = ctx.u(20.0, 32.0) if close else ctx.u(30.0, 45.0)
                 start = pos + v * ctx.u(T_ANCHOR - 2.0, T_ANCHOR)
                 if start + length + 5.0 < net.edges[other].baseline.length:
                     edges = extend_forward(net, [other, lane_id], 400.0, ctx.rng)
@@ -769,8 +1106,10 @@ def build_situation(scenario_type: str, rng: np.random.Generator, hard: bool, at
         ctx = _Ctx(scenario_type, rng, hard, town)
         try:
             SITUATIONS[scenario_type](ctx)
+            reach_map_edge(ctx)
+            if ctx.gap_acceptance is not None:
+                accept_gap(ctx)
         except Retry:
             continue
-        reach_map_edge(ctx)
         return ctx.sit
     raise RuntimeError(f'could not place a {scenario_type} situation in {attempts} attempts')

@@ -6,10 +6,13 @@ shared lane-graph edge, a red or yellow light it can still stop for, a pedestria
 its corridor, or a parked vehicle or object in its corridor. Pedestrians are scripted beforehand (they do
 not react to vehicles), so their whole future is known and each vehicle can look ahead at them.
 
-The ego (``Vehicle.expert``) is the careful human of the log: IDM with a longer headway, a target speed
-that anticipates curves and speed-limit changes (so lateral acceleration, yaw rate and yaw acceleration
-stay small), acceleration and jerk limits well inside nuPlan's comfort bounds, and a longer look-ahead at
-pedestrians. Its reference point is the rear axle, the agents' is the box centre.
+Agents drive like people: a desired speed that wanders (``Driver.speed_wobble``), a lateral drift off the
+centreline (``Vehicle.drift``), and the odd red-light runner (``Driver.ignores_lights``).
+
+The ego (``Vehicle.expert``) is the human of the log: IDM with a longer headway, a target speed that
+anticipates curves and speed-limit changes (so lateral acceleration, yaw rate and yaw acceleration stay
+small), acceleration and jerk limits (its style may loosen them), and a longer look-ahead at pedestrians.
+Its reference point is the rear axle, the agents' is the box centre.
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ class Driver:
     plan_decel: float = 1.5  # how early speed drops ahead of curves / lower limits
     ped_horizon_s: float = 1.5  # how far ahead in time the driver looks at pedestrians
     ped_margin: float = 0.8  # lateral clearance kept to pedestrians (m)
+    ignores_lights: bool = False  # a red-light runner
+    #: human speed variation: desired speed x (1 + amplitude * sin(2 pi t / period + phase))
+    speed_wobble: tuple[float, float, float] | None = None
 
 
 @dataclass(slots=True, eq=False)
@@ -56,7 +62,9 @@ class Vehicle:
     category: str = 'vehicle'
     expert: bool = False
     parked: bool = False
-    lateral: float = 0.0  # parked vehicles: offset from the path (left positive)
+    lateral: float = 0.0  # offset from the path (left positive): parked cars, cyclists at the kerb
+    #: drift off the centreline: lateral offset amplitude * sin(2 pi s / wavelength + phase), metres
+    drift: tuple[float, float, float] | None = None
     virtual_stops: list[tuple[float, float, float]] = field(default_factory=list)  # (t0, t1, path s)
     v0_schedule: list[tuple[float, float]] = field(default_factory=list)  # (t, desired speed)
 
@@ -161,6 +169,9 @@ def simulate(
             for t_sched, v_sched in veh.v0_schedule:
                 if t >= t_sched:
                     v0 = min(v_cap, v_sched)
+            if d.speed_wobble is not None:
+                amp, period, phase = d.speed_wobble
+                v0 *= 1.0 + amp * np.sin(2.0 * np.pi * t / period + phase)
             new_acc[i] = _idm(vel[i], max(v0, 0.1), gap, v_lead, d)
         for i, veh in enumerate(vehicles):
             if veh.parked:
@@ -178,10 +189,14 @@ def simulate(
     pose = np.zeros((n, num_frames, 3))
     for i, veh in enumerate(vehicles):
         pose[i] = veh.path.line.interpolate(out_s[i])
-        if veh.lateral:
+        lateral = np.full(num_frames, veh.lateral)
+        if veh.drift is not None:
+            amp, wavelength, phase = veh.drift
+            lateral += amp * np.sin(2.0 * np.pi * out_s[i] / wavelength + phase)
+        if lateral.any():
             h = pose[i, :, 2]
-            pose[i, :, 0] -= veh.lateral * np.sin(h)
-            pose[i, :, 1] += veh.lateral * np.cos(h)
+            pose[i, :, 0] -= lateral * np.sin(h)
+            pose[i, :, 1] += lateral * np.cos(h)
     return Rollout(pose, out_v, out_a, out_s)
 
 
@@ -280,7 +295,7 @@ def _stops(veh: Vehicle, s_i: float, v_i: float, t: float, k: int, lights, light
     front = s_i + veh.front
     d = veh.driver
     for s_stop, inter, slot in lights:
-        if s_stop < front - 0.5 or s_stop > front + 150.0:
+        if d.ignores_lights or s_stop < front - 0.5 or s_stop > front + 150.0:
             continue
         status = light_status[(inter, slot)][k]
         if status == 'red' or (status == 'yellow' and s_stop - front > v_i**2 / (2 * 3.0) + 1.0):

@@ -6,9 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from lilo_scenarios.generate import scenario_rng
-from lilo_scenarios.log_builder import simulate_situation
 from lilo_scenarios.paths import extend_path, path_from_edges
-from lilo_scenarios.situations import SCENARIO_TYPES, build_situation
+from lilo_scenarios.situations import SCENARIO_TYPES, build_situation, simulate_situation
 from lilo_scenarios.towns import build_town
 
 

@@ -1,0 +1,63 @@
+"""The long-tail ingredients show up and behave: unprotected left turns where the expert waits for its gap,
+red-light runners that cross on red, cyclists, jaywalkers off the crosswalks, drifting agents."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from lilo_scenarios.generate import scenario_rng
+from lilo_scenarios.log_builder import ego_columns
+from lilo_scenarios.quality import expert_problems
+from lilo_scenarios.situations import build_situation, light_status, simulate_situation
+from lilo_scenarios.traffic import _lights_on_path
+
+
+def _situations(scenario_type: str, count: int, hard: bool = True):
+    split = 'test14-hard' if hard else 'val14'
+    return [build_situation(scenario_type, scenario_rng(split, 7, scenario_type, k), hard) for k in range(count)]
+
+
+def test_unprotected_left_turn_expert_waits_for_a_gap_in_oncoming_traffic():
+    permissive = [s for s in _situations('starting_left_turn', 4) if s.shared_phase]
+    assert permissive
+    sit = permissive[0]
+    (iid, opposite), shown = next(iter(sit.shared_phase.items()))
+    status = light_status(sit)
+    assert (status[(iid, opposite)] == status[(iid, shown)]).all()  # both arms green together
+    rollout = simulate_situation(sit)
+    t_go = sit.ego.virtual_stops[-1][1]
+    assert (rollout.speed[0, int(t_go / 0.05) - 20 : int(t_go / 0.05)] < 0.5).all()  # it waited at the line
+    assert rollout.speed[0, -1] > 1.0 and not expert_problems(sit, rollout, ego_columns(rollout))
+
+
+def test_red_light_runner_crosses_its_stop_line_on_red():
+    for sit in _situations('starting_straight_traffic_light_intersection_traversal', 10):
+        runners = [i for i, v in enumerate(sit.vehicles) if v.driver.ignores_lights]
+        if runners:
+            break
+    assert runners
+    rollout = simulate_situation(sit)
+    status = light_status(sit)
+    i = runners[0]
+    veh = sit.vehicles[i]
+    s_stop, inter, slot = _lights_on_path(sit.net, veh.path)[0]
+    k = int(np.argmax(rollout.s[i] + veh.front >= s_stop))
+    assert k > 0 and status[(inter, slot)][k] == 'red'
+
+
+def test_cyclists_jaywalkers_and_drifting_agents():
+    sits = _situations('following_lane_with_lead', 6) + _situations('traversing_pickup_dropoff', 4)
+    bikes = [v for s in sits for v in s.vehicles if v.category == 'bicycle']
+    assert bikes and all(v.lateral < 0 and v.length < 2.0 for v in bikes)
+    assert any(v.drift is not None for s in sits for v in s.vehicles[1:])
+    # some walker crosses a lane away from every crosswalk
+    off_crosswalk = 0
+    for s in sits:
+        crosswalks = shapely.union_all([c.polygon for c in s.net.crosswalks.values()])
+        lanes = shapely.union_all([e.polygon for e in s.net.lanes()])
+        for ped in s.pedestrians:
+            pts = shapely.points(ped.xy[::20])
+            on_lane = shapely.intersects(lanes, pts) & ~shapely.intersects(crosswalks, pts)
+            off_crosswalk += bool(on_lane.sum() > 3)
+    assert off_crosswalk
