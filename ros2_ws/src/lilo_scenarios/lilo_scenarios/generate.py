@@ -27,8 +27,9 @@ from lilo_scenarios.log_builder import build_log, ego_columns
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.quality import expert_problems
 from lilo_scenarios.selection import POOL_FACTOR, pool_dir, select_split
-from lilo_scenarios.situations import SCENARIO_TYPES, build_situation, simulate_situation
+from lilo_scenarios.situations import SCENARIO_TYPES, Situation, build_situation, simulate_situation
 from lilo_scenarios.towns import TOWNS, build_town
+from lilo_scenarios.traffic import Rollout
 
 #: Split name -> (seed-stream id, hard variant, default scenarios per type, selected from a scored pool).
 #: ``learn14-hard`` is the hard pool the memory may learn from; ``test14-hard`` is for scoring only.
@@ -70,7 +71,7 @@ def scenario_rng(split: str, seed: int, scenario_type: str, index: int) -> np.ra
 MAX_DRAWS = 30
 
 
-def build_scenario_log(job: Job) -> LogData:
+def accepted_draw(job: Job) -> tuple[Situation, Rollout]:
     """Draw situations from the job's stream until the expert passes :func:`expert_problems`."""
     rng = scenario_rng(job.split, job.seed, job.scenario_type, job.index)
     problems: list[str] = []
@@ -79,8 +80,12 @@ def build_scenario_log(job: Job) -> LogData:
         rollout = simulate_situation(situation)
         problems = expert_problems(situation, rollout, ego_columns(rollout))
         if not problems:
-            return build_log(situation, rollout, job.log_name)
+            return situation, rollout
     raise RuntimeError(f'{job.log_name}: no acceptable draw in {MAX_DRAWS} ({problems[0]})')
+
+
+def build_scenario_log(job: Job) -> LogData:
+    return build_log(*accepted_draw(job), job.log_name)
 
 
 def run_job(job: Job) -> tuple[str, str]:

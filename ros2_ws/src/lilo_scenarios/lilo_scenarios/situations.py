@@ -58,11 +58,12 @@ LOG_S = (NUM_FRAMES - 1) * 0.05
 
 
 #: The logged expert is a human, drawn per scenario (nuPlan's expert loses points too): a careful driver;
-#: one who speeds a little (desired speed x1.05-1.13, at most 8 % over the limit, and quicker in bends);
-#: one who cuts corners (its path smoothed with sigma 3.5-5 m instead of 2.5 m); one who brakes hard
-#: (comfortable deceleration 3-4 m/s^2, up to 5-6 with jerk 4-6 m/s^3, a shorter headway); one who
-#: follows and passes close (headway 0.9-1.3 s, standstill gap 1.8-2.4 m, 0.7-1.0 m to walkers).
-MAX_EXPERT_SPEED_FACTOR = 1.08
+#: one who speeds a little (desired speed x1.08-1.22, at most 12 % over the limit, and quicker in bends);
+#: one who cuts corners (its path smoothed with sigma 3.5-5 m instead of 2.5 m); one who brakes hard and
+#: late (comfortable deceleration 3.5-4.5 m/s^2, up to 5.5-6.5 with jerk 5-8 m/s^3, slowing for curves
+#: and lower limits at 1.5-2.2 m/s^2, a shorter headway); one who follows and passes close (headway
+#: 0.8-1.2 s, standstill gap 1.8-2.4 m, 0.7-1.0 m to walkers).
+MAX_EXPERT_SPEED_FACTOR = 1.12
 EXPERT_STYLES = {'careful': 0.5, 'speeding': 0.2, 'corner_cutting': 0.1, 'hard_braking': 0.1, 'close': 0.1}
 
 
@@ -78,6 +79,8 @@ class Situation:
     #: permissive phases: (intersection, slot) -> the slot whose lights it shows (opposite arms green together)
     shared_phase: dict[tuple[int, int], int] = field(default_factory=dict)
     expert_style: str = 'careful'
+    #: the long-tail ingredients this situation holds (names of the functions that added them)
+    long_tail: list[str] = field(default_factory=list)
 
     @property
     def ego(self) -> Vehicle:
@@ -137,13 +140,19 @@ class _Ctx:
         )
         base.update(kw)
         if style == 'speeding':
-            base['speed_factor'] = min(base['speed_factor'] * u(1.05, 1.13), MAX_EXPERT_SPEED_FACTOR)
+            base['speed_factor'] = min(base['speed_factor'] * u(1.08, 1.22), MAX_EXPERT_SPEED_FACTOR)
             base['lat_acc'] *= 1.15
             base['a_max'] *= 1.2
         elif style == 'hard_braking':
-            base.update(b=u(3.0, 4.0), brake_max=u(5.0, 6.0), jerk_max=u(4.0, 6.0), headway=base['headway'] * 0.75)
+            base.update(
+                b=u(3.5, 4.5),
+                brake_max=u(5.5, 6.5),
+                jerk_max=u(5.0, 8.0),
+                plan_decel=u(1.5, 2.2),
+                headway=base['headway'] * 0.75,
+            )
         elif style == 'close':
-            base.update(headway=u(0.9, 1.3), s0=u(1.8, 2.4), ped_margin=u(0.7, 1.0), ped_horizon_s=2.5)
+            base.update(headway=u(0.8, 1.2), s0=u(1.8, 2.4), ped_margin=u(0.7, 1.0), ped_horizon_s=2.5)
         return Driver(**base)
 
     def agent_driver(self, **kw) -> Driver:
@@ -425,6 +434,7 @@ def add_cyclist(ctx: _Ctx, lane_id: int, s: float, kerb: bool) -> Vehicle:
     dims = (ctx.u(1.7, 1.9), ctx.u(0.6, 0.7), ctx.u(1.6, 1.8))
     bike = Vehicle(path, s, v, *dims, driver=driver, category='bicycle', lateral=lateral)
     bike.v0_schedule = [(0.0, v)]
+    ctx.sit.long_tail.append('cyclist_kerb' if kerb else 'cyclist_in_lane')
     ctx.humanize(bike)
     if bike.drift is not None:  # riders wobble less than they would need to leave the lane
         bike.drift = (min(bike.drift[0], 0.3), *bike.drift[1:])
@@ -454,6 +464,7 @@ def add_red_light_runner(ctx: _Ctx, iid: int, ego_slot: int, t_green: float) -> 
     if s0 < 2.0:
         return None
     driver = ctx.agent_driver(ignores_lights=True, speed_factor=1.0, a_max=ctx.u(1.5, 2.5))
+    ctx.sit.long_tail.append('red_light_runner')
     return ctx.car(path, s0, v, driver=driver)
 
 
@@ -465,6 +476,7 @@ def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -
     inter = net.intersections[iid]
     h_ego = float(net.edges[lane_id].baseline.heading[-1])
     flowing = None  # the one oncoming lane with a moving column (the others have their queue only)
+    ctx.sit.long_tail.append('unprotected_left')
     for lane, opp_slot in sorted(inter.approaches.items()):
         h = float(net.edges[lane].baseline.heading[-1])
         conn = connector_to(net, lane, 'straight')
@@ -613,6 +625,7 @@ def add_jaywalker(ctx: _Ctx, ego: Vehicle, t_arrive: float, occluder: bool = Tru
         return None
     ped = walk(Walk(np.stack([a, b]), speed=speed, start_time=start, accel=0.8), NUM_FRAMES)
     ctx.sit.pedestrians.append(ped)
+    ctx.sit.long_tail.append('jaywalker')
     return ped
 
 
@@ -629,6 +642,7 @@ def add_kerb_lingerer(ctx: _Ctx, lane_id: int, s: float) -> Pedestrian:
     spec.pauses = [(line_ab, ctx.u(4.0, 12.0))]
     ped = walk(spec, NUM_FRAMES)
     ctx.sit.pedestrians.append(ped)
+    ctx.sit.long_tail.append('kerb_lingerer')
     return ped
 
 
@@ -642,6 +656,7 @@ def stop_and_go(ctx: _Ctx, veh: Vehicle, v: float, t_from: float) -> None:
         veh.virtual_stops.append((t, t + ctx.u(1.0, 3.0) + v / decel, s_stop))
         t += ctx.u(4.0, 7.0) + v / decel
     veh.driver.b = max(veh.driver.b, 3.0)
+    ctx.sit.long_tail.append('stop_and_go')
 
 
 def add_double_parked(ctx: _Ctx, centre: np.ndarray, avoid: set[int]) -> None:
@@ -661,6 +676,7 @@ def add_double_parked(ctx: _Ctx, centre: np.ndarray, avoid: set[int]) -> None:
     car = ctx.car(path_from_edges(ctx.net, [lane.id]), s, 0.0, parked=True, lateral=ctx.u(-0.9, -0.3))
     xy = lane_point(lane, s - car.length / 2 - 3.0, -0.6)
     add_cones(ctx, xy, float(lane.baseline.interpolate(s)[2]) + math.pi, 2, 1.5)
+    ctx.sit.long_tail.append('double_parked')
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -751,6 +767,8 @@ def stopping_with_lead(ctx: _Ctx) -> None:
     lead.virtual_stops.append((t_brake, t_brake + ctx.u(7.0, 11.0), stop_s))
     lead.driver.b = max(lead.driver.b, decel)
     lead.driver.brake_max = max(lead.driver.brake_max, decel + 0.5)
+    if decel > 4.0:
+        ctx.sit.long_tail.append('hard_braking_lead')
     add_background(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(0, 4)))
 
@@ -851,6 +869,19 @@ def high_lateral_acceleration(ctx: _Ctx) -> None:
     ctx.ego(path, s_event - v * T_ANCHOR, v, lat_acc=lat, yaw_rate=0.55, speed_factor=ctx.u(0.96, 1.0), plan_decel=0.7)
     centre = path.line.interpolate(s_event)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(2, 6)))
+    # Nothing but the road in the bend: the TTC metric projects the ego straight ahead, which in a 30 m bend
+    # sweeps 1-2 m across the oncoming lane and the kerb, so any car or object there gave every planner
+    # (and the expert) a TTC violation: an artefact of the scene, not of driving.
+    apex = shapely.LineString(lane.baseline.interpolate(np.linspace(s_apex - 40.0, s_apex + 40.0, 33))[:, :2])
+    bend = apex.buffer(12.0)
+    own = set(path.edges())
+    ctx.sit.vehicles = [
+        v
+        for v in ctx.sit.vehicles
+        if v.expert or set(v.path.edges()) & own or not v.path.line.linestring().intersects(bend)
+    ]
+    ctx.sit.statics = [o for o in ctx.sit.statics if not bend.contains(shapely.Point(o.x, o.y))]
+    ctx.sit.pedestrians = [p for p in ctx.sit.pedestrians if not shapely.intersects(bend, shapely.points(p.xy)).any()]
 
 
 def traversing_pickup_dropoff(ctx: _Ctx) -> None:
@@ -1024,6 +1055,7 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
                 if start + length + 5.0 < net.edges[other].baseline.length:
                     edges = extend_forward(net, [other, lane_id], 400.0, ctx.rng)
                     car = ctx.car(path_from_edges(net, edges, {0: (start, length)}), pos, v)
+                    ctx.sit.long_tail.append('close_cut_in' if close else 'cut_in')
                     pos += car.length + v * ctx.u(0.9, 1.4) / density + 3.0
                     continue
             car = ctx.car(p2, pos, v * ctx.u(0.9, 1.1))

@@ -1,5 +1,5 @@
 """The logged expert of every generated scenario drives like a human (``situations.EXPERT_STYLES``): mostly
-comfortable, at most 8 % over the speed limit, inside the drivable area, keeping gaps; walkers cross in
+comfortable, at most 12 % over the speed limit, inside the drivable area, keeping gaps; walkers cross in
 front of it where the type says so."""
 
 from __future__ import annotations
@@ -67,8 +67,8 @@ def test_expert_inside_drivable_area_and_on_route(scenarios):
 
 
 def test_expert_keeps_a_time_gap_to_vehicles_ahead(scenarios):
-    """Vehicles in the ego's lane corridor ahead: bumper gap / ego speed stays above 0.6 s (a close
-    follower's headway is 0.9-1.3 s; the careful expert's 1.6-2.0 s)."""
+    """Vehicles in the ego's lane corridor ahead: bumper gap / ego speed stays above 0.5 s (a close
+    follower's headway is 0.8-1.2 s; the careful expert's 1.6-2.0 s)."""
     for sc in scenarios:
         for k in range(sc.num_iterations):
             ego, objs = sc.ego_at(k), sc.objects_at(k)
@@ -78,7 +78,7 @@ def test_expert_keeps_a_time_gap_to_vehicles_ahead(scenarios):
             ahead = (local[:, 0] > 0) & (np.abs(local[:, 1]) < 1.5) & (objs.types == AgentType.VEHICLE)
             if ahead.any():
                 gap = (local[ahead, 0] - objs.size[ahead, 0] / 2 - PACIFICA.front_length).min()
-                assert gap / ego.speed > 0.6, (sc.scenario_type, k, gap, ego.speed)
+                assert gap / ego.speed > 0.5, (sc.scenario_type, k, gap, ego.speed)
 
 
 def test_walkers_cross_in_front_of_the_ego_and_it_yields(scenarios):
