@@ -1056,6 +1056,8 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
                     edges = extend_forward(net, [other, lane_id], 400.0, ctx.rng)
                     car = ctx.car(path_from_edges(net, edges, {0: (start, length)}), pos, v)
                     ctx.sit.long_tail.append('close_cut_in' if close else 'cut_in')
+                    if close:  # it slows as it squeezes in (to 60-85 % of the ego's speed)
+                        car.v0_schedule = [(max((start - pos) / max(v, 1.0) - 1.0, 0.0), v * ctx.u(0.6, 0.85))]
                     pos += car.length + v * ctx.u(0.9, 1.4) / density + 3.0
                     continue
             car = ctx.car(p2, pos, v * ctx.u(0.9, 1.1))
