@@ -111,4 +111,6 @@ def select_split(
     }
     write_selection(folder, record)
     shutil.rmtree(pool_dir(out, split), ignore_errors=True)
+    if not any((out / POOLS_DIR).iterdir()):
+        (out / POOLS_DIR).rmdir()
     return sorted(kept)

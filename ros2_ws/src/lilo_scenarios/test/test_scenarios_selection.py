@@ -58,7 +58,7 @@ def test_hard_splits_are_selected_deterministically_from_disjoint_pools(tmp_path
         assert hashlib.sha256(a.read_bytes()).digest() == hashlib.sha256(b.read_bytes()).digest()
     test_sel = read_selection(first / SPLITS_DIR / 'test14-hard')
     assert test_sel == read_selection(second / SPLITS_DIR / 'test14-hard')
-    assert not (first / POOLS_DIR / 'test14-hard').exists()
+    assert not (second / POOLS_DIR).exists()  # the pool is gone once the split is selected
     # the split holds exactly the selected candidates, the lowest-scoring of each type
     assert sorted(p.name for p in (first / SPLITS_DIR / 'test14-hard').glob('*.db')) == [p.name for p in kept]
     assert len(test_sel['candidates']) == 3 * len(TYPES)
