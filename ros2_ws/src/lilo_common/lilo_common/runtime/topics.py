@@ -42,6 +42,7 @@ TRAJECTORY = Topic('/lilo/planner/trajectory', c.TRAJECTORY, STREAM)
 PROPOSALS = Topic('/lilo/planner/proposals', c.MARKER_ARRAY, QoS(depth=1))
 # Slots for the memory and reasoner nodes (not produced by the current graph).
 MEMORY_RETRIEVAL = Topic('/lilo/memory/retrieval', c.MEMORY_RETRIEVAL, STREAM)
+REASONER_DECISION = Topic('/lilo/reasoner/decision', c.REASONER_DECISION, LATCHED)
 
 NEXT_SCENARIO = Service('/lilo/sim_bridge/next_scenario', c.TRIGGER)
 ADD_EXPERIENCE = Service('/lilo/memory/add_experience', c.ADD_EXPERIENCE)
@@ -64,8 +65,9 @@ TOPICS = (
     TRAJECTORY,
     PROPOSALS,
     MEMORY_RETRIEVAL,
+    REASONER_DECISION,
 )
 SERVICES = (NEXT_SCENARIO, ADD_EXPERIENCE, EVOLVE_MEMORY)
 #: Produced once memory and reasoner nodes exist; everything else is live in today's graph.
-SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name)
+SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name, REASONER_DECISION.name)
 SLOT_SERVICES = (ADD_EXPERIENCE.name, EVOLVE_MEMORY.name)
