@@ -21,5 +21,12 @@ setup(
     description='Prompt generation, LLM backends, decision parsing; reasoner node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={},
+    entry_points={
+        'console_scripts': [
+            'reasoner_node = lilo_reasoner.reasoner_node:main',
+        ],
+        'lilo.commands': [
+            'reasoner = lilo_reasoner.cli:register',
+        ],
+    },
 )

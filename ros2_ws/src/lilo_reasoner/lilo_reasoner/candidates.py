@@ -1,0 +1,69 @@
+"""The behaviors the reasoner may choose: the presets plus the retrieved clusters' proven behaviors.
+
+The model never invents numbers: it picks one candidate id (one capital letter, a single token in both
+packaged models' vocabularies) and the id maps back to a validated :class:`BehaviorParameters`. The presets
+come first with fixed letters (``presets.yaml`` order), so they and their descriptions belong to the static
+prompt prefix that is evaluated once; proven behaviors with new values follow (the query's cluster first, then
+the neighbours' clusters, nearest first). Candidates with the same values (``value_hash``) are one candidate,
+so the same retrieval always gives the same list, prompt and grammar.
+"""
+
+from __future__ import annotations
+
+import string
+from dataclasses import dataclass
+
+from lilo_common.errors import ConfigError
+from lilo_memory.retrieval import Retrieval
+from lilo_planner.behavior import BehaviorParameters, load_presets
+
+IDS = string.ascii_uppercase
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One choosable behavior; ``proven`` names the query's cluster where it is the cluster's proven one."""
+
+    id: str
+    behavior: BehaviorParameters
+    preset: bool
+    proven: str = ''
+    gain: float | None = None  # proven CLS-NR gain over the default (points)
+
+
+def preset_candidates(presets: dict[str, BehaviorParameters] | None = None) -> tuple[Candidate, ...]:
+    """The presets with their fixed ids (A = the first preset of presets.yaml, the default)."""
+    presets = load_presets() if presets is None else presets
+    if len(presets) > len(IDS):
+        raise ConfigError(f'{len(presets)} presets: the reasoner has ids for at most {len(IDS)} candidates')
+    return tuple(Candidate(IDS[i], b, True) for i, b in enumerate(presets.values()))
+
+
+def build_candidates(
+    retrieval: Retrieval, presets: dict[str, BehaviorParameters] | None = None
+) -> tuple[Candidate, ...]:
+    """The presets (the one the query's cluster proved marked), then behaviors with new values: the cluster's
+    proven one, then the neighbours' winners (nearest first), so every few-shot example's winner has an id."""
+    out = list(preset_candidates(presets))
+    extra: list[tuple[BehaviorParameters, str, float | None]] = []
+    if retrieval.proven_behavior is not None:
+        extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
+    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours if n.best_score > n.default_score]
+    for behavior, proven, gain in extra:
+        i = next((i for i, c in enumerate(out) if c.behavior.value_hash == behavior.value_hash), None)
+        if i is None:
+            if len(out) == len(IDS):
+                break  # the grammar's id space is full; the cluster's and the nearest winners are in already
+            out.append(Candidate(IDS[len(out)], behavior, False, proven, gain))
+        elif proven and not out[i].proven:
+            out[i] = Candidate(out[i].id, out[i].behavior, out[i].preset, proven, gain)
+    return tuple(out)
+
+
+def candidate_for(candidates: tuple[Candidate, ...], behavior: BehaviorParameters) -> Candidate | None:
+    """The candidate with the same values as ``behavior`` (names may differ)."""
+    return next((c for c in candidates if c.behavior.value_hash == behavior.value_hash), None)
+
+
+def by_id(candidates: tuple[Candidate, ...], cid: str) -> Candidate | None:
+    return next((c for c in candidates if c.id == cid), None)

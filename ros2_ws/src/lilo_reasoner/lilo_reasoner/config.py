@@ -1,0 +1,51 @@
+"""The reasoner's settings: which backend and model decide, how long they may take, how big the prompt is.
+
+One frozen :class:`ReasonerConfig` (the project's :class:`lilo_common.config.Config` loader), shared by the
+CLI, the benchmark and the node. Defaults: the measured default model, two threads, temperature 0 and a fixed
+seed (same input, same prompt, same decision).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from lilo_common.config import Config, setting
+from lilo_common.errors import ConfigError
+
+BACKENDS = ('llama_cpp', 'openai', 'memory_vote')
+#: "choice_first": the candidate id is generated first (applied at once), the rationale follows;
+#: "reasoning_first": chain of thought first, then the id.
+ORDERS = ('choice_first', 'reasoning_first')
+TEMPLATES = ('auto', 'plain', 'chatml')
+
+
+@dataclass(frozen=True)
+class ReasonerConfig(Config):
+    SOURCE: ClassVar[str] = 'reasoner config'
+
+    backend: str = setting('llama_cpp', choices=BACKENDS, doc='who decides')
+    model: str = setting('smollm2', doc='a packaged model name (smollm2, gemma3-270m) or a GGUF path')
+    n_threads: int = setting(2, low=1, high=64, doc='llama.cpp threads')
+    nice: int = setting(10, low=0, high=19, doc='niceness of the inference thread (and the threads it starts)')
+    n_ctx: int = setting(2048, low=256, high=32768, doc='context window in tokens')
+    n_batch: int = setting(512, low=8, high=4096, doc='prompt evaluation batch in tokens')
+    seed: int = setting(0, low=0, high=2**31 - 1, doc='sampling seed (temperature is always 0)')
+    template: str = setting('auto', choices=TEMPLATES, doc='prompt wrapping; auto: from the GGUF chat template')
+    order: str = setting('choice_first', choices=ORDERS, doc='choice before or after the rationale')
+    rationale_chars: int = setting(120, low=8, high=1000, doc='longest rationale the grammar admits')
+    max_tokens: int = setting(64, low=4, high=1024, doc='generated tokens at most')
+    prompt_tokens: int = setting(1024, low=128, high=32768, doc='prompt budget (truncated in documented order)')
+    examples: int = setting(3, low=0, high=32, doc='few-shot examples from memory at most')
+    example_sentences: int = setting(2, low=0, high=20, doc='sentences of each example description; 0: all')
+    deadline_s: float = setting(1.0, low=0.0, high=60.0, low_open=True, doc='later answers fall back')
+    openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
+    openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')
+    vote: str = setting('cluster_first', choices=('cluster_first', 'neighbours'), doc='memory_vote rule')
+
+    def validate(self) -> None:
+        if self.prompt_tokens + self.max_tokens > self.n_ctx:
+            raise ConfigError(
+                f'{self.SOURCE}: prompt_tokens {self.prompt_tokens} + max_tokens {self.max_tokens} '
+                f'exceed n_ctx {self.n_ctx}'
+            )

@@ -1,0 +1,186 @@
+"""The reasoner's prompt: a static prefix evaluated once, and a compact per-decision body.
+
+Prefix (the same for every decision, so llama.cpp keeps its KV state): the closed-loop driving task, the
+inputs, the output, and the presets with their parameters in plain words. Body: the scene's motion
+description, the few-shot examples retrieved from memory (one line each: distance, description, the behavior
+that won there and by how much over the default), the proven behaviors, the chain-of-thought instruction and
+the opening of the JSON answer.
+
+Examples carry the first ``example_sentences`` sentences of their description (ego, then the lead agent:
+what the motion description says first); 0 keeps them whole. Token budget: when prefix + body exceed
+``prompt_tokens``, the body is shortened in this order until it fits:
+(1) drop the farthest examples, down to one; (2) cut each example's description to its first sentence;
+(3) cut the scene description to its first sentences, down to one; (4) drop the last example.
+If it still does not fit, :class:`PromptError`. Same input, same prompt (and the same ``prompt_hash``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from lilo_common.errors import ConfigError
+from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_planner.behavior import BehaviorParameters
+from lilo_reasoner.candidates import Candidate
+from lilo_reasoner.grammar import answer_opening
+
+_DEFAULT = BehaviorParameters()
+
+SYSTEM = (
+    'You choose the driving behavior of a self-driving car for the next 15 seconds. A rule-based planner '
+    'drives with the parameters of the behavior you choose: gap (the minimum distance kept to the vehicle '
+    'ahead, m), headway (s), accel and decel (the largest acceleration and braking, m/s^2), TTC (the '
+    'time-to-collision that triggers an emergency brake, s), offsets (side paths besides the lane centre, m) '
+    'and speed (a factor on the speed limit). A larger gap, headway or TTC and a lower speed are safer near '
+    'pedestrians and in dense or slow traffic, but make less progress; a higher accel and speed make more '
+    'progress with less margin; wider offsets give room to pass stopped cars and obstacles.\n'
+    'You get the scene, similar past scenes from memory with the behavior that scored best there and its '
+    'gain over the default, and the candidates. Think: situation, risks, what the similar scenes taught, '
+    'choice. Prefer a behavior that won in similar scenes or that memory proved for this kind of scene; keep '
+    'A (default) when nothing was proven. Answer with one JSON object: '
+    '{"choice": "<letter>", "why": "<short reason>"}.\n'
+)
+
+
+class PromptError(ConfigError):
+    """The prompt cannot fit the token budget even after every truncation step."""
+
+
+@dataclass(frozen=True)
+class Prompt:
+    prefix: str  # static: evaluated once per model, its KV state reused
+    body: str  # per decision; ends with the answer's JSON opening
+    tokens: int  # prefix + body, counted by the backend's tokenizer (or the estimate)
+    examples: int  # few-shot examples kept after truncation
+    truncated: tuple[str, ...]  # the truncation steps applied
+
+    @property
+    def text(self) -> str:
+        return self.prefix + self.body
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()[:12]
+
+
+def describe_behavior(b: BehaviorParameters) -> str:
+    """A behavior's parameters in the prompt's words (all of them for the default, else what differs)."""
+    parts = []
+    for field, label, unit in (
+        ('min_gap', 'gap', ' m'),
+        ('headway_time', 'headway', ' s'),
+        ('accel_max', 'accel', ''),
+        ('decel_max', 'decel', ''),
+        ('ttc_brake_time', 'TTC', ' s'),
+        ('target_speed_scale', 'speed', 'x'),
+    ):
+        value = getattr(b, field)
+        if b == _DEFAULT or value != getattr(_DEFAULT, field):
+            parts.append(f'{label} {value:g}{unit}')
+    if b == _DEFAULT or b.lateral_offsets != _DEFAULT.lateral_offsets:
+        parts.append(
+            'offsets ' + '/'.join(f'{o:+g}' for o in b.lateral_offsets) + ' m' if b.lateral_offsets else 'no offsets'
+        )
+    if b.speed_limit_fractions != _DEFAULT.speed_limit_fractions:
+        parts.append(f'{len(b.speed_limit_fractions)} speed levels up to {max(b.speed_limit_fractions):g}')
+    return ', '.join(parts) or 'as default'
+
+
+def wrap(template: str, system: str) -> tuple[str, str, str]:
+    """(prefix head, body head, body tail) of a template: ``plain`` text or ChatML (SmolLM2-Instruct)."""
+    if template == 'chatml':
+        return f'<|im_start|>system\n{system}<|im_end|>\n<|im_start|>user\n', '', '<|im_end|>\n<|im_start|>assistant\n'
+    return system, '', 'Answer: '
+
+
+def prompt_prefix(candidates: tuple[Candidate, ...], template: str) -> str:
+    presets = ''.join(f'{c.id} {c.behavior.name}: {describe_behavior(c.behavior)}.\n' for c in candidates if c.preset)
+    head, _, _ = wrap(template, SYSTEM + 'Presets:\n' + presets)
+    return head
+
+
+def _first_sentences(text: str, n: int) -> str:
+    parts = [p.strip() for p in text.replace('\n', ' ').split('. ') if p.strip()]
+    out = '. '.join(parts[:n])
+    return out if out.endswith('.') else out + '.'
+
+
+def _example_line(i: int, n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
+    won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
+    desc = n.description if sentences is None else _first_sentences(n.description, sentences)
+    gain = n.best_score - n.default_score
+    choice = f'{won.id} ({won.behavior.name})' if won is not None else n.best_behavior.name
+    return f'{i}. d={n.distance:.2f} {desc} -> best {choice}, {gain:+.1f} points over default.\n'
+
+
+def _body(description, candidates, examples, example_sentences, scene_sentences) -> str:
+    scene = description if scene_sentences is None else _first_sentences(description, scene_sentences)
+    lines = [f'Scene: {scene}\n']
+    if examples:
+        lines.append('Similar past scenes:\n')
+        lines += [_example_line(i + 1, n, candidates, example_sentences) for i, n in enumerate(examples)]
+    else:
+        lines.append('Similar past scenes: none.\n')
+    proven = [c for c in candidates if c.proven]
+    if proven:
+        lines.append('Proven by memory: ' + '; '.join(f'{c.id} in {c.proven} ({c.gain:+.1f})' for c in proven) + '.\n')
+    for c in candidates:
+        if not c.preset:
+            lines.append(f'{c.id} {c.behavior.name}: {describe_behavior(c.behavior)}.\n')
+    lines.append('Candidates: ' + ', '.join(c.id for c in candidates) + '.\n')
+    return ''.join(lines)
+
+
+def build_prompt(
+    description: str,
+    retrieval: Retrieval,
+    candidates: tuple[Candidate, ...],
+    *,
+    template: str,
+    order: str,
+    max_examples: int,
+    example_sentences: int,
+    budget: int,
+    count_tokens: Callable[[str], int],
+) -> Prompt:
+    """The prompt for one decision, shortened to ``budget`` tokens in the module's documented order."""
+    prefix = prompt_prefix(candidates, template)
+    _, body_head, body_tail = wrap(template, '')
+    tail = body_tail + answer_opening(order)
+    examples = list(retrieval.neighbours[:max_examples])
+    ex_sent: int | None = example_sentences or None
+    scene_sent: int | None = None
+    steps: list[str] = []
+    prefix_tokens = count_tokens(prefix)
+    while True:
+        body = body_head + _body(description, candidates, examples, ex_sent, scene_sent) + tail
+        tokens = prefix_tokens + count_tokens(body)
+        if tokens <= budget:
+            return Prompt(prefix, body, tokens, len(examples), tuple(steps))
+        if len(examples) > 1:
+            examples.pop()
+            step = 'drop farthest examples'
+        elif (ex_sent is None or ex_sent > 1) and examples:
+            ex_sent = 1
+            step = 'shorten examples'
+        elif scene_sent is None or scene_sent > 1:
+            scene_sent = (description.count('. ') + 1 if scene_sent is None else scene_sent) - 1
+            scene_sent = max(scene_sent, 1)
+            step = 'shorten scene'
+        elif examples:
+            examples.pop()
+            step = 'drop last example'
+        else:
+            raise PromptError(
+                f'the prompt needs {tokens} tokens even after truncation, over the budget of {budget} '
+                '(raise prompt_tokens / n_ctx)'
+            )
+        if step not in steps:
+            steps.append(step)
+
+
+def estimate_tokens(text: str) -> int:
+    """Token count without a tokenizer (memory_vote, the openai backend): ~3.5 characters a token."""
+    return int(len(text) / 3.5) + 1

@@ -1,0 +1,189 @@
+"""One decision: candidates, prompt, the backend under a grammar and a deadline, and the fallback rules.
+
+A model that is missing, crashes, is late (``deadline_s`` after the request; with ``choice_first`` the
+candidate id must be in by then, the rationale may be cut), or answers outside the grammar gives the
+``memory_vote`` decision, with the reason in the record (:data:`FALLBACK_REASONS`). Model output is only
+ever matched against the candidate ids, never executed or evaluated, and the chosen parameters pass
+:class:`BehaviorParameters` validation again before they leave.
+
+Inference runs on one worker thread (llama.cpp releases the GIL), so a caller such as the node keeps its
+own thread; a request while the previous answer is still running gets the fallback (``busy``). The worker
+thread runs at niceness ``cfg.nice`` (Linux: per thread), and llama.cpp's compute threads, which it starts
+for every evaluation, inherit it: the 10 Hz planner in the same process keeps its priority.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+
+from lilo_common.errors import LiloError
+from lilo_memory.retrieval import Retrieval
+from lilo_planner.behavior import BehaviorParameters, load_presets
+from lilo_reasoner.backends.base import Backend, BackendError, Completion, DeadlineError
+from lilo_reasoner.backends.memory_vote import memory_vote
+from lilo_reasoner.candidates import Candidate, build_candidates, by_id, preset_candidates
+from lilo_reasoner.config import ReasonerConfig
+from lilo_reasoner.decision import Decision
+from lilo_reasoner.grammar import AnswerError, decision_grammar, parse_answer
+from lilo_reasoner.models import ModelMissingError, resolve_model
+from lilo_reasoner.prompt import Prompt, build_prompt, estimate_tokens, prompt_prefix
+
+#: Seconds the caller waits past the deadline for the backend to notice it (one token, one HTTP timeout).
+_GRACE_S = 0.5
+
+
+def _lower_priority(nice: int) -> None:
+    """Raise this thread's niceness by ``nice`` (a no-op where threads have no niceness of their own)."""
+    if nice and hasattr(os, 'setpriority'):
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(os.getpriority(os.PRIO_PROCESS, tid) + nice, 19))
+
+
+def make_backend(cfg: ReasonerConfig) -> Backend | None:
+    """The configured backend (None for memory_vote); ModelMissingError when its model is not installed."""
+    if cfg.backend == 'memory_vote':
+        return None
+    if cfg.backend == 'openai':
+        from lilo_reasoner.backends.openai import OpenAIBackend
+
+        return OpenAIBackend(cfg.openai_url, cfg.openai_model, seed=cfg.seed, template=cfg.template)
+    from lilo_reasoner.backends.llama_cpp import LlamaCppBackend
+
+    return LlamaCppBackend(
+        resolve_model(cfg.model),
+        n_threads=cfg.n_threads,
+        n_ctx=cfg.n_ctx,
+        n_batch=cfg.n_batch,
+        seed=cfg.seed,
+        template=cfg.template,
+    )
+
+
+class Reasoner:
+    """Decides with ``cfg.backend``; ``backend`` overrides it (tests, a shared model)."""
+
+    def __init__(self, cfg: ReasonerConfig, backend: Backend | None = None, presets=None):
+        self.cfg = cfg
+        self.presets: dict[str, BehaviorParameters] = load_presets() if presets is None else presets
+        self.missing = ''
+        if backend is None and cfg.backend != 'memory_vote':
+            try:
+                backend = make_backend(cfg)
+            except ModelMissingError as err:
+                self.missing = str(err)
+        self.backend = backend
+        self._pool = (
+            ThreadPoolExecutor(
+                max_workers=1, thread_name_prefix='reasoner', initializer=_lower_priority, initargs=(cfg.nice,)
+            )
+            if backend
+            else None
+        )
+        self._running: Future | None = None
+
+    @property
+    def model(self) -> str:
+        return self.backend.model if self.backend else ''
+
+    def _count(self, text: str) -> int:
+        return self.backend.count_tokens(text) if self.backend else estimate_tokens(text)
+
+    def warm(self) -> None:
+        """Evaluate the static prompt prefix now, so the first decision pays only for its body."""
+        if self.backend is not None:
+            prefix = prompt_prefix(preset_candidates(self.presets), self.backend.template)
+            self._pool.submit(self.backend.prepare, Prompt(prefix, '', 0, 0, ())).result()
+
+    def prompt(self, description: str, retrieval: Retrieval) -> tuple[tuple[Candidate, ...], Prompt]:
+        candidates = build_candidates(retrieval, self.presets)
+        template = self.backend.template if self.backend else 'plain'
+        prompt = build_prompt(
+            description,
+            retrieval,
+            candidates,
+            template=template,
+            order=self.cfg.order,
+            max_examples=self.cfg.examples,
+            example_sentences=self.cfg.example_sentences,
+            budget=self.cfg.prompt_tokens,
+            count_tokens=self._count,
+        )
+        return candidates, prompt
+
+    def decide(self, description: str, retrieval: Retrieval) -> Decision:
+        t0 = time.monotonic()
+        candidates, prompt = self.prompt(description, retrieval)
+        if self.backend is None:
+            reason = ('model_missing', self.missing) if self.missing else ('', '')
+            return self._vote(retrieval, candidates, prompt, t0, *reason)
+        if self._running is not None and not self._running.done():
+            return self._vote(retrieval, candidates, prompt, t0, 'busy', 'the previous decision is still running')
+        grammar = decision_grammar(tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars)
+        deadline = t0 + self.cfg.deadline_s
+        self._running = self._pool.submit(self.backend.complete, prompt, grammar, self.cfg.max_tokens, deadline)
+        try:
+            completion: Completion = self._running.result(timeout=max(deadline - time.monotonic(), 0) + _GRACE_S)
+        except FutureTimeout:
+            return self._vote(retrieval, candidates, prompt, t0, 'timeout', f'no answer within {self.cfg.deadline_s} s')
+        except DeadlineError as err:
+            return self._vote(retrieval, candidates, prompt, t0, 'timeout', str(err))
+        except BackendError as err:
+            return self._vote(retrieval, candidates, prompt, t0, 'crash', str(err))
+        except Exception as err:  # a backend bug must not stop the car: fall back and say what it was
+            return self._vote(retrieval, candidates, prompt, t0, 'crash', f'{type(err).__name__}: {err}')
+        t_end = time.monotonic()
+        ids = tuple(c.id for c in candidates)
+        try:
+            cid, rationale, complete = parse_answer(completion.text, ids, self.cfg.order)
+        except AnswerError as err:
+            reason = 'timeout' if completion.cut else 'invalid_answer'
+            return self._vote(retrieval, candidates, prompt, t0, reason, str(err))
+        t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
+        if t_choice > deadline:
+            late = f'the answer came after {t_choice - t0:.2f} s, past the {self.cfg.deadline_s} s deadline'
+            return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
+        chosen = by_id(candidates, cid)
+        try:
+            behavior = BehaviorParameters.from_dict(chosen.behavior.to_dict(), source=f'candidate {cid}')
+        except LiloError as err:
+            return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
+        return Decision(
+            cid,
+            behavior,
+            rationale + ('' if complete else ' ...'),
+            self.backend.name,
+            self.backend.model,
+            (t_choice - t0) * 1e3,
+            (t_end - t0) * 1e3,
+            completion.prompt_tokens,
+            completion.completion_tokens,
+            prompt.hash,
+        )
+
+    def _vote(self, retrieval, candidates, prompt, t0, fallback='', detail='') -> Decision:
+        chosen, rationale = memory_vote(retrieval, candidates, self.cfg.vote)
+        ms = (time.monotonic() - t0) * 1e3
+        return Decision(
+            chosen.id,
+            chosen.behavior,
+            rationale,
+            'memory_vote',
+            '',
+            ms,
+            ms,
+            prompt.tokens,
+            0,
+            prompt.hash,
+            fallback,
+            detail,
+        )
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+        if self.backend is not None:
+            self.backend.close()

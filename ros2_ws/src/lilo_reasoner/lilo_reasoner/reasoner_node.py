@@ -1,0 +1,215 @@
+"""reasoner node: the behavior decision at scenario start and every ``period_s`` of sim time.
+
+A thin adapter around :class:`lilo_reasoner.reasoner.Reasoner`. It keeps the newest motion description and
+memory retrieval of the current scenario (the route starts a scenario); when a decision is due and both
+are in, it decides — off the callback thread (``blocking: false``), so callbacks keep flowing and the
+planner keeps the last behavior meanwhile; the answer is published from the next timer tick. A decision
+past its deadline has already been replaced by the memory vote inside the reasoner.
+
+Publishes the behavior command (source ``reasoner``, or ``memory`` for a memory-vote decision, with the
+rationale) for the planner, and the full record on the reasoner-decision topic.
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import Future, ThreadPoolExecutor
+
+from lilo_common.messages import codecs
+from lilo_common.messages.typestore import make
+from lilo_common.runtime import topics
+from lilo_common.runtime.host import LiloNode
+from lilo_common.runtime.parameters import ParamSpec
+from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_planner.behavior import BehaviorParameters, load_presets
+from lilo_reasoner.config import BACKENDS, ORDERS, ReasonerConfig
+from lilo_reasoner.decision import Decision
+from lilo_reasoner.reasoner import Reasoner
+
+TICK_S = 0.1
+
+
+def retrieval_from_msg(msg) -> Retrieval:
+    """The retrieval message as the reasoner's :class:`Retrieval`.
+
+    MemoryRetrieval carries each neighbour's behavior by name and hash only, without the default's score or
+    the description: neighbours whose behavior is a preset with that hash are kept, with ``default_score``
+    equal to their score (no proven gain) and an empty description, until the memory owner extends the
+    message; the cluster's proven behavior comes complete (a BehaviorCommand).
+    """
+    presets = {(b.name, b.value_hash): b for b in load_presets().values()}
+    neighbours = []
+    for n in msg.neighbors:
+        behavior = presets.get((n.behavior_name, n.behavior_hash))
+        if behavior is not None:
+            neighbours.append(
+                Neighbour(
+                    n.experience_id,
+                    n.scenario_token,
+                    n.scenario_type,
+                    float(n.distance),
+                    int(n.cluster_id),
+                    behavior,
+                    float(n.score),
+                    float(n.score),
+                    '',
+                )
+            )
+    proven = None
+    if msg.proven_behavior.name:
+        data = codecs.msg_to_behavior_command(msg.proven_behavior)
+        proven = BehaviorParameters.from_dict({**data.parameters, 'name': data.name}, source='proven behavior')
+    return Retrieval(tuple(neighbours), int(msg.cluster_id), proven, float(msg.proven_score))
+
+
+class ReasonerNode(LiloNode):
+    NAME = 'reasoner_node'
+    PACKAGE = 'lilo_reasoner'
+    PARAMETERS = (
+        ParamSpec('backend', str, 'llama_cpp, openai or memory_vote', choices=BACKENDS),
+        ParamSpec('model', str, 'packaged model name (smollm2, gemma3-270m) or a GGUF path'),
+        ParamSpec('n_threads', int, 'llama.cpp threads', minimum=1, maximum=64),
+        ParamSpec('order', str, 'choice_first or reasoning_first', choices=ORDERS),
+        ParamSpec('deadline_s', float, 'later answers fall back to the memory vote', minimum=0.01, maximum=60.0),
+        ParamSpec('period_s', float, 'sim seconds between decisions', minimum=0.5, maximum=600.0),
+        ParamSpec('openai_url', str, 'OpenAI-compatible server for backend openai'),
+        ParamSpec('blocking', bool, 'decide inside the callback (lockstep reproducibility) instead of a thread'),
+    )
+
+    def __init__(self, host):
+        super().__init__(host)
+        p = self.params
+        self.cfg = ReasonerConfig(
+            backend=p.backend,
+            model=p.model,
+            n_threads=p.n_threads,
+            order=p.order,
+            deadline_s=p.deadline_s,
+            openai_url=p.openai_url,
+        )
+        self.reasoner = Reasoner(self.cfg)
+        if self.reasoner.missing:
+            self.log.error('%s; deciding by memory vote', self.reasoner.missing)
+        self.reasoner.warm()
+        self.pool = None if p.blocking else ThreadPoolExecutor(max_workers=1, thread_name_prefix='reasoner_node')
+        self.pending: tuple[str, Future] | None = None
+        self.token = ''
+        self.description: str | None = None
+        self.retrieval: Retrieval | None = None
+        self.next_due_us: int | None = None
+        pub = host.create_publisher
+        self.command_pub = pub(
+            topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, topics.BEHAVIOR_COMMAND.qos
+        )
+        self.record_pub = pub(
+            topics.REASONER_DECISION.name, topics.REASONER_DECISION.msgtype, topics.REASONER_DECISION.qos
+        )
+        sub = host.create_subscription
+        sub(topics.ROUTE.name, topics.ROUTE.msgtype, self.on_route, topics.ROUTE.qos)
+        sub(
+            topics.MOTION_DESCRIPTION.name,
+            topics.MOTION_DESCRIPTION.msgtype,
+            self.on_description,
+            topics.MOTION_DESCRIPTION.qos,
+        )
+        sub(
+            topics.MEMORY_RETRIEVAL.name,
+            topics.MEMORY_RETRIEVAL.msgtype,
+            self.on_retrieval,
+            topics.MEMORY_RETRIEVAL.qos,
+        )
+        host.create_timer(TICK_S, self.on_timer)
+        self.log.info(
+            'reasoner: backend %s, model %s, %s, deadline %.2f s, every %.1f s',
+            p.backend,
+            self.reasoner.model or '-',
+            p.order,
+            p.deadline_s,
+            p.period_s,
+        )
+
+    # --- inputs -----------------------------------------------------------------------------------
+
+    def on_route(self, msg) -> None:
+        token = codecs.msg_to_route(msg).scenario_token
+        if token != self.token:
+            self.token, self.description, self.retrieval, self.next_due_us = token, None, None, None
+
+    def on_description(self, msg) -> None:
+        if msg.scenario_token == self.token:
+            self.description = msg.text
+
+    def on_retrieval(self, msg) -> None:
+        if msg.scenario_token == self.token:
+            self.retrieval = retrieval_from_msg(msg)
+            self.step()
+
+    def on_timer(self) -> None:
+        self.step()
+
+    # --- deciding ---------------------------------------------------------------------------------
+
+    def step(self) -> None:
+        if self.pending is not None:
+            token, future = self.pending
+            if not future.done():
+                return
+            self.pending = None
+            if token == self.token:
+                self.publish(future.result())
+        now = self.host.now_us()
+        due = self.next_due_us is None or now >= self.next_due_us
+        if not due or self.description is None or self.retrieval is None:
+            return
+        self.next_due_us = now + int(self.params.period_s * 1e6)
+        if self.pool is None:
+            self.publish(self.reasoner.decide(self.description, self.retrieval))
+        else:
+            self.pending = (self.token, self.pool.submit(self.reasoner.decide, self.description, self.retrieval))
+
+    def publish(self, d: Decision) -> None:
+        now = self.host.now_us()
+        source = 'memory' if d.backend == 'memory_vote' else 'reasoner'
+        command = codecs.BehaviorCommandData(
+            d.behavior.name, d.behavior.value_hash, d.behavior.to_dict(), source, d.rationale, now
+        )
+        msg = codecs.behavior_command_to_msg(command)
+        self.command_pub.publish(msg)
+        self.record_pub.publish(
+            make(
+                topics.REASONER_DECISION.msgtype,
+                header=msg.header,
+                scenario_token=self.token,
+                command=msg,
+                candidate_id=d.candidate_id,
+                backend=d.backend,
+                model=d.model,
+                latency_ms=float(d.latency_ms),
+                total_ms=float(d.total_ms),
+                prompt_tokens=int(d.prompt_tokens),
+                completion_tokens=int(d.completion_tokens),
+                prompt_hash=d.prompt_hash,
+                fallback=d.fallback,
+                fallback_detail=d.fallback_detail,
+            )
+        )
+        fb = f' [fallback {d.fallback}: {d.fallback_detail}]' if d.fallback else ''
+        self.log.info(
+            'decision %s by %s in %.0f ms%s: %s',
+            d.behavior.identity,
+            d.backend,
+            d.latency_ms,
+            fb,
+            json.dumps(d.rationale),
+        )
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+        self.reasoner.close()
+
+
+def main(args=None) -> int:
+    from lilo_common.runtime.rclpy_host import main_for
+
+    return main_for(ReasonerNode, args)

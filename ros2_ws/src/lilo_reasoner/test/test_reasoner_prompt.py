@@ -1,0 +1,138 @@
+"""Prompt, candidates and memory vote on retrievals built from real records (no language model)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from lilo_planner.behavior import get_preset, load_presets
+from lilo_reasoner.backends.memory_vote import memory_vote
+from lilo_reasoner.candidates import build_candidates
+from lilo_reasoner.config import ReasonerConfig
+from lilo_reasoner.prompt import PromptError, build_prompt, estimate_tokens
+from lilo_reasoner.reasoner import Reasoner
+
+
+def _prompt(description, retrieval, budget=2048, examples=4, order='choice_first', sentences=0):
+    candidates = build_candidates(retrieval)
+    return candidates, build_prompt(
+        description,
+        retrieval,
+        candidates,
+        template='plain',
+        order=order,
+        max_examples=examples,
+        example_sentences=sentences,
+        budget=budget,
+        count_tokens=estimate_tokens,
+    )
+
+
+def test_presets_come_first_with_fixed_ids_and_proven_behaviors_are_marked(query):
+    _, retrieval = query
+    candidates = build_candidates(retrieval)
+    presets = list(load_presets().values())
+    assert [c.behavior for c in candidates[: len(presets)]] == presets
+    assert [c.id for c in candidates] == [chr(ord('A') + i) for i in range(len(candidates))]
+    assert candidates[0].behavior == get_preset('default')
+    if retrieval.proven_behavior is not None:
+        proven = next(c for c in candidates if c.behavior.value_hash == retrieval.proven_behavior.value_hash)
+        assert proven.proven == f'cluster {retrieval.cluster_id}'
+
+
+def test_a_new_proven_behavior_becomes_a_candidate_with_its_parameters_in_the_prompt(query):
+    description, retrieval = query
+    tuned = get_preset('cautious').with_values(name='grid_c7', min_gap=4.0)
+    retrieval = dataclasses.replace(retrieval, cluster_id=7, proven_behavior=tuned, proven_gain=3.5)
+    candidates, prompt = _prompt(description, retrieval)
+    new = candidates[-1]
+    assert new.behavior == tuned and not new.preset and new.proven == 'cluster 7'
+    assert f'{new.id} grid_c7: gap 4 m' in prompt.body and f'{new.id} in cluster 7 (+3.5)' in prompt.body
+    assert new.id in prompt.body.split('Candidates: ')[1]
+
+
+def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(query):
+    description, retrieval = query
+    candidates, prompt = _prompt(description, retrieval)
+    assert prompt.examples == len(retrieval.neighbours) == 4
+    assert prompt.body.startswith(f'Scene: {description}')
+    for i, n in enumerate(retrieval.neighbours, 1):
+        won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
+        line = f'{i}. d={n.distance:.2f} {n.description} -> best {won.id} ({won.behavior.name}), '
+        assert line in prompt.body
+        assert f'{n.best_score - n.default_score:+.1f} points over default' in prompt.body
+    assert prompt.body.endswith('Answer: {"choice": "')
+    assert 'Presets:\nA default: gap 1 m' in prompt.prefix and 'Scene:' not in prompt.prefix
+
+
+def test_examples_keep_their_first_sentences(query):
+    description, retrieval = query
+    _, prompt = _prompt(description, retrieval, sentences=1)
+    first = retrieval.neighbours[0].description.split('. ')[0]
+    assert f'1. d={retrieval.neighbours[0].distance:.2f} {first}. -> best ' in prompt.body
+
+
+def test_same_input_gives_the_same_prompt_and_hash(query):
+    description, retrieval = query
+    a, b = _prompt(description, retrieval)[1], _prompt(description, retrieval)[1]
+    assert a == b and a.hash == b.hash and len(a.hash) == 12
+    other = _prompt(description + ' A pedestrian is near.', retrieval)[1]
+    assert other.hash != a.hash and other.prefix == a.prefix
+
+
+def test_truncation_follows_the_documented_order(query):
+    description, retrieval = query
+    full = _prompt(description, retrieval)[1]
+    prefix_tokens = estimate_tokens(full.prefix)
+    # just too small for all four examples: the farthest go first, nothing else changes
+    tight = _prompt(description, retrieval, budget=full.tokens - 1)[1]
+    assert tight.truncated == ('drop farthest examples',) and 1 <= tight.examples < 4
+    assert retrieval.neighbours[0].description in tight.body
+    # the smallest budget: one sentence of scene, no example
+    tiny = _prompt(description, retrieval, budget=prefix_tokens + 60)[1]
+    assert tiny.truncated[:3] == ('drop farthest examples', 'shorten examples', 'shorten scene')
+    assert tiny.tokens <= prefix_tokens + 60
+    with pytest.raises(PromptError, match='over the budget'):
+        _prompt(description, retrieval, budget=prefix_tokens + 5)
+
+
+def test_memory_vote_takes_the_cluster_proof_first_then_the_weighted_neighbours(memory, query):
+    description, retrieval = query
+    candidates = build_candidates(retrieval)
+    proven = get_preset('wide_offsets')
+    with_proof = dataclasses.replace(retrieval, cluster_id=3, proven_behavior=proven, proven_gain=2.0)
+    chosen, why = memory_vote(with_proof, candidates, 'cluster_first')
+    assert chosen.behavior == proven and 'cluster 3 proved wide_offsets' in why
+    # the vote: each neighbour's winning behavior weighted by its similarity, only where it beat the default
+    chosen, _ = memory_vote(with_proof, candidates, 'neighbours')
+    weights = {}
+    for n in retrieval.neighbours:
+        if n.best_score > n.default_score:
+            weights[n.best_behavior.value_hash] = weights.get(n.best_behavior.value_hash, 0.0) + max(
+                1.0 - n.distance, 1e-3
+            )
+    expected = max(weights, key=weights.get) if weights else get_preset('default').value_hash
+    assert chosen.behavior.value_hash == expected
+    nobody = dataclasses.replace(retrieval, neighbours=(), proven_behavior=None)
+    assert memory_vote(nobody, candidates, 'cluster_first')[0].behavior == get_preset('default')
+
+
+def test_memory_vote_backend_decides_without_a_model(query):
+    description, retrieval = query
+    reasoner = Reasoner(ReasonerConfig(backend='memory_vote'))
+    d = reasoner.decide(description, retrieval)
+    assert d.backend == 'memory_vote' and d.fallback == '' and d.model == ''
+    assert d.behavior == memory_vote(retrieval, build_candidates(retrieval), 'cluster_first')[0].behavior
+
+
+def test_standin_memory_clusters_and_proves_from_its_records(memory):
+    assert memory.presets[0] == 'default' and len(memory.experiences) >= 8
+    for k, (behavior, gain) in memory.proven.items():
+        members = [e for e, label in zip(memory.experiences, memory.labels, strict=True) if label == k]
+        gap = sum(e.scores[behavior.name] - e.scores['default'] for e in members) / len(members)
+        assert gain == pytest.approx(gap) and gain > 0
+    e = memory.experiences[1]
+    r = memory.retrieve(e.embedding, k=3)
+    assert r.neighbours[0].scenario_token == e.scenario_token and r.neighbours[0].distance == pytest.approx(0, abs=1e-6)
+    assert [n.distance for n in r.neighbours] == sorted(n.distance for n in r.neighbours)
