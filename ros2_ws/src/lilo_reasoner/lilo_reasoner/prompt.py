@@ -6,10 +6,11 @@ description, the few-shot examples retrieved from memory (one line each: distanc
 that won there and by how much over the default), the proven behaviors, the chain-of-thought instruction and
 the opening of the JSON answer.
 
-Examples carry the first ``example_sentences`` sentences of their description (ego, then the lead agent:
-what the motion description says first); 0 keeps them whole. Token budget: when prefix + body exceed
-``prompt_tokens``, the body is shortened in this order until it fits:
-(1) drop the farthest examples, down to one; (2) cut each example's description to its first sentence;
+Compact on purpose (every body token costs prompt-evaluation time on two cores): the scene keeps its first
+``scene_sentences`` sentences (ego, lead agent, nearby agents: what the motion description says first; 0:
+all), each example its scenario type and its first ``example_sentences`` sentences (-1: all). Token budget:
+when prefix + body exceed ``prompt_tokens``, the body is shortened in this order until it fits:
+(1) drop the farthest examples, down to one; (2) drop the examples' descriptions (type, winner and gain stay);
 (3) cut the scene description to its first sentences, down to one; (4) drop the last example.
 If it still does not fit, :class:`PromptError`. Same input, same prompt (and the same ``prompt_hash``).
 """
@@ -109,10 +110,14 @@ def _first_sentences(text: str, n: int) -> str:
 
 def _example_line(i: int, n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
     won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
-    desc = n.description if sentences is None else _first_sentences(n.description, sentences)
+    desc = (
+        ''
+        if sentences == 0
+        else ' ' + (n.description if sentences is None else _first_sentences(n.description, sentences))
+    )
     gain = n.best_score - n.default_score
     choice = f'{won.id} ({won.behavior.name})' if won is not None else n.best_behavior.name
-    return f'{i}. d={n.distance:.2f} {desc} -> best {choice}, {gain:+.1f} points over default.\n'
+    return f'{i}. d={n.distance:.2f} {n.scenario_type}:{desc} -> best {choice}, {gain:+.1f} over default.\n'
 
 
 def _body(description, candidates, examples, example_sentences, scene_sentences) -> str:
@@ -142,6 +147,7 @@ def build_prompt(
     order: str,
     max_examples: int,
     example_sentences: int,
+    scene_sentences: int,
     budget: int,
     count_tokens: Callable[[str], int],
 ) -> Prompt:
@@ -150,8 +156,8 @@ def build_prompt(
     _, body_head, body_tail = wrap(template, '')
     tail = body_tail + answer_opening(order)
     examples = list(retrieval.neighbours[:max_examples])
-    ex_sent: int | None = example_sentences or None
-    scene_sent: int | None = None
+    ex_sent: int | None = None if example_sentences < 0 else example_sentences
+    scene_sent: int | None = scene_sentences or None
     steps: list[str] = []
     prefix_tokens = count_tokens(prefix)
     while True:
@@ -162,8 +168,8 @@ def build_prompt(
         if len(examples) > 1:
             examples.pop()
             step = 'drop farthest examples'
-        elif (ex_sent is None or ex_sent > 1) and examples:
-            ex_sent = 1
+        elif (ex_sent is None or ex_sent > 0) and examples:
+            ex_sent = 0
             step = 'shorten examples'
         elif scene_sent is None or scene_sent > 1:
             scene_sent = (description.count('. ') + 1 if scene_sent is None else scene_sent) - 1

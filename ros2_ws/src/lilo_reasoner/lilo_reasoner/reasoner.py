@@ -109,12 +109,24 @@ class Reasoner:
             order=self.cfg.order,
             max_examples=self.cfg.examples,
             example_sentences=self.cfg.example_sentences,
+            scene_sentences=self.cfg.scene_sentences,
             budget=self.cfg.prompt_tokens,
             count_tokens=self._count,
         )
         return candidates, prompt
 
-    def decide(self, description: str, retrieval: Retrieval) -> Decision:
+    def idle(self, timeout: float | None = None) -> bool:
+        """Wait until no answer is running (a timed-out one may still be); False if still running."""
+        if self._running is None:
+            return True
+        try:
+            self._running.exception(timeout=timeout)
+        except FutureTimeout:
+            return False
+        return True
+
+    def decide(self, description: str, retrieval: Retrieval, deadline_s: float | None = None) -> Decision:
+        """The decision for one scene; ``deadline_s`` overrides the configured deadline for this call."""
         t0 = time.monotonic()
         candidates, prompt = self.prompt(description, retrieval)
         if self.backend is None:
@@ -123,12 +135,13 @@ class Reasoner:
         if self._running is not None and not self._running.done():
             return self._vote(retrieval, candidates, prompt, t0, 'busy', 'the previous decision is still running')
         grammar = decision_grammar(tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars)
-        deadline = t0 + self.cfg.deadline_s
+        deadline_s = self.cfg.deadline_s if deadline_s is None else deadline_s
+        deadline = t0 + deadline_s
         self._running = self._pool.submit(self.backend.complete, prompt, grammar, self.cfg.max_tokens, deadline)
         try:
             completion: Completion = self._running.result(timeout=max(deadline - time.monotonic(), 0) + _GRACE_S)
         except FutureTimeout:
-            return self._vote(retrieval, candidates, prompt, t0, 'timeout', f'no answer within {self.cfg.deadline_s} s')
+            return self._vote(retrieval, candidates, prompt, t0, 'timeout', f'no answer within {deadline_s} s')
         except DeadlineError as err:
             return self._vote(retrieval, candidates, prompt, t0, 'timeout', str(err))
         except BackendError as err:
@@ -144,7 +157,7 @@ class Reasoner:
             return self._vote(retrieval, candidates, prompt, t0, reason, str(err))
         t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
         if t_choice > deadline:
-            late = f'the answer came after {t_choice - t0:.2f} s, past the {self.cfg.deadline_s} s deadline'
+            late = f'the answer came after {t_choice - t0:.2f} s, past the {deadline_s} s deadline'
             return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
         chosen = by_id(candidates, cid)
         try:

@@ -159,12 +159,13 @@ def retrieval_for(memory: StandinMemory, embedding: np.ndarray, k: int, exclude_
 
 
 def build_standin(
-    source, presets: tuple[str, ...], per_type: int | None, eval_dir: Path, workers: int | None = None
+    source, presets: tuple[str, ...], per_type: int | None, eval_dir: Path, workers: int | None = None, refs=None
 ) -> StandinMemory:
     """Evaluate ``presets`` (default first) on ``source``'s split and embed each scenario's first frame.
 
-    ``source`` is a :class:`lilo_reasoner.scenes.SceneSource`; results are cached under ``eval_dir/<preset>``
-    (``lilo eval``'s layout, resumed), so a rebuild only simulates what is new.
+    ``source`` is a :class:`lilo_reasoner.scenes.SceneSource` (``refs``: a subset of its scenarios instead of
+    ``per_type`` of each type); results are cached under ``eval_dir/<preset>`` (``lilo eval``'s layout,
+    resumed), so a rebuild only simulates what is new.
     """
     from lilo_sim_bridge.evaluation import evaluate
 
@@ -172,7 +173,7 @@ def build_standin(
         presets = ('default', *[p for p in presets if p != 'default'])
     for p in presets:
         get_preset(p)  # unknown names fail before any simulation
-    refs = source.refs(per_type=per_type)
+    refs = source.refs(per_type=per_type) if refs is None else refs
     scores: dict[str, dict[str, float]] = {}
     for p in presets:
         summary = evaluate(

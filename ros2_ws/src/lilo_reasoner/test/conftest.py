@@ -19,8 +19,13 @@ DATA = Path(__file__).with_name('data')
 
 
 @pytest.fixture(scope='session')
-def memory() -> StandinMemory:
-    return StandinMemory.load(DATA / 'standin_memory.json')
+def memory_file() -> Path:
+    return DATA / 'standin_memory.json'
+
+
+@pytest.fixture(scope='session')
+def memory(memory_file) -> StandinMemory:
+    return StandinMemory.load(memory_file)
 
 
 @pytest.fixture(scope='session')

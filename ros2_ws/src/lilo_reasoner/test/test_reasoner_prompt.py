@@ -14,7 +14,7 @@ from lilo_reasoner.prompt import PromptError, build_prompt, estimate_tokens
 from lilo_reasoner.reasoner import Reasoner
 
 
-def _prompt(description, retrieval, budget=2048, examples=4, order='choice_first', sentences=0):
+def _prompt(description, retrieval, budget=2048, examples=4, order='choice_first', sentences=-1):
     candidates = build_candidates(retrieval)
     return candidates, build_prompt(
         description,
@@ -24,6 +24,7 @@ def _prompt(description, retrieval, budget=2048, examples=4, order='choice_first
         order=order,
         max_examples=examples,
         example_sentences=sentences,
+        scene_sentences=0,
         budget=budget,
         count_tokens=estimate_tokens,
     )
@@ -59,18 +60,21 @@ def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(q
     assert prompt.body.startswith(f'Scene: {description}')
     for i, n in enumerate(retrieval.neighbours, 1):
         won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
-        line = f'{i}. d={n.distance:.2f} {n.description} -> best {won.id} ({won.behavior.name}), '
+        line = f'{i}. d={n.distance:.2f} {n.scenario_type}: {n.description} -> best {won.id} ({won.behavior.name}), '
         assert line in prompt.body
-        assert f'{n.best_score - n.default_score:+.1f} points over default' in prompt.body
+        assert f'{n.best_score - n.default_score:+.1f} over default' in prompt.body
     assert prompt.body.endswith('Answer: {"choice": "')
     assert 'Presets:\nA default: gap 1 m' in prompt.prefix and 'Scene:' not in prompt.prefix
 
 
 def test_examples_keep_their_first_sentences(query):
     description, retrieval = query
+    n = retrieval.neighbours[0]
     _, prompt = _prompt(description, retrieval, sentences=1)
-    first = retrieval.neighbours[0].description.split('. ')[0]
-    assert f'1. d={retrieval.neighbours[0].distance:.2f} {first}. -> best ' in prompt.body
+    first = n.description.split('. ')[0]
+    assert f'1. d={n.distance:.2f} {n.scenario_type}: {first}. -> best ' in prompt.body
+    _, prompt = _prompt(description, retrieval, sentences=0)
+    assert f'1. d={n.distance:.2f} {n.scenario_type}: -> best ' in prompt.body
 
 
 def test_same_input_gives_the_same_prompt_and_hash(query):

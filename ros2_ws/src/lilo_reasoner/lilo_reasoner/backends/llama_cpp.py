@@ -2,7 +2,8 @@
 
 The prefix and the body are tokenized separately and concatenated, so every decision's token list starts
 with exactly the prefix's tokens, and llama.cpp's longest-prefix reuse (``Llama.generate``) evaluates only
-the body. Sampling is greedy (temperature 0) with a fixed seed: the same prompt gives the same answer.
+the body. The prefix is always evaluated on its own first (here, or by :meth:`prepare`), so the batches a
+prompt is evaluated in, and with them the floating-point results, never depend on what the cache held. Sampling is greedy (temperature 0) with a fixed seed: the same prompt gives the same answer.
 The deadline is a stopping criterion checked after every token.
 """
 
@@ -51,6 +52,7 @@ class LlamaCppBackend(Backend):
         self.template = template if template != 'auto' else 'chatml' if '<|im_start|>' in chat else 'plain'
         self.seed = seed
         self._prefix: tuple[str, list[int]] | None = None
+        self._evaluated = ''  # the prefix whose KV state the context holds
 
     def _tokens(self, text: str, bos: bool) -> list[int]:
         return self.llm.tokenize(text.encode(), add_bos=bos, special=True)
@@ -67,12 +69,15 @@ class LlamaCppBackend(Backend):
         tokens = self._prompt_tokens(prompt)[: len(self._prefix[1])]
         self.llm.reset()
         self.llm.eval(tokens)
+        self._evaluated = prompt.prefix
 
     @lru_cache(maxsize=32)  # noqa: B019 - one backend per process; the grammar set per scene is small
     def _grammar(self, gbnf: str):
         return self._llama_cpp.LlamaGrammar.from_string(gbnf, verbose=False)
 
     def complete(self, prompt: Prompt, grammar: str, max_tokens: int, deadline: float) -> Completion:
+        if self._evaluated != prompt.prefix:
+            self.prepare(prompt)
         tokens = self._prompt_tokens(prompt)
         late = [False]
 
@@ -99,6 +104,7 @@ class LlamaCppBackend(Backend):
                 pieces.append(chunk['choices'][0]['text'])
                 n += 1
         except (RuntimeError, ValueError) as err:
+            self._evaluated = ''  # the KV state is unknown now
             raise BackendError(f'llama.cpp failed: {err}') from None
         return Completion(''.join(pieces), len(tokens), n, first, cut=late[0])
 

@@ -1,0 +1,54 @@
+"""`lilo reasoner decide` and `lilo reasoner standin` on a generated dataset."""
+
+from __future__ import annotations
+
+import json
+
+from lilo_common.cli import main as lilo_main
+from lilo_common.dataset import load_split
+from lilo_reasoner.standin_memory import StandinMemory
+
+
+def _decide(capsys, small_dataset, memory_file, *extra):
+    token = load_split(small_dataset, 'val14', types=['waiting_for_pedestrian_to_cross'])[0].token
+    argv = ['reasoner', 'decide', '--memory', str(memory_file), '--data', str(small_dataset)]
+    rc = lilo_main([*argv, '--scenario', token, '--json', *extra])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    return token, json.loads(out)
+
+
+def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_dataset, memory_file):
+    token, d = _decide(capsys, small_dataset, memory_file)
+    assert d['scenario'] == token and d['scenario_type'] == 'waiting_for_pedestrian_to_cross'
+    assert d['backend'] == 'llama_cpp' and d['fallback'] == '' and d['model'].endswith('.gguf')
+    assert d['prompt_tokens'] > 300 and d['examples'] == 3 and d['rationale']
+    assert d['candidate_id'] in 'ABCDE' and d['latency_ms'] > 0 and len(d['prompt_hash']) == 12
+    _, vote = _decide(capsys, small_dataset, memory_file, '--backend', 'memory_vote')
+    assert vote['backend'] == 'memory_vote' and vote['fallback'] == '' and vote['rationale'].startswith('memory:')
+
+
+def test_decide_names_a_bad_memory_file(capsys, small_dataset, tmp_path):
+    bad = tmp_path / 'memory.json'
+    bad.write_text('{"format": "something else"}')
+    token = load_split(small_dataset, 'val14')[0].token
+    rc = lilo_main(['reasoner', 'decide', '--memory', str(bad), '--data', str(small_dataset), '--scenario', token])
+    assert rc == 2 and f'{bad}: not a stand-in memory file' in capsys.readouterr().err
+
+
+def test_standin_is_built_from_real_closed_loop_evaluations(small_dataset, tmp_path):
+    from lilo_reasoner.scenes import SceneSource
+    from lilo_reasoner.standin_memory import build_standin
+
+    source = SceneSource(small_dataset, 'val14')
+    refs = [r for r in source.refs() if r.scenario_type == 'stopping_with_lead']
+    memory = build_standin(source, ('cautious', 'default'), None, tmp_path / 'eval', workers=1, refs=refs)
+    assert memory.presets == ('default', 'cautious') and len(memory.experiences) == 1
+    e = memory.experiences[0]
+    assert e.scenario_token == refs[0].token and e.embedding.shape == (64,)
+    for p in memory.presets:
+        result = json.loads((tmp_path / 'eval' / p / 'scenarios' / f'{e.scenario_token}.json').read_text())
+        assert e.scores[p] == 100.0 * result['score']
+    memory.save(tmp_path / 'm.json')
+    again = StandinMemory.load(tmp_path / 'm.json')
+    assert again.experiences[0].scores == e.scores and again.experiences[0].description == e.description
