@@ -48,6 +48,7 @@ SCENE_MARKERS = Topic('/lilo/viz/scene', c.MARKER_ARRAY, QoS(depth=1))
 MAP_MARKERS = Topic('/lilo/viz/map', c.MARKER_ARRAY, LATCHED)
 # Slots for the memory and reasoner nodes (not produced by the current graph).
 MEMORY_RETRIEVAL = Topic('/lilo/memory/retrieval', c.MEMORY_RETRIEVAL, STREAM)
+REASONER_DECISION = Topic('/lilo/reasoner/decision', c.REASONER_DECISION, LATCHED)
 
 NEXT_SCENARIO = Service('/lilo/sim_bridge/next_scenario', c.TRIGGER)
 ADD_EXPERIENCE = Service('/lilo/memory/add_experience', c.ADD_EXPERIENCE)
@@ -74,8 +75,9 @@ TOPICS = (
     SCENE_MARKERS,
     MAP_MARKERS,
     MEMORY_RETRIEVAL,
+    REASONER_DECISION,
 )
 SERVICES = (NEXT_SCENARIO, ADD_EXPERIENCE, EVOLVE_MEMORY)
 #: Produced once memory and reasoner nodes exist; everything else is live in today's graph.
-SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name)
+SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name, REASONER_DECISION.name)
 SLOT_SERVICES = (ADD_EXPERIENCE.name, EVOLVE_MEMORY.name)
