@@ -6,6 +6,7 @@ import logging
 
 import pytest
 
+from lilo_bringup.graph_runner import bridge_wiring
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode, NodeFault
@@ -26,7 +27,7 @@ def graph_with_planner(small_dataset, iterations=12, **bridge):
         'per_type': 1,
         'scenario_types': TYPE,
         'max_iterations': iterations,
-        'start_delay_s': 0.0,
+        **bridge_wiring(['planner']),
         'trajectory_timeout_s': 0.05,
         **bridge,
     }

@@ -40,6 +40,7 @@ PIP = {
     'ray': 'ray',
     'threadpoolctl': 'threadpoolctl',
     'llama_cpp': 'llama-cpp-python',
+    'faiss': 'faiss-cpu',
 }
 #: lilo packages imported only lazily where they are optional (never on a vehicle).
 OPTIONAL = {'lilo_sim_bridge': {'lilo_scenarios'}}

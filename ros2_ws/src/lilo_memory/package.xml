@@ -18,6 +18,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): faiss-cpu -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -17,6 +17,7 @@
   <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
   <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): llama-cpp-python (optional backend) -->
   <test_depend>python3-pytest</test_depend>
   <export>

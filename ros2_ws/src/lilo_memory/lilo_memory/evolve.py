@@ -34,6 +34,7 @@ from lilo_memory.clustering import IncrementalDBSCAN, batch_dbscan, density_rule
 from lilo_memory.experiences import resolve_ref
 from lilo_memory.grid import Grid, full_search, load_grid, successive_halving
 from lilo_planner.behavior import BehaviorParameters, get_preset
+from lilo_sim_bridge.evaluation.results import to_percent
 
 log = logging.getLogger('lilo_memory')
 
@@ -123,7 +124,7 @@ class CachedSimulator:
             for r in results:
                 b = BehaviorParameters.from_dict(r['behavior'])
                 ok = r['status'] == 'ok'
-                score = 100.0 * r['score'] if ok else None
+                score = to_percent(r['score']) if ok else None
                 metrics = r.get('metrics', {}) if ok else {'reason': r.get('reason', '')}
                 cached.append(SimResult(r['token'], b, code, r['status'], score, metrics))
                 self.stats.failed += not ok

@@ -153,8 +153,11 @@ class Reasoner:
         try:
             cid, rationale, complete = parse_answer(completion.text, ids, self.cfg.order)
         except AnswerError as err:
-            reason = 'timeout' if completion.cut else 'invalid_answer'
-            return self._vote(retrieval, candidates, prompt, t0, reason, str(err))
+            if completion.cut:  # the backend stopped generating at the deadline
+                return self._vote(
+                    retrieval, candidates, prompt, t0, 'timeout', f'cut at the {deadline_s} s deadline: {err}'
+                )
+            return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
         t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
         if t_choice > deadline:
             late = f'the answer came after {t_choice - t0:.2f} s, past the {deadline_s} s deadline'

@@ -168,6 +168,7 @@ def build_standin(
     resumed), so a rebuild only simulates what is new.
     """
     from lilo_sim_bridge.evaluation import evaluate
+    from lilo_sim_bridge.evaluation.results import to_percent
 
     if presets[0] != 'default':
         presets = ('default', *[p for p in presets if p != 'default'])
@@ -188,7 +189,7 @@ def build_standin(
         )
         for token, r in summary['scenarios'].items():
             if r['score'] is not None:
-                scores.setdefault(token, {})[p] = 100.0 * float(r['score'])
+                scores.setdefault(token, {})[p] = to_percent(float(r['score']))
     experiences = []
     for ref in refs:
         if len(scores.get(ref.token, {})) != len(presets):

@@ -19,7 +19,8 @@ def _decide(capsys, small_dataset, memory_file, *extra):
 
 
 def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_dataset, memory_file):
-    token, d = _decide(capsys, small_dataset, memory_file)
+    # A generous deadline: this test is about what decide prints, not about latency on a loaded machine.
+    token, d = _decide(capsys, small_dataset, memory_file, '--deadline', '30')
     assert d['scenario'] == token and d['scenario_type'] == 'waiting_for_pedestrian_to_cross'
     assert d['backend'] == 'llama_cpp' and d['fallback'] == '' and d['model'].endswith('.gguf')
     assert d['prompt_tokens'] > 300 and d['examples'] == 3 and d['rationale']
@@ -39,6 +40,7 @@ def test_decide_names_a_bad_memory_file(capsys, small_dataset, tmp_path):
 def test_standin_is_built_from_real_closed_loop_evaluations(small_dataset, tmp_path):
     from lilo_reasoner.scenes import SceneSource
     from lilo_reasoner.standin_memory import build_standin
+    from lilo_sim_bridge.evaluation.results import scenario_path, to_percent
 
     source = SceneSource(small_dataset, 'val14')
     refs = [r for r in source.refs() if r.scenario_type == 'stopping_with_lead']
@@ -47,8 +49,8 @@ def test_standin_is_built_from_real_closed_loop_evaluations(small_dataset, tmp_p
     e = memory.experiences[0]
     assert e.scenario_token == refs[0].token and e.embedding.shape == (64,)
     for p in memory.presets:
-        result = json.loads((tmp_path / 'eval' / p / 'scenarios' / f'{e.scenario_token}.json').read_text())
-        assert e.scores[p] == 100.0 * result['score']
+        result = json.loads(scenario_path(tmp_path / 'eval' / p, f'pdm_closed:{p}', e.scenario_token).read_text())
+        assert e.scores[p] == to_percent(result['score'])
     memory.save(tmp_path / 'm.json')
     again = StandinMemory.load(tmp_path / 'm.json')
     assert again.experiences[0].scores == e.scores and again.experiences[0].description == e.description

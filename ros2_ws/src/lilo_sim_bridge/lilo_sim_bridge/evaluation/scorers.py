@@ -8,6 +8,7 @@ this function through the entry point (group ``lilo.scorers``, name ``pdm_closed
 from __future__ import annotations
 
 from lilo_common.nuplan_db.scenario_builder import discover_scenarios
+from lilo_sim_bridge.evaluation.results import to_percent
 from lilo_sim_bridge.evaluation.runner import evaluate
 
 
@@ -17,6 +18,6 @@ def pdm_closed(db_paths, maps_root, workers: int = 1) -> dict[str, float | None]
     refs = discover_scenarios(db_paths)
     summary = evaluate('pdm_closed', refs, maps_root, workers=workers, progress=True)
     return {
-        r['log_name']: None if r['score'] is None else round(100.0 * r['score'], 4)
+        r['log_name']: None if r['score'] is None else round(to_percent(r['score']), 4)
         for r in summary['scenarios'].values()
     }
