@@ -48,7 +48,7 @@ def _scenes(args, data: Path):
     out = []
     for ref in refs:
         for scene in source.scenes(ref, tuple(args.iterations)):
-            out.append((scene, retrieval_for(memory, scene.embedding, k=args.examples, exclude_token=scene.token)))
+            out.append((scene, retrieval_for(memory, scene.embedding, k=args.k, exclude_token=scene.token)))
     return source, refs, out
 
 
@@ -129,17 +129,25 @@ def main(argv=None) -> int:
     p.add_argument('--order', choices=ORDERS, default=None)
     p.add_argument('--threads', type=int, default=None, help='llama.cpp threads (default: the config default)')
     p.add_argument('--deadline', type=float, default=None)
-    p.add_argument('--examples', type=int, default=4)
+    p.add_argument('--examples', type=int, default=None)
+    p.add_argument('--nice', type=int, default=None, help='niceness of the inference thread (default: the config)')
     p.add_argument('--with-planner', action='store_true', help='also time PDM-Closed steps while deciding')
     p.add_argument('--scores', default=None, help='standin file of the scenes split: score the decisions')
     args = p.parse_args(argv)
-    changes = {'backend': args.backend, 'examples': args.examples}
-    for key, value in (('model', args.model), ('order', args.order), ('n_threads', args.threads)):
+    changes = {'backend': args.backend}
+    for key, value in (
+        ('model', args.model),
+        ('order', args.order),
+        ('n_threads', args.threads),
+        ('examples', args.examples),
+        ('nice', args.nice),
+    ):
         if value is not None:
             changes[key] = value
     if args.deadline is not None:
         changes['deadline_s'] = args.deadline
     cfg = ReasonerConfig(**changes)
+    args.k = cfg.examples
 
     with tempfile.TemporaryDirectory() as tmp, threadpool_limits(1):
         data = Path(args.data) if args.data else Path(tmp) / 'data'
@@ -197,6 +205,8 @@ def main(argv=None) -> int:
         'model': reasoner.model,
         'order': cfg.order,
         'n_threads': cfg.n_threads,
+        'nice': cfg.nice,
+        'deadline_s': cfg.deadline_s,
         'decisions': len(decisions),
         'distinct_prompts': len({d.prompt_hash for d in decisions}),
         'prompt_tokens': int(np.median([d.prompt_tokens for d in decisions])),
@@ -222,9 +232,10 @@ def main(argv=None) -> int:
     print(
         f'{result["decisions"]} decisions ({cfg.backend}, {result["model"] or "-"}, {cfg.order}, '
         f'{cfg.n_threads} threads): median {result["median_ms"]} ms, p95 {result["p95_ms"]} ms, '
-        f'cold {result["cold_ms"]} ms; load average {load:.1f}'
+        f'cold {result["cold_ms"]} ms; load average {load:.1f}',
+        flush=True,
     )
-    print(json.dumps(result))
+    print(json.dumps(result), flush=True)
     return 0
 
 

@@ -36,6 +36,7 @@ def _decide(args: argparse.Namespace) -> int:
     retrieval = retrieval_for(memory, scene.embedding, k=cfg.examples, exclude_token=scene.token)
     reasoner = Reasoner(cfg)
     try:
+        reasoner.warm()  # the static prefix, as the node does at start: the latency is one decision's
         decision = reasoner.decide(scene.description, retrieval)
         _, prompt = reasoner.prompt(scene.description, retrieval)
     finally:

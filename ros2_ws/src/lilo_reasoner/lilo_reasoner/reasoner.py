@@ -153,8 +153,10 @@ class Reasoner:
         try:
             cid, rationale, complete = parse_answer(completion.text, ids, self.cfg.order)
         except AnswerError as err:
-            reason = 'timeout' if completion.cut else 'invalid_answer'
-            return self._vote(retrieval, candidates, prompt, t0, reason, str(err))
+            if completion.cut:
+                late = f'stopped at the {deadline_s} s deadline before the choice was complete'
+                return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
+            return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
         t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
         if t_choice > deadline:
             late = f'the answer came after {t_choice - t0:.2f} s, past the {deadline_s} s deadline'

@@ -19,7 +19,7 @@ def _decide(capsys, small_dataset, memory_file, *extra):
 
 
 def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_dataset, memory_file):
-    token, d = _decide(capsys, small_dataset, memory_file)
+    token, d = _decide(capsys, small_dataset, memory_file, '--deadline', '60')  # the path, not this machine's load
     assert d['scenario'] == token and d['scenario_type'] == 'waiting_for_pedestrian_to_cross'
     assert d['backend'] == 'llama_cpp' and d['fallback'] == '' and d['model'].endswith('.gguf')
     assert d['prompt_tokens'] > 300 and d['examples'] == 3 and d['rationale']

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -28,9 +29,10 @@ def _free_port() -> int:
 def llama_server(tmp_path_factory):
     port = _free_port()
     log = tmp_path_factory.mktemp('llama_server') / 'server.log'
-    cmd = [sys.executable, '-m', 'llama_cpp.server', '--model', str(resolve_model('smollm2'))]
+    cmd = [sys.executable, '-m', 'llama_cpp.server', '--model', str(resolve_model(ReasonerConfig().model))]
     cmd += ['--host', '127.0.0.1', '--port', str(port), '--n_ctx', '2048', '--n_threads', '1', '--seed', '0']
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log.open('w'))  # a file: the log is long
+    env = {**os.environ, 'OMP_WAIT_POLICY': 'PASSIVE'}  # as the in-process backend (backends/llama_cpp.py)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log.open('w'), env=env)  # a file: long log
     url = f'http://127.0.0.1:{port}'
     try:
         for _ in range(480):

@@ -9,6 +9,8 @@ The deadline is a stopping criterion checked after every token.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -19,6 +21,10 @@ from lilo_reasoner.prompt import Prompt
 
 
 def _llama_cpp():
+    # llama.cpp's OpenMP threads spin at every barrier by default; on two shared cores a descheduled thread
+    # makes the other spin for its whole time slice: 200 prompt tokens took 7 s instead of 1.5 s here.
+    # libgomp reads this when the library loads, i.e. on the import below.
+    os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
     try:
         import llama_cpp
     except ImportError as err:
@@ -53,6 +59,7 @@ class LlamaCppBackend(Backend):
         self.seed = seed
         self._prefix: tuple[str, list[int]] | None = None
         self._evaluated = ''  # the prefix whose KV state the context holds
+        self._lock = threading.Lock()  # one evaluation at a time; close() waits for a late one to stop
 
     def _tokens(self, text: str, bos: bool) -> list[int]:
         return self.llm.tokenize(text.encode(), add_bos=bos, special=True)
@@ -66,6 +73,10 @@ class LlamaCppBackend(Backend):
         return self._prefix[1] + self._tokens(prompt.body, False)
 
     def prepare(self, prompt: Prompt) -> None:
+        with self._lock:
+            self._prepare(prompt)
+
+    def _prepare(self, prompt: Prompt) -> None:
         tokens = self._prompt_tokens(prompt)[: len(self._prefix[1])]
         self.llm.reset()
         self.llm.eval(tokens)
@@ -76,8 +87,12 @@ class LlamaCppBackend(Backend):
         return self._llama_cpp.LlamaGrammar.from_string(gbnf, verbose=False)
 
     def complete(self, prompt: Prompt, grammar: str, max_tokens: int, deadline: float) -> Completion:
+        with self._lock:
+            return self._complete(prompt, grammar, max_tokens, deadline)
+
+    def _complete(self, prompt: Prompt, grammar: str, max_tokens: int, deadline: float) -> Completion:
         if self._evaluated != prompt.prefix:
-            self.prepare(prompt)
+            self._prepare(prompt)
         tokens = self._prompt_tokens(prompt)
         late = [False]
 
@@ -109,4 +124,5 @@ class LlamaCppBackend(Backend):
         return Completion(''.join(pieces), len(tokens), n, first, cut=late[0])
 
     def close(self) -> None:
-        self.llm.close()
+        with self._lock:
+            self.llm.close()
