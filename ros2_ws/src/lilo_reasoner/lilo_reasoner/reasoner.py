@@ -153,10 +153,9 @@ class Reasoner:
         try:
             cid, rationale, complete = parse_answer(completion.text, ids, self.cfg.order)
         except AnswerError as err:
-            if completion.cut:  # the backend stopped generating at the deadline
-                return self._vote(
-                    retrieval, candidates, prompt, t0, 'timeout', f'cut at the {deadline_s} s deadline: {err}'
-                )
+            if completion.cut:
+                late = f'stopped at the {deadline_s} s deadline before the choice was complete'
+                return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
             return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
         t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
         if t_choice > deadline:
