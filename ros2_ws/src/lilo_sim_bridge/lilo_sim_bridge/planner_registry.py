@@ -1,12 +1,15 @@
-"""Planner names for ``lilo eval`` and the runner: ``build_planner(name, scenario) -> AbstractPlanner``.
+"""Planner names for ``lilo eval`` and the runner: ``build_planner(name, scenario, options) -> AbstractPlanner``.
 
-Add a planner by adding one line to :data:`PLANNERS` (a factory taking the scenario). The scenario is
-passed so that baselines that read the log (log replay) can; other planners ignore it.
+Add a planner of this package by adding one line to :data:`PLANNERS` (a factory taking the scenario). The
+scenario is passed so that baselines that read the log (log replay) can; other planners ignore it.
+Packages above this one (LiloDriver in lilo_bringup) add theirs through the ``lilo.planners`` entry-point
+group: ``name = module:factory`` with ``factory(scenario, **options)``, so this package never imports them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from importlib.metadata import entry_points
 
 from lilo_common.errors import ConfigError
 from lilo_common.planning import AbstractPlanner
@@ -53,9 +56,29 @@ PLANNERS: dict[str, Callable[[Scenario], AbstractPlanner]] = {
 }
 
 
-def build_planner(name: str, scenario: Scenario) -> AbstractPlanner:
-    try:
-        factory = PLANNERS[name]
-    except KeyError:
-        raise ConfigError(f'unknown planner {name!r}; available: {", ".join(sorted(PLANNERS))}') from None
-    return factory(scenario)
+ENTRY_POINT_GROUP = 'lilo.planners'
+
+
+def _entry_point(name: str):
+    found = entry_points(group=ENTRY_POINT_GROUP, name=name)
+    return next(iter(found)) if found else None
+
+
+def planner_names() -> list[str]:
+    """Every planner name: this package's and those registered under the ``lilo.planners`` entry points."""
+    return sorted(set(PLANNERS) | {ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
+
+
+def check_planner(name: str, options: dict | None = None) -> None:
+    """ConfigError for an unknown name, or for options given to a planner that takes none."""
+    if name not in PLANNERS and _entry_point(name) is None:
+        raise ConfigError(f'unknown planner {name!r}; available: {", ".join(planner_names())}')
+    if options and name in PLANNERS:
+        raise ConfigError(f'planner {name!r} takes no options, got {", ".join(sorted(options))}')
+
+
+def build_planner(name: str, scenario: Scenario, options: dict | None = None) -> AbstractPlanner:
+    check_planner(name, options)
+    if name in PLANNERS:
+        return PLANNERS[name](scenario)
+    return _entry_point(name).load()(scenario, **(options or {}))

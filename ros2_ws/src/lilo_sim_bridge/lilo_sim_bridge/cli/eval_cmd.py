@@ -34,6 +34,10 @@ def register(subparsers) -> None:
         action='store_true',
         help='drive each scenario through the node graph (sim_bridge + planner nodes, lockstep host)',
     )
+    lilo = p.add_argument_group('LiloDriver', 'options of --planner lilodriver (passed to its factory)')
+    lilo.add_argument('--memory', default=None, metavar='M', help='memory bank (lilo memory init/add/evolve)')
+    lilo.add_argument('--reasoner', default=None, metavar='B', help='reasoner backend (default: llama_cpp)')
+    lilo.add_argument('--model', default=None, metavar='PATH', help='GGUF model of the llama_cpp backend')
     p.set_defaults(func=_run)
 
 

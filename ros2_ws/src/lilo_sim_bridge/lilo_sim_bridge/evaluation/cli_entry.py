@@ -12,6 +12,13 @@ from lilo_sim_bridge.evaluation.report import write_report
 from lilo_sim_bridge.evaluation.results import load_finished
 from lilo_sim_bridge.evaluation.runner import evaluate
 
+#: ``lilo eval`` options that go to the planner's factory (an entry-point planner's keyword arguments).
+PLANNER_OPTIONS = ('memory', 'reasoner', 'model')
+
+
+def planner_options(args: argparse.Namespace) -> dict:
+    return {k: getattr(args, k) for k in PLANNER_OPTIONS if getattr(args, k, None) is not None}
+
 
 def run_eval_command(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
@@ -37,6 +44,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
         resume=args.resume,
         split=args.split,
         graph=getattr(args, 'graph', False),
+        planner_options=planner_options(args),
     )
     results = list(load_finished(out, args.planner).values())
     wanted = {r.token for r in refs}

@@ -1,5 +1,6 @@
 """OUT/report.md: the per-type table, a bar chart of the type scores and the worst scenarios drawn with the
-expert's and the planner's paths (PNG, matplotlib Agg)."""
+expert's and the planner's paths (PNG, matplotlib Agg); for a planner that reasons (LiloDriver), each
+scenario's decisions beside the picture of its drive."""
 
 from __future__ import annotations
 
@@ -100,9 +101,40 @@ def draw_paths(result: dict, path: Path, maps_root=None, db_path=None) -> None:
     plt.close(fig)
 
 
+def _cell(text: str) -> str:
+    return ' '.join(str(text).split()).replace('|', '/')
+
+
+def decision_lines(result: dict) -> list[str]:
+    """A table of one scenario's decisions: when, what was retrieved, the candidates, the choice and why."""
+    lines = [
+        '| t [s] | cluster | nearest (type, distance, best) | candidates | chosen | backend | ms | rationale |',
+        '|---|---|---|---|---|---|---|---|',
+    ]
+    for d in result['decisions']:
+        near = '; '.join(
+            f'{n["scenario_type"]} {n["distance"]:.3f} {n["best_behavior"].split("@")[0]}' for n in d['neighbours'][:3]
+        )
+        cands = ', '.join(c.split('@')[0] for c in d['candidates'])
+        why = d['rationale'] + (f' (fallback: {d["fallback_reason"]})' if d.get('fallback_reason') else '')
+        ms = sum(d['latency_ms'].values())
+        lines.append(
+            f'| {d["time_s"]:.1f} | {d["cluster_id"]} | {_cell(near)} | {_cell(cands)} | '
+            f'{d["behavior"].split("@")[0]} | {d["backend"]} | {ms:.0f} | {_cell(why)} |'
+        )
+    return lines
+
+
 def write_report(
-    out: Path, summary: dict, results: list[dict], maps_root=None, db_paths: dict | None = None, worst: int = 3
+    out: Path,
+    summary: dict,
+    results: list[dict],
+    maps_root=None,
+    db_paths: dict | None = None,
+    worst: int = 3,
+    decision_pictures: int = 6,
 ) -> Path:
+    """``decision_pictures``: how many scenarios with decisions get a picture beside their decision table."""
     out = Path(out)
     (out / 'figures').mkdir(parents=True, exist_ok=True)
     lines = [f'# CLS-NR evaluation: {summary["planner"]} on {summary.get("split") or "?"}', '']
@@ -136,6 +168,16 @@ def write_report(
                 f'  ![{r["token"]}](figures/{name})',
                 '',
             ]
+    reasoned = sorted((r for r in ok if r.get('decisions')), key=lambda r: (r['scenario_type'], r['token']))
+    if reasoned:
+        lines += ['## Decisions', '']
+        for i, r in enumerate(reasoned):
+            lines += [f'### `{r["token"]}` ({r["scenario_type"]}): {100 * r["score"]:.1f}', '']
+            if i < decision_pictures:
+                name = f'drive_{r["token"]}.png'
+                draw_paths(r, out / 'figures' / name, maps_root, (db_paths or {}).get(r['token']))
+                lines += [f'![{r["token"]}](figures/{name})', '']
+            lines += decision_lines(r) + ['']
     if summary['failed']:
         lines += ['## Failed scenarios', ''] + [f'- `{t}`: {why}' for t, why in summary['failed'].items()] + ['']
     return write_text_atomic(out / 'report.md', '\n'.join(lines))

@@ -36,10 +36,14 @@ def graph_runner():
     return next(iter(found)).load()
 
 
-def scenario_task(planner: str, ref: ScenarioRef, maps_root, graph: bool = False) -> dict:
-    """A plain-dict task (picklable for any worker kind); ``graph``: run it through the node graph."""
+def scenario_task(
+    planner: str, ref: ScenarioRef, maps_root, graph: bool = False, planner_options: dict | None = None
+) -> dict:
+    """A plain-dict task (picklable for any worker kind); ``graph``: run it through the node graph;
+    ``planner_options``: keyword options of an entry-point planner (LiloDriver's memory, reasoner, model)."""
     return {
         'planner': planner,
+        'planner_options': dict(planner_options or {}),
         'maps_root': str(maps_root),
         'db_path': ref.db_path,
         'token': ref.token,
@@ -80,12 +84,17 @@ def _run_task(task: dict) -> dict:
             task['timestamp_us'],
         )
         scenario = load_scenario(ref, task['maps_root'])
+        options = task.get('planner_options') or {}
+        decisions = None
         if task.get('graph'):
             history = graph_runner().simulate_through_graph(
-                task['db_path'], task['token'], task['maps_root'], task['planner']
+                task['db_path'], task['token'], task['maps_root'], task['planner'], **options
             )
+            decisions = getattr(history, 'decisions', None)
         else:
-            history = run_simulation(scenario, build_planner(task['planner'], scenario))
+            planner = build_planner(task['planner'], scenario, options)
+            history = run_simulation(scenario, planner)
+            decisions = getattr(planner, 'decisions', None)
         t1 = time.perf_counter()
         metrics = compute_metrics(history, scenario)
         t2 = time.perf_counter()
@@ -104,6 +113,8 @@ def _run_task(task: dict) -> dict:
         'expert_path': expert,
         'ego_path': ego,
         'timing': {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing},
+        # a planner that reasons (LiloDriver) keeps its decisions in ``decisions``; recorded with the result
+        **({'decisions': [d.to_dict() for d in decisions]} if decisions is not None else {}),
     }
 
 
@@ -169,6 +180,7 @@ def evaluate(
     split: str | None = None,
     progress: bool = True,
     graph: bool = False,
+    planner_options: dict | None = None,
 ) -> dict:
     """Simulate ``planner_name`` on every scenario of ``refs`` and return the summary dict.
 
@@ -176,12 +188,12 @@ def evaluate(
     ``out/summary.json``; ``resume`` reuses finished results found there. ``workers``: local processes
     (default: CPU count; 1 = in this process); ``use_ray``: run the same tasks on Ray at ``ray_address``
     (None or 'local' = a local 2-CPU cluster); ``graph``: drive each scenario through the node graph on the
-    lockstep host (lilo_bringup's graph runner, see :func:`graph_runner`) instead of calling the planner directly.
+    lockstep host (lilo_bringup's graph runner, see :func:`graph_runner`) instead of calling the planner directly;
+    ``planner_options``: passed to an entry-point planner's factory (and to the graph runner) in every task.
     """
-    from lilo_sim_bridge.planner_registry import PLANNERS
+    from lilo_sim_bridge.planner_registry import check_planner
 
-    if planner_name not in PLANNERS:
-        raise ConfigError(f'unknown planner {planner_name!r}; available: {", ".join(sorted(PLANNERS))}')
+    check_planner(planner_name, planner_options)
     if graph:
         graph_runner().graph_planner(planner_name)
     out = Path(out) if out is not None else None
@@ -190,7 +202,7 @@ def evaluate(
     if resume and out is not None:
         wanted = {r.token for r in refs}
         results = {t: r for t, r in load_finished(out, planner_name).items() if t in wanted}
-    tasks = [scenario_task(planner_name, r, maps_root, graph) for r in refs if r.token not in results]
+    tasks = [scenario_task(planner_name, r, maps_root, graph, planner_options) for r in refs if r.token not in results]
     bar = tqdm(
         total=len(refs),
         initial=len(results),
