@@ -21,5 +21,9 @@ setup(
         'lilo.graph': [
             'runner = lilo_bringup.graph_runner',
         ],
+        'lilo.planners': [
+            'lilodriver = lilo_bringup.lilodriver.factory:build',
+        ],
+
     },
 )

@@ -1,0 +1,1 @@
+"""LiloDriver as one planner: perception -> encoder -> memory retrieval -> reasoner -> PDM-Closed."""

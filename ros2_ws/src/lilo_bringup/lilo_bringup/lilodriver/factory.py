@@ -1,0 +1,55 @@
+"""``lilodriver`` in lilo_sim_bridge's planner registry (the ``lilo.planners`` entry point).
+
+``lilo eval --planner lilodriver --memory M [--reasoner B] [--model PATH]`` calls :func:`build` once per
+scenario in each worker; the memory, the reasoner and the encoder are opened once per process (cached by
+their arguments), because loading torch weights or a GGUF model per scenario would cost more than the drive.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from lilo_bringup.lilodriver.planner import LiloDriverPlanner
+from lilo_common.errors import ConfigError
+from lilo_common.scenario import Scenario
+
+DEFAULT_REASONER = 'llama_cpp'
+
+
+@lru_cache(maxsize=4)
+def open_memory(path: str):
+    """The memory bank at ``path`` (read-only use: retrieval)."""
+    from lilo_memory.bank import MemoryBank
+
+    return MemoryBank.open(path)
+
+
+@lru_cache(maxsize=4)
+def open_embedder(checkpoint: str | None):
+    from lilo_encoder.inference import SceneEmbedder
+
+    return SceneEmbedder(checkpoint, threads=1)
+
+
+@lru_cache(maxsize=8)
+def open_reasoner(backend: str, model: str | None):
+    from lilo_reasoner.config import ReasonerConfig
+    from lilo_reasoner.reasoner import Reasoner
+
+    cfg = {'backend': backend} | ({'model': model} if model else {})
+    return Reasoner(ReasonerConfig.from_dict(cfg))
+
+
+def build(
+    scenario: Scenario,
+    memory: str | None = None,
+    reasoner: str = DEFAULT_REASONER,
+    model: str | None = None,
+    options=None,
+) -> LiloDriverPlanner:
+    """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``)."""
+    if not memory:
+        raise ConfigError('planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M')
+    bank = open_memory(str(memory))
+    embedder = open_embedder(bank.encoder_checkpoint)
+    return LiloDriverPlanner(bank, open_reasoner(reasoner or DEFAULT_REASONER, model), embedder, options=options)

@@ -1,0 +1,176 @@
+"""LiloDriverPlanner: the four stages composed into one ``AbstractPlanner``.
+
+At the scenario start and then every ``decision_period_s`` of simulated time (15 s, the paper's reasoning
+period) the planner builds the scene tensors from its own inputs (lilo_perception), embeds them
+(lilo_encoder's ``SceneEmbedder``), retrieves the nearest experiences and the cluster's proven behavior from
+the memory, and asks the reasoner which behavior to drive with; every 0.1 s in between PDM-Closed plans with
+the behavior last chosen (``PDMClosedPlanner.set_behavior``). Each decision is recorded
+(:class:`DecisionRecord`), so that the scenario result can say what was retrieved, what was chosen and why.
+
+The memory and the reasoner are passed in: anything with ``retrieve(embedding, k) -> Retrieval`` and
+``decide(description, retrieval) -> decision`` (a decision has ``behavior``, ``rationale``, ``backend``,
+``candidates`` and optionally ``fallback_reason``), so the direct run and the node graph share this code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from typing import Protocol
+
+import numpy as np
+
+from lilo_common.planning import AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
+from lilo_memory.retrieval import Retrieval
+from lilo_planner.behavior import BehaviorParameters
+from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
+
+DECISION_PERIOD_S = 15.0
+NEIGHBOURS_K = 8
+
+
+class Memory(Protocol):
+    def retrieve(self, embedding: np.ndarray, k: int) -> Retrieval: ...
+
+
+class Reasoner(Protocol):
+    def decide(self, description: str, retrieval: Retrieval): ...
+
+
+@dataclass(frozen=True)
+class DecisionRecord:
+    """One reasoning step as the scenario result stores it (plain JSON types only)."""
+
+    time_s: float  # simulated time since the scenario start
+    iteration: int
+    cluster_id: int
+    proven_behavior: str | None  # identity of the cluster's proven behavior
+    neighbours: list[dict]  # token, type, distance, cluster, best behavior, best and default score
+    candidates: list[str]  # behavior identities the reasoner chose among
+    behavior: str  # the chosen behavior's identity
+    parameters: dict  # the chosen BehaviorParameters.to_dict()
+    rationale: str
+    backend: str
+    fallback_reason: str | None
+    latency_ms: dict  # perception, encoder, retrieval, decision
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _neighbour_dict(n) -> dict:
+    return {
+        'token': n.scenario_token,
+        'scenario_type': n.scenario_type,
+        'distance': round(float(n.distance), 6),
+        'cluster_id': int(n.cluster_id),
+        'best_behavior': n.best_behavior.identity,
+        'best_score': round(float(n.best_score), 4),
+        'default_score': round(float(n.default_score), 4),
+    }
+
+
+def _identity(candidate) -> str:
+    return candidate.identity if isinstance(candidate, BehaviorParameters) else str(candidate)
+
+
+class LiloDriverPlanner(AbstractPlanner):
+    """PDM-Closed whose behavior the memory and the reasoner choose (see the module docstring)."""
+
+    def __init__(
+        self,
+        memory: Memory,
+        reasoner: Reasoner,
+        embedder,
+        *,
+        decision_period_s: float = DECISION_PERIOD_S,
+        k: int = NEIGHBOURS_K,
+        options: PDMOptions | None = None,
+        name: str = 'lilodriver',
+    ):
+        self.memory = memory
+        self.reasoner = reasoner
+        self.embedder = embedder
+        self.perception = embedder.perception
+        self.decision_period_us = int(round(decision_period_s * 1e6))
+        self.k = int(k)
+        self.pdm = PDMClosedPlanner(options=options or PDMOptions())
+        self.name = name
+        self.decisions: list[DecisionRecord] = []
+        self.timings: dict[str, list[float]] = defaultdict(list)  # seconds per call, per stage
+
+    def initialize(self, initialization: PlannerInitialization) -> None:
+        from lilo_perception.map_index import map_index_for
+
+        self._init = initialization
+        self.index = map_index_for(
+            initialization.map_api, self.perception.dense_spacing_m, self.perception.crosswalk_points
+        )
+        self.pdm.initialize(initialization)
+        self.decisions = []
+        self._start_us: int | None = None
+        self._last_decision_us: int | None = None
+
+    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+        now = planner_input.time_us
+        if self._start_us is None:
+            self._start_us = now
+        if self._last_decision_us is None or now - self._last_decision_us >= self.decision_period_us:
+            self._last_decision_us = now
+            self.decide(planner_input)
+        t0 = time.perf_counter()
+        trajectory = self.pdm.compute_trajectory(planner_input)
+        self.timings['planner_step'].append(time.perf_counter() - t0)
+        return trajectory
+
+    def decide(self, planner_input: PlannerInput) -> DecisionRecord:
+        """Perceive, embed, retrieve and reason once; switch PDM-Closed to the chosen behavior."""
+        from lilo_encoder.inference import stack_tensors
+        from lilo_perception.motion_description import describe_scene
+        from lilo_perception.scene_tensors import build_scene_tensors
+
+        laps: dict[str, float] = {}
+        t = time.perf_counter()
+
+        def lap(stage: str) -> None:
+            nonlocal t
+            now = time.perf_counter()
+            laps[stage] = now - t
+            self.timings[stage].append(now - t)
+            t = now
+
+        scene = build_scene_tensors(
+            self.index,
+            planner_input.ego_history,
+            planner_input.observation_history,
+            planner_input.traffic_lights,
+            self._init.route_roadblock_ids,
+            self.perception,
+        )
+        description = describe_scene(scene, self.perception)
+        lap('perception')
+        embedding = self.embedder.embed_batch(stack_tensors([scene]))[0][0]
+        lap('encoder')
+        retrieval = self.memory.retrieve(embedding, self.k)
+        lap('retrieval')
+        decision = self.reasoner.decide(description, retrieval)
+        lap('decision')
+        behavior: BehaviorParameters = decision.behavior
+        self.pdm.set_behavior(behavior)
+        record = DecisionRecord(
+            time_s=round((planner_input.time_us - self._start_us) * 1e-6, 3),
+            iteration=int(planner_input.iteration),
+            cluster_id=int(retrieval.cluster_id),
+            proven_behavior=retrieval.proven_behavior.identity if retrieval.proven_behavior else None,
+            neighbours=[_neighbour_dict(n) for n in retrieval.neighbours],
+            candidates=[_identity(c) for c in decision.candidates],
+            behavior=behavior.identity,
+            parameters=behavior.to_dict(),
+            rationale=str(decision.rationale),
+            backend=str(decision.backend),
+            fallback_reason=getattr(decision, 'fallback_reason', None),
+            latency_ms={k: round(v * 1e3, 3) for k, v in laps.items()},
+        )
+        self.decisions.append(record)
+        return record

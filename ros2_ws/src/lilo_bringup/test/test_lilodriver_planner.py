@@ -1,0 +1,121 @@
+"""LiloDriverPlanner: decisions at the start and every period, PDM-Closed switched to the choice, records."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lilo_common.dataset import load_split, maps_root
+from lilo_common.errors import ConfigError
+from lilo_common.nuplan_db.scenario_builder import load_scenario
+from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_planner.behavior import get_preset
+from lilo_sim_bridge.planner_registry import build_planner, check_planner, planner_names
+from lilo_sim_bridge.simulation import ClosedLoop
+
+
+class NearestScenes:
+    """Exact cosine look-up over a few stored embeddings (the retrieval contract, filled by hand)."""
+
+    def __init__(self, embeddings: np.ndarray, behaviors):
+        self.embeddings, self.behaviors = embeddings, behaviors
+        self.queries = []
+
+    def retrieve(self, z, k):
+        self.queries.append(z)
+        d = 1.0 - self.embeddings @ z
+        order = np.argsort(d)[:k]
+        nbs = tuple(
+            Neighbour(f'e{i}', f'tok{i}', 'changing_lane', float(d[i]), 0, self.behaviors[i], 90.0, 80.0, '')
+            for i in order
+        )
+        return Retrieval(nbs, 0, self.behaviors[order[0]], 5.0)
+
+
+class FollowCluster:
+    def decide(self, description, retrieval):
+        assert description  # the motion description reaches the reasoner
+        b = retrieval.proven_behavior
+        return SimpleNamespace(behavior=b, rationale=f'cluster proved {b.name}', backend='test', candidates=[b])
+
+
+@pytest.fixture(scope='module')
+def scenario(small_dataset):
+    ref = load_split(small_dataset, 'val14', types=['following_lane_with_lead'])[0]
+    return load_scenario(ref, maps_root(small_dataset))
+
+
+def test_decides_at_start_and_every_period_and_drives_the_choice(scenario):
+    from lilo_bringup.lilodriver.planner import LiloDriverPlanner
+    from lilo_encoder.inference import SceneEmbedder
+    from lilo_perception.scene_tensors import scenario_tensors
+
+    embedder = SceneEmbedder(None, threads=1)
+    here = embedder.embed(scenario_tensors(scenario, 0, embedder.perception))
+    stored = np.stack([here, -here, np.roll(here, 1)])  # the scene itself is the nearest
+    memory = NearestScenes(stored, [get_preset('cautious'), get_preset('crawl'), get_preset('assertive')])
+    planner = LiloDriverPlanner(memory, FollowCluster(), embedder, decision_period_s=2.0)
+    loop = ClosedLoop(scenario)
+    planner.initialize(loop.planner_initialization())
+    for _ in range(45):
+        trajectory = planner.compute_trajectory(loop.planner_input())
+        loop.check(trajectory)
+        loop.step(trajectory)
+    assert [d.iteration for d in planner.decisions] == [0, 20, 40]
+    assert [d.time_s for d in planner.decisions] == [0.0, 2.0, 4.0]
+    first = planner.decisions[0]
+    assert planner.pdm.behavior.identity == planner.decisions[-1].behavior
+    assert first.cluster_id == 0 and len(first.neighbours) == 3
+    assert first.neighbours[0]['distance'] < 1e-4 and first.behavior.startswith('cautious@')
+    assert first.rationale.startswith('cluster proved')
+    assert set(first.latency_ms) == {'perception', 'encoder', 'retrieval', 'decision'}
+    z = memory.queries[0]
+    assert abs(float(np.linalg.norm(z)) - 1.0) < 1e-4  # the memory receives unit embeddings
+    assert len(planner.timings['planner_step']) == 45
+
+
+def test_registry_finds_lilodriver_through_its_entry_point(scenario):
+    assert 'lilodriver' in planner_names()
+    with pytest.raises(ConfigError, match='needs a memory'):
+        build_planner('lilodriver', scenario, {})
+    with pytest.raises(ConfigError, match='takes no options'):
+        check_planner('pdm_closed', {'memory': 'M'})
+    with pytest.raises(ConfigError, match='unknown planner'):
+        check_planner('lilodriverx')
+
+
+def test_evaluation_records_the_decisions_and_the_report_shows_them(small_dataset, tmp_path, monkeypatch):
+    import json
+
+    from lilo_bringup.lilodriver.planner import LiloDriverPlanner
+    from lilo_encoder.inference import SceneEmbedder
+    from lilo_sim_bridge import planner_registry
+    from lilo_sim_bridge.evaluation.report import write_report
+    from lilo_sim_bridge.evaluation.results import load_finished
+    from lilo_sim_bridge.evaluation.runner import evaluate
+
+    embedder = SceneEmbedder(None, threads=1)
+    stored = np.eye(embedder.ckpt.config.model.embed_dim, dtype=np.float32)[:1]
+    refs = load_split(small_dataset, 'val14', types=['changing_lane'])
+
+    def factory(scenario):
+        return LiloDriverPlanner(NearestScenes(stored, [get_preset('wide_offsets')]), FollowCluster(), embedder)
+
+    monkeypatch.setitem(planner_registry.PLANNERS, 'lilotest', factory)
+    summary = evaluate('lilotest', refs, maps_root(small_dataset), workers=1, out=tmp_path, progress=False)
+    result = load_finished(tmp_path, 'lilotest')[refs[0].token]
+    assert result['status'] == 'ok'
+    (decision,) = result['decisions']
+    assert decision['behavior'].startswith('wide_offsets@') and decision['parameters']['lateral_offsets'] == [
+        -2,
+        -1,
+        1,
+        2,
+    ]
+    json.dumps(result)  # plain JSON
+    report = write_report(tmp_path, summary, [result], maps_root(small_dataset), {refs[0].token: refs[0].db_path})
+    text = report.read_text()
+    assert '## Decisions' in text and 'cluster proved wide_offsets' in text
+    assert (tmp_path / 'figures' / f'drive_{refs[0].token}.png').is_file()
