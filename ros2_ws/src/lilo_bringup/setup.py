@@ -24,6 +24,8 @@ setup(
         'lilo.planners': [
             'lilodriver = lilo_bringup.lilodriver.factory:build',
         ],
-
+        'lilo.commands': [
+            'experiment = lilo_bringup.experiments.cli:register',
+        ],
     },
 )

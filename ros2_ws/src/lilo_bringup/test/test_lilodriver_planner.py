@@ -23,7 +23,7 @@ class NearestScenes:
         self.embeddings, self.behaviors = embeddings, behaviors
         self.queries = []
 
-    def retrieve(self, z, k):
+    def search(self, z, k):
         self.queries.append(z)
         d = 1.0 - self.embeddings @ z
         order = np.argsort(d)[:k]

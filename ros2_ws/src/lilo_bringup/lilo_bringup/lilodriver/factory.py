@@ -9,26 +9,33 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from lilo_bringup.lilodriver.planner import LiloDriverPlanner
+from lilo_bringup.lilodriver.planner import LiloDriverPlanner, NoMemory
 from lilo_common.errors import ConfigError
 from lilo_common.scenario import Scenario
 
 DEFAULT_REASONER = 'llama_cpp'
+#: ``--memory none``: the "without memory" ablation (empty retrievals; the encoder is the default one).
+NO_MEMORY = 'none'
 
 
 @lru_cache(maxsize=4)
 def open_memory(path: str):
-    """The memory bank at ``path`` (read-only use: retrieval)."""
+    """The memory bank at ``path``, opened read-only (the planner only retrieves)."""
     from lilo_memory.bank import MemoryBank
 
-    return MemoryBank.open(path)
+    return MemoryBank.open(path, readonly=True)
 
 
 @lru_cache(maxsize=4)
-def open_embedder(checkpoint: str | None):
-    from lilo_encoder.inference import SceneEmbedder
+def open_embedder(memory_path: str | None):
+    """The memory's own encoder (lilo_memory refuses a checkpoint that changed); the default without one."""
+    if memory_path is None:
+        from lilo_encoder.inference import SceneEmbedder
 
-    return SceneEmbedder(checkpoint, threads=1)
+        return SceneEmbedder(None, threads=1)
+    from lilo_memory.operations import embedder_for
+
+    return embedder_for(open_memory(memory_path), threads=1)
 
 
 @lru_cache(maxsize=8)
@@ -49,7 +56,11 @@ def build(
 ) -> LiloDriverPlanner:
     """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``)."""
     if not memory:
-        raise ConfigError('planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M')
-    bank = open_memory(str(memory))
-    embedder = open_embedder(bank.encoder_checkpoint)
+        raise ConfigError(
+            f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
+        )
+    if memory == NO_MEMORY:
+        bank, embedder = NoMemory(), open_embedder(None)
+    else:
+        bank, embedder = open_memory(str(memory)), open_embedder(str(memory))
     return LiloDriverPlanner(bank, open_reasoner(reasoner or DEFAULT_REASONER, model), embedder, options=options)

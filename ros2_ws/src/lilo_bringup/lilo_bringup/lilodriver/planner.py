@@ -7,9 +7,10 @@ the memory, and asks the reasoner which behavior to drive with; every 0.1 s in b
 the behavior last chosen (``PDMClosedPlanner.set_behavior``). Each decision is recorded
 (:class:`DecisionRecord`), so that the scenario result can say what was retrieved, what was chosen and why.
 
-The memory and the reasoner are passed in: anything with ``retrieve(embedding, k) -> Retrieval`` and
-``decide(description, retrieval) -> decision`` (a decision has ``behavior``, ``rationale``, ``backend``,
-``candidates`` and optionally ``fallback_reason``), so the direct run and the node graph share this code.
+The memory and the reasoner are passed in: anything with ``search(embedding, k) -> Retrieval``
+(lilo_memory's ``MemoryBank``) and ``decide(description, retrieval) -> Decision`` (lilo_reasoner's
+``Reasoner``: ``behavior``, ``rationale``, ``backend``, ``model``, ``prompt_hash``, ``fallback``), so the
+direct run and the node graph share this code.
 """
 
 from __future__ import annotations
@@ -31,11 +32,19 @@ NEIGHBOURS_K = 8
 
 
 class Memory(Protocol):
-    def retrieve(self, embedding: np.ndarray, k: int) -> Retrieval: ...
+    def search(self, embedding: np.ndarray, k: int) -> Retrieval: ...
 
 
 class Reasoner(Protocol):
     def decide(self, description: str, retrieval: Retrieval): ...
+
+
+class NoMemory:
+    """The "without memory" ablation: every look-up is empty (no few-shot examples, no proven behavior),
+    so the reasoner chooses among the presets alone."""
+
+    def search(self, embedding: np.ndarray, k: int) -> Retrieval:
+        return Retrieval((), -1, None, 0.0)
 
 
 @dataclass(frozen=True)
@@ -52,7 +61,9 @@ class DecisionRecord:
     parameters: dict  # the chosen BehaviorParameters.to_dict()
     rationale: str
     backend: str
-    fallback_reason: str | None
+    model: str
+    prompt_hash: str
+    fallback_reason: str | None  # why memory_vote stood in for the configured backend
     latency_ms: dict  # perception, encoder, retrieval, decision
 
     def to_dict(self) -> dict:
@@ -72,7 +83,24 @@ def _neighbour_dict(n) -> dict:
 
 
 def _identity(candidate) -> str:
-    return candidate.identity if isinstance(candidate, BehaviorParameters) else str(candidate)
+    behavior = getattr(candidate, 'behavior', candidate)  # a reasoner Candidate or a BehaviorParameters
+    return behavior.identity if isinstance(behavior, BehaviorParameters) else str(candidate)
+
+
+def _candidates(reasoner, decision, retrieval: Retrieval) -> list[str]:
+    """The behaviors the decision chose among: the decision's own list, else the reasoner's rule."""
+    found = getattr(decision, 'candidates', None)
+    if found is None:
+        from lilo_reasoner.candidates import build_candidates
+
+        found = build_candidates(retrieval, getattr(reasoner, 'presets', None))
+    return [_identity(c) for c in found]
+
+
+def _fallback(decision) -> str | None:
+    reason = getattr(decision, 'fallback', '') or ''
+    detail = getattr(decision, 'fallback_detail', '') or ''
+    return (f'{reason}: {detail}' if detail else reason) or None
 
 
 class LiloDriverPlanner(AbstractPlanner):
@@ -152,7 +180,7 @@ class LiloDriverPlanner(AbstractPlanner):
         lap('perception')
         embedding = self.embedder.embed_batch(stack_tensors([scene]))[0][0]
         lap('encoder')
-        retrieval = self.memory.retrieve(embedding, self.k)
+        retrieval = self.memory.search(embedding, self.k)
         lap('retrieval')
         decision = self.reasoner.decide(description, retrieval)
         lap('decision')
@@ -164,12 +192,14 @@ class LiloDriverPlanner(AbstractPlanner):
             cluster_id=int(retrieval.cluster_id),
             proven_behavior=retrieval.proven_behavior.identity if retrieval.proven_behavior else None,
             neighbours=[_neighbour_dict(n) for n in retrieval.neighbours],
-            candidates=[_identity(c) for c in decision.candidates],
+            candidates=_candidates(self.reasoner, decision, retrieval),
             behavior=behavior.identity,
             parameters=behavior.to_dict(),
             rationale=str(decision.rationale),
             backend=str(decision.backend),
-            fallback_reason=getattr(decision, 'fallback_reason', None),
+            model=str(getattr(decision, 'model', '')),
+            prompt_hash=str(getattr(decision, 'prompt_hash', '')),
+            fallback_reason=_fallback(decision),
             latency_ms={k: round(v * 1e3, 3) for k, v in laps.items()},
         )
         self.decisions.append(record)

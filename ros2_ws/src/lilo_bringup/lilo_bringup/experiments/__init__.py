@@ -1,0 +1,1 @@
+"""The paper's experiments as `lilo experiment NAME` (see cli.py)."""

@@ -1,0 +1,56 @@
+"""``lilo experiment ablation``: the paper's Table IV, each component removed in turn, on ``test14-hard``.
+
+- full: the evolved memory (``train`` + ``learn14-hard``) and the chosen reasoner backend;
+- without LLM: the same memory, the ``memory_vote`` backend (the retrieved neighbours' vote or the cluster's
+  proven behavior);
+- without memory: the LLM with the presets only, no few-shot examples and no proven behaviors (an empty
+  retrieval, :data:`lilo_bringup.lilodriver.factory.NO_MEMORY`);
+- without the scene encoder (not yet measured): a memory keyed by the hand-made scene-statistics vector of
+  lilo_encoder.scene_statistics instead of the learned embedding; lilo_memory binds a memory to an encoder
+  checkpoint, so this variant waits for a statistics "encoder" the memory accepts.
+"""
+
+from __future__ import annotations
+
+from lilo_bringup.experiments import memory_steps
+from lilo_bringup.experiments.common import Experiment, markdown_table
+from lilo_bringup.experiments.diagnostics import decision_stats
+from lilo_bringup.lilodriver.factory import NO_MEMORY
+
+
+def _memory(exp: Experiment, name: str, encoder: str | None) -> str:
+    path = memory_steps.init(exp, exp.out / f'memory_{name}.db', encoder)
+    for split in ('train', 'learn14-hard'):
+        memory_steps.add(exp, path, split)
+    memory_steps.evolve(exp, path)
+    return str(path)
+
+
+def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+    exp.ensure_splits(('train', 'learn14-hard', 'test14-hard'))
+    scored = exp.refs('test14-hard')
+    full = _memory(exp, 'full', None)
+    llm = {'reasoner': reasoner} | ({'model': model} if model else {})
+    variants = {
+        'full': {'memory': full, **llm},
+        'without LLM (memory_vote)': {'memory': full, 'reasoner': 'memory_vote'},
+        'without memory (presets only)': {'memory': NO_MEMORY, **llm},
+    }
+    rows, chain = {}, {}
+    for i, (label, options) in enumerate(variants.items()):
+        summary = exp.evaluate(f'ablation{i}', 'lilodriver', 'test14-hard', scored, options)
+        rows[label] = summary['final_score']
+        chain[label] = decision_stats(summary['results'])
+    pdm = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)['final_score']
+    full_score = rows['full']
+    lines = ['## CLS-NR (0-100) on test14-hard', '']
+    lines += markdown_table(
+        ['variant', 'score', 'cost vs full', 'decisions'],
+        [
+            [k, v, (full_score - v) if None not in (v, full_score) else None, chain[k]['summary']]
+            for k, v in rows.items()
+        ]
+        + [['PDM-Closed (default behavior)', pdm, (full_score - pdm) if None not in (pdm, full_score) else None, '']],
+    )
+    lines += ['', 'Target: removing any one component costs ≥ 1 point.']
+    return exp.finish({'rows': rows, 'pdm_closed': pdm, 'chain': chain}, lines, command)

@@ -1,0 +1,72 @@
+"""``lilo experiment main``: the paper's Table I on held-out scenarios.
+
+Log replay (the expert), IDM, PDM-Closed (default behavior) and LiloDriver with its initial memory (built
+and evolved on ``train``) and with its evolved memory (``train`` + ``learn14-hard``, evolved again), each
+scored on ``val14`` and ``test14-hard``. The gap between PDM-Closed and LiloDriver is explained with the
+memory's own view: which clusters proved a behavior, and how often the decisions followed it.
+"""
+
+from __future__ import annotations
+
+from lilo_bringup.experiments import memory_steps
+from lilo_bringup.experiments.common import SCORED_SPLITS, Experiment, markdown_table
+from lilo_bringup.experiments.diagnostics import decision_stats
+
+BASELINES = (('log replay (expert)', 'log_replay'), ('IDM', 'idm'), ('PDM-Closed', 'pdm_closed'))
+
+
+def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+    exp.ensure_splits(('train', 'learn14-hard', *SCORED_SPLITS))
+    scored = {split: exp.refs(split) for split in SCORED_SPLITS}
+    rows: dict[str, dict[str, float | None]] = {}
+    for label, planner in BASELINES:
+        rows[label] = {s: exp.evaluate(planner, planner, s, refs)['final_score'] for s, refs in scored.items()}
+
+    memories = {}
+    initial = memory_steps.init(exp, exp.out / 'memory_initial.db')
+    memory_steps.add(exp, initial, 'train')
+    memory_steps.evolve(exp, initial)
+    memories['LiloDriver (initial)'] = initial
+    evolved = memory_steps.init(exp, exp.out / 'memory_evolved.db')
+    memory_steps.add(exp, evolved, 'train')
+    memory_steps.add(exp, evolved, 'learn14-hard')
+    memory_steps.evolve(exp, evolved)
+    memories['LiloDriver (evolved)'] = evolved
+
+    chain = {}
+    for label, path in memories.items():
+        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+        tag = 'lilodriver_' + label.split('(')[1].rstrip(')')
+        summaries = {s: exp.evaluate(tag, 'lilodriver', s, refs, options) for s, refs in scored.items()}
+        rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}
+        chain[label] = {s: decision_stats(summaries[s]['results']) for s in SCORED_SPLITS}
+        chain[label]['memory'] = memory_steps.info(path)
+
+    lines = ['## CLS-NR (0-100) on held-out splits', '']
+    lines += markdown_table(['planner', *SCORED_SPLITS], [[k, *v.values()] for k, v in rows.items()])
+    pdm, evo = rows['PDM-Closed'], rows['LiloDriver (evolved)']
+    lines += [
+        '',
+        '## Targets',
+        '',
+        f'- evolved ≥ PDM-Closed + 3 on test14-hard: {_delta(evo, pdm, "test14-hard")}',
+        f'- evolved not below PDM-Closed on val14: {_delta(evo, pdm, "val14")}',
+        '',
+        '## Where the chain wins or loses points',
+        '',
+    ]
+    for label, stats in chain.items():
+        mem = stats['memory']
+        lines.append(
+            f'- {label}: {mem.get("records")} records, {len(mem.get("clusters", []))} clusters, '
+            f'{sum(1 for c in mem.get("clusters", []) if c.get("proven_behavior"))} with a proven behavior.'
+        )
+        for s in SCORED_SPLITS:
+            lines.append(f'  - {s}: ' + stats[s]['summary'])
+    return exp.finish({'rows': rows, 'chain': chain}, lines, command)
+
+
+def _delta(a: dict, b: dict, split: str) -> str:
+    if a[split] is None or b[split] is None:
+        return 'not measured'
+    return f'{a[split]:.2f} vs {b[split]:.2f} ({a[split] - b[split]:+.2f})'

@@ -1,0 +1,79 @@
+"""The memory operations an experiment runs, through lilo_memory's documented commands.
+
+``lilo memory init|add|evolve|info`` are the memory's public contract (issue 10); calling them in process
+(``lilo_common.cli.main``) keeps the experiments on that contract and gives them the memory's own
+simulation cache, pool and Ray options. Every token added goes through the experiment's ledger first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+from lilo_bringup.experiments.common import Experiment
+from lilo_common.errors import LiloError
+
+
+def lilo(*argv: str) -> str:
+    """Run one ``lilo`` command in this process; its stdout, or LiloError naming the command."""
+    from lilo_common.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main([str(a) for a in argv])
+    if code != 0:
+        raise LiloError(f'`lilo {" ".join(map(str, argv))}` failed (exit {code})')
+    return buf.getvalue()
+
+
+def _workers(exp: Experiment) -> list[str]:
+    return ['--workers', str(exp.workers)] if exp.workers else []
+
+
+def _parallel(exp: Experiment) -> list[str]:
+    if exp.ray is not None:
+        return ['--ray'] + (['--ray-address', exp.ray] if exp.ray != 'local' else [])
+    return _workers(exp)
+
+
+def init(exp: Experiment, path: Path, encoder: str | Path | None = None) -> Path:
+    """A new memory for ``encoder`` (default: the packaged encoder); an existing one is reused as it is."""
+    from lilo_encoder.checkpoint import default_checkpoint_path
+
+    if not Path(path).exists():
+        lilo('memory', 'init', '--out', path, '--encoder', encoder or default_checkpoint_path())
+    return Path(path)
+
+
+def add(exp: Experiment, path: Path, split: str, types=None) -> int:
+    """Add the split's scenarios of ``types`` (at the experiment's size) to the memory; how many.
+
+    The ledger records exactly the scenarios ``lilo memory add`` selects (the same ``load_split`` filter)."""
+    types = list(types) if types is not None else exp.sizes.types
+    refs = exp.learned(split, exp.refs(split, types))
+    if refs:
+        per_type = exp.sizes.per_type.get(split)
+        lilo(
+            'memory',
+            'add',
+            '--memory',
+            path,
+            '--data',
+            exp.data,
+            '--split',
+            split,
+            *(['--types', *types] if types else []),
+            *(['--per-type', str(per_type)] if per_type else []),
+            *_workers(exp),
+        )
+    return len(refs)
+
+
+def evolve(exp: Experiment, path: Path) -> None:
+    lilo('memory', 'evolve', '--memory', path, '--data', exp.data, '--grid', exp.sizes.grid, *_parallel(exp))
+
+
+def info(path: Path) -> dict:
+    return json.loads(lilo('memory', 'info', '--memory', path, '--json'))

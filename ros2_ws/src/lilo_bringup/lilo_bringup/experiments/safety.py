@@ -1,0 +1,50 @@
+"""``lilo experiment safety``: the paper's Table III on the rare types of ``test14-hard``.
+
+Collision rate (share of scenarios with an at-fault collision, nuPlan's ``no_ego_at_fault_collisions``
+below 1), TTC score (mean of ``time_to_collision_within_bound``) and the CLS-NR total, for PDM-Closed and
+for LiloDriver with the initial memory (common types of ``learn14-hard``, evolved) against the evolved one
+(the rare types added, evolved again). Same encoder as the lifelong protocol (common types only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lilo_bringup.experiments import memory_steps
+from lilo_bringup.experiments.common import RARE_TYPES, Experiment, common_types, markdown_table
+from lilo_bringup.experiments.lifelong import common_encoder_path
+
+
+def safety_row(summary: dict) -> dict[str, float | None]:
+    ok = [r for r in summary['results'] if r['status'] == 'ok']
+    if not ok:
+        return {'collision_rate': None, 'ttc': None, 'total': None, 'n': 0}
+    return {
+        'collision_rate': float(np.mean([r['metrics']['no_ego_at_fault_collisions'] < 1.0 for r in ok])),
+        'ttc': float(np.mean([r['metrics']['time_to_collision_within_bound'] for r in ok])),
+        'total': summary['final_score'],
+        'n': len(ok),
+    }
+
+
+def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+    exp.ensure_splits(('learn14-hard', 'test14-hard'))
+    types = exp.sizes.types or [*common_types(), *RARE_TYPES.values()]
+    rare = [t for t in RARE_TYPES.values() if t in types]
+    scored = exp.refs('test14-hard', rare)
+    rows = {'PDM-Closed': safety_row(exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored))}
+    path = memory_steps.init(exp, exp.out / 'memory_safety.db', common_encoder_path())
+    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+    for label, add_types in (('initial', [t for t in common_types() if t in types]), ('evolved', rare)):
+        memory_steps.add(exp, path, 'learn14-hard', add_types)
+        memory_steps.evolve(exp, path)
+        rows[f'LiloDriver ({label})'] = safety_row(
+            exp.evaluate(f'safety_{label}', 'lilodriver', 'test14-hard', scored, options)
+        )
+    lines = [f'## Rare types of test14-hard ({", ".join(rare)})', '']
+    lines += markdown_table(
+        ['planner', 'scenarios', 'collision rate', 'TTC score', 'CLS-NR total'],
+        [[k, v['n'], v['collision_rate'], v['ttc'], v['total']] for k, v in rows.items()],
+    )
+    lines += ['', 'Collision rate: share of scenarios with an at-fault collision; TTC score in [0, 1].']
+    return exp.finish({'rows': rows}, lines, command)
