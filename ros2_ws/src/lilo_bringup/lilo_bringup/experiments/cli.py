@@ -2,7 +2,7 @@
 
 Each writes ``OUT/NAME.md``, ``OUT/NAME.json`` and ``OUT/figures/``, lists the tokens the memories learned
 from and the tokens scored, and fails (exit 2) if they intersect. ``--data D`` is a dataset folder; the
-splits it lacks are generated into it (``--small``: a few scenarios of three types, for CI), deterministic
+splits it lacks are generated into it (``--small``: a few scenarios of two types, for CI), deterministic
 for ``--seed``.
 """
 
@@ -22,10 +22,11 @@ NAMES = {
     'ablation': 'ablation',
     'efficiency': 'efficiency',
 }
-#: ``--small``: one common type and two rare ones, two scenarios per type to learn from, one to score.
-SMALL_TYPES = ['following_lane_with_lead', 'waiting_for_pedestrian_to_cross', 'changing_lane']
+#: ``--small``: one common type and one rare one (W), two scenarios per type to learn from, one to score.
+SMALL_TYPES = ['following_lane_with_lead', 'waiting_for_pedestrian_to_cross']
 SMALL_PER_TYPE = {'train': 2, 'learn14-hard': 2, 'val14': 1, 'test14-hard': 1}
 SMALL_GRID = 'small'
+SMALL_POOL_FACTOR = 2  # hard-split candidates per kept scenario
 
 
 def register(subparsers) -> None:
@@ -37,7 +38,7 @@ def register(subparsers) -> None:
     p.add_argument('name', choices=list(NAMES))
     p.add_argument('--out', required=True, help='output folder (NAME.md, NAME.json, figures/, evals/, memories)')
     p.add_argument('--data', default=None, help='dataset folder (default: OUT/data); missing splits are generated')
-    p.add_argument('--small', action='store_true', help='CI size: 3 types, 1-2 scenarios per type, the small grid')
+    p.add_argument('--small', action='store_true', help='CI size: 2 types, 1-2 scenarios per type, the small grid')
     p.add_argument('--per-type', type=int, default=None, help='scenarios per type of every split (default 20)')
     p.add_argument('--grid', default=None, help='grid of the memory evolve (default: the memory default)')
     p.add_argument('--seed', type=int, default=0)
@@ -55,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
     check_sizes(args.per_type)
     sizes = Sizes.default()
     if args.small:
-        sizes = Sizes(dict(SMALL_PER_TYPE), list(SMALL_TYPES), SMALL_GRID)
+        sizes = Sizes(dict(SMALL_PER_TYPE), list(SMALL_TYPES), SMALL_GRID, SMALL_POOL_FACTOR)
     if args.per_type:
         sizes.per_type = dict.fromkeys(sizes.per_type, args.per_type)
     if args.grid:

@@ -53,6 +53,7 @@ class Sizes:
     per_type: dict[str, int]
     types: list[str] | None = None  # None: all 14
     grid: str = 'default'
+    pool_factor: int | None = None  # candidates per hard-split scenario (None: the generator's default)
 
     @classmethod
     def default(cls) -> Sizes:
@@ -86,6 +87,7 @@ class Experiment:
                     seed=self.seed,
                     workers=self.workers or 1,
                     **({'types': tuple(types or self.sizes.types)} if (types or self.sizes.types) else {}),
+                    **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
                 )
 
     def refs(self, split: str, types=None) -> list[ScenarioRef]:

@@ -22,20 +22,14 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     for label, planner in BASELINES:
         rows[label] = {s: exp.evaluate(planner, planner, s, refs)['final_score'] for s, refs in scored.items()}
 
-    memories = {}
-    initial = memory_steps.init(exp, exp.out / 'memory_initial.db')
-    memory_steps.add(exp, initial, 'train')
-    memory_steps.evolve(exp, initial)
-    memories['LiloDriver (initial)'] = initial
-    evolved = memory_steps.init(exp, exp.out / 'memory_evolved.db')
-    memory_steps.add(exp, evolved, 'train')
-    memory_steps.add(exp, evolved, 'learn14-hard')
-    memory_steps.evolve(exp, evolved)
-    memories['LiloDriver (evolved)'] = evolved
-
+    # one memory: evolved on train (initial), scored; then learn14-hard added, evolved again, scored. The
+    # second evolve reuses every simulation of the first from the memory's cache.
+    path = memory_steps.init(exp, exp.out / 'memory.db')
+    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
     chain = {}
-    for label, path in memories.items():
-        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+    for label, split in (('LiloDriver (initial)', 'train'), ('LiloDriver (evolved)', 'learn14-hard')):
+        memory_steps.add(exp, path, split)
+        memory_steps.evolve(exp, path)
         tag = 'lilodriver_' + label.split('(')[1].rstrip(')')
         summaries = {s: exp.evaluate(tag, 'lilodriver', s, refs, options) for s, refs in scored.items()}
         rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}
