@@ -3,7 +3,7 @@
 LiloDriver drives ``test14-hard`` scenarios in this process (one worker: the stages are timed, not the
 pool) and keeps every stage's time per call: the 10 Hz planner step (PDM-Closed), perception (scene
 tensors and motion description), the encoder, the memory retrieval and the reasoner's decision; the
-memory update is one durable add of an experience. Median and p95 in milliseconds, beside the paper's
+memory update is one durable add of a ``learn14-hard`` experience into a scratch memory. Median and p95 in milliseconds, beside the paper's
 figures (LLaMA-7B on a GPU; retrieval 0.1 s, update 0.2 s, decision 0.4 s as the paper reports them).
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         for key, values in timings.items():
             values.extend(planner.timings.get(key, []))
     rows = {label: _stats(timings[key]) for label, key in STAGES.items()}
-    rows['update'] = _stats(_update_times(exp))
+    rows['update'] = _stats(_update_times(exp, path, exp.refs('learn14-hard')))
     lines = [
         f'Machine: {platform.processor() or platform.machine()}, {_cpus()} CPU(s) visible; '
         f'backend `{reasoner}`' + (f', model `{model}`' if model else '') + f'; {len(scored)} scenarios.',
@@ -75,16 +76,26 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     return exp.finish({'stages': rows, 'paper_ms': PAPER_MS}, lines, command)
 
 
-def _update_times(exp: Experiment) -> list[float]:
-    """One durable memory add per call, timed from the memory's own add (its simulations excluded)."""
-    from lilo_bringup.lilodriver.factory import open_memory
+def _update_times(exp: Experiment, memory: Path, refs) -> list[float]:
+    """Durable adds of real experiences (embedded with the memory's encoder) to a scratch memory with the
+    same settings; only ``MemoryBank.add`` is timed (one SQLite transaction each), not the embedding."""
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.experiences import embed_refs
+    from lilo_memory.operations import embedder_for, init_memory
 
-    bank = open_memory(str(exp.out / 'memory_efficiency.db'))
+    source = MemoryBank.open(memory, readonly=True)
+    probe = exp.out / 'memory_update_probe.db'
+    for suffix in ('', '-wal', '-shm'):
+        Path(f'{probe}{suffix}').unlink(missing_ok=True)
+    bank = init_memory(probe, Path(source.encoder_path), source.config)
+    experiences = embed_refs(refs, exp.data, embedder_for(bank), bank.config.embed_iteration, 'learn14-hard')
     times = []
-    for _ in range(20):
+    for e in experiences:
         t0 = time.perf_counter()
-        bank.timed_add_probe()
+        bank.add(e, bank.encoder_hash)
         times.append(time.perf_counter() - t0)
+    bank.close()
+    source.close()
     return times
 
 
