@@ -5,9 +5,8 @@
   proven behavior);
 - without memory: the LLM with the presets only, no few-shot examples and no proven behaviors (an empty
   retrieval, :data:`lilo_bringup.lilodriver.factory.NO_MEMORY`);
-- without the scene encoder (not yet measured): a memory keyed by the hand-made scene-statistics vector of
-  lilo_encoder.scene_statistics instead of the learned embedding; lilo_memory binds a memory to an encoder
-  checkpoint, so this variant waits for a statistics "encoder" the memory accepts.
+- without the scene encoder: a memory of the same records, evolved the same way, but keyed by the hand-made
+  scene-statistics vector (lilo_bringup.lilodriver.statistics) instead of the learned embedding.
 """
 
 from __future__ import annotations
@@ -16,6 +15,7 @@ from lilo_bringup.experiments import memory_steps
 from lilo_bringup.experiments.common import Experiment, markdown_table
 from lilo_bringup.experiments.diagnostics import decision_stats
 from lilo_bringup.lilodriver.factory import NO_MEMORY
+from lilo_bringup.lilodriver.statistics import build_statistics_memory
 
 
 def _memory(exp: Experiment, name: str, encoder: str | None) -> str:
@@ -30,11 +30,15 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     exp.ensure_splits(('train', 'learn14-hard', 'test14-hard'))
     scored = exp.refs('test14-hard')
     full = _memory(exp, 'full', None)
+    splits = {split: exp.learned(split, exp.refs(split)) for split in ('train', 'learn14-hard')}
+    stats = build_statistics_memory(exp.out / 'memory_statistics.db', exp.data, splits, exp.workers or 1)
+    memory_steps.evolve(exp, stats)
     llm = {'reasoner': reasoner} | ({'model': model} if model else {})
     variants = {
         'full': {'memory': full, **llm},
         'without LLM (memory_vote)': {'memory': full, 'reasoner': 'memory_vote'},
         'without memory (presets only)': {'memory': NO_MEMORY, **llm},
+        'without scene encoder (statistics)': {'memory': str(stats), **llm},
     }
     rows, chain = {}, {}
     for i, (label, options) in enumerate(variants.items()):

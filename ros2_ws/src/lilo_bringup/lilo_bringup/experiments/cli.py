@@ -41,6 +41,7 @@ def register(subparsers) -> None:
     p.add_argument('--small', action='store_true', help='CI size: 2 types, 1-2 scenarios per type, the small grid')
     p.add_argument('--per-type', type=int, default=None, help='scenarios per type of every split (default 20)')
     p.add_argument('--grid', default=None, help='grid of the memory evolve (default: the memory default)')
+    p.add_argument('--halving', action='store_true', help='evolve by successive halving instead of the full grid')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--reasoner', default='llama_cpp', help='reasoner backend of LiloDriver (default llama_cpp)')
     p.add_argument('--model', default=None, help='GGUF model for the llama_cpp backend')
@@ -61,6 +62,7 @@ def _run(args: argparse.Namespace) -> int:
         sizes.per_type = dict.fromkeys(sizes.per_type, args.per_type)
     if args.grid:
         sizes.grid = args.grid
+    sizes.halving = args.halving
     out = Path(args.out)
     exp = Experiment(
         args.name,

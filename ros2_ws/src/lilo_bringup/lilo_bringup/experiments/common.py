@@ -54,6 +54,7 @@ class Sizes:
     types: list[str] | None = None  # None: all 14
     grid: str = 'default'
     pool_factor: int | None = None  # candidates per hard-split scenario (None: the generator's default)
+    halving: bool = False  # evolve by successive halving instead of the full grid
 
     @classmethod
     def default(cls) -> Sizes:
@@ -158,6 +159,7 @@ class Experiment:
             'sizes': self.sizes.per_type,
             'types': self.sizes.types,
             'grid': self.sizes.grid,
+            'halving': self.sizes.halving,
             **payload,
             'tuned_tokens': sorted(self.tuned),
             'scored_tokens': sorted(self.scored),
@@ -169,7 +171,8 @@ class Experiment:
             '',
             f'Command: `{command}` (seed {self.seed}); sizes per type: '
             + ', '.join(f'{k} {v}' for k, v in self.sizes.per_type.items())
-            + f'; grid `{self.sizes.grid}`; wall time {payload["wall_s"]:.0f} s.',
+            + f'; grid `{self.sizes.grid}`{" (successive halving)" if self.sizes.halving else ""}; '
+            f'wall time {payload["wall_s"]:.0f} s.',
             '',
         ]
         tail = [

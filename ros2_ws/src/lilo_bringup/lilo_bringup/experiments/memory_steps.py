@@ -72,7 +72,8 @@ def add(exp: Experiment, path: Path, split: str, types=None) -> int:
 
 
 def evolve(exp: Experiment, path: Path) -> None:
-    lilo('memory', 'evolve', '--memory', path, '--data', exp.data, '--grid', exp.sizes.grid, *_parallel(exp))
+    halving = ['--halving'] if exp.sizes.halving else []
+    lilo('memory', 'evolve', '--memory', path, '--data', exp.data, '--grid', exp.sizes.grid, *halving, *_parallel(exp))
 
 
 def info(path: Path) -> dict:

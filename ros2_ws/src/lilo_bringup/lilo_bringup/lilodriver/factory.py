@@ -28,14 +28,17 @@ def open_memory(path: str):
 
 @lru_cache(maxsize=4)
 def open_embedder(memory_path: str | None):
-    """The memory's own encoder (lilo_memory refuses a checkpoint that changed); the default without one."""
+    """The memory's own encoder (lilo_memory refuses a checkpoint that changed), the statistics vector for a
+    statistics-keyed memory (the "without scene encoder" ablation); the default encoder without a memory."""
     if memory_path is None:
         from lilo_encoder.inference import SceneEmbedder
 
         return SceneEmbedder(None, threads=1)
+    from lilo_bringup.lilodriver.statistics import StatisticsEmbedder, is_statistics_memory
     from lilo_memory.operations import embedder_for
 
-    return embedder_for(open_memory(memory_path), threads=1)
+    bank = open_memory(memory_path)
+    return StatisticsEmbedder() if is_statistics_memory(bank) else embedder_for(bank, threads=1)
 
 
 @lru_cache(maxsize=8)

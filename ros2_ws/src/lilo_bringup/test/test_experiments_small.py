@@ -1,0 +1,68 @@
+"""Each ``lilo experiment NAME --small`` end to end: report, JSON and figures, held out.
+
+The small benchmark (three types, one or two scenarios each) is generated once for the module and shared;
+LiloDriver decides with the ``memory_vote`` backend except in the efficiency run, where the LLM's latency is
+the point.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lilo_common.cli import main as lilo
+
+
+@pytest.fixture(scope='module')
+def small_data(tmp_path_factory):
+    from lilo_bringup.experiments.cli import SMALL_GRID, SMALL_PER_TYPE, SMALL_POOL_FACTOR, SMALL_TYPES
+    from lilo_bringup.experiments.common import Experiment, Sizes
+
+    root = tmp_path_factory.mktemp('experiment_data')
+    sizes = Sizes(dict(SMALL_PER_TYPE), list(SMALL_TYPES), SMALL_GRID, SMALL_POOL_FACTOR)
+    Experiment('data', root, root, sizes, workers=2).ensure_splits(list(SMALL_PER_TYPE))
+    return root
+
+
+def _run(name, data, out, *extra) -> dict:
+    assert lilo(['experiment', name, '--small', '--data', str(data), '--out', str(out), '--workers', '2', *extra]) == 0
+    payload = json.loads((out / f'{name}.json').read_text())
+    assert (out / f'{name}.md').is_file()
+    assert payload['tuned_tokens'] and payload['scored_tokens']
+    assert not set(payload['tuned_tokens']) & set(payload['scored_tokens'])
+    return payload
+
+
+def test_lifelong_phases(small_data, tmp_path):
+    payload = _run('lifelong', small_data, tmp_path / 'a', '--reasoner', 'memory_vote')
+    names = [p['name'] for p in payload['phases']]
+    assert names == ['initial (common)', '+ W']  # --small holds W of the rare types
+    for phase in payload['phases']:
+        assert {'name', 'Common', 'W', 'N', 'C', 'T', 'Total'} <= set(phase)
+    assert (tmp_path / 'a' / 'figures' / 'lifelong_phases.png').is_file()
+
+
+@pytest.mark.parametrize('name', ['main', 'safety', 'ablation'])
+def test_tables(name, small_data, tmp_path):
+    payload = _run(name, small_data, tmp_path, '--reasoner', 'memory_vote')
+    rows = payload['rows']
+    if name == 'main':
+        assert set(rows) >= {'PDM-Closed', 'LiloDriver (initial)', 'LiloDriver (evolved)'}
+        assert set(rows['PDM-Closed']) == {'val14', 'test14-hard'}
+    elif name == 'safety':
+        assert {'collision_rate', 'ttc', 'total'} <= set(rows['LiloDriver (evolved)'])
+    else:
+        assert set(rows) >= {
+            'full',
+            'without LLM (memory_vote)',
+            'without memory (presets only)',
+            'without scene encoder (statistics)',
+        }
+
+
+def test_efficiency_with_the_default_llm(small_data, tmp_path):
+    payload = _run('efficiency', small_data, tmp_path)
+    stages = payload['stages']
+    assert stages['planner step']['n'] > 100 and stages['LLM decision']['n'] >= 1
+    assert stages['update']['median_ms'] is not None
