@@ -163,7 +163,8 @@ def evolve_cluster(bank: MemoryBank, cid: int, sim: CachedSimulator, grid: Grid,
     cfg = bank.config
     default = get_preset('default')
     info = bank.clusters[cid]
-    members = sorted(bank.tokens[i] for i in np.flatnonzero(bank.labels == cid))
+    # experiences stored without a log (the node's add service) cannot be simulated: retrieval only
+    members = sorted(bank.tokens[i] for i in np.flatnonzero(bank.labels == cid) if bank.refs[i][1])
     tuning, val = split_members(members, cfg.validation_fraction, cfg.min_validation, cfg.seed)
     decision = {'cluster': cid, 'size': len(members), 'tuning': len(tuning), 'validation': len(val)}
     events: list[tuple[str, dict]] = []
@@ -238,7 +239,9 @@ def evolve(
     )
     decisions = []
     for cid in sorted(todo):
+        before, t1 = sim.stats.simulated, time.perf_counter()
         decisions.append(evolve_cluster(bank, cid, sim, grid, halving))
+        decisions[-1].update(simulated=sim.stats.simulated - before, seconds=time.perf_counter() - t1)
         log.info('cluster %d: %s', cid, decisions[-1]['reason'])
     seconds = time.perf_counter() - t0
     return {
