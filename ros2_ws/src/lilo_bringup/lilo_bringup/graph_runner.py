@@ -107,7 +107,10 @@ GRAPH_PLANNERS = ('pdm_closed', 'pdm_closed_faithful')
 
 
 def graph_planner(planner_name: str) -> tuple[str, str]:
-    """The planner node's (variant, behavior) for a ``lilo eval`` planner name; ConfigError if it has none."""
+    """The planner node's (variant, behavior) for a ``lilo eval`` planner name; ConfigError if it has none.
+    LiloDriver's planner node starts with the default behavior until the reasoner's first command."""
+    if planner_name == LILODRIVER:
+        return 'pdm_closed', 'default'
     variant, _, preset = planner_name.partition(':')
     if variant not in GRAPH_PLANNERS or (preset and variant != 'pdm_closed'):
         raise ConfigError(
@@ -117,26 +120,107 @@ def graph_planner(planner_name: str) -> tuple[str, str]:
     return variant, preset or 'default'
 
 
+#: LiloDriver through the graph: every stage a node (sim_bridge + these five).
+LILODRIVER = 'lilodriver'
+LILODRIVER_NODES = ('perception', 'encoder', 'memory', 'reasoner', 'planner')
+
+
+def lilodriver_overrides(memory: str, reasoner: str | None = None, model: str | None = None) -> dict[str, dict]:
+    """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint, the
+    reasoner deciding in its callback (``blocking``: the lockstep host then gives the direct run's timing)."""
+    from lilo_bringup.lilodriver.factory import DEFAULT_REASONER, open_memory
+
+    return {
+        'perception_node': {'publish_description': True},
+        'encoder_node': {'checkpoint': open_memory(str(memory)).encoder_path, 'threads': 1},
+        'memory_node': {'memory': str(memory)},
+        'reasoner_node': {
+            'backend': reasoner or DEFAULT_REASONER,
+            'blocking': True,
+            **({'model': model} if model else {}),
+        },
+    }
+
+
+class DecisionTap:
+    """The reasoner's decisions as :class:`~lilo_bringup.lilodriver.planner.DecisionRecord`, read off the graph's
+    topics (the last retrieval before each decision gives its cluster and neighbours; times count from the
+    first decision, which the reasoner makes at the scenario start)."""
+
+    def __init__(self):
+        self.records = []
+        self._retrieval = None
+        self._start_us = None
+
+    def __call__(self, topic, _type, msg, _t, _q) -> None:
+        from lilo_bringup.lilodriver.planner import DecisionRecord, neighbour_dict
+        from lilo_reasoner.candidates import build_candidates
+        from lilo_reasoner.reasoner_node import retrieval_from_msg
+
+        if topic == topics.MEMORY_RETRIEVAL.name:
+            self._retrieval = retrieval_from_msg(msg)
+        elif topic == topics.REASONER_DECISION.name:
+            cmd = codecs.msg_to_behavior_command(msg.command)
+            r = self._retrieval
+            if self._start_us is None:  # the first decision is at the scenario start
+                self._start_us = cmd.time_us
+            t_us = cmd.time_us - self._start_us
+            self.records.append(
+                DecisionRecord(
+                    time_s=round(t_us * 1e-6, 3),
+                    iteration=int(round(t_us / 1e5)),
+                    cluster_id=int(r.cluster_id) if r else -1,
+                    proven_behavior=r.proven_behavior.identity if r and r.proven_behavior else None,
+                    neighbours=[neighbour_dict(n) for n in r.neighbours] if r else [],
+                    candidates=[c.behavior.identity for c in build_candidates(r)] if r else [],
+                    behavior=f'{cmd.name}@{cmd.hash}',
+                    parameters=cmd.parameters,
+                    rationale=cmd.rationale,
+                    backend=msg.backend,
+                    model=msg.model,
+                    prompt_hash=msg.prompt_hash,
+                    fallback_reason=(f'{msg.fallback}: {msg.fallback_detail}' if msg.fallback_detail else msg.fallback)
+                    or None,
+                    latency_ms={'decision': round(float(msg.latency_ms), 3)},
+                )
+            )
+
+
 def simulate_through_graph(
-    db_path: str | Path, token: str, maps_root: str | Path, planner_name: str, nodes=('planner',)
+    db_path: str | Path,
+    token: str,
+    maps_root: str | Path,
+    planner_name: str,
+    nodes=('planner',),
+    memory: str | None = None,
+    reasoner: str | None = None,
+    model: str | None = None,
 ):
     """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
-    scores exactly as it scores ``run_simulation``'s."""
+    scores exactly as it scores ``run_simulation``'s. ``lilodriver`` runs the five nodes of
+    :data:`LILODRIVER_NODES` on ``memory`` with the ``reasoner`` backend; its decisions are in
+    ``history.decisions``."""
     variant, behavior = graph_planner(planner_name)
-    graph = build_graph(
-        '',
-        str(Path(db_path).parent),
-        tokens=[token],
-        nodes=nodes,
-        overrides={
-            'sim_bridge_node': {'maps_root': str(maps_root)},
-            'planner_node': {'variant': variant, 'behavior': behavior},
-        },
-    )
+    overrides = {
+        'sim_bridge_node': {'maps_root': str(maps_root)},
+        'planner_node': {'variant': variant, 'behavior': behavior},
+    }
+    tap = None
+    if planner_name == LILODRIVER:
+        if not memory:
+            raise ConfigError('lilodriver through the graph needs --memory M')
+        nodes = LILODRIVER_NODES
+        overrides.update(lilodriver_overrides(memory, reasoner, model))
+        tap = DecisionTap()
+    graph = build_graph('', str(Path(db_path).parent), tokens=[token], nodes=nodes, overrides=overrides)
+    if tap is not None:
+        graph.tap(tap)
     run_graph(graph)
     history = graph.nodes['sim_bridge_node'].last_history
     if history is None:
         raise LiloError(f'scenario {token} did not finish in the graph')
+    if tap is not None:
+        history.decisions = tap.records
     return history
 
 

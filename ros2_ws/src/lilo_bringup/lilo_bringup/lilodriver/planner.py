@@ -70,7 +70,7 @@ class DecisionRecord:
         return asdict(self)
 
 
-def _neighbour_dict(n) -> dict:
+def neighbour_dict(n) -> dict:
     return {
         'token': n.scenario_token,
         'scenario_type': n.scenario_type,
@@ -191,7 +191,7 @@ class LiloDriverPlanner(AbstractPlanner):
             iteration=int(planner_input.iteration),
             cluster_id=int(retrieval.cluster_id),
             proven_behavior=retrieval.proven_behavior.identity if retrieval.proven_behavior else None,
-            neighbours=[_neighbour_dict(n) for n in retrieval.neighbours],
+            neighbours=[neighbour_dict(n) for n in retrieval.neighbours],
             candidates=_candidates(self.reasoner, decision, retrieval),
             behavior=behavior.identity,
             parameters=behavior.to_dict(),
