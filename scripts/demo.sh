@@ -1,48 +1,79 @@
 #!/usr/bin/env bash
-# `make demo`: LiloDriver's main job on the embedded default data.
+# `make demo`: LiloDriver itself, end to end, on the embedded default data (about ten minutes on two cores).
 #
-#  1. generate the default benchmark (val14, PER_TYPE scenarios of each of the 14 nuPlan types) in nuPlan's
-#     formats, unless it is already there;
-#  2. drive every scenario closed-loop through the node graph (sim_bridge -> perception -> encoder ->
-#     planner -> sim_bridge) on the lockstep host and print their scores (add `--record BAGDIR` to the
-#     bringup line to keep every topic in an MCAP rosbag: about 15 MB per scenario, mostly scene tensors);
-#  3. score the expert (log replay), nuPlan's IDM baseline and PDM-Closed on the same scenarios with
-#     `lilo eval` and print the CLS-NR table; each run writes a markdown report with pictures.
+#  1. generate a small long-tail benchmark in nuPlan's formats: `learn14-hard` (what the memory may learn
+#     from) and `test14-hard` (scored only), PER_TYPE scenarios of each of the 14 types, unless present;
+#  2. build a memory from learn14-hard with the packaged encoder (`lilo memory init/add`) and evolve it
+#     (`lilo memory evolve`: DBSCAN clusters, a closed-loop grid search proves a behavior per cluster);
+#  3. drive every test14-hard scenario with LiloDriver through the six nodes (sim_bridge -> perception ->
+#     encoder -> memory -> reasoner -> planner, lockstep host) with the default LLM (a missing model falls
+#     back to the memory vote, and the decisions say so);
+#  4. score the expert (log replay) and PDM-Closed (default behavior) on the same scenarios, print the three
+#     side by side per type, and the reasoner's decisions with their rationales. Each `lilo eval` writes a
+#     markdown report with pictures; LiloDriver's shows every decision beside the drive.
 #
-# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (2).
+# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1),
+# LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
+# called directly, the same scores).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LILO=.venv/bin/lilo
 DATA=${LILO_DEMO_DATA:-data/demo}
 OUT=${LILO_DEMO_OUT:-out/demo}
-PER_TYPE=${LILO_DEMO_PER_TYPE:-2}
+PER_TYPE=${LILO_DEMO_PER_TYPE:-1}
+GRID=${LILO_DEMO_GRID:-small}
+REASONER=${LILO_DEMO_REASONER:-llama_cpp}
+GRAPH=$([ "${LILO_DEMO_GRAPH:-1}" = 1 ] && echo --graph || true)
+MEMORY=$OUT/memory.db
+mkdir -p "$OUT"
 
-if ! $LILO data info "$DATA" --json 2>/dev/null | tail -1 | grep -q '"val14"'; then
-  echo "== generating the default benchmark into $DATA"
-  $LILO data generate --split val14 --per-type "$PER_TYPE" --out "$DATA"
-fi
+for split in learn14-hard test14-hard; do
+  if [ ! -d "$DATA/splits/$split" ]; then
+    echo "== generating $split ($PER_TYPE per type) into $DATA"
+    $LILO data generate --split "$split" --per-type "$PER_TYPE" --out "$DATA"
+  fi
+done
 $LILO data info "$DATA"
 
 echo
-echo "== closed loop through the node graph (lockstep host)"
-mkdir -p "$OUT"
-scripts/bringup.sh --inprocess --data "$DATA" --split val14 --per-type "$PER_TYPE"
+echo "== memory from learn14-hard: $MEMORY"
+if [ ! -f "$MEMORY" ]; then
+  ENCODER=$(.venv/bin/python -c 'from lilo_encoder.checkpoint import default_checkpoint_path as p; print(p())')
+  $LILO memory init --encoder "$ENCODER" --out "$MEMORY"
+fi
+$LILO memory add --memory "$MEMORY" --data "$DATA" --split learn14-hard --workers 2
+$LILO memory evolve --memory "$MEMORY" --data "$DATA" --grid "$GRID" --workers 2
+$LILO memory info --memory "$MEMORY"
 
 echo
-echo "== CLS-NR of the baselines and PDM-Closed on the same scenarios"
-for planner in log_replay idm pdm_closed; do
-  $LILO eval --planner "$planner" --data "$DATA" --split val14 --per-type "$PER_TYPE" --workers 2 \
-    --out "$OUT/eval_$planner" >"$OUT/eval_$planner.log" 2>&1 || { cat "$OUT/eval_$planner.log"; exit 1; }
-done
+echo "== LiloDriver on test14-hard ${GRAPH:+through the six nodes }(reasoner: $REASONER)"
+run_eval() {  # planner out [options...]
+  local planner=$1 out=$2; shift 2
+  $LILO eval --planner "$planner" --data "$DATA" --split test14-hard --workers 2 --out "$out" "$@" \
+    >"$out.log" 2>&1 || { cat "$out.log"; exit 1; }
+}
+run_eval lilodriver "$OUT/eval_lilodriver" --memory "$MEMORY" --reasoner "$REASONER" $GRAPH
+echo "== the expert and PDM-Closed on the same scenarios"
+run_eval log_replay "$OUT/eval_log_replay"
+run_eval pdm_closed "$OUT/eval_pdm_closed"
+
 .venv/bin/python - "$OUT" <<'PY'
 import json, sys
 from pathlib import Path
 out = Path(sys.argv[1])
-runs = {p: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p in ('log_replay', 'idm', 'pdm_closed')}
-types = sorted(next(iter(runs.values()))['per_type'])
-print(f"{'scenario type':<56}" + ''.join(f'{p:>12}' for p in runs))
+names = {'log_replay': 'expert', 'pdm_closed': 'PDM-Closed', 'lilodriver': 'LiloDriver'}
+runs = {n: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p, n in names.items()}
+types = sorted(runs['LiloDriver']['per_type'])
+print(f"\n{'test14-hard scenario type':<56}" + ''.join(f'{n:>12}' for n in runs))
 for t in types:
-    print(f'{t:<56}' + ''.join(f"{r['per_type'][t]:>12.1f}" for r in runs.values()))
+    print(f'{t:<56}' + ''.join(f"{r['per_type'].get(t, float('nan')):>12.1f}" for r in runs.values()))
 print(f"{'CLS-NR (0-100)':<56}" + ''.join(f"{r['final_score']:>12.1f}" for r in runs.values()))
-print('\nreports: ' + '  '.join(str(out / f'eval_{p}' / 'report.md') for p in runs))
+print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
+for path in sorted((out / 'eval_lilodriver' / 'scenarios').glob('*.json')):
+    result = json.loads(path.read_text())
+    for d in result.get('decisions', []):
+        fallback = f" (fallback: {d['fallback_reason'].split(':')[0]})" if d.get('fallback_reason') else ''
+        print(f"  {result['scenario_type']:<54} t={d['time_s']:4.1f}s {d['behavior'].split('@')[0]:<14} "
+              f"[{d['backend']}] {d['rationale']}{fallback}")
+print('\nreports: ' + '  '.join(str(out / f'eval_{p}' / 'report.md') for p in names))
 PY
