@@ -13,6 +13,7 @@
   <exec_depend>lilo_encoder</exec_depend>
   <exec_depend>lilo_planner</exec_depend>
   <exec_depend>lilo_sim_bridge</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <!-- Python libraries that rosdep installs from Ubuntu (keys of rosdistro/rosdep/python.yaml) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
