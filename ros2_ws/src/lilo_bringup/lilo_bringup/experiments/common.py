@@ -13,6 +13,7 @@ simulation cache. The same command and seed give the same numbers.
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -86,7 +87,7 @@ class Experiment:
                     self.data,
                     per_type=self.sizes.per_type[split],
                     seed=self.seed,
-                    workers=self.workers or 1,
+                    workers=self.workers or min(2, os.cpu_count() or 1),
                     **({'types': tuple(types or self.sizes.types)} if (types or self.sizes.types) else {}),
                     **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
                 )
