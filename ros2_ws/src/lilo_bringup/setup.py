@@ -28,5 +28,11 @@ setup(
         'lilo.graph': [
             'runner = lilo_bringup.graph_runner',
         ],
+        'lilo.planners': [
+            'lilodriver = lilo_bringup.lilodriver.factory:build',
+        ],
+        'lilo.commands': [
+            'experiment = lilo_bringup.experiments.cli:register',
+        ],
     },
 )

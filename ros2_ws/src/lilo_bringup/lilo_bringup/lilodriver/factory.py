@@ -1,0 +1,69 @@
+"""``lilodriver`` in lilo_sim_bridge's planner registry (the ``lilo.planners`` entry point).
+
+``lilo eval --planner lilodriver --memory M [--reasoner B] [--model PATH]`` calls :func:`build` once per
+scenario in each worker; the memory, the reasoner and the encoder are opened once per process (cached by
+their arguments), because loading torch weights or a GGUF model per scenario would cost more than the drive.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from lilo_bringup.lilodriver.planner import LiloDriverPlanner, NoMemory
+from lilo_common.errors import ConfigError
+from lilo_common.scenario import Scenario
+
+DEFAULT_REASONER = 'llama_cpp'
+#: ``--memory none``: the "without memory" ablation (empty retrievals; the encoder is the default one).
+NO_MEMORY = 'none'
+
+
+@lru_cache(maxsize=4)
+def open_memory(path: str):
+    """The memory bank at ``path``, opened read-only (the planner only retrieves)."""
+    from lilo_memory.bank import MemoryBank
+
+    return MemoryBank.open(path, readonly=True)
+
+
+@lru_cache(maxsize=4)
+def open_embedder(memory_path: str | None):
+    """The memory's own encoder (lilo_memory refuses a checkpoint that changed), the statistics vector for a
+    statistics-keyed memory (the "without scene encoder" ablation); the default encoder without a memory."""
+    if memory_path is None:
+        from lilo_encoder.inference import SceneEmbedder
+
+        return SceneEmbedder(None, threads=1)
+    from lilo_bringup.lilodriver.statistics import StatisticsEmbedder, is_statistics_memory
+    from lilo_memory.operations import embedder_for
+
+    bank = open_memory(memory_path)
+    return StatisticsEmbedder() if is_statistics_memory(bank) else embedder_for(bank, threads=1)
+
+
+@lru_cache(maxsize=8)
+def open_reasoner(backend: str, model: str | None):
+    from lilo_reasoner.config import ReasonerConfig
+    from lilo_reasoner.reasoner import Reasoner
+
+    cfg = {'backend': backend} | ({'model': model} if model else {})
+    return Reasoner(ReasonerConfig.from_dict(cfg))
+
+
+def build(
+    scenario: Scenario,
+    memory: str | None = None,
+    reasoner: str = DEFAULT_REASONER,
+    model: str | None = None,
+    options=None,
+) -> LiloDriverPlanner:
+    """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``)."""
+    if not memory:
+        raise ConfigError(
+            f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
+        )
+    if memory == NO_MEMORY:
+        bank, embedder = NoMemory(), open_embedder(None)
+    else:
+        bank, embedder = open_memory(str(memory)), open_embedder(str(memory))
+    return LiloDriverPlanner(bank, open_reasoner(reasoner or DEFAULT_REASONER, model), embedder, options=options)
