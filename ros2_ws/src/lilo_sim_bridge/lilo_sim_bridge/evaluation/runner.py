@@ -285,11 +285,24 @@ def evaluate(
             for folder in (out, scenario_dir(out, planner_name)):
                 remove_stale_temps(folder)
         return _evaluate(
-            planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph
+            planner_name,
+            refs,
+            maps_root,
+            workers,
+            out,
+            ray_address,
+            use_ray,
+            resume,
+            split,
+            progress,
+            graph,
+            planner_options,
         )
 
 
-def _evaluate(planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph):
+def _evaluate(
+    planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph, planner_options
+):
     """The body of :func:`evaluate`, run while OUT is locked."""
     results: dict[str, dict] = {}
     if resume and out is not None:
