@@ -36,7 +36,6 @@ class VizNode(LiloNode):
         self.objects: dict[int, object] = {}
         self.behavior = ''
         self.rationale: dict[str, str] = {}
-        sub = host.create_subscription
         for topic, handler in (
             (topics.MAP, self.on_map),
             (topics.ROUTE, self.on_route),
@@ -46,7 +45,7 @@ class VizNode(LiloNode):
             (topics.ACTIVE_BEHAVIOR, self.on_active),
             (topics.BEHAVIOR_COMMAND, self.on_command),
         ):
-            sub(topic.name, topic.msgtype, handler, topic.qos)
+            self.subscribe(topic, handler)
         Readiness(host).up()
 
     def on_map(self, msg) -> None:

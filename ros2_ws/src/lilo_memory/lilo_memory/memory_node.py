@@ -84,12 +84,10 @@ class MemoryNode(LiloNode):
         self.pub = host.create_publisher(
             topics.MEMORY_RETRIEVAL.name, topics.MEMORY_RETRIEVAL.msgtype, topics.MEMORY_RETRIEVAL.qos
         )
-        host.create_subscription(
-            topics.SCENE_EMBEDDING.name, topics.SCENE_EMBEDDING.msgtype, self.on_embedding, topics.SCENE_EMBEDDING.qos
-        )
+        self.subscribe(topics.SCENE_EMBEDDING, self.on_embedding)
         host.create_service(topics.ADD_EXPERIENCE.name, topics.ADD_EXPERIENCE.srvtype, self.on_add)
         host.create_service(topics.EVOLVE_MEMORY.name, topics.EVOLVE_MEMORY.srvtype, self.on_evolve)
-        host.create_timer(self.params.refresh_period_s, self.on_refresh, steady=True)
+        self.timer(self.params.refresh_period_s, self.on_refresh, steady=True)
         self.log.info(
             'memory %s: %d records, %d clusters, encoder %s',
             self.bank.path,
@@ -99,12 +97,9 @@ class MemoryNode(LiloNode):
         )
 
     def on_embedding(self, msg) -> None:
+        """An embedding that does not decode or fit the memory is refused by the error policy."""
         data = codecs.msg_to_embedding(msg)
-        try:
-            r = self.bank.search(data.embedding, self.params.k, data.checkpoint_hash or None)
-        except LiloError as err:
-            self.log.error('no retrieval for %s: %s', data.scenario_token, err)
-            return
+        r = self.bank.search(data.embedding, self.params.k, data.checkpoint_hash or None)
         self.pub.publish(retrieval_to_msg(r, data.scenario_token, data.time_us))
 
     def on_add(self, request):

@@ -104,21 +104,10 @@ class ReasonerNode(LiloNode):
         self.record_pub = pub(
             topics.REASONER_DECISION.name, topics.REASONER_DECISION.msgtype, topics.REASONER_DECISION.qos
         )
-        sub = host.create_subscription
-        sub(topics.ROUTE.name, topics.ROUTE.msgtype, self.on_route, topics.ROUTE.qos)
-        sub(
-            topics.MOTION_DESCRIPTION.name,
-            topics.MOTION_DESCRIPTION.msgtype,
-            self.on_description,
-            topics.MOTION_DESCRIPTION.qos,
-        )
-        sub(
-            topics.MEMORY_RETRIEVAL.name,
-            topics.MEMORY_RETRIEVAL.msgtype,
-            self.on_retrieval,
-            topics.MEMORY_RETRIEVAL.qos,
-        )
-        host.create_timer(TICK_S, self.on_timer)
+        self.subscribe(topics.ROUTE, self.on_route)
+        self.subscribe(topics.MOTION_DESCRIPTION, self.on_description)
+        self.subscribe(topics.MEMORY_RETRIEVAL, self.on_retrieval)
+        self.timer(TICK_S, self.on_timer)
         self.log.info(
             'reasoner: backend %s, model %s, %s, deadline %.2f s, every %.1f s',
             p.backend,
