@@ -3,6 +3,10 @@
 #
 #   scripts/bringup.sh --data DIR --split S --per-type N [--record BAGDIR [--record-tensors]] [--inprocess | --ros]
 #                      [--types T ...] [--max-iterations K] [--checkpoint PT] [--without NODE ...] [--viz]
+#                      [--memory M [--reasoner B] [--model GGUF]]
+#
+# Without --memory the planner drives its configured behavior (PDM-Closed); with a memory (`lilo memory init`)
+# the memory and reasoner nodes join and the graph is LiloDriver.
 #
 # With ROS 2 Jazzy sourced (rclpy importable, `ros2` on PATH, the workspace built and sourced) every node runs
 # in its own process: `ros2 run <pkg> <exe> --ros-args --params-file <share>/<pkg>/config/<exe>.param.yaml`;
@@ -14,9 +18,9 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
-usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 
-MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT= VIZ=0 TENSORS=0
+MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT= VIZ=0 TENSORS=0 MEMORY= REASONER= MODEL=
 GRACE_S=${LILO_STOP_GRACE_S:-10}
 TYPES=() WITHOUT=()
 while [[ $# -gt 0 ]]; do
@@ -29,6 +33,9 @@ while [[ $# -gt 0 ]]; do
     --max-iterations) MAX_IT=$2; shift 2 ;;
     --checkpoint) CHECKPOINT=$2; shift 2 ;;
     --viz) VIZ=1; shift ;;
+    --memory) MEMORY=$2; shift 2 ;;
+    --reasoner) REASONER=$2; shift 2 ;;
+    --model) MODEL=$2; shift 2 ;;
     --inprocess) MODE=inprocess; shift ;;
     --ros) MODE=ros; shift ;;
     --types) shift; while [[ $# -gt 0 && $1 != --* ]]; do TYPES+=("$1"); shift; done ;;
@@ -51,6 +58,9 @@ if [[ $MODE == inprocess ]]; then
   [[ $TENSORS == 1 ]] && args+=(--record-tensors)
   [[ $VIZ == 1 ]] && args+=(--viz)
   [[ -n $CHECKPOINT ]] && args+=(--checkpoint "$CHECKPOINT")
+  [[ -n $MEMORY ]] && args+=(--memory "$MEMORY")
+  [[ -n $REASONER ]] && args+=(--reasoner "$REASONER")
+  [[ -n $MODEL ]] && args+=(--model "$MODEL")
   [[ ${#TYPES[@]} -gt 0 ]] && args+=(--types "${TYPES[@]}")
   [[ ${#WITHOUT[@]} -gt 0 ]] && args+=(--without "${WITHOUT[@]}")
   echo "bringup: lockstep host (one process)" >&2
@@ -65,10 +75,11 @@ skip() { local n; for n in "${WITHOUT[@]}"; do [[ $n == "$1" ]] && return 0; don
 TABLE=$("$PY" -m lilo_bringup.nodes) || { echo "bringup: cannot read the node table (lilo_bringup)" >&2; exit 2; }
 declare -A PKG=()
 ORDER=() WAIT=() MIN_SUBS=0
-while read -r key exe pkg available frame ack optional; do
+while read -r key exe pkg available frame ack optional needs_memory; do
   [[ $key == sim_bridge ]] && { PKG[$exe]=$pkg; continue; }
   skip "$key" && continue
   [[ $optional == 1 && $VIZ == 0 ]] && continue
+  [[ $needs_memory == 1 && -z $MEMORY ]] && continue
   if [[ $available == 0 ]]; then echo "bringup: $exe is not installed; running without it" >&2; continue; fi
   PKG[$exe]=$pkg
   ORDER+=("$exe")
@@ -129,6 +140,10 @@ for exe in "${ORDER[@]}"; do
              -p "wait_for_recorder:=$RECORDING")
       [[ ${#TYPES[@]} -gt 0 ]] && extra+=(-p "scenario_types:=$(IFS=,; echo "${TYPES[*]}")") ;;
     encoder_node) [[ -n $CHECKPOINT ]] && extra=(-p "checkpoint:=$CHECKPOINT") ;;
+    perception_node) [[ -n $MEMORY ]] && extra=(-p "publish_description:=true") ;;
+    memory_node) extra=(-p "memory:=$MEMORY" -p "data_dir:=$DATA") ;;
+    reasoner_node) [[ -n $REASONER ]] && extra+=(-p "backend:=$REASONER")
+                   [[ -n $MODEL ]] && extra+=(-p "model:=$MODEL") ;;
   esac
   start "$exe" ros2 run "$pkg" "$exe" --ros-args --params-file "$params" "${extra[@]}"
 done

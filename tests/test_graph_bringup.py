@@ -17,7 +17,10 @@ from lilo_bringup.nodes import NODES as GRAPH_NODES
 
 REPO = Path(__file__).resolve().parents[1]
 BRINGUP = REPO / 'scripts' / 'bringup.sh'
-NODES = tuple(n.executable for n in GRAPH_NODES if n.available and not n.optional) + ('sim_bridge_node',)
+#: What bringup starts without --memory: every installed node but the display and the LiloDriver stages.
+NODES = tuple(n.executable for n in GRAPH_NODES if n.available and not n.optional and not n.needs_memory) + (
+    'sim_bridge_node',
+)
 
 
 @pytest.fixture()
@@ -74,7 +77,9 @@ def start(env, *extra):
 def wait_for_nodes(proc, count):
     lines = []
     while sum(' up ' in line for line in lines) < count:
-        lines.append(proc.stdout.readline())
+        line = proc.stdout.readline()
+        assert line, f'bringup ended before {count} nodes were up: {"".join(lines)}'
+        lines.append(line)
     return lines
 
 

@@ -42,8 +42,9 @@ PIP = {
     'llama_cpp': 'llama-cpp-python',
     'faiss': 'faiss-cpu',
 }
-#: lilo packages imported only lazily where they are optional (never on a vehicle).
-OPTIONAL = {'lilo_sim_bridge': {'lilo_scenarios'}}
+#: lilo packages imported only lazily where they are optional (never on a vehicle): the evaluation report's
+#: renderer, and the experiments' split generation.
+OPTIONAL = {'lilo_sim_bridge': {'lilo_scenarios'}, 'lilo_bringup': {'lilo_scenarios'}}
 
 
 def manifest(pkg: str):

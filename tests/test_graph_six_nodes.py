@@ -52,6 +52,11 @@ def test_each_node_has_the_endpoints_its_issue_specifies(key, tmp_path):
         from lilo_bringup.regression_bags import seeded_checkpoint
 
         overrides = {'checkpoint': str(seeded_checkpoint(tmp_path / 'seeded.pt'))}
+    if key == 'memory':  # the node serves a memory file (an empty one here)
+        from lilo_memory.bank import MemoryBank
+
+        MemoryBank.create(tmp_path / 'memory.db', encoder_hash='test', dim=8).close()
+        overrides = {'memory': str(tmp_path / 'memory.db')}
     graph = LockstepGraph()
     cls = entry.load()
     assert (cls.NAME, cls.PACKAGE) == (entry.executable, entry.package)

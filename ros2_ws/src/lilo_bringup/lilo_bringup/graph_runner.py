@@ -239,6 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--without', nargs='+', default=[], choices=[n.key for n in NODES], help='leave nodes out')
     parser.add_argument('--checkpoint', default=None, help='encoder checkpoint (default: the packaged one)')
     parser.add_argument('--behavior', default=None, help='planner behavior preset or file')
+    parser.add_argument(
+        '--memory', default=None, help='a memory (lilo memory init): adds the memory and reasoner nodes'
+    )
+    parser.add_argument('--reasoner', default=None, help='reasoner backend with --memory (default: llama_cpp)')
+    parser.add_argument('--model', default=None, help='GGUF model (path or packaged name) with --memory')
     parser.add_argument('-v', '--verbose', action='store_true', help='log every node message')
     args = parser.parse_args(argv)
     # Ctrl-C and `kill` stop the graph cleanly (bag closed, nodes closed), even when a script started us in
@@ -252,8 +257,10 @@ def main(argv: list[str] | None = None) -> int:
         'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
         'planner_node': {'behavior': args.behavior} if args.behavior else {},
     }
-    nodes = [n for n in default_nodes(with_optional=args.viz) if n not in args.without]
-    absent = [n.key for n in NODES if not n.available and not n.optional]
+    if args.memory:
+        overrides.update(lilodriver_overrides(args.memory, args.reasoner, args.model))
+    nodes = [n for n in default_nodes(with_optional=args.viz, with_memory=bool(args.memory)) if n not in args.without]
+    absent = [n.key for n in NODES if not n.available and not n.optional and (args.memory or not n.needs_memory)]
     if absent:
         print(f'graph_runner: not installed, running without: {", ".join(absent)}', file=sys.stderr)
     try:

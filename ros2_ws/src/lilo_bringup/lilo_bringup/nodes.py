@@ -2,7 +2,7 @@
 read this table, so adding a node is one row here (plus its package's console script).
 
 ``python -m lilo_bringup.nodes`` prints one line per node for bringup.sh:
-``key executable package available frame_subscriber acknowledges``.
+``key executable package available frame_subscriber acknowledges optional needs_memory``.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ class GraphNode:
     frame_subscriber: bool  # subscribes the simulator's frame stream (sim_bridge waits for the match)
     acknowledges: bool  # acknowledges each scenario on /lilo/graph/ready (sim_bridge waits for it)
     optional: bool = False  # left out unless asked for (display only)
+    needs_memory: bool = False  # in the graph only with a memory (``--memory M``): the LiloDriver stages
 
     @property
     def available(self) -> bool:
@@ -58,10 +59,19 @@ NODES = (
     ),
     GraphNode('encoder', 'encoder_node', 'lilo_encoder', 'lilo_encoder.encoder_node', 'EncoderNode', False, False),
     # memory: subscribes the embedding, publishes MemoryRetrieval, serves add_experience and evolve
-    GraphNode('memory', 'memory_node', 'lilo_memory', 'lilo_memory.memory_node', 'MemoryNode', False, False),
+    GraphNode(
+        'memory', 'memory_node', 'lilo_memory', 'lilo_memory.memory_node', 'MemoryNode', False, False, needs_memory=True
+    ),
     # reasoner: subscribes the motion description and the retrieval, publishes the behavior command every 15 s
     GraphNode(
-        'reasoner', 'reasoner_node', 'lilo_reasoner', 'lilo_reasoner.reasoner_node', 'ReasonerNode', False, False
+        'reasoner',
+        'reasoner_node',
+        'lilo_reasoner',
+        'lilo_reasoner.reasoner_node',
+        'ReasonerNode',
+        False,
+        False,
+        needs_memory=True,
     ),
     GraphNode('planner', 'planner_node', 'lilo_planner', 'lilo_planner.planner_node', 'PlannerNode', True, True),
     # viz: display only (not counted as a frame subscriber: missing its first frames costs nothing)
@@ -77,14 +87,19 @@ def node(key: str) -> GraphNode:
         raise ConfigError(f'unknown node {key!r}; known: {", ".join(BY_KEY)}') from None
 
 
-def default_nodes(with_optional: bool = False) -> tuple[str, ...]:
-    """The keys of every installed node (the display node only when asked for)."""
-    return tuple(n.key for n in NODES if n.available and (with_optional or not n.optional))
+def default_nodes(with_optional: bool = False, with_memory: bool = False) -> tuple[str, ...]:
+    """The keys of every installed node (the display node only when asked for; memory and reasoner only with a
+    memory: without one the planner drives its configured behavior, as PDM-Closed)."""
+    return tuple(
+        n.key
+        for n in NODES
+        if n.available and (with_optional or not n.optional) and (with_memory or not n.needs_memory)
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     for n in (SIM_BRIDGE, *NODES):
-        flags = (n.available, n.frame_subscriber, n.acknowledges, n.optional)
+        flags = (n.available, n.frame_subscriber, n.acknowledges, n.optional, n.needs_memory)
         print(n.key, n.executable, n.package, *(int(f) for f in flags))
     return 0
 
