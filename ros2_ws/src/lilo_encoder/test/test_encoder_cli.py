@@ -46,7 +46,7 @@ def test_features_of_generated_scenarios_are_cached(small_dataset, tmp_path):
     assert len(list(tmp_path.glob('val14-*.npz'))) == 2  # other iterations: other cache file
 
 
-def test_train_and_eval_commands(small_dataset, tiny_config, tmp_path, capsys):
+def test_train_and_eval_commands(small_dataset, tiny_config, tmp_path, capsys, monkeypatch):
     ckpt = tmp_path / 'enc.pt'
     rc = lilo_main(
         [
@@ -96,6 +96,16 @@ def test_train_and_eval_commands(small_dataset, tiny_config, tmp_path, capsys):
     assert sorted(metrics['focus']['types']) == sorted(RARE)
     assert (tmp_path / 'rep' / 'embeddings.png').stat().st_size > 10_000
     assert (tmp_path / 'rep' / 'report.md').read_text().startswith('# Scene-encoder evaluation')
+    # A report write that fails half-way leaves the earlier report whole (written to a temp file, then renamed).
+    from lilo_encoder import evaluate as evaluate_module
+
+    before = (tmp_path / 'rep' / 'report.md').read_text()
+    monkeypatch.setattr(evaluate_module, 'format_report', lambda *a: before + '\ud800 not encodable')
+    with pytest.raises(UnicodeEncodeError):
+        evaluate_module.evaluate_from_dataset(
+            small_dataset, ckpt, 'val14', report_dir=tmp_path / 'rep', cache_dir=tmp_path / 'c'
+        )
+    assert (tmp_path / 'rep' / 'report.md').read_text() == before
 
 
 def test_bad_inputs_exit_with_a_message(small_dataset, tmp_path, capsys):
