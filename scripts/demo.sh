@@ -60,6 +60,7 @@ run_eval pdm_closed "$OUT/eval_pdm_closed"
 .venv/bin/python - "$OUT" <<'PY'
 import json, sys
 from pathlib import Path
+from lilo_sim_bridge.evaluation.results import scenario_dir
 out = Path(sys.argv[1])
 names = {'log_replay': 'expert', 'pdm_closed': 'PDM-Closed', 'lilodriver': 'LiloDriver'}
 runs = {n: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p, n in names.items()}
@@ -69,7 +70,7 @@ for t in types:
     print(f'{t:<56}' + ''.join(f"{r['per_type'].get(t, float('nan')):>12.1f}" for r in runs.values()))
 print(f"{'CLS-NR (0-100)':<56}" + ''.join(f"{r['final_score']:>12.1f}" for r in runs.values()))
 print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
-for path in sorted((out / 'eval_lilodriver' / 'scenarios').glob('*.json')):
+for path in sorted(scenario_dir(out / 'eval_lilodriver', 'lilodriver').glob('*.json')):
     result = json.loads(path.read_text())
     for d in result.get('decisions', []):
         fallback = f" (fallback: {d['fallback_reason'].split(':')[0]})" if d.get('fallback_reason') else ''
