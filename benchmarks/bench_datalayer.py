@@ -17,7 +17,7 @@ import shapely
 
 from lilo_common.maps.gpkg import read_gpkg, write_gpkg
 from lilo_common.maps.map_api import MapAPI
-from lilo_common.maps.map_data import Feature, MapData
+from lilo_common.maps.map_data import LAYER_COLUMNS, Feature, MapData
 from lilo_common.nuplan_db.log_data import LogData, ScenarioTag, Scene, Track
 from lilo_common.nuplan_db.scenario_builder import discover_scenarios, load_scenario
 from lilo_common.nuplan_db.writer import write_log
@@ -82,25 +82,7 @@ def _log(frames: int, agents: int, seed: int = 0) -> LogData:
 
 def _grid_map(n_roads: int) -> MapData:
     """n_roads parallel 2-lane roads of 200 m, each with its baselines: a map of a few thousand features."""
-    layers = {
-        k: []
-        for k in (
-            'lanes_polygons',
-            'lane_connectors',
-            'gen_lane_connectors_scaled_width_polygons',
-            'baseline_paths',
-            'boundaries',
-            'lane_groups_polygons',
-            'lane_group_connectors',
-            'stop_polygons',
-            'crosswalks',
-            'intersections',
-            'walkways',
-            'carpark_areas',
-            'generic_drivable_areas',
-            'road_segments',
-        )
-    }
+    layers = {name: [] for name in LAYER_COLUMNS}
     fid = 1
     for r in range(n_roads):
         y0 = 20.0 * r

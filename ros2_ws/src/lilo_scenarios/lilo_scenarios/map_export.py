@@ -6,7 +6,7 @@ import itertools
 
 import shapely
 
-from lilo_common.maps.map_data import STOP_PED_CROSSING, STOP_TRAFFIC_LIGHT, Feature, MapData
+from lilo_common.maps.map_data import LAYER_COLUMNS, STOP_PED_CROSSING, STOP_TRAFFIC_LIGHT, Feature, MapData
 from lilo_scenarios.network import Network
 
 #: Fids of features that have no network object of their own (baseline paths, connector polygons).
@@ -15,25 +15,7 @@ _EXTRA_FID_BASE = 1_000_000
 
 def network_to_map(net: Network) -> MapData:
     extra = itertools.count(_EXTRA_FID_BASE)
-    layers: dict[str, list[Feature]] = {
-        name: []
-        for name in (
-            'lanes_polygons',
-            'lane_connectors',
-            'gen_lane_connectors_scaled_width_polygons',
-            'baseline_paths',
-            'boundaries',
-            'lane_groups_polygons',
-            'lane_group_connectors',
-            'stop_polygons',
-            'crosswalks',
-            'intersections',
-            'walkways',
-            'carpark_areas',
-            'generic_drivable_areas',
-            'road_segments',
-        )
-    }
+    layers: dict[str, list[Feature]] = {name: [] for name in LAYER_COLUMNS}
     for e in sorted(net.edges.values(), key=lambda e: e.id):
         line = e.baseline.linestring()
         if e.kind == 'lane':
