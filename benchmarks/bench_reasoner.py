@@ -40,10 +40,10 @@ MEMORY = Path(__file__).resolve().parents[1] / 'ros2_ws/src/lilo_reasoner/test/d
 
 def _scenes(args, data: Path):
     from lilo_reasoner.scenes import SceneSource
-    from lilo_reasoner.standin_memory import StandinMemory, retrieval_for
+    from lilo_reasoner.standin_memory import load_memory, retrieval_for
 
-    memory = StandinMemory.load(args.memory)
-    source = SceneSource(data, args.split)
+    memory = load_memory(args.memory)
+    source = SceneSource(data, args.split, checkpoint=memory.checkpoint)
     refs = source.refs(per_type=args.per_type)
     out = []
     for ref in refs:
@@ -119,7 +119,9 @@ def main(argv=None) -> int:
     from lilo_reasoner.reasoner import Reasoner
 
     p = argparse.ArgumentParser(prog='lilo bench reasoner', description=__doc__.splitlines()[0])
-    p.add_argument('--memory', default=str(MEMORY), help='memory file (default: the tests stand-in memory)')
+    p.add_argument(
+        '--memory', default=str(MEMORY), help='memory bank or stand-in file (default: the tests stand-in memory)'
+    )
     p.add_argument('--data', default=None, help='dataset folder (default: generate a small val14 set)')
     p.add_argument('--split', default='val14')
     p.add_argument('--per-type', type=int, default=1, help='scenarios per type (default 1)')

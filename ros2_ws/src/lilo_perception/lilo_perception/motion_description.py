@@ -8,6 +8,8 @@ traffic light ahead on the route; the route's next manoeuvre.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import shapely
 
@@ -164,3 +166,40 @@ def _next_manoeuvre(st: SceneTensors, lookahead_m: float) -> str:
         side = 'left' if first[2] > 0 else 'right'
         return f'Route: turn {side} in about {np.hypot(first[0], first[1]):.0f} m.'
     return 'Route: continue straight.'
+
+
+#: (pattern of one of :func:`describe_scene`'s sentences, its terse form; '' drops the sentence)
+_TERSE = (
+    (r'Ego is stationary, (\w+(?: \w+)?) \([^)]*\)\.', r'Ego stopped, \1.'),
+    (r'Ego is driving at ([\d.]+) m/s \(\d+ km/h\), (\w+(?: \w+)?) \([^)]*\)\.', r'Ego \1 m/s, \2.'),
+    (r'Lead (\w+) (\d+) m ahead in the ego lane, stopped \(closing at ([-+\d.]+) m/s\)\.', r'Lead \1 \2 m, stopped.'),
+    (
+        r'Lead (\w+) (\d+) m ahead in the ego lane, [\d.]+ m/s, [\w ]+ \(closing at ([-+\d.]+) m/s\)\.',
+        r'Lead \1 \2 m, closing \3 m/s.',
+    ),
+    (r'No lead agent in the ego lane\.', 'No lead.'),
+    (r'Nearby within \d+ m: ([^—]+) — .*?\.(?= [A-Z0-9]|$)', r'Near: \1.'),
+    (r'No other agents within \d+ m\.', ''),
+    (r'1 pedestrian at a crosswalk: ([^.;]*?)\.(?= [A-Z0-9]|$)', r'Pedestrian at crosswalk \1.'),
+    (r'(\d+) pedestrians at a crosswalk: ([^;]*?);.*?\.(?= [A-Z0-9]|$)', r'\1 pedestrians at crosswalk, nearest \2.'),
+    (r'Nearest crosswalk \d+ m away, no pedestrian on it\.', ''),
+    (r'Traffic light on the route at the ego position: (\w+)\.', r'Light \1 here.'),
+    (r'Traffic light on the route (\d+) m ahead: (\w+)\.', r'Light \2 in \1 m.'),
+    (r'No traffic light on the route ahead\.', ''),
+    (r'Route: continue straight\.', ''),
+    (r'Route: turn (\w+) in about (\d+) m\.', r'Turn \1 in \2 m.'),
+    (r'Route: change lanes to the (\w+) to reach the route\.', r'Change lanes \1.'),
+)
+
+
+def terse_description(text: str) -> str:
+    """The same scene in far fewer tokens, for prompts that pay for every token on two cores.
+
+    Rewrites each sentence of :func:`describe_scene` to its terse form (ego speed and trend, the lead's gap
+    and closing speed, the nearby counts without the per-agent list, the pedestrians at crosswalks and the
+    nearest of them, the light and the next turn) and drops the sentences that say nothing is there; text in any other form stays as it is.
+    """
+    out = text.replace('\n', ' ')
+    for pattern, repl in _TERSE:
+        out = re.sub(pattern, repl, out)
+    return ' '.join(out.split())

@@ -182,11 +182,22 @@ def test_motion_description_mentions_the_scene():
     assert 'Route: turn left in about 71 m' in text
 
 
+def test_terse_description_keeps_the_facts_in_far_fewer_words():
+    from lilo_perception.motion_description import describe_scene, terse_description
+
+    text = describe_scene(_tensors(), load_config())
+    terse = terse_description(text)
+    assert terse.startswith('Ego 5.0 m/s, accelerating. Lead vehicle 10 m, closing ')
+    assert 'Pedestrian at crosswalk 22 m ahead (walking).' in terse and 'Light red' in terse
+    assert terse.endswith('Turn left in 71 m.') and len(terse) < len(text) / 2
+    assert terse_description('Something else entirely.') == 'Something else entirely.'
+
+
 def test_generated_scenarios_through_the_map_api(small_dataset):
     """On real map API objects: route lanes are lanes of the route, rows nearest first, text for every type."""
     from lilo_common.dataset import load_split, maps_root
     from lilo_common.nuplan_db.scenario_builder import load_scenario
-    from lilo_perception.motion_description import describe_scene
+    from lilo_perception.motion_description import describe_scene, terse_description
     from lilo_perception.scene_tensors import scenario_tensors
 
     cfg = load_config()
@@ -202,6 +213,10 @@ def test_generated_scenarios_through_the_map_api(small_dataset):
             assert np.hypot(st.lanes[:n, :, 0], st.lanes[:n, :, 1]).max() <= cfg.radius_m + 1e-3
             route = {str(e) for rb in sc.route_roadblock_ids for e in sc.map_api.roadblock_like(rb).edge_ids}
             assert st.route_lane_ids and set(st.route_lane_ids) <= route
-            assert describe_scene(st, cfg).startswith('Ego is ')
+            text = describe_scene(st, cfg)
+            assert text.startswith('Ego is ')
+            # every sentence has its terse form: none of the long phrasings survives
+            terse = terse_description(text)
+            assert not any(w in terse for w in ('km/h', 'm/s^2', 'in the ego lane', 'within 30 m', 'Route:'))
         with pytest.raises(IndexError, match='outside'):
             scenario_tensors(sc, sc.num_iterations, cfg)

@@ -3,8 +3,8 @@ reasoner_node:
   ros__parameters:
     use_sim_time: true
     backend: "llama_cpp"         # llama_cpp, openai or memory_vote (the "without LLM" ablation)
-    model: "smollm2"             # packaged model (smollm2, gemma3-270m) or a GGUF path; measured: docs/reasoner.md
-    n_threads: 2                 # llama.cpp threads (niced 10, passive OpenMP waits: the planner keeps priority)
+    model: "gemma3-270m"         # packaged model (gemma3-270m, smollm2) or a GGUF path; measured: docs/reasoner.md
+    n_threads: 1                 # llama.cpp threads (niced 10, passive OpenMP waits; 1 leaves a core to the planner)
     order: "choice_first"        # or "reasoning_first" (chain of thought before the choice)
     deadline_s: 1.0              # later answers fall back to the memory vote
     period_s: 15.0               # sim seconds between decisions (and one at scenario start)

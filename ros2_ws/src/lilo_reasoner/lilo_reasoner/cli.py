@@ -26,11 +26,11 @@ def _config(args: argparse.Namespace):
 def _decide(args: argparse.Namespace) -> int:
     from lilo_reasoner.reasoner import Reasoner
     from lilo_reasoner.scenes import SceneSource
-    from lilo_reasoner.standin_memory import StandinMemory, retrieval_for
+    from lilo_reasoner.standin_memory import load_memory, retrieval_for
 
     cfg = _config(args)
-    memory = StandinMemory.load(args.memory)
-    source = SceneSource(args.data, args.split)
+    memory = load_memory(args.memory)
+    source = SceneSource(args.data, args.split, checkpoint=memory.checkpoint)
     (ref,) = source.refs(tokens=[args.scenario])
     (scene,) = source.scenes(ref, (args.iteration,))
     retrieval = retrieval_for(memory, scene.embedding, k=cfg.examples, exclude_token=scene.token)
@@ -49,6 +49,11 @@ def _decide(args: argparse.Namespace) -> int:
         'prompt_chars': len(prompt.text),
         'examples': prompt.examples,
         'truncated': list(prompt.truncated),
+        'neighbours': [
+            {'scenario_token': n.scenario_token, 'scenario_type': n.scenario_type, 'distance': round(n.distance, 4)}
+            for n in retrieval.neighbours
+        ],
+        'cluster_id': retrieval.cluster_id,
         **decision.to_dict(),
     }
     if args.show_prompt:

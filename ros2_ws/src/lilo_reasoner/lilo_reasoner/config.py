@@ -1,7 +1,7 @@
 """The reasoner's settings: which backend and model decide, how long they may take, how big the prompt is.
 
 One frozen :class:`ReasonerConfig` (the project's :class:`lilo_common.config.Config` loader), shared by the
-CLI, the benchmark and the node. Defaults: the measured default model, two threads, temperature 0 and a fixed
+CLI, the benchmark and the node. Defaults: the measured default model on one thread (docs/reasoner.md), temperature 0 and a fixed
 seed (same input, same prompt, same decision).
 """
 
@@ -25,8 +25,8 @@ class ReasonerConfig(Config):
     SOURCE: ClassVar[str] = 'reasoner config'
 
     backend: str = setting('llama_cpp', choices=BACKENDS, doc='who decides')
-    model: str = setting('smollm2', doc='a packaged model name (smollm2, gemma3-270m) or a GGUF path')
-    n_threads: int = setting(2, low=1, high=64, doc='llama.cpp threads')
+    model: str = setting('gemma3-270m', doc='a packaged model name (gemma3-270m, smollm2) or a GGUF path')
+    n_threads: int = setting(1, low=1, high=64, doc="llama.cpp threads (1: the other core stays the planner's)")
     nice: int = setting(10, low=0, high=19, doc='niceness of the inference thread (and the threads it starts)')
     n_ctx: int = setting(2048, low=256, high=32768, doc='context window in tokens')
     n_batch: int = setting(512, low=8, high=4096, doc='prompt evaluation batch in tokens')
@@ -38,7 +38,7 @@ class ReasonerConfig(Config):
     prompt_tokens: int = setting(1024, low=128, high=32768, doc='prompt budget (truncated in documented order)')
     examples: int = setting(3, low=0, high=32, doc='few-shot examples from memory at most')
     example_sentences: int = setting(0, low=-1, high=20, doc='sentences of each example description; -1: all')
-    scene_sentences: int = setting(2, low=0, high=20, doc='sentences of the scene description; 0: all')
+    scene_sentences: int = setting(0, low=0, high=20, doc='sentences of the terse scene description; 0: all')
     deadline_s: float = setting(1.0, low=0.0, high=60.0, low_open=True, doc='later answers fall back')
     openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
     openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')

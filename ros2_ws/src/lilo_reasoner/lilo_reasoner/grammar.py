@@ -5,12 +5,20 @@ token is already content: with ``choice_first`` it is the candidate id, a single
 behavior is known after one token. The rationale admits printable ASCII without quotes or backslashes, so
 under the grammar the answer always parses; :func:`parse_answer` still checks everything, because the
 ``openai`` backend's server may ignore the grammar.
+
+:class:`AnswerSpec` is what a backend gets: the ids, the order and the rationale length, with the whole
+answer's grammar (:attr:`AnswerSpec.gbnf`) and, for ``choice_first``, the grammar of what follows the id
+(:attr:`AnswerSpec.rationale_gbnf`). A backend that can read the model's next-token scores picks the id as
+the best-scoring candidate id token (the id rule of the grammar, applied as a mask over the ids' tokens
+instead of a grammar walk over the whole vocabulary) and generates the rest under ``rationale_gbnf``: the
+answer is the grammar's language either way.
 """
 
 from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 
 from lilo_common.errors import LiloError
 
@@ -38,6 +46,31 @@ def decision_grammar(ids: tuple[str, ...], order: str, rationale_chars: int) -> 
     else:
         root = 'root ::= why "\\", \\"choice\\": \\"" id "\\"}"'
     return f'{root}\nid ::= {choice}\nwhy ::= {why}\n'
+
+
+def rationale_grammar(rationale_chars: int) -> str:
+    """GBNF for what follows the id of a ``choice_first`` answer: ``", "why": "<rationale>"}``."""
+    return f'root ::= "\\", \\"why\\": \\"" why "\\"}}"\nwhy ::= {_TEXT_CHAR}{{0,{int(rationale_chars)}}}\n'
+
+
+@dataclass(frozen=True)
+class AnswerSpec:
+    """The answer a decision asks for: one of ``ids``, in ``order``, a rationale of at most ``rationale_chars``."""
+
+    ids: tuple[str, ...]
+    order: str
+    rationale_chars: int
+
+    def __post_init__(self) -> None:
+        decision_grammar(self.ids, self.order, self.rationale_chars)  # validates the ids
+
+    @property
+    def gbnf(self) -> str:
+        return decision_grammar(self.ids, self.order, self.rationale_chars)
+
+    @property
+    def rationale_gbnf(self) -> str:
+        return rationale_grammar(self.rationale_chars)
 
 
 def parse_answer(text: str, ids: tuple[str, ...], order: str) -> tuple[str, str, bool]:

@@ -1,18 +1,20 @@
 """The reasoner's prompt: a static prefix evaluated once, and a compact per-decision body.
 
 Prefix (the same for every decision, so llama.cpp keeps its KV state): the closed-loop driving task, the
-inputs, the output, and the presets with their parameters in plain words. Body: the scene's motion
-description, the few-shot examples retrieved from memory (one line each: distance, description, the behavior
-that won there and by how much over the default), the proven behaviors, the chain-of-thought instruction and
-the opening of the JSON answer.
+inputs and how to read them, the output, the presets with their parameters in plain words, and two worked
+examples of the answer (made up, not drawn from any split). Body: the scene's motion description in its
+terse form (:func:`lilo_perception.motion_description.terse_description`), the few-shot examples retrieved
+from memory on one line (nearest first: scenario type, the candidate that won there, its gain over the
+default), the proven behaviors, the parameters of non-preset candidates and the opening of the JSON answer.
 
-Compact on purpose (every body token costs prompt-evaluation time on two cores): the scene keeps its first
-``scene_sentences`` sentences (ego, lead agent, nearby agents: what the motion description says first; 0:
-all), each example its scenario type and its first ``example_sentences`` sentences (-1: all). Token budget:
-when prefix + body exceed ``prompt_tokens``, the body is shortened in this order until it fits:
-(1) drop the farthest examples, down to one; (2) drop the examples' descriptions (type, winner and gain stay);
-(3) cut the scene description to its first sentences, down to one; (4) drop the last example.
-If it still does not fit, :class:`PromptError`. Same input, same prompt (and the same ``prompt_hash``).
+Compact on purpose: every body token costs prompt-evaluation time on two cores (a 135M-270M model
+evaluates 90-280 tokens a second here), and the decision waits for all of them. ``scene_sentences`` keeps the
+scene's first sentences (0: all), ``example_sentences`` adds each example's own terse description
+(0: none, -1: all). Token budget: when prefix + body exceed ``prompt_tokens``, the body is shortened in this
+order until it fits: (1) drop the farthest examples, down to one; (2) drop the examples' descriptions (type,
+winner and gain stay); (3) cut the scene description to its first sentences, down to one; (4) drop the last
+example. If it still does not fit, :class:`PromptError`. Same input, same prompt (and the same
+``prompt_hash``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 
 from lilo_common.errors import ConfigError
 from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_perception.motion_description import terse_description
 from lilo_planner.behavior import BehaviorParameters
 from lilo_reasoner.candidates import Candidate
 from lilo_reasoner.grammar import answer_opening
@@ -37,11 +40,19 @@ SYSTEM = (
     'and speed (a factor on the speed limit). A larger gap, headway or TTC and a lower speed are safer near '
     'pedestrians and in dense or slow traffic, but make less progress; a higher accel and speed make more '
     'progress with less margin; wider offsets give room to pass stopped cars and obstacles.\n'
-    'You get the scene, similar past scenes from memory with the behavior that scored best there and its '
-    'gain over the default, and the candidates. Think: situation, risks, what the similar scenes taught, '
-    'choice. Prefer a behavior that won in similar scenes or that memory proved for this kind of scene; keep '
-    'A (default) when nothing was proven. Answer with one JSON object: '
-    '{"choice": "<letter>", "why": "<short reason>"}.\n'
+    'You get the scene; "Similar:" the most similar past scenes from memory, nearest first, each as its '
+    'scenario type, the candidate that scored best there and its gain over the default in points; "Proven:" '
+    'behaviors that memory proved for this kind of scene. The candidates are the presets and any behavior '
+    'listed after the scene with its letter. Think: situation, risks, what the similar scenes taught, choice. '
+    'Prefer a behavior that won in similar scenes or that memory proved; keep A (default) when nothing beat '
+    'it. Answer with one JSON object: {"choice": "<letter>", "why": "<short reason>"}.\n'
+    'Example 1. Scene: Ego 6.0 m/s, braking. No lead. Near: 2 pedestrians. 2 pedestrians at crosswalk, '
+    'nearest 8 m ahead (walking). Similar: waiting_for_pedestrian_to_cross B +6.3; '
+    'waiting_for_pedestrian_to_cross B +4.0. '
+    'Answer: {"choice": "B", "why": "pedestrians ahead and similar scenes won with cautious"}\n'
+    'Example 2. Scene: Ego 12.0 m/s, holding speed. Lead vehicle 40 m, closing -0.5 m/s. '
+    'Similar: following_lane_with_lead A +0.0; following_lane_with_lead A +0.0. '
+    'Answer: {"choice": "A", "why": "nothing beat the default in similar scenes"}\n'
 )
 
 
@@ -102,39 +113,34 @@ def prompt_prefix(candidates: tuple[Candidate, ...], template: str) -> str:
     return head
 
 
-def _first_sentences(text: str, n: int) -> str:
+def _first_sentences(text: str, n: int | None) -> str:
     parts = [p.strip() for p in text.replace('\n', ' ').split('. ') if p.strip()]
-    out = '. '.join(parts[:n])
+    out = '. '.join(parts if n is None else parts[:n])
     return out if out.endswith('.') else out + '.'
 
 
-def _example_line(i: int, n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
+def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
+    """One few-shot example: type, (its terse description,) the winning candidate and its gain."""
     won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
     desc = (
         ''
-        if sentences == 0
-        else ' ' + (n.description if sentences is None else _first_sentences(n.description, sentences))
+        if sentences == 0 or not n.description
+        else f' ({_first_sentences(terse_description(n.description), sentences)})'
     )
-    gain = n.best_score - n.default_score
-    choice = f'{won.id} ({won.behavior.name})' if won is not None else n.best_behavior.name
-    return f'{i}. d={n.distance:.2f} {n.scenario_type}:{desc} -> best {choice}, {gain:+.1f} over default.\n'
+    return f'{n.scenario_type}{desc} {won.id if won is not None else n.best_behavior.name} {n.best_score - n.default_score:+.1f}'
 
 
 def _body(description, candidates, examples, example_sentences, scene_sentences) -> str:
-    scene = description if scene_sentences is None else _first_sentences(description, scene_sentences)
-    lines = [f'Scene: {scene}\n']
-    if examples:
-        lines.append('Similar past scenes:\n')
-        lines += [_example_line(i + 1, n, candidates, example_sentences) for i, n in enumerate(examples)]
-    else:
-        lines.append('Similar past scenes: none.\n')
+    lines = [f'Scene: {_first_sentences(terse_description(description), scene_sentences)}\n']
+    lines.append(
+        'Similar: ' + ('; '.join(_example(n, candidates, example_sentences) for n in examples) or 'none') + '.\n'
+    )
     proven = [c for c in candidates if c.proven]
     if proven:
-        lines.append('Proven by memory: ' + '; '.join(f'{c.id} in {c.proven} ({c.gain:+.1f})' for c in proven) + '.\n')
+        lines.append('Proven: ' + '; '.join(f'{c.id} in {c.proven} {c.gain:+.1f}' for c in proven) + '.\n')
     for c in candidates:
         if not c.preset:
             lines.append(f'{c.id} {c.behavior.name}: {describe_behavior(c.behavior)}.\n')
-    lines.append('Candidates: ' + ', '.join(c.id for c in candidates) + '.\n')
     return ''.join(lines)
 
 
@@ -172,7 +178,7 @@ def build_prompt(
             ex_sent = 0
             step = 'shorten examples'
         elif scene_sent is None or scene_sent > 1:
-            scene_sent = (description.count('. ') + 1 if scene_sent is None else scene_sent) - 1
+            scene_sent = (terse_description(description).count('. ') + 1 if scene_sent is None else scene_sent) - 1
             scene_sent = max(scene_sent, 1)
             step = 'shorten scene'
         elif examples:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 
@@ -28,7 +29,7 @@ from lilo_reasoner.backends.memory_vote import memory_vote
 from lilo_reasoner.candidates import Candidate, build_candidates, by_id, preset_candidates
 from lilo_reasoner.config import ReasonerConfig
 from lilo_reasoner.decision import Decision
-from lilo_reasoner.grammar import AnswerError, decision_grammar, parse_answer
+from lilo_reasoner.grammar import AnswerError, AnswerSpec, parse_answer
 from lilo_reasoner.models import ModelMissingError, resolve_model
 from lilo_reasoner.prompt import Prompt, build_prompt, estimate_tokens, prompt_prefix
 
@@ -125,8 +126,19 @@ class Reasoner:
             return False
         return True
 
-    def decide(self, description: str, retrieval: Retrieval, deadline_s: float | None = None) -> Decision:
-        """The decision for one scene; ``deadline_s`` overrides the configured deadline for this call."""
+    def decide(
+        self,
+        description: str,
+        retrieval: Retrieval,
+        deadline_s: float | None = None,
+        on_choice: Callable[[Decision], None] | None = None,
+    ) -> Decision:
+        """The decision for one scene; ``deadline_s`` overrides the configured deadline for this call.
+
+        ``on_choice`` (``choice_first`` with a backend that knows the id early): called from the inference
+        thread with the decision as soon as its behavior is known, before the rationale (then empty); the
+        returned decision carries the same behavior with the rationale.
+        """
         t0 = time.monotonic()
         candidates, prompt = self.prompt(description, retrieval)
         if self.backend is None:
@@ -134,10 +146,17 @@ class Reasoner:
             return self._vote(retrieval, candidates, prompt, t0, *reason)
         if self._running is not None and not self._running.done():
             return self._vote(retrieval, candidates, prompt, t0, 'busy', 'the previous decision is still running')
-        grammar = decision_grammar(tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars)
+        spec = AnswerSpec(tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars)
         deadline_s = self.cfg.deadline_s if deadline_s is None else deadline_s
         deadline = t0 + deadline_s
-        self._running = self._pool.submit(self.backend.complete, prompt, grammar, self.cfg.max_tokens, deadline)
+        early = None
+        if on_choice is not None:
+
+            def early(cid: str) -> None:
+                t = time.monotonic()
+                on_choice(self._decision(candidates, prompt, cid, '', t0, t, t, 1, prompt.tokens))
+
+        self._running = self._pool.submit(self.backend.complete, prompt, spec, self.cfg.max_tokens, deadline, early)
         try:
             completion: Completion = self._running.result(timeout=max(deadline - time.monotonic(), 0) + _GRACE_S)
         except FutureTimeout:
@@ -149,33 +168,47 @@ class Reasoner:
         except Exception as err:  # a backend bug must not stop the car: fall back and say what it was
             return self._vote(retrieval, candidates, prompt, t0, 'crash', f'{type(err).__name__}: {err}')
         t_end = time.monotonic()
-        ids = tuple(c.id for c in candidates)
         try:
-            cid, rationale, complete = parse_answer(completion.text, ids, self.cfg.order)
+            cid, rationale, complete = parse_answer(completion.text, spec.ids, self.cfg.order)
         except AnswerError as err:
             if completion.cut:
                 late = f'stopped at the {deadline_s} s deadline before the choice was complete'
                 return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
             return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
-        t_choice = completion.first_token_s if self.cfg.order == 'choice_first' and completion.first_token_s else t_end
+        t_choice = completion.choice_s or t_end
         if t_choice > deadline:
             late = f'the answer came after {t_choice - t0:.2f} s, past the {deadline_s} s deadline'
             return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
-        chosen = by_id(candidates, cid)
+        rationale += '' if complete else ' ...'
         try:
-            behavior = BehaviorParameters.from_dict(chosen.behavior.to_dict(), source=f'candidate {cid}')
+            return self._decision(
+                candidates,
+                prompt,
+                cid,
+                rationale,
+                t0,
+                t_choice,
+                t_end,
+                completion.completion_tokens,
+                completion.prompt_tokens,
+            )
         except LiloError as err:
             return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
+
+    def _decision(self, candidates, prompt, cid, rationale, t0, t_choice, t_end, completion_tokens, prompt_tokens):
+        """The model's decision for candidate ``cid``; its parameters pass validation again (LiloError)."""
+        chosen = by_id(candidates, cid)
+        behavior = BehaviorParameters.from_dict(chosen.behavior.to_dict(), source=f'candidate {cid}')
         return Decision(
             cid,
             behavior,
-            rationale + ('' if complete else ' ...'),
+            rationale,
             self.backend.name,
             self.backend.model,
             (t_choice - t0) * 1e3,
             (t_end - t0) * 1e3,
-            completion.prompt_tokens,
-            completion.completion_tokens,
+            prompt_tokens,
+            completion_tokens,
             prompt.hash,
         )
 

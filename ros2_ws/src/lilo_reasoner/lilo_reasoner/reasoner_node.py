@@ -3,8 +3,10 @@
 A thin adapter around :class:`lilo_reasoner.reasoner.Reasoner`. It keeps the newest motion description and
 memory retrieval of the current scenario (the route starts a scenario); when a decision is due and both
 are in, it decides — off the callback thread (``blocking: false``), so callbacks keep flowing and the
-planner keeps the last behavior meanwhile; the answer is published from the next timer tick. A decision
-past its deadline has already been replaced by the memory vote inside the reasoner.
+planner keeps the last behavior meanwhile. The behavior command goes out from the first timer tick after the
+behavior is known (with ``choice_first``, as soon as the candidate id is: the rationale is still being
+written), the decision record once the answer is complete. A decision past its deadline has already been
+replaced by the memory vote inside the reasoner.
 
 Publishes the behavior command (source ``reasoner``, or ``memory`` for a memory-vote decision, with the
 rationale) for the planner, and the full record on the reasoner-decision topic.
@@ -93,6 +95,8 @@ class ReasonerNode(LiloNode):
         self.reasoner.warm()
         self.pool = None if p.blocking else ThreadPoolExecutor(max_workers=1, thread_name_prefix='reasoner_node')
         self.pending: tuple[str, Future] | None = None
+        self.early: Decision | None = None  # the pending decision's behavior, known before its rationale
+        self.commanded = False  # the pending decision's command is out
         self.token = ''
         self.description: str | None = None
         self.retrieval: Retrieval | None = None
@@ -141,11 +145,14 @@ class ReasonerNode(LiloNode):
     def step(self) -> None:
         if self.pending is not None:
             token, future = self.pending
+            if token == self.token and not self.commanded and self.early is not None:
+                self.publish_command(self.early)
+                self.commanded = True
             if not future.done():
                 return
             self.pending = None
             if token == self.token:
-                self.publish(future.result())
+                self.publish(future.result(), command=not self.commanded)
         now = self.host.now_us()
         due = self.next_due_us is None or now >= self.next_due_us
         if not due or self.description is None or self.retrieval is None:
@@ -154,16 +161,30 @@ class ReasonerNode(LiloNode):
         if self.pool is None:
             self.publish(self.reasoner.decide(self.description, self.retrieval))
         else:
-            self.pending = (self.token, self.pool.submit(self.reasoner.decide, self.description, self.retrieval))
+            self.early, self.commanded = None, False
+            future = self.pool.submit(self.reasoner.decide, self.description, self.retrieval, None, self.on_choice)
+            self.pending = (self.token, future)
 
-    def publish(self, d: Decision) -> None:
-        now = self.host.now_us()
+    def on_choice(self, d: Decision) -> None:
+        """From the inference thread: the behavior is known; the next timer tick sends it."""
+        self.early = d
+
+    def command_msg(self, d: Decision):
         source = 'memory' if d.backend == 'memory_vote' else 'reasoner'
         command = codecs.BehaviorCommandData(
-            d.behavior.name, d.behavior.value_hash, d.behavior.to_dict(), source, d.rationale, now
+            d.behavior.name, d.behavior.value_hash, d.behavior.to_dict(), source, d.rationale, self.host.now_us()
         )
-        msg = codecs.behavior_command_to_msg(command)
-        self.command_pub.publish(msg)
+        return codecs.behavior_command_to_msg(command)
+
+    def publish_command(self, d: Decision) -> None:
+        self.command_pub.publish(self.command_msg(d))
+        self.log.info('behavior %s by %s after %.0f ms', d.behavior.identity, d.backend, d.latency_ms)
+
+    def publish(self, d: Decision, command: bool = True) -> None:
+        """The decision record (its command carries the rationale), and the command unless it is out already."""
+        msg = self.command_msg(d)
+        if command:
+            self.command_pub.publish(msg)
         self.record_pub.publish(
             make(
                 topics.REASONER_DECISION.msgtype,

@@ -7,8 +7,9 @@ exact cosine k-NN over the stored embeddings; clusters are DBSCAN over them (cos
 is loaded), and a cluster's proven behavior is the preset with the best mean score over its members when that
 beats the default's mean (the real memory validates on held-back members; the stand-in has too few).
 
-The lead wires ``--memory`` to the real bank by replacing :func:`retrieval_for` (one function: a scene's
-embedding in, a :class:`Retrieval` out).
+The reasoner's CLI and benchmark take either file: :func:`load_memory` opens a stand-in JSON file or a real
+lilo_memory bank (SQLite), and :func:`retrieval_for` looks a scene up in either; a bank's scenes are embedded
+with the bank's own encoder checkpoint (``checkpoint``), a stand-in's with the packaged one.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ class Experience:
 
 
 class StandinMemory:
+    checkpoint: Path | None = None  # its embeddings come from the packaged encoder
+
     def __init__(self, experiences: list[Experience], presets: tuple[str, ...], source: str = 'stand-in memory'):
         if not experiences:
             raise DataError(f'{source}: no experiences')
@@ -153,8 +156,39 @@ class StandinMemory:
         return cls(experiences, presets, str(path))
 
 
-def retrieval_for(memory: StandinMemory, embedding: np.ndarray, k: int, exclude_token: str | None = None) -> Retrieval:
-    """THE look-up the reasoner's CLI and benchmark use; swap in the real memory bank here."""
+class BankMemory:
+    """A lilo_memory bank, opened read-only, behind the stand-in's look-up interface."""
+
+    def __init__(self, path: Path):
+        from lilo_memory.bank import MemoryBank
+        from lilo_memory.operations import embedder_for
+
+        self.bank = MemoryBank.open(path, readonly=True)
+        embedder_for(self.bank)  # refuses a missing or changed encoder checkpoint, naming it
+        self.checkpoint: Path | None = Path(self.bank.encoder_path)
+
+    def retrieve(self, embedding: np.ndarray, k: int = 8, exclude_token: str | None = None) -> Retrieval:
+        extra = 1 if exclude_token is not None and exclude_token in self.bank.row_of else 0
+        r = self.bank.search(embedding, k + extra, self.bank.encoder_hash)
+        kept = tuple(n for n in r.neighbours if n.scenario_token != exclude_token)[:k]
+        return Retrieval(kept, r.cluster_id, r.proven_behavior, r.proven_gain)
+
+
+def load_memory(path: str | Path) -> StandinMemory | BankMemory:
+    """A stand-in JSON memory or a real memory bank (SQLite), by the file's first bytes."""
+    path = Path(path)
+    try:
+        with path.open('rb') as f:
+            head = f.read(16)
+    except OSError as err:
+        raise DataError(f'{path}: cannot read the memory file ({err.strerror or err})') from None
+    return BankMemory(path) if head == b'SQLite format 3\x00' else StandinMemory.load(path)
+
+
+def retrieval_for(
+    memory: StandinMemory | BankMemory, embedding: np.ndarray, k: int, exclude_token: str | None = None
+) -> Retrieval:
+    """THE look-up of the reasoner's CLI and benchmark (the scene itself is left out of its neighbours)."""
     return memory.retrieve(embedding, k, exclude_token)
 
 

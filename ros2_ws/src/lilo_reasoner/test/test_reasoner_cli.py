@@ -28,6 +28,21 @@ def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_
     assert vote['backend'] == 'memory_vote' and vote['fallback'] == '' and vote['rationale'].startswith('memory:')
 
 
+def test_decide_reads_a_real_memory_bank_with_its_own_encoder(capsys, small_dataset, tmp_path):
+    from lilo_encoder.checkpoint import default_checkpoint_path
+    from lilo_memory.operations import add_from_dataset, init_memory
+
+    bank = init_memory(tmp_path / 'memory.db', default_checkpoint_path())
+    add_from_dataset(bank, small_dataset, 'val14', simulate=False)
+    bank.close()
+    token, d = _decide(capsys, small_dataset, tmp_path / 'memory.db', '--backend', 'memory_vote')
+    assert d['scenario'] == token and d['backend'] == 'memory_vote' and d['examples'] == 3
+    assert d['prompt_tokens'] > 0 and d['rationale'].startswith('memory:')
+    # the 14 stored scenes minus the query itself, nearest first
+    assert len(d['neighbours']) == 3 and token not in [n['scenario_token'] for n in d['neighbours']]
+    assert [n['distance'] for n in d['neighbours']] == sorted(n['distance'] for n in d['neighbours'])
+
+
 def test_decide_names_a_bad_memory_file(capsys, small_dataset, tmp_path):
     bad = tmp_path / 'memory.json'
     bad.write_text('{"format": "something else"}')

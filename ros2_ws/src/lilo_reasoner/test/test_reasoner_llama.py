@@ -6,7 +6,7 @@ import pytest
 
 from lilo_reasoner.candidates import build_candidates
 from lilo_reasoner.config import ReasonerConfig
-from lilo_reasoner.grammar import AnswerError, decision_grammar, parse_answer
+from lilo_reasoner.grammar import AnswerError, AnswerSpec, decision_grammar, parse_answer
 from lilo_reasoner.prompt import Prompt
 from lilo_reasoner.reasoner import Reasoner
 
@@ -40,10 +40,10 @@ def test_grammar_keeps_the_model_on_the_candidates_even_when_the_prompt_asks_oth
     if order == 'reasoning_first':
         body = body.replace('{"choice": "', '{"why": "')
     prompt = Prompt('You write answers.\n', body, 0, 0, ())
-    grammar = decision_grammar(('A', 'C'), order, 30)
+    spec = AnswerSpec(('A', 'C'), order, 30)
     import time
 
-    completion = llama_backend.complete(prompt, grammar, 48, time.monotonic() + 60)
+    completion = llama_backend.complete(prompt, spec, 48, time.monotonic() + 60)
     cid, _, complete = parse_answer(completion.text, ('A', 'C'), order)
     assert cid in ('A', 'C') and complete
 
@@ -76,6 +76,16 @@ def test_decisions_are_valid_reproducible_and_pay_only_for_the_body(llama_backen
     finally:
         fresh.close()
     assert (again.candidate_id, again.rationale) == (first.candidate_id, first.rationale)
+
+
+def test_choice_first_gives_the_behavior_before_the_rationale(llama_backend, query):
+    description, retrieval = query
+    early = []
+    d = _reasoner(llama_backend).decide(description, retrieval, on_choice=early.append)
+    (first,) = early
+    assert d.fallback == '' and first.behavior == d.behavior and first.candidate_id == d.candidate_id
+    assert first.rationale == '' and d.rationale and first.prompt_hash == d.prompt_hash
+    assert first.latency_ms == pytest.approx(d.latency_ms, abs=5.0) and d.latency_ms < d.total_ms
 
 
 def test_a_late_answer_falls_back_to_the_memory_vote(llama_backend, query):

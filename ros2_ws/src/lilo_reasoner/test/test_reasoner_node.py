@@ -119,3 +119,31 @@ def test_threaded_node_publishes_from_a_later_tick_and_drops_other_scenarios(que
     finally:
         graph.close()
     assert len(records) == 1 and records[0].backend == 'memory_vote' and records[0].command.source == 'memory'
+
+
+def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_when_complete(query):
+    # choice_first on the llama backend: the command goes out from the first tick after the candidate id,
+    # while the rationale is still being generated; the record follows with it. Each exactly once.
+    import time
+
+    description, retrieval = query
+    graph = LockstepGraph()
+    graph.add_node(ReasonerNode, {'backend': 'llama_cpp', 'blocking': False, 'deadline_s': 60.0})
+    out = []
+    wanted = (topics.BEHAVIOR_COMMAND.name, topics.REASONER_DECISION.name)
+    graph.tap(lambda name, _t, msg, _s, _q: out.append((name, msg)) if name in wanted else None)
+    try:
+        _drive(graph, description, _retrieval_msg(retrieval, TOKEN), 0.0)
+        tick = 1
+        while topics.REASONER_DECISION.name not in [n for n, _ in out] and tick < 1200:
+            time.sleep(0.02)
+            graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(tick * 100_000), topics.CLOCK.qos)
+            tick += 1
+    finally:
+        graph.close()
+    assert [n for n, _ in out] == list(wanted)
+    (_, command), (_, record) = out
+    assert record.backend == 'llama_cpp' and record.fallback == '' and record.latency_ms < record.total_ms
+    assert command.source == 'reasoner' and command.rationale == '' and record.command.rationale
+    assert (command.name, command.hash) == (record.command.name, record.command.hash)
+    assert codecs.stamp_us(command) < codecs.stamp_us(record.command)

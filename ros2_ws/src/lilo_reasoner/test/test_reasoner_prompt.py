@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 
+from lilo_perception.motion_description import terse_description
 from lilo_planner.behavior import get_preset, load_presets
 from lilo_reasoner.backends.memory_vote import memory_vote
 from lilo_reasoner.candidates import build_candidates
@@ -49,32 +50,33 @@ def test_a_new_proven_behavior_becomes_a_candidate_with_its_parameters_in_the_pr
     candidates, prompt = _prompt(description, retrieval)
     new = candidates[-1]
     assert new.behavior == tuned and not new.preset and new.proven == 'cluster 7'
-    assert f'{new.id} grid_c7: gap 4 m' in prompt.body and f'{new.id} in cluster 7 (+3.5)' in prompt.body
-    assert new.id in prompt.body.split('Candidates: ')[1]
+    assert f'\n{new.id} grid_c7: gap 4 m' in prompt.body and f'Proven: {new.id} in cluster 7 +3.5.' in prompt.body
 
 
 def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(query):
     description, retrieval = query
     candidates, prompt = _prompt(description, retrieval)
     assert prompt.examples == len(retrieval.neighbours) == 4
-    assert prompt.body.startswith(f'Scene: {description}')
-    for i, n in enumerate(retrieval.neighbours, 1):
+    assert prompt.body.startswith(f'Scene: {terse_description(description)}\nSimilar: ')
+    similar = prompt.body.split('Similar: ')[1].split('\n')[0].rstrip('.').split('; ')
+    assert len(similar) == 4  # nearest first, each: type (its terse description) winner gain
+    for line, n in zip(similar, retrieval.neighbours):
         won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
-        line = f'{i}. d={n.distance:.2f} {n.scenario_type}: {n.description} -> best {won.id} ({won.behavior.name}), '
-        assert line in prompt.body
-        assert f'{n.best_score - n.default_score:+.1f} over default' in prompt.body
+        desc = terse_description(n.description).rstrip('.')
+        assert line == f'{n.scenario_type} ({desc}.) {won.id} {n.best_score - n.default_score:+.1f}'
     assert prompt.body.endswith('Answer: {"choice": "')
-    assert 'Presets:\nA default: gap 1 m' in prompt.prefix and 'Scene:' not in prompt.prefix
+    assert 'Presets:\nA default: gap 1 m' in prompt.prefix and description not in prompt.prefix
 
 
 def test_examples_keep_their_first_sentences(query):
     description, retrieval = query
     n = retrieval.neighbours[0]
     _, prompt = _prompt(description, retrieval, sentences=1)
-    first = n.description.split('. ')[0]
-    assert f'1. d={n.distance:.2f} {n.scenario_type}: {first}. -> best ' in prompt.body
+    first = terse_description(n.description).split('. ')[0]
+    assert f'Similar: {n.scenario_type} ({first}.) ' in prompt.body
     _, prompt = _prompt(description, retrieval, sentences=0)
-    assert f'1. d={n.distance:.2f} {n.scenario_type}: -> best ' in prompt.body
+    assert f'Similar: {n.scenario_type} {prompt.body.split(n.scenario_type)[1].split()[0]} ' in prompt.body
+    assert '(' not in prompt.body.split('Similar: ')[1].split('\n')[0]
 
 
 def test_same_input_gives_the_same_prompt_and_hash(query):
@@ -92,11 +94,11 @@ def test_truncation_follows_the_documented_order(query):
     # just too small for all four examples: the farthest go first, nothing else changes
     tight = _prompt(description, retrieval, budget=full.tokens - 1)[1]
     assert tight.truncated == ('drop farthest examples',) and 1 <= tight.examples < 4
-    assert retrieval.neighbours[0].description in tight.body
+    assert terse_description(retrieval.neighbours[0].description).rstrip('.') in tight.body
     # the smallest budget: one sentence of scene, no example
-    tiny = _prompt(description, retrieval, budget=prefix_tokens + 60)[1]
+    tiny = _prompt(description, retrieval, budget=prefix_tokens + 40)[1]
     assert tiny.truncated[:3] == ('drop farthest examples', 'shorten examples', 'shorten scene')
-    assert tiny.tokens <= prefix_tokens + 60
+    assert tiny.tokens <= prefix_tokens + 40
     with pytest.raises(PromptError, match='over the budget'):
         _prompt(description, retrieval, budget=prefix_tokens + 5)
 

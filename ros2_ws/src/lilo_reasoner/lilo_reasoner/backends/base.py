@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from lilo_common.errors import LiloError
+from lilo_reasoner.grammar import AnswerSpec
 from lilo_reasoner.prompt import Prompt
+
+#: Called with the candidate id as soon as a ``choice_first`` answer's id is known (before the rationale).
+OnChoice = Callable[[str], None]
 
 
 class BackendError(LiloError):
@@ -22,7 +27,7 @@ class Completion:
     text: str  # generated text after the prompt's JSON opening
     prompt_tokens: int
     completion_tokens: int
-    first_token_s: float | None  # monotonic time the first generated token arrived (None: not streamed)
+    choice_s: float | None  # monotonic time the candidate id was known (None: only with the whole answer)
     cut: bool = False  # stopped at the deadline before the grammar's end
 
 
@@ -41,8 +46,11 @@ class Backend(ABC):
         """Evaluate the static prefix ahead of the first decision (a no-op where nothing is cached)."""
 
     @abstractmethod
-    def complete(self, prompt: Prompt, grammar: str, max_tokens: int, deadline: float) -> Completion:
-        """Generate under ``grammar`` until it ends, ``max_tokens`` or the monotonic ``deadline``."""
+    def complete(
+        self, prompt: Prompt, spec: AnswerSpec, max_tokens: int, deadline: float, on_choice: OnChoice | None = None
+    ) -> Completion:
+        """Answer under ``spec``'s grammar until it ends, ``max_tokens`` or the monotonic ``deadline``; call
+        ``on_choice`` with the id as soon as it is known, where the backend knows it before the end."""
 
     @abstractmethod
     def close(self) -> None:

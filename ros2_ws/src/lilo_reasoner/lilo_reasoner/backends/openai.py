@@ -12,7 +12,8 @@ import time
 import urllib.error
 import urllib.request
 
-from lilo_reasoner.backends.base import Backend, BackendError, Completion, DeadlineError
+from lilo_reasoner.backends.base import Backend, BackendError, Completion, DeadlineError, OnChoice
+from lilo_reasoner.grammar import AnswerSpec
 from lilo_reasoner.prompt import Prompt, estimate_tokens
 
 
@@ -35,13 +36,15 @@ class OpenAIBackend(Backend):
     def close(self) -> None:
         """Each request opens its own connection."""
 
-    def complete(self, prompt: Prompt, grammar: str, max_tokens: int, deadline: float) -> Completion:
+    def complete(
+        self, prompt: Prompt, spec: AnswerSpec, max_tokens: int, deadline: float, on_choice: OnChoice | None = None
+    ) -> Completion:
         request = {
             'prompt': prompt.text,
             'max_tokens': max_tokens,
             'temperature': 0.0,
             'seed': self.seed,
-            'grammar': grammar,
+            'grammar': spec.gbnf,
         }
         if self._model_field:
             request['model'] = self._model_field
