@@ -52,8 +52,10 @@ def save_checkpoint(path: Path, ckpt: EncoderCheckpoint) -> None:
         'metrics': {k: float(v) for k, v in ckpt.metrics.items()},
         'state_dict': {k: v.detach().clone().contiguous() for k, v in ckpt.model.state_dict().items()},
     }
-    with atomic_path(path) as tmp:
-        torch.save(blob, tmp)
+    # Written through a file object: torch names the archive's root folder after a path it is given (here a
+    # random temp name), so the same weights would give different bytes and a different file hash each save.
+    with atomic_path(path) as tmp, open(tmp, 'wb') as f:
+        torch.save(blob, f)
 
 
 def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:

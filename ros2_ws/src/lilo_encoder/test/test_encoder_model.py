@@ -162,6 +162,9 @@ def test_checkpoint_round_trip_and_refusals(tmp_path):
     torch.testing.assert_close(loaded.model(batch)[0], model(batch)[0])
     emb = SceneEmbedder(loaded, threads=1).embed_batch(batch)[0]
     np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
+    # the same weights give the same bytes (a memory identifies its encoder by the file hash)
+    save_checkpoint(tmp_path / 'again.pt', EncoderCheckpoint(model, cfg, PCFG, ['a', 'b', 'c'], ['d'], loaded.metrics))
+    assert (tmp_path / 'again.pt').read_bytes() == path.read_bytes()
 
     blob = torch.load(path, weights_only=True)
     blob['schema_version'] = 0
