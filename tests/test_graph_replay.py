@@ -1,21 +1,37 @@
-"""Rosbag-replay regression: each node under test gets the recorded inputs and must reproduce the recorded
-outputs within the stated tolerances, and the closed loop must reproduce each bag's recorded ScenarioResult
-(a whole scenario, a real CLS-NR score). The bags are in tests/bags (see lilo_bringup/regression_bags.py);
-re-record them with scripts/record_regression_bags.sh after an intended behavior change.
+"""Rosbag-replay regression: each node of the six-node LiloDriver graph gets its recorded inputs and must
+reproduce its recorded outputs within the stated tolerances, and the closed loop must reproduce each bag's
+recorded ScenarioResult (a whole scenario, a real CLS-NR score). The bags and their memory are in tests/bags
+(see lilo_bringup/regression_bags.py); re-record them with scripts/record_regression_bags.sh after an intended
+behavior change. The memory node serves a temp copy of the memory (a writer's open would touch the file).
 
 Tolerances: trajectories 1e-6 (m, rad, m/s; the planner is deterministic, this only absorbs BLAS
 differences between machines), embeddings and class probabilities 1e-4 (torch CPU kernels; the bags do not
 hold the scene tensors, so the encoder is fed by the perception node from the recorded frames, and a
-changed tensor shows up in the embeddings), motion descriptions exactly, the score 1e-6.
+changed tensor shows up in the embeddings), retrieval distances 1e-6 (the same float32 vectors), motion
+descriptions, neighbour ids, clusters and behavior commands exactly, the score 1e-6.
+
+Not compared: each neighbour's best behavior and score. They are the memory's cached simulation results,
+which it serves only under the code version they were simulated with (lilo_memory.code_version), so any
+edit of the simulator, the planner or lilo_common would change them; the reasoner's decision in the graph
+does not read them (retrieval_from_msg), and the closed loop checks that decision's effect.
 """
 
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lilo_bringup.regression_bags import BAGS_DIR, SCENARIO_TYPES, bag_name, seeded_checkpoint
+from lilo_bringup.regression_bags import (
+    BAGS_DIR,
+    MEMORY_FILE,
+    SCENARIO_TYPES,
+    bag_graph,
+    bag_name,
+    lilodriver_parameters,
+    seeded_checkpoint,
+)
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
@@ -23,6 +39,7 @@ from lilo_common.runtime.replay import read_bag, replay
 
 TRAJECTORY_ATOL = 1e-6
 EMBEDDING_ATOL = 1e-4
+DISTANCE_ATOL = 1e-6
 SCORE_ATOL = 1e-6
 
 FRAME_INPUTS = {
@@ -40,6 +57,19 @@ BAGS = [BAGS_DIR / bag_name(t) for t in SCENARIO_TYPES]
 def bag(request):
     assert request.param.is_dir(), f'{request.param} missing: run scripts/record_regression_bags.sh'
     return read_bag(request.param)
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory):
+    return seeded_checkpoint(tmp_path_factory.mktemp('encoder') / 'seeded.pt')
+
+
+@pytest.fixture
+def memory(tmp_path):
+    """A copy of the committed memory for the memory node to open (read-write, as on a vehicle)."""
+    copy = tmp_path / MEMORY_FILE
+    shutil.copyfile(BAGS_DIR / MEMORY_FILE, copy)
+    return copy
 
 
 def remap_maps(maps_root: Path):
@@ -93,11 +123,10 @@ def test_the_planner_check_fails_when_the_output_changes(bag, small_dataset):
         assert_trajectories_match(changed, expected)
 
 
-def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embeddings(bag, small_dataset, tmp_path):
+def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embeddings(bag, small_dataset, checkpoint):
     from lilo_encoder.encoder_node import EncoderNode
     from lilo_perception.perception_node import PerceptionNode
 
-    checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
     graph = LockstepGraph()
     graph.add_node(PerceptionNode)
     graph.add_node(EncoderNode, {'checkpoint': str(checkpoint)})
@@ -115,9 +144,73 @@ def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embedd
         np.testing.assert_allclose(a.class_probabilities, b.class_probabilities, rtol=0, atol=EMBEDDING_ATOL)
 
 
-def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):
-    import shutil
+def retrieval_fields(msg) -> dict:
+    """What the memory decides from its stored records (see the module doc for what is left out)."""
+    proven = codecs.msg_to_behavior_command(msg.proven_behavior) if msg.proven_behavior.name else None
+    return {
+        'stamp_us': codecs.stamp_us(msg),
+        'scenario_token': msg.scenario_token,
+        'cluster_id': msg.cluster_id,
+        'proven': (proven.name, proven.hash, proven.parameters) if proven else None,
+        'proven_score': msg.proven_score,
+        'neighbours': [(n.experience_id, n.scenario_token, n.scenario_type, n.cluster_id) for n in msg.neighbors],
+    }
 
+
+def assert_retrievals_match(replayed, expected):
+    assert len(replayed) == len(expected) > 0
+    for got, want in zip(replayed, expected):
+        assert retrieval_fields(got) == retrieval_fields(want)
+        np.testing.assert_allclose(
+            [n.distance for n in got.neighbors], [n.distance for n in want.neighbors], rtol=0, atol=DISTANCE_ATOL
+        )
+
+
+def test_the_memory_reproduces_its_recorded_retrievals(bag, memory, checkpoint, small_dataset):
+    from lilo_memory.memory_node import MemoryNode
+
+    params = lilodriver_parameters(memory, checkpoint)['memory_node']
+    inputs = {topics.CLOCK.name, topics.SCENE_EMBEDDING.name}
+    out = run_node(MemoryNode, bag, inputs, {topics.MEMORY_RETRIEVAL.name}, small_dataset, params)
+    assert_retrievals_match(out[topics.MEMORY_RETRIEVAL.name], recorded(bag, topics.MEMORY_RETRIEVAL.name))
+
+
+def test_the_retrieval_check_fails_when_a_neighbour_changes(bag):
+    expected = recorded(bag, topics.MEMORY_RETRIEVAL.name)
+    msg = expected[0]
+    neighbours = [replace(msg.neighbors[0], distance=msg.neighbors[0].distance + 1e-4), *msg.neighbors[1:]]
+    with pytest.raises(AssertionError):
+        assert_retrievals_match([replace(msg, neighbors=neighbours), *expected[1:]], expected)
+    swapped = [msg.neighbors[1], msg.neighbors[0], *msg.neighbors[2:]]
+    with pytest.raises(AssertionError):
+        assert_retrievals_match([replace(msg, neighbors=swapped), *expected[1:]], expected)
+
+
+def commands(msgs) -> list[codecs.BehaviorCommandData]:
+    return [codecs.msg_to_behavior_command(m) for m in msgs]
+
+
+def test_the_reasoner_reproduces_its_recorded_behavior_commands(bag, memory, checkpoint, small_dataset):
+    from lilo_reasoner.reasoner_node import ReasonerNode
+
+    params = lilodriver_parameters(memory, checkpoint)['reasoner_node']
+    inputs = {topics.CLOCK.name, topics.ROUTE.name, topics.MOTION_DESCRIPTION.name, topics.MEMORY_RETRIEVAL.name}
+    out = run_node(ReasonerNode, bag, inputs, {topics.BEHAVIOR_COMMAND.name}, small_dataset, params)
+    want = commands(recorded(bag, topics.BEHAVIOR_COMMAND.name))
+    assert len(want) > 0 and commands(out[topics.BEHAVIOR_COMMAND.name]) == want
+
+
+def test_the_bags_replay_a_proven_behavior_and_the_default():
+    # What makes the reasoner and memory checks above bite: one bag drives the cluster's proven behavior.
+    names = {
+        t: {c.name for c in commands(recorded(read_bag(BAGS_DIR / bag_name(t)), topics.BEHAVIOR_COMMAND.name))}
+        for t in SCENARIO_TYPES
+    }
+    assert any(n - {'default'} for n in names.values()), names
+    assert any('default' in n for n in names.values()), names
+
+
+def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):
     from lilo_common.errors import DataError
 
     copy = tmp_path / BAGS[0].name
@@ -141,12 +234,20 @@ def assert_results_match(got: codecs.ScenarioResultData, want: codecs.ScenarioRe
         assert abs(got.metrics[name] - value) <= SCORE_ATOL, name
 
 
-def test_the_closed_loop_reproduces_the_recorded_score(bag, small_dataset):
-    from lilo_bringup.graph_runner import build_graph, run_graph
+def test_the_six_node_closed_loop_reproduces_the_recorded_score(bag, memory, checkpoint, small_dataset):
+    from lilo_bringup.graph_runner import run_graph
 
     want = recorded_result(bag)
     assert want.score > 0 and want.iterations >= 140  # a whole scenario with a real score
-    graph = build_graph(small_dataset, 'val14', tokens=[want.scenario_token], nodes=['planner'])
+    graph = bag_graph(small_dataset, memory, checkpoint, tokens=[want.scenario_token])
+    assert set(graph.nodes) == {
+        'sim_bridge_node',
+        'perception_node',
+        'encoder_node',
+        'memory_node',
+        'reasoner_node',
+        'planner_node',
+    }
     (got,) = run_graph(graph)
     assert_results_match(got, want)
 

@@ -120,14 +120,17 @@ LILODRIVER = 'lilodriver'
 LILODRIVER_NODES = ('perception', 'encoder', 'memory', 'reasoner', 'planner')
 
 
-def lilodriver_overrides(memory: str, reasoner: str | None = None, model: str | None = None) -> dict[str, dict]:
-    """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint, the
+def lilodriver_overrides(
+    memory: str, reasoner: str | None = None, model: str | None = None, checkpoint: str | None = None
+) -> dict[str, dict]:
+    """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint (or
+    ``checkpoint``, a copy of it elsewhere: the memory node refuses embeddings of another file hash), the
     reasoner deciding in its callback (``blocking``: the lockstep host then gives the direct run's timing)."""
     from lilo_bringup.lilodriver.factory import DEFAULT_REASONER, open_memory
 
     return {
         'perception_node': {'publish_description': True},
-        'encoder_node': {'checkpoint': open_memory(str(memory)).encoder_path, 'threads': 1},
+        'encoder_node': {'checkpoint': str(checkpoint or open_memory(str(memory)).encoder_path), 'threads': 1},
         'memory_node': {'memory': str(memory)},
         'reasoner_node': {
             'backend': reasoner or DEFAULT_REASONER,

@@ -55,12 +55,18 @@ def replay(
     """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``.
 
     The inputs go out in bursts, one per simulator tick (a new burst at each ``/clock``), as sim_bridge
-    published them within one callback: the nodes see a tick's frame before their timers fire."""
+    published them within one callback: the nodes see a tick's frame before their timers fire. A recorded
+    output also ends a burst: the inputs recorded after it (another node's answer within the same tick, such
+    as the reasoner's behavior command after the planner's first trajectory) reached the node after it had
+    acted on what came before."""
     qos = {t.name: t.qos for t in topics.TOPICS}
     collected: dict[str, list] = {name: [] for name in outputs}
     graph.tap(lambda topic, _type, msg, _t, _q: topic in collected and collected[topic].append(msg))
     burst = []
     for item in messages:
+        if item.topic in outputs and burst:
+            graph.publish_burst(burst)
+            burst = []
         if item.topic not in inputs:
             continue
         if item.topic == topics.CLOCK.name and burst:

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 14900000009
+    nanoseconds: 14900000010
   files:
   - duration:
-      nanoseconds: 14900000009
-    message_count: 1419
-    path: val14_starting_left_turn.mcap
+      nanoseconds: 14900000010
+    message_count: 1572
+    path: val14_starting_right_turn.mcap
     starting_time:
-      nanoseconds_since_epoch: 1625144673500000000
-  message_count: 1419
+      nanoseconds_since_epoch: 1624530137500000000
+  message_count: 1572
   relative_file_paths:
-  - val14_starting_left_turn.mcap
+  - val14_starting_right_turn.mcap
   ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1625144673500000000
+    nanoseconds_since_epoch: 1624530137500000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 5
@@ -180,7 +180,7 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/TrafficLightStateArray
       type_description_hash: 
         RIHS01_f0f4fcc070bae92fd02f2bc3112516da78f73381c192f4f97a951ee76fcb9c28
-  - message_count: 1
+  - message_count: 2
     topic_metadata:
       name: /lilo/planner/active_behavior
       offered_qos_profiles:
@@ -318,6 +318,75 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/SceneEmbedding
       type_description_hash: 
         RIHS01_0d5cf538f7c546c5842a710a3f5c2faa46763ed1de7c4ba786d96806f20717fe
+  - message_count: 150
+    topic_metadata:
+      name: /lilo/memory/retrieval
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 50
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: lilo_msgs/msg/MemoryRetrieval
+      type_description_hash: 
+        RIHS01_ae330026f13b4eb5d3b43e6f9c170036ef7b83bdb2a8ecdda0a91b564df2112a
+  - message_count: 1
+    topic_metadata:
+      name: /lilo/behavior_command
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: lilo_msgs/msg/BehaviorCommand
+      type_description_hash: 
+        RIHS01_0ff4823aa9b67e9d5f4fa4a3c9ce448ec2e4bd430a11d609d43643aab0766339
+  - message_count: 1
+    topic_metadata:
+      name: /lilo/reasoner/decision
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: lilo_msgs/msg/ReasonerDecision
+      type_description_hash: 
+        RIHS01_bbf85cd0abfa88250c4d4cbfdbbc9b9bf98aab7cbfa76dc0fe97b446f482f386
   - message_count: 1
     topic_metadata:
       name: /lilo/scenario_result
