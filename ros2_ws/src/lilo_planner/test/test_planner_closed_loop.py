@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lilo_common.state import AgentType, TrafficLightStatus
+from lilo_common.state import AgentType, EgoState, TrafficLightStatus
 from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import get_preset
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
@@ -54,6 +54,30 @@ def test_planner_emergency_brake_fires_when_collision_is_imminent_at_low_speed(k
     assert traj.states[-1, 0] - ego.x == pytest.approx(8.0 * 0.495)
     assert np.all(traj.states[:, 3] == 0.0)
     traj.validate()
+
+
+@pytest.mark.parametrize('options', [PDMOptions(), PDMOptions.faithful()], ids=['fixed', 'faithful'])
+def test_planner_brake_line_of_a_standing_ego_lies_behind_it_and_stops_it(kit, straight_api, options):
+    # Standing (v = 0) but still accelerating (a = 1 m/s², the actuator lag of a start), a pedestrian 0.2 m
+    # ahead of the bumper: every proposal creeps into it, so the emergency brake fires. Upstream's correcting
+    # velocity clip(-4·v - a, -4.05, 2.4) = -1 m/s puts the line 8 m behind the ego. For the pose-only
+    # tracker that is a brake command (stopping controller -0.5·(v - v_ref)), not a reverse: the ego never
+    # moves backwards. A line clamped at the ego's pose brakes at -0.5·v only and touches the pedestrian at
+    # 1.6 s instead of 3.4 s (docs/planner.md, emergency-brake line).
+    ego = EgoState(0, 10.0, 1.75, 0.0, vx=0.0, ax=1.0)
+    ped_rear = ego.x + FRONT + 0.2
+    ped = kit.objects(('ped', AgentType.PEDESTRIAN, ped_rear + 0.3, 1.75, 0.0, 0.0, 0.0, 0.6, 0.6))
+    planner = PDMClosedPlanner(options=options)
+    planner.initialize(kit.initialization(straight_api))
+    traj = planner.compute_trajectory(kit.planner_input(0, ego, ped))
+    assert planner.last.emergency_brake
+    assert traj.states[-1, 0] - ego.x == pytest.approx(-8.0)
+    assert np.allclose(traj.states[:, 1], ego.y)
+
+    states = kit.drive(PDMClosedPlanner(options=options), straight_api, ego, 30, objects_at=lambda i: ped)
+    x = np.array([s.x for s in states])
+    assert np.diff(x).min() >= -1e-9 and min(s.vx for s in states) >= -1e-9  # the ego never reverses
+    assert x.max() + FRONT < ped_rear  # and it stays short of the pedestrian for 3 s
 
 
 def test_planner_no_emergency_brake_above_the_speed_threshold(kit, straight_api):
