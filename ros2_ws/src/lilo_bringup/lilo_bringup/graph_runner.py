@@ -152,11 +152,11 @@ class DecisionTap:
 
     def __call__(self, topic, _type, msg, _t, _q) -> None:
         from lilo_bringup.lilodriver.planner import DecisionRecord, neighbour_dict
+        from lilo_memory.retrieval_msg import msg_to_retrieval
         from lilo_reasoner.candidates import build_candidates
-        from lilo_reasoner.reasoner_node import retrieval_from_msg
 
         if topic == topics.MEMORY_RETRIEVAL.name:
-            self._retrieval = retrieval_from_msg(msg)
+            self._retrieval = msg_to_retrieval(msg)
         elif topic == topics.REASONER_DECISION.name:
             cmd = codecs.msg_to_behavior_command(msg.command)
             r = self._retrieval

@@ -2,11 +2,11 @@
 
 A thin adapter around :class:`lilo_memory.bank.MemoryBank`. Each embedding (refused when it names another
 encoder checkpoint than the memory's) is looked up and the :class:`~lilo_memory.retrieval.Retrieval`
-published. ``add_experience`` stores the experience with its behavior and score and updates the clusters
-incrementally. ``evolve`` starts :func:`lilo_memory.evolve.evolve` on a thread with its own SQLite
-connection, outside the node's callbacks; the node keeps serving from its view meanwhile, and a steady timer
-reloads that view (records, index, clusters) in one step once the evolve has committed, so a callback never
-sees half of it. Experiences added through the service carry no log, so evolve cannot simulate them:
+published whole (:mod:`lilo_memory.retrieval_msg`). ``add_experience`` stores the experience with its
+behavior and score and updates the clusters incrementally. ``evolve`` starts :func:`lilo_memory.evolve.evolve`
+on a thread with its own SQLite connection, outside the node's callbacks; the node keeps serving from its
+view meanwhile, and a steady timer reloads that view (records, index, clusters) in one step once the evolve
+has committed, so a callback never sees half of it. Experiences added through the service carry no log, so evolve cannot simulate them:
 their stored result counts in retrieval, not in tuning or validation.
 """
 
@@ -23,43 +23,10 @@ from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
 from lilo_memory.bank import Experience, MemoryBank, SimResult
 from lilo_memory.evolve import evolve, update_clusters
-from lilo_memory.retrieval import Retrieval
+from lilo_memory.retrieval_msg import retrieval_to_msg
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.planner_node import behavior_to_command
 
-MEMORY_NEIGHBOR = 'lilo_msgs/msg/MemoryNeighbor'
 ONLINE_SPLIT = 'online'
-
-
-def retrieval_to_msg(r: Retrieval, scenario_token: str, time_us: int):
-    neighbours = [
-        make(
-            MEMORY_NEIGHBOR,
-            experience_id=n.experience_id,
-            scenario_token=n.scenario_token,
-            scenario_type=n.scenario_type,
-            distance=float(n.distance),
-            cluster_id=int(n.cluster_id),
-            behavior_name=n.best_behavior.name,
-            behavior_hash=n.best_behavior.value_hash,
-            score=float(n.best_score),
-        )
-        for n in r.neighbours
-    ]
-    proven = (
-        codecs.behavior_command_to_msg(behavior_to_command(r.proven_behavior, 'memory', time_us=time_us))
-        if r.proven_behavior is not None
-        else make(codecs.BEHAVIOR_COMMAND)
-    )
-    return make(
-        codecs.MEMORY_RETRIEVAL,
-        header=codecs.header(time_us, codecs.EGO_FRAME),
-        scenario_token=scenario_token,
-        neighbors=neighbours,
-        cluster_id=int(r.cluster_id),
-        proven_behavior=proven,
-        proven_score=float(r.proven_gain),
-    )
 
 
 class MemoryNode(LiloNode):

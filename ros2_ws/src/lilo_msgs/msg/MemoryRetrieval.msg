@@ -4,4 +4,4 @@ string scenario_token
 MemoryNeighbor[] neighbors    # nearest first
 int32 cluster_id              # the scene's archetype, -1 when none
 BehaviorCommand proven_behavior  # the cluster's best behavior (empty name when none)
-float64 proven_score
+float64 proven_gain           # its CLS-NR gain over the default on the cluster's validation members (points)

@@ -22,46 +22,13 @@ from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
-from lilo_memory.retrieval import Neighbour, Retrieval
-from lilo_planner.behavior import BehaviorParameters, load_presets
+from lilo_memory.retrieval import Retrieval
+from lilo_memory.retrieval_msg import msg_to_retrieval
 from lilo_reasoner.config import BACKENDS, ORDERS, ReasonerConfig
 from lilo_reasoner.decision import Decision
 from lilo_reasoner.reasoner import Reasoner
 
 TICK_S = 0.1
-
-
-def retrieval_from_msg(msg) -> Retrieval:
-    """The retrieval message as the reasoner's :class:`Retrieval`.
-
-    MemoryRetrieval carries each neighbour's behavior by name and hash only, without the default's score or
-    the description: neighbours whose behavior is a preset with that hash are kept, with ``default_score``
-    equal to their score (no proven gain) and an empty description, until the memory owner extends the
-    message; the cluster's proven behavior comes complete (a BehaviorCommand).
-    """
-    presets = {(b.name, b.value_hash): b for b in load_presets().values()}
-    neighbours = []
-    for n in msg.neighbors:
-        behavior = presets.get((n.behavior_name, n.behavior_hash))
-        if behavior is not None:
-            neighbours.append(
-                Neighbour(
-                    n.experience_id,
-                    n.scenario_token,
-                    n.scenario_type,
-                    float(n.distance),
-                    int(n.cluster_id),
-                    behavior,
-                    float(n.score),
-                    float(n.score),
-                    '',
-                )
-            )
-    proven = None
-    if msg.proven_behavior.name:
-        data = codecs.msg_to_behavior_command(msg.proven_behavior)
-        proven = BehaviorParameters.from_dict({**data.parameters, 'name': data.name}, source='proven behavior')
-    return Retrieval(tuple(neighbours), int(msg.cluster_id), proven, float(msg.proven_score))
 
 
 class ReasonerNode(LiloNode):
@@ -134,7 +101,7 @@ class ReasonerNode(LiloNode):
 
     def on_retrieval(self, msg) -> None:
         if msg.scenario_token == self.token:
-            self.retrieval = retrieval_from_msg(msg)
+            self.retrieval = msg_to_retrieval(msg)
             self.step()
 
     def on_timer(self) -> None:

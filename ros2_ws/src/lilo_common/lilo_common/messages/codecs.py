@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,6 +46,7 @@ SCENE_EMBEDDING = 'lilo_msgs/msg/SceneEmbedding'
 BEHAVIOR_COMMAND = 'lilo_msgs/msg/BehaviorCommand'
 SCENARIO_RESULT = 'lilo_msgs/msg/ScenarioResult'
 MEMORY_RETRIEVAL = 'lilo_msgs/msg/MemoryRetrieval'
+MEMORY_NEIGHBOR = 'lilo_msgs/msg/MemoryNeighbor'
 REASONER_DECISION = 'lilo_msgs/msg/ReasonerDecision'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
@@ -452,15 +454,130 @@ def behavior_command_to_msg(data: BehaviorCommandData):
     )
 
 
+def _parameters(text: str, what: str) -> dict:
+    """A behavior's parameters_json as a dict; DataError naming ``what`` when it is not a JSON object."""
+    try:
+        parameters = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise DataError(f'{what}: parameters_json is not JSON ({err})') from None
+    if not isinstance(parameters, dict):
+        raise DataError(f'{what}: parameters_json must be a JSON object')
+    return parameters
+
+
 @_decoder(BEHAVIOR_COMMAND)
 def msg_to_behavior_command(msg) -> BehaviorCommandData:
-    try:
-        parameters = json.loads(msg.parameters_json)
-    except json.JSONDecodeError as err:
-        raise DataError(f'behavior command {msg.name!r}: parameters_json is not JSON ({err})') from None
-    if not isinstance(parameters, dict):
-        raise DataError(f'behavior command {msg.name!r}: parameters_json must be a JSON object')
+    parameters = _parameters(msg.parameters_json, f'behavior command {msg.name!r}')
     return BehaviorCommandData(msg.name, msg.hash, parameters, msg.source, msg.rationale, stamp_us(msg))
+
+
+# --- memory retrieval ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NeighbourData:
+    """One MemoryNeighbor's content; ``behavior`` is its best behavior (name, hash, parameters only)."""
+
+    experience_id: str
+    scenario_token: str
+    scenario_type: str
+    distance: float
+    cluster_id: int
+    behavior: BehaviorCommandData
+    score: float  # NaN: no result stored
+    default_score: float  # NaN: no result with the default stored
+    description: str
+
+
+@dataclass(frozen=True)
+class RetrievalData:
+    """A MemoryRetrieval's content; ``proven`` is None when the scene's cluster proved no behavior."""
+
+    scenario_token: str
+    time_us: int
+    neighbours: tuple[NeighbourData, ...]
+    cluster_id: int
+    proven: BehaviorCommandData | None
+    proven_gain: float
+
+
+def retrieval_data_to_msg(data: RetrievalData):
+    neighbours = [
+        make(
+            MEMORY_NEIGHBOR,
+            experience_id=n.experience_id,
+            scenario_token=n.scenario_token,
+            scenario_type=n.scenario_type,
+            distance=float(n.distance),
+            cluster_id=int(n.cluster_id),
+            behavior_name=n.behavior.name,
+            behavior_hash=n.behavior.hash,
+            behavior_parameters_json=json.dumps(n.behavior.parameters, sort_keys=True),
+            score=float(n.score),
+            default_score=float(n.default_score),
+            description=n.description,
+        )
+        for n in data.neighbours
+    ]
+    proven = make(BEHAVIOR_COMMAND) if data.proven is None else behavior_command_to_msg(data.proven)
+    return make(
+        MEMORY_RETRIEVAL,
+        header=header(data.time_us, EGO_FRAME),
+        scenario_token=data.scenario_token,
+        neighbors=neighbours,
+        cluster_id=int(data.cluster_id),
+        proven_behavior=proven,
+        proven_gain=float(data.proven_gain),
+    )
+
+
+def _cluster_id(value: int, what: str) -> int:
+    if int(value) < -1:
+        raise DataError(f'{what}: cluster_id must be >= -1 (noise), got {value}')
+    return int(value)
+
+
+def _neighbour(n, i: int) -> NeighbourData:
+    what = f'{MEMORY_RETRIEVAL} neighbour {i} ({n.scenario_token!r})'
+    distance = float(n.distance)
+    if not 0.0 <= distance < math.inf:  # NaN fails the test too
+        raise DataError(f'{what}: distance must be a finite cosine distance >= 0, got {distance}')
+    score, default_score = float(n.score), float(n.default_score)
+    if math.isinf(score) or math.isinf(default_score):  # NaN stands for "not simulated"; infinity is garbage
+        raise DataError(f'{what}: score and default_score must be finite or NaN, got {score}, {default_score}')
+    behavior = BehaviorCommandData(
+        n.behavior_name, n.behavior_hash, _parameters(n.behavior_parameters_json, f'{what} behavior')
+    )
+    return NeighbourData(
+        n.experience_id,
+        n.scenario_token,
+        n.scenario_type,
+        distance,
+        _cluster_id(n.cluster_id, what),
+        behavior,
+        score,
+        default_score,
+        n.description,
+    )
+
+
+@_decoder(MEMORY_RETRIEVAL)
+def msg_to_retrieval_data(msg) -> RetrievalData:
+    try:
+        proven = msg_to_behavior_command(msg.proven_behavior) if msg.proven_behavior.name else None
+    except DataError as err:
+        raise DataError(f'{MEMORY_RETRIEVAL} proven_behavior: {err}') from None
+    gain = float(msg.proven_gain)
+    if not math.isfinite(gain):
+        raise DataError(f'{MEMORY_RETRIEVAL}: proven_gain must be finite, got {gain}')
+    return RetrievalData(
+        msg.scenario_token,
+        stamp_us(msg),
+        tuple(_neighbour(n, i) for i, n in enumerate(msg.neighbors)),
+        _cluster_id(msg.cluster_id, MEMORY_RETRIEVAL),
+        proven,
+        gain,
+    )
 
 
 # --- scenario result ----------------------------------------------------------------------------------

@@ -50,6 +50,11 @@ def sample_messages() -> dict[str, object]:
     command = codecs.BehaviorCommandData('cautious', 'abc123', {'min_gap': 2.0, 'lateral_offsets': [0.0, 1.0]})
     result = codecs.ScenarioResultData('a1', 'changing_lane', 'log', 'pdm_closed', 87.5, {'m': 1.0}, 150, 2)
     route = codecs.RouteInfo('a1', 'changing_lane', 'log', ['100', '20'], (1.0, 2.0, 0.5), 150, t)
+    neighbours = (
+        codecs.NeighbourData('e1', 'b1', 'changing_lane', 0.05, 2, command, 91.0, 84.5, 'ego at 8.0 m/s'),
+        codecs.NeighbourData('e2', 'b2', 'changing_lane', 0.25, -1, command, float('nan'), float('nan'), ''),
+    )
+    retrieval = codecs.RetrievalData('a1', t, neighbours, 2, command, 6.5)
     return {
         codecs.EGO_STATE: codecs.ego_state_to_msg(ego),
         codecs.TRACKED_OBJECTS: codecs.tracked_objects_to_msg(objects, t),
@@ -60,6 +65,7 @@ def sample_messages() -> dict[str, object]:
         codecs.SCENE_EMBEDDING: codecs.embedding_to_msg(embedding),
         codecs.BEHAVIOR_COMMAND: codecs.behavior_command_to_msg(command),
         codecs.SCENARIO_RESULT: codecs.scenario_result_to_msg(result),
+        codecs.MEMORY_RETRIEVAL: codecs.retrieval_data_to_msg(retrieval),
     }
 
 
