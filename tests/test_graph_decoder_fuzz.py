@@ -1,6 +1,6 @@
 """Every message decoder raises only DataError on malformed input: 2,000 seeded mutations per message type,
 plus the cases found by hand (int8 overflow of an object type, an unknown traffic-light status, NaN poses,
-a truncated buffer)."""
+a memory neighbour's garbled behavior JSON or infinite score, a truncated buffer)."""
 
 import numpy as np
 import pytest
@@ -33,6 +33,13 @@ def test_samples_decode_and_every_decoder_is_registered():
         (codecs.TRACKED_OBJECTS, lambda m: setattr(m.objects[1].pose, 'y', float('inf')), 'pose holds NaN'),
         (codecs.SCENE_EMBEDDING, lambda m: setattr(m, 'class_names', ['x']), '2 class probabilities for 1'),
         (codecs.SCENE_TENSORS, lambda m: setattr(m.tensors[0], 'shape', np.array([4, 4], np.uint32)), 'values for'),
+        (
+            codecs.MEMORY_RETRIEVAL,
+            lambda m: setattr(m.neighbors[1], 'behavior_parameters_json', '{"min_gap"'),
+            r'MemoryRetrieval neighbour 1 .* parameters_json is not JSON',
+        ),
+        (codecs.MEMORY_RETRIEVAL, lambda m: setattr(m.neighbors[0], 'score', float('inf')), 'finite or NaN'),
+        (codecs.MEMORY_RETRIEVAL, lambda m: setattr(m, 'cluster_id', -7), 'cluster_id must be >= -1'),
     ],
 )
 def test_hand_found_cases_are_data_errors(typename, edit, why):

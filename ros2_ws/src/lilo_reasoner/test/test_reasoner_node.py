@@ -5,48 +5,14 @@ from __future__ import annotations
 import json
 
 from lilo_common.messages import codecs
-from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
-from lilo_planner.behavior import load_presets
+from lilo_memory.retrieval_msg import msg_to_retrieval, retrieval_to_msg
 from lilo_reasoner.config import ReasonerConfig
 from lilo_reasoner.reasoner import Reasoner
-from lilo_reasoner.reasoner_node import ReasonerNode, retrieval_from_msg
+from lilo_reasoner.reasoner_node import ReasonerNode
 
 TOKEN = 'feedc0de00000001'
-
-
-def _retrieval_msg(retrieval, token):
-    """What the memory node publishes for ``retrieval`` (neighbours by preset name and hash)."""
-    proven = retrieval.proven_behavior
-    cmd = (
-        codecs.behavior_command_to_msg(codecs.BehaviorCommandData(proven.name, proven.value_hash, proven.to_dict()))
-        if proven is not None
-        else codecs.behavior_command_to_msg(codecs.BehaviorCommandData('', '', {}))
-    )
-    neighbors = [
-        make(
-            'lilo_msgs/msg/MemoryNeighbor',
-            experience_id=n.experience_id,
-            scenario_token=n.scenario_token,
-            scenario_type=n.scenario_type,
-            distance=n.distance,
-            cluster_id=n.cluster_id,
-            behavior_name=n.best_behavior.name,
-            behavior_hash=n.best_behavior.value_hash,
-            score=n.best_score,
-        )
-        for n in retrieval.neighbours
-    ]
-    return make(
-        topics.MEMORY_RETRIEVAL.msgtype,
-        header=codecs.header(0),
-        scenario_token=token,
-        neighbors=neighbors,
-        cluster_id=retrieval.cluster_id,
-        proven_behavior=cmd,
-        proven_score=retrieval.proven_gain,
-    )
 
 
 def _drive(graph, description, retrieval_msg, seconds):
@@ -72,7 +38,7 @@ def _records(graph):
 
 def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query):
     description, retrieval = query
-    msg = _retrieval_msg(retrieval, TOKEN)
+    msg = retrieval_to_msg(retrieval, TOKEN, 0)
     graph = LockstepGraph()
     node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0})
     records = _records(graph)
@@ -85,7 +51,7 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     assert len(records) == 2 and len(commands) == 2  # t = 0 and t = 15 s
     direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, deadline_s=60.0))
     try:
-        expected = direct.decide(description, retrieval_from_msg(msg))
+        expected = direct.decide(description, retrieval)
     finally:
         direct.close()
     first = records[0]
@@ -96,12 +62,10 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     assert data.hash == expected.behavior.value_hash and json.loads(commands[0].parameters_json) == data.parameters
 
 
-def test_retrieval_message_keeps_preset_neighbours_and_the_proven_behavior(query):
+def test_the_node_decides_on_the_retrieval_the_memory_published(query):
+    # every neighbour whole (behavior values, both scores, description), as the direct run sees it
     _, retrieval = query
-    back = retrieval_from_msg(_retrieval_msg(retrieval, TOKEN))
-    assert [n.best_behavior for n in back.neighbours] == [n.best_behavior for n in retrieval.neighbours]
-    assert back.proven_behavior == retrieval.proven_behavior and back.cluster_id == retrieval.cluster_id
-    assert all(b.name in load_presets() for b in (n.best_behavior for n in back.neighbours))
+    assert msg_to_retrieval(retrieval_to_msg(retrieval, TOKEN, 0)) == retrieval
 
 
 def test_threaded_node_publishes_from_a_later_tick_and_drops_other_scenarios(query):
@@ -110,11 +74,11 @@ def test_threaded_node_publishes_from_a_later_tick_and_drops_other_scenarios(que
     node = graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': False})
     records = _records(graph)
     try:
-        _drive(graph, description, _retrieval_msg(retrieval, TOKEN), 0.0)
+        _drive(graph, description, retrieval_to_msg(retrieval, TOKEN, 0), 0.0)
         assert node.pending is not None and not records  # decided off the callback thread
         node.pending[1].result(timeout=30)
         graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(100_000), topics.CLOCK.qos)
-        other = _retrieval_msg(retrieval, 'another-scenario')
+        other = retrieval_to_msg(retrieval, 'another-scenario', 0)
         graph.publish(topics.MEMORY_RETRIEVAL.name, topics.MEMORY_RETRIEVAL.msgtype, other, topics.MEMORY_RETRIEVAL.qos)
     finally:
         graph.close()
@@ -133,7 +97,7 @@ def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_
     wanted = (topics.BEHAVIOR_COMMAND.name, topics.REASONER_DECISION.name)
     graph.tap(lambda name, _t, msg, _s, _q: out.append((name, msg)) if name in wanted else None)
     try:
-        _drive(graph, description, _retrieval_msg(retrieval, TOKEN), 0.0)
+        _drive(graph, description, retrieval_to_msg(retrieval, TOKEN, 0), 0.0)
         tick = 1
         while topics.REASONER_DECISION.name not in [n for n, _ in out] and tick < 1200:
             time.sleep(0.02)
