@@ -152,8 +152,10 @@ def retrieval_fields(msg) -> dict:
         'scenario_token': msg.scenario_token,
         'cluster_id': msg.cluster_id,
         'proven': (proven.name, proven.hash, proven.parameters) if proven else None,
-        'proven_score': msg.proven_score,
-        'neighbours': [(n.experience_id, n.scenario_token, n.scenario_type, n.cluster_id) for n in msg.neighbors],
+        'proven_gain': msg.proven_gain,
+        'neighbours': [
+            (n.experience_id, n.scenario_token, n.scenario_type, n.cluster_id, n.description) for n in msg.neighbors
+        ],
     }
 
 
