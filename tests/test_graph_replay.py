@@ -2,18 +2,17 @@
 reproduce its recorded outputs within the stated tolerances, and the closed loop must reproduce each bag's
 recorded ScenarioResult (a whole scenario, a real CLS-NR score). The bags and their memory are in tests/bags
 (see lilo_bringup/regression_bags.py); re-record them with scripts/record_regression_bags.sh after an intended
-behavior change. The memory node serves a temp copy of the memory (a writer's open would touch the file).
+behavior change. The memory node serves a temp copy of the memory (a writer's open would touch the file)
+whose cached results are re-stamped with the running code version (``serving_copy``): the memory keys its
+cache by the code version, which any edit of lilo_common, lilo_planner or lilo_sim_bridge changes, and the
+neighbours' winners and gains the reasoner votes with are part of the recorded input.
 
 Tolerances: trajectories 1e-6 (m, rad, m/s; the planner is deterministic, this only absorbs BLAS
 differences between machines), embeddings and class probabilities 1e-4 (torch CPU kernels; the bags do not
 hold the scene tensors, so the encoder is fed by the perception node from the recorded frames, and a
 changed tensor shows up in the embeddings), retrieval distances 1e-6 (the same float32 vectors), motion
-descriptions, neighbour ids, clusters and behavior commands exactly, the score 1e-6.
-
-Not compared: each neighbour's best behavior and score. They are the memory's cached simulation results,
-which it serves only under the code version they were simulated with (lilo_memory.code_version), so any
-edit of the simulator, the planner or lilo_common would change them; the reasoner's decision in the graph
-does not read them (retrieval_from_msg), and the closed loop checks that decision's effect.
+descriptions, every other field of a retrieval (neighbours whole: ids, clusters, best behaviors, scores,
+descriptions; the proven behavior and gain) and behavior commands exactly, the score 1e-6.
 """
 
 import shutil
@@ -31,6 +30,7 @@ from lilo_bringup.regression_bags import (
     bag_name,
     lilodriver_parameters,
     seeded_checkpoint,
+    serving_copy,
 )
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
@@ -66,10 +66,9 @@ def checkpoint(tmp_path_factory):
 
 @pytest.fixture
 def memory(tmp_path):
-    """A copy of the committed memory for the memory node to open (read-write, as on a vehicle)."""
-    copy = tmp_path / MEMORY_FILE
-    shutil.copyfile(BAGS_DIR / MEMORY_FILE, copy)
-    return copy
+    """A copy of the committed memory for the memory node to open (read-write, as on a vehicle), serving the
+    cached results it served when recorded."""
+    return serving_copy(tmp_path / MEMORY_FILE)
 
 
 def remap_maps(maps_root: Path):
@@ -145,7 +144,7 @@ def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embedd
 
 
 def retrieval_fields(msg) -> dict:
-    """What the memory decides from its stored records (see the module doc for what is left out)."""
+    """Everything the memory decides from its stored records but the distances (compared within tolerance)."""
     proven = codecs.msg_to_behavior_command(msg.proven_behavior) if msg.proven_behavior.name else None
     return {
         'stamp_us': codecs.stamp_us(msg),
@@ -154,7 +153,19 @@ def retrieval_fields(msg) -> dict:
         'proven': (proven.name, proven.hash, proven.parameters) if proven else None,
         'proven_gain': msg.proven_gain,
         'neighbours': [
-            (n.experience_id, n.scenario_token, n.scenario_type, n.cluster_id, n.description) for n in msg.neighbors
+            (
+                n.experience_id,
+                n.scenario_token,
+                n.scenario_type,
+                n.cluster_id,
+                n.behavior_name,
+                n.behavior_hash,
+                n.behavior_parameters_json,
+                n.score,
+                n.default_score,
+                n.description,
+            )
+            for n in msg.neighbors
         ],
     }
 
@@ -186,6 +197,9 @@ def test_the_retrieval_check_fails_when_a_neighbour_changes(bag):
     swapped = [msg.neighbors[1], msg.neighbors[0], *msg.neighbors[2:]]
     with pytest.raises(AssertionError):
         assert_retrievals_match([replace(msg, neighbors=swapped), *expected[1:]], expected)
+    stale = [replace(msg.neighbors[0], default_score=msg.neighbors[0].score + 1.0), *msg.neighbors[1:]]
+    with pytest.raises(AssertionError):
+        assert_retrievals_match([replace(msg, neighbors=stale), *expected[1:]], expected)
 
 
 def commands(msgs) -> list[codecs.BehaviorCommandData]:
@@ -202,14 +216,20 @@ def test_the_reasoner_reproduces_its_recorded_behavior_commands(bag, memory, che
     assert len(want) > 0 and commands(out[topics.BEHAVIOR_COMMAND.name]) == want
 
 
-def test_the_bags_replay_a_proven_behavior_and_the_default():
-    # What makes the reasoner and memory checks above bite: one bag drives the cluster's proven behavior.
-    names = {
-        t: {c.name for c in commands(recorded(read_bag(BAGS_DIR / bag_name(t)), topics.BEHAVIOR_COMMAND.name))}
-        for t in SCENARIO_TYPES
-    }
-    assert any(n - {'default'} for n in names.values()), names
-    assert any('default' in n for n in names.values()), names
+def test_the_bags_replay_a_proven_behavior_and_a_neighbour_vote():
+    # What makes the reasoner and memory checks above bite: one bag drives its cluster's proven behavior, the
+    # other, in no proving cluster, a behavior its neighbours won with (the memory vote reads them whole).
+    from lilo_memory.retrieval_msg import msg_to_retrieval
+
+    seen = {}
+    for t in SCENARIO_TYPES:
+        bag = read_bag(BAGS_DIR / bag_name(t))
+        (retrieval, *_) = [msg_to_retrieval(m) for m in recorded(bag, topics.MEMORY_RETRIEVAL.name)]
+        driven = {c.name for c in commands(recorded(bag, topics.BEHAVIOR_COMMAND.name))}
+        winners = {n.best_behavior.name for n in retrieval.neighbours if n.best_score > n.default_score}
+        seen[t] = (retrieval.proven_behavior is not None, driven, winners)
+    assert any(proven and driven - {'default'} for proven, driven, _ in seen.values()), seen
+    assert any(not proven and driven and driven <= winners for proven, driven, winners in seen.values()), seen
 
 
 def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):

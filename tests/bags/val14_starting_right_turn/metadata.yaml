@@ -340,7 +340,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lilo_msgs/msg/MemoryRetrieval
       type_description_hash: 
-        RIHS01_ae330026f13b4eb5d3b43e6f9c170036ef7b83bdb2a8ecdda0a91b564df2112a
+        RIHS01_ca71b685bbf7e9e6f534e4725043dec24a8cee82551604a113b86da352ac1415
   - message_count: 1
     topic_metadata:
       name: /lilo/behavior_command

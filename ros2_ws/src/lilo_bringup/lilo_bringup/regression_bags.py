@@ -17,7 +17,9 @@ acceleration, 1.15 x the speed limit) really beats the default: one cluster prov
 members. With one train scenario per type the small grid proves nothing (the default wins every cluster's
 tuning members, or the winner loses on validation), and the bags would then only ever replay the default. The
 val14 right turn falls in the proving cluster, so its bag drives ``small-01`` and the replay catches a change of
-the memory or the reasoner; the pedestrian crossing falls in no cluster and drives the default.
+the memory or the reasoner; the pedestrian crossing falls in no cluster and drives ``small-01`` by the memory
+vote of its neighbours (right turns that won with it), so its bag catches a change of the neighbours' content.
+The replay serves the memory through :func:`serving_copy`, which keeps that content across code versions.
 
 The reasoner backend is ``memory_vote``: deterministic and the same on every machine. An LLM's greedy decode
 depends on the llama.cpp build and the CPU's kernels, and its wall-clock deadline falls back to the vote on a
@@ -108,6 +110,30 @@ def as_one_file(memory: Path) -> None:
     leftovers = sorted(p.name for p in memory.parent.glob(f'{memory.name}-*'))
     if leftovers:
         raise DataError(f'memory {memory}: {", ".join(leftovers)} left beside it; it would not be one file')
+
+
+def serving_copy(target: str | Path, memory: str | Path = BAGS_DIR / MEMORY_FILE) -> Path:
+    """A copy of the bags' memory at ``target`` that serves its cached results as it did when recorded.
+
+    The memory is an input of the replay. It keys its cache by the code version (lilo_memory.code_version),
+    which any edit of lilo_common, lilo_planner or lilo_sim_bridge changes; the committed file would then serve
+    no result, the neighbours' winners and gains the reasoner votes with would vanish, and a decision resting
+    on them would change with no behavior change. The copy's results are re-stamped with the running code
+    version (the file holds one); what the nodes compute from them is what the replay checks."""
+    from lilo_memory.code_version import code_version
+
+    target = Path(target)
+    shutil.copyfile(memory, target)
+    conn = sqlite3.connect(target)
+    try:
+        versions = [v for (v,) in conn.execute('SELECT DISTINCT code_version FROM results')]
+        if len(versions) != 1:
+            raise DataError(f'memory {memory}: results of {len(versions)} code versions, expected one')
+        with conn:
+            conn.execute('UPDATE results SET code_version = ?', (code_version(),))
+    finally:
+        conn.close()
+    return target
 
 
 def lilodriver_parameters(memory: str | Path, checkpoint: str | Path) -> dict[str, dict]:
