@@ -1,14 +1,12 @@
-"""LiloDriver through the six nodes (lockstep host) equals the direct run: same decisions, and the same score
-where the first decision keeps the default.
+"""LiloDriver through the six nodes (lockstep host) equals the direct run: same decisions, same drive, same score.
 
 ``test_graph_equals_direct``: a memory of default-driven records, so the reasoner keeps the default and the
 whole closed loop must match. ``test_graph_decides_on_whole_neighbours``: train right turns also driven with
 the small grid's generated behaviors (real simulations), so the val14 right turn's neighbours won with
 ``small-01`` — no preset — by a gain over the default, and its cluster proved nothing yet: the memory vote is
 decided by the neighbours' winners, which the graph's reasoner sees only because MemoryRetrieval carries them
-whole. Its score is not compared: the graph's planner plans iteration 0 before the reasoner's first command
-arrives (it never waits for one), so it drives that tick with the default where the direct run already
-drives the chosen behavior.
+whole. In both a decision on a tick's scene drives from the next tick on (the graph's planner answers a frame
+before the reasoner's command from that frame arrives), so the drives match tick for tick.
 """
 
 from __future__ import annotations
@@ -84,4 +82,5 @@ def test_graph_decides_on_whole_neighbours(small_dataset, tmp_path):
     assert winners and first['behavior'] == winners[0]['best_behavior']
     assert first['behavior'].split('@')[0] not in load_presets()
     assert direct['status'] == nodes['status'] == 'ok'
+    assert nodes['score'] == direct['score'] and nodes['ego_path'] == direct['ego_path']
     assert _decisions(nodes) == _decisions(direct)

@@ -144,12 +144,14 @@ class LiloDriverPlanner(AbstractPlanner):
         now = planner_input.time_us
         if self._start_us is None:
             self._start_us = now
-        if self._last_decision_us is None or now - self._last_decision_us >= self.decision_period_us:
-            self._last_decision_us = now
-            self.decide(planner_input)
         t0 = time.perf_counter()
         trajectory = self.pdm.compute_trajectory(planner_input)
         self.timings['planner_step'].append(time.perf_counter() - t0)
+        # A decision on this tick's scene drives from the next tick on, as in the node graph, where the
+        # planner answers a frame before the reasoner's command from that same frame arrives.
+        if self._last_decision_us is None or now - self._last_decision_us >= self.decision_period_us:
+            self._last_decision_us = now
+            self.decide(planner_input)
         return trajectory
 
     def decide(self, planner_input: PlannerInput) -> DecisionRecord:
