@@ -7,7 +7,7 @@ shared edges can find each other by arc length instead of geometry.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,6 +41,12 @@ class Piece:
 class Path:
     line: Polyline
     pieces: list[Piece]
+    #: per piece (edge, s0, s1, edge_s0, lo, hi) as plain numbers, built once: the traffic simulation reads
+    #: them for every vehicle at every frame (about a million times a scenario), where properties cost 2x
+    spans: tuple[tuple[int, float, float, float, float, float], ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.spans = tuple((p.edge, p.s0, p.s1, p.edge_s0, p.lo, p.hi) for p in self.pieces)
 
     @property
     def length(self) -> float:
@@ -57,8 +63,11 @@ class Path:
 
     def edge_positions(self, s: float) -> list[tuple[int, float]]:
         """(edge, arc length on edge) of every piece covering path position ``s`` (two during a lane change)."""
-        out = [(p.edge, p.edge_s0 + s - p.s0) for p in self.pieces if p.lo - 1e-6 <= s <= p.hi + 1e-6]
-        return out or [(self.pieces[-1].edge, self.pieces[-1].edge_s0 + s - self.pieces[-1].s0)]
+        out = [(edge, edge_s0 + s - s0) for edge, s0, _, edge_s0, lo, hi in self.spans if lo - 1e-6 <= s <= hi + 1e-6]
+        if out:
+            return out
+        edge, s0, _, edge_s0, _, _ = self.spans[-1]
+        return [(edge, edge_s0 + s - s0)]
 
     def roadblocks(self, net: Network) -> list[int]:
         out: list[int] = []

@@ -17,6 +17,7 @@ Its reference point is the rear axle, the agents' is the box centre.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -152,27 +153,28 @@ def simulate(
     for k in range(num_frames):
         out_s[:, k], out_v[:, k], out_a[:, k] = s, vel, acc
         t = k * DT
-        registry = _register(vehicles, s)
+        s_k, v_k = s.tolist(), vel.tolist()  # plain floats: the same values, read faster than numpy scalars
+        registry = _register(vehicles, s_k)
         new_acc = np.zeros(n)
         for i, veh in enumerate(vehicles):
             if veh.parked:
                 continue
             d = veh.driver
-            front = s[i] + veh.front
-            gap, v_lead = _leader(i, veh, s, vel, registry, vehicles)
-            for stop_s in _stops(veh, s[i], vel[i], t, k, lights[i], light_status, ped_tracks[i], blockers[i]):
+            front = s_k[i] + veh.front
+            gap, v_lead = _leader(i, veh, s_k, v_k, registry, vehicles)
+            for stop_s in _stops(veh, s_k[i], v_k[i], t, k, lights[i], light_status, ped_tracks[i], blockers[i]):
                 g = stop_s - front
                 if g < gap:
                     gap, v_lead = g, 0.0
             cap = caps[i]
-            v0 = v_cap = float(cap[min(max(int(s[i]), 0), len(cap) - 1)])
+            v0 = v_cap = float(cap[min(max(int(s_k[i]), 0), len(cap) - 1)])
             for t_sched, v_sched in veh.v0_schedule:
                 if t >= t_sched:
                     v0 = min(v_cap, v_sched)
             if d.speed_wobble is not None:
                 amp, period, phase = d.speed_wobble
                 v0 *= 1.0 + amp * np.sin(2.0 * np.pi * t / period + phase)
-            new_acc[i] = _idm(vel[i], max(v0, 0.1), gap, v_lead, d)
+            new_acc[i] = _idm(v_k[i], max(v0, 0.1), gap, v_lead, d)
         for i, veh in enumerate(vehicles):
             if veh.parked:
                 continue
@@ -202,13 +204,13 @@ def simulate(
 
 def _idm(v: float, v0: float, gap: float, v_lead: float, d: Driver) -> float:
     free = 1.0 - (v / v0) ** 4
-    if not np.isfinite(gap):
+    if not math.isfinite(gap):
         return d.a_max * free
-    s_star = d.s0 + max(0.0, v * d.headway + v * (v - v_lead) / (2.0 * np.sqrt(d.a_max * d.b)))
+    s_star = d.s0 + max(0.0, v * d.headway + v * (v - v_lead) / (2.0 * math.sqrt(d.a_max * d.b)))
     return d.a_max * (free - (s_star / max(gap, 0.1)) ** 2)
 
 
-def _register(vehicles: list[Vehicle], s: np.ndarray) -> dict[int, list[tuple[float, int]]]:
+def _register(vehicles: list[Vehicle], s: list[float]) -> dict[int, list[tuple[float, int]]]:
     """edge -> [(edge arc length of the vehicle's rear, vehicle index)] for every edge a vehicle covers."""
     reg: dict[int, list[tuple[float, int]]] = {}
     for j, veh in enumerate(vehicles):
@@ -225,17 +227,17 @@ def _register(vehicles: list[Vehicle], s: np.ndarray) -> dict[int, list[tuple[fl
     return reg
 
 
-def _leader(i: int, veh: Vehicle, s: np.ndarray, vel: np.ndarray, reg, vehicles) -> tuple[float, float]:
+def _leader(i: int, veh: Vehicle, s: list[float], vel: list[float], reg, vehicles) -> tuple[float, float]:
     front = s[i] + veh.front
     best, v_lead = np.inf, 0.0
-    for p in veh.path.pieces:
-        if p.hi < s[i] - veh.rear or p.s0 > front + 120.0:
+    for edge, s0, s1, edge_s0, lo, hi in veh.path.spans:
+        if hi < s[i] - veh.rear or s0 > front + 120.0:
             continue
-        for edge_rear, j in reg.get(p.edge, ()):
+        for edge_rear, j in reg.get(edge, ()):
             if j == i:
                 continue
-            pos = p.s0 + (edge_rear - p.edge_s0)
-            if pos < min(p.lo, p.s0 - vehicles[j].length) or pos > p.s1 + 1.0:
+            pos = s0 + (edge_rear - edge_s0)
+            if pos < min(lo, s0 - vehicles[j].length) or pos > s1 + 1.0:
                 continue
             gap = pos - front
             if -0.5 * veh.length < gap < best and pos > s[i]:
@@ -253,7 +255,9 @@ def _lights_on_path(net: Network, path: Path) -> list[tuple[float, int, int]]:
 
 
 def _project_pedestrians(veh: Vehicle, pedestrians: list[Pedestrian]):
-    """Per pedestrian: (F,) path arc length and |lateral| of the walker relative to this vehicle's path."""
+    """Per pedestrian: (F,) path arc length of the walker, (F,) whether it is inside this vehicle's corridor
+    (``_corridor_half_width``) and the running count of such frames (F + 1,), so that "inside at some frame
+    of the look-ahead window" is one subtraction per frame instead of a scan of the window."""
     if veh.parked or not pedestrians:
         return []
     out = []
@@ -269,8 +273,14 @@ def _project_pedestrians(veh: Vehicle, pedestrians: list[Pedestrian]):
         if len(sub.xy) < 2:
             continue
         sp, lat = sub.project(ped.xy)
-        out.append((sp + line.s[i0], np.abs(lat)))
+        inside = np.abs(lat) < _corridor_half_width(veh)
+        out.append((sp + line.s[i0], inside, np.concatenate([[0], np.cumsum(inside)])))
     return out
+
+
+def _corridor_half_width(veh: Vehicle) -> float:
+    """Half the width of the corridor in which a walker makes the vehicle stop."""
+    return veh.width / 2 + veh.driver.ped_margin + 0.3
 
 
 def _project_statics(veh: Vehicle, vehicles: list[Vehicle], statics: list[StaticObject]) -> list[float]:
@@ -301,12 +311,11 @@ def _stops(veh: Vehicle, s_i: float, v_i: float, t: float, k: int, lights, light
         if status == 'red' or (status == 'yellow' and s_stop - front > v_i**2 / (2 * 3.0) + 1.0):
             yield s_stop - 0.5
     horizon = int(d.ped_horizon_s / DT)
-    half = veh.width / 2 + d.ped_margin + 0.3
-    for s_ped, lat in peds:
-        window = slice(k, k + horizon + 1)
-        close = lat[window] < half
-        if close.any():
-            s_hit = s_ped[window][close]
+    for s_ped, inside, count in peds:
+        last = min(k + horizon + 1, len(inside))
+        if count[last] > count[min(k, len(inside))]:
+            window = slice(k, last)
+            s_hit = s_ped[window][inside[window]]
             s_hit = s_hit[s_hit > front - 1.0]
             if len(s_hit) and s_hit.min() < front + 60.0:
                 yield float(s_hit.min()) - 1.5
