@@ -647,13 +647,14 @@ def add_kerb_lingerer(ctx: _Ctx, lane_id: int, s: float) -> Pedestrian:
 
 
 def stop_and_go(ctx: _Ctx, veh: Vehicle, v: float, t_from: float) -> None:
-    """A stop-and-go wave through ``veh``: 2-3 stops of 1-3 s, 4-7 s apart, from ``t_from`` on (each braking
-    at 2.5-4 m/s^2 from about ``v``)."""
+    """A stop-and-go wave through ``veh``: 2-3 stops of 1-3 s, 4-7 s apart, from ``t_from`` on, each braking
+    at 2.5-4 m/s^2 (hard 3.5-5.5 m/s^2) from about ``v`` to a standstill (a brake event, wherever the
+    vehicle is then: a stop line placed ahead of time missed the vehicle, which mostly never stopped)."""
     t = t_from
     for _ in range(int(ctx.rng.integers(2, 4))):
-        decel = ctx.u(2.5, 4.0)
-        s_stop = veh.s + v * t * 0.8 + v * v / (2 * decel)
-        veh.virtual_stops.append((t, t + ctx.u(1.0, 3.0) + v / decel, s_stop))
+        decel = ctx.u(3.5, 5.5) if ctx.hard else ctx.u(2.5, 4.0)
+        veh.brake_events.append((t, t + ctx.u(1.0, 3.0) + v / decel, decel))
+        veh.driver.brake_max = max(veh.driver.brake_max, decel)
         t += ctx.u(4.0, 7.0) + v / decel
     veh.driver.b = max(veh.driver.b, 3.0)
     ctx.sit.long_tail.append('stop_and_go')
@@ -697,7 +698,7 @@ def _intersection_start(ctx: _Ctx, turn: str) -> None:
     path, s_lane = ctx.path_around([lane, conn], 80.0, 260.0)
     s_stop = s_lane + net.edges[lane].baseline.length
     waiting = ctx.rng.random() < 0.7
-    permissive = turn == 'left' and ctx.chance(0.5, 0.7)
+    permissive = turn == 'left' and ctx.chance(0.7, 0.7)
     queue = int(ctx.rng.integers(0, 2)) if waiting and not permissive else 0
     # Waiting: the green comes so that the ego pulls into the intersection around the anchor.
     t_green = T_ANCHOR - ctx.u(1.5, 3.0) - 1.5 * queue if waiting else ctx.u(0.5, 3.0)
@@ -716,7 +717,7 @@ def _intersection_start(ctx: _Ctx, turn: str) -> None:
     if permissive:
         add_oncoming(ctx, iid, lane, slot, t_green)
         ctx.gap_acceptance = (conn, t_green)
-    if turn != 'right' and ctx.chance(0.2, 0.4):
+    if turn != 'right' and ctx.chance(0.35, 0.4):
         add_red_light_runner(ctx, iid, slot, t_green)
     if turn in ('left', 'right') and ctx.rng.random() < (0.6 if ctx.hard else 0.35):
         for _s_cw, cw in crosswalks_on(ctx, path, s_stop + 8.0, s_stop + 45.0)[:1]:
@@ -790,7 +791,7 @@ def following_lane_with_lead(ctx: _Ctx) -> None:
         lead.v0_schedule = sorted(sched)
         if ctx.chance(0.25, 0.45):
             stop_and_go(ctx, lead, v, ctx.u(T_ANCHOR - 2.0, T_ANCHOR + 1.0))
-    if ctx.chance(0.15, 0.3):
+    if ctx.chance(0.3, 0.3):
         add_jaywalker(ctx, ego, ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 4.0))
     centre = path.line.interpolate(s_anchor)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
@@ -933,7 +934,7 @@ def traversing_pickup_dropoff(ctx: _Ctx) -> None:
         b = lane_point(lane, s_p + ctx.u(-3.0, 3.0), bay.offset - 3.2)
         pts = np.stack([a, b]) if ctx.rng.random() < 0.5 else np.stack([b, a])
         ctx.sit.pedestrians.append(walk(Walk(pts, speed=ctx.u(0.8, 1.3), start_time=ctx.u(0.0, 8.0)), NUM_FRAMES))
-    if ctx.chance(0.35, 0.6):  # one steps out between the parked cars and crosses the road
+    if ctx.chance(0.5, 0.6):  # one steps out between the parked cars and crosses the road
         add_jaywalker(ctx, ctx.sit.ego, ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 4.0), occluder=False)
     if ctx.chance(0.25, 0.4):
         add_kerb_lingerer(ctx, lane.id, ctx.u(bay.s_start, bay.s_end))
@@ -960,7 +961,7 @@ def waiting_for_pedestrian_to_cross(ctx: _Ctx) -> None:
     t_arrive = ctx.u(T_ANCHOR + 0.5, T_ANCHOR + 2.5)
     ctx.ego(path, s_cw - 4.0 - v * t_arrive, v)
     # The first walker reaches the ego's lane `lead` seconds before the ego would reach the crossing.
-    lead = ctx.u(1.8, 3.0) if ctx.hard else ctx.u(3.0, 5.0)
+    lead = ctx.u(1.0, 2.5) if ctx.hard else ctx.u(3.0, 5.0)
     ego_xy = path.line.interpolate(s_cw)[:2]
     n_peds = int(ctx.rng.integers(1, 5 if ctx.hard else 4))
     for k in range(n_peds):
@@ -1035,11 +1036,11 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
     # Same lane: a lead; other lanes of the group: a packed column around the ego, from which one car
     # may cut in ahead of the ego around the anchor.
     lead = ctx.lead_on(ego, path, v * ctx.u(1.0, 1.5) + 4.0, v)
-    if ctx.chance(0.2, 0.35):
+    if ctx.chance(0.2, 0.5):
         stop_and_go(ctx, lead, v, ctx.u(T_ANCHOR - 2.0, T_ANCHOR + 2.0))
     cut_in = ctx.rng.random() < (0.7 if ctx.hard else 0.4)
-    # how far ahead of the ego it cuts in: closer than 10 m in 60 % of hard and 25 % of normal cut-ins
-    close = ctx.chance(0.25, 0.6)
+    # how far ahead of the ego it cuts in: closer than 10 m in 60 % of hard and 40 % of normal cut-ins
+    close = ctx.chance(0.4, 0.6)
     window = (4.0, 10.0) if close else (10.0, 35.0)
     for other in rb.lanes:
         if other == lane_id:
@@ -1056,8 +1057,11 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
                     edges = extend_forward(net, [other, lane_id], 400.0, ctx.rng)
                     car = ctx.car(path_from_edges(net, edges, {0: (start, length)}), pos, v)
                     ctx.sit.long_tail.append('close_cut_in' if close else 'cut_in')
-                    if close:  # it slows as it squeezes in (to 60-85 % of the ego's speed)
-                        car.v0_schedule = [(max((start - pos) / max(v, 1.0) - 1.0, 0.0), v * ctx.u(0.6, 0.85))]
+                    if close:  # it slows as it squeezes in (to 60-85 % of the ego's speed; hard: 30-60 %)
+                        slow = ctx.u(0.3, 0.6) if ctx.hard else ctx.u(0.6, 0.85)
+                        car.v0_schedule = [(max((start - pos) / max(v, 1.0) - 1.0, 0.0), v * slow)]
+                        if ctx.hard:
+                            car.driver.b = max(car.driver.b, 3.0)
                     pos += car.length + v * ctx.u(0.9, 1.4) / density + 3.0
                     continue
             car = ctx.car(p2, pos, v * ctx.u(0.9, 1.1))
@@ -1105,12 +1109,14 @@ def changing_lane(ctx: _Ctx) -> None:
     tgt_path = path_from_edges(net, extend_forward(net, [target], 400.0, ctx.rng))
     s_lane0 = ego.s - _edge_offset(path, lane.id)
     ctx.car(own_path, s_lane0 + ctx.u(25.0, 45.0) + v * 1.0, v * ctx.u(0.85, 1.0))
-    gap_ahead = ctx.u(20.0, 30.0) if ctx.hard else ctx.u(30.0, 50.0)
+    gap_ahead = ctx.u(15.0, 25.0) if ctx.hard else ctx.u(30.0, 50.0)
     ctx.car(tgt_path, s_start + gap_ahead + v * 0.3, v * ctx.u(0.95, 1.1))
-    s_behind = s_start - v * t_lc - ctx.u(25.0, 40.0)
+    # behind in the target lane: slower and further back; hard: close (10-22 m) and closing in
+    s_behind = s_start - v * t_lc - (ctx.u(10.0, 22.0) if ctx.hard else ctx.u(25.0, 40.0))
     if s_behind > 1.0:
-        behind = ctx.car(tgt_path, s_behind, v * ctx.u(0.85, 0.95))
-        behind.driver.speed_factor = min(behind.driver.speed_factor, 0.8)
+        behind = ctx.car(tgt_path, s_behind, v * (ctx.u(1.0, 1.15) if ctx.hard else ctx.u(0.85, 0.95)))
+        if not ctx.hard:
+            behind.driver.speed_factor = min(behind.driver.speed_factor, 0.8)
     centre = path.line.interpolate(s_lc)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 10 if ctx.hard else 8)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))

@@ -67,6 +67,8 @@ class Vehicle:
     #: drift off the centreline: lateral offset amplitude * sin(2 pi s / wavelength + phase), metres
     drift: tuple[float, float, float] | None = None
     virtual_stops: list[tuple[float, float, float]] = field(default_factory=list)  # (t0, t1, path s)
+    #: (t0, t1, deceleration): from t0 the driver brakes at that rate to a standstill and waits until t1
+    brake_events: list[tuple[float, float, float]] = field(default_factory=list)
     v0_schedule: list[tuple[float, float]] = field(default_factory=list)  # (t, desired speed)
 
     @property
@@ -175,6 +177,9 @@ def simulate(
                 amp, period, phase = d.speed_wobble
                 v0 *= 1.0 + amp * np.sin(2.0 * np.pi * t / period + phase)
             new_acc[i] = _idm(v_k[i], max(v0, 0.1), gap, v_lead, d)
+            for t0, t1, decel in veh.brake_events:
+                if t0 <= t < t1:
+                    new_acc[i] = min(new_acc[i], -decel)
         for i, veh in enumerate(vehicles):
             if veh.parked:
                 continue

@@ -61,3 +61,19 @@ def test_cyclists_jaywalkers_and_drifting_agents():
             on_lane = shapely.intersects(lanes, pts) & ~shapely.intersects(crosswalks, pts)
             off_crosswalk += bool(on_lane.sum() > 3)
     assert off_crosswalk
+
+
+def test_each_stop_of_a_stop_and_go_wave_is_a_standstill():
+    """A stop-and-go lead brakes to a standstill at every stop that ends within the log (a stop line placed
+    ahead of time, as before, lay behind the lead by then and it drove on)."""
+    sit = next(s for s in _situations('near_multiple_vehicles', 6) if 'stop_and_go' in s.long_tail)
+    rollout = simulate_situation(sit)
+    i = next(i for i, v in enumerate(sit.vehicles) if v.brake_events)
+    checked = 0
+    for t0, t1, decel in sit.vehicles[i].brake_events:
+        k0, k1 = int(t0 / 0.05), int(t1 / 0.05)
+        if k1 < rollout.speed.shape[1]:
+            assert rollout.speed[i, k0:k1].min() < 0.1
+            assert rollout.accel[i, k0:k1].min() < -0.9 * decel
+            checked += 1
+    assert checked >= 2
