@@ -972,8 +972,8 @@ def waiting_for_pedestrian_to_cross(ctx: _Ctx) -> None:
         pauses = []
         if ctx.rng.random() < (0.5 if ctx.hard else 0.3):
             pauses.append((ctx.u(0.5, 1.6), ctx.u(0.8, 2.5)))  # hesitates at the curb
-        if ctx.hard and ctx.rng.random() < 0.3:
-            pauses.append((to_lane * ctx.u(0.4, 0.8), ctx.u(0.5, 1.5)))  # and on the way
+        if ctx.hard and ctx.rng.random() < 0.6:  # and stops at the edge of the ego's lane, then steps in
+            pauses.append((max(to_lane - ctx.u(2.0, 3.0), 0.5), ctx.u(1.0, 2.5)))
         t_start = t_arrive - lead - to_lane / speed - sum(p for _, p in pauses) + k * ctx.u(0.5, 2.5)
         crossing_walk(ctx, cw, max(t_start, 0.0), speed, reverse, ctx.u(-1.2, 1.2), pauses)
     if ctx.chance(0.3, 0.5):  # and one who waits at the kerb beside it without crossing
