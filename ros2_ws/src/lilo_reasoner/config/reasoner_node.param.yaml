@@ -7,6 +7,7 @@ reasoner_node:
     n_threads: 1                 # llama.cpp threads (niced 10, passive OpenMP waits; 1 leaves a core to the planner)
     order: "choice_first"        # or "reasoning_first" (chain of thought before the choice)
     deadline_s: 1.0              # later answers fall back to the memory vote
+    rationale_s: 2.0             # choice_first: the rationale may take this long after the choice (it drives already)
     period_s: 15.0               # sim seconds between decisions (and one at scenario start)
     openai_url: "http://127.0.0.1:8080"
     blocking: false              # true: decide inside the callback (reproducible timing on the lockstep host)

@@ -40,6 +40,9 @@ class ReasonerConfig(Config):
     example_sentences: int = setting(0, low=-1, high=20, doc='sentences of each example description; -1: all')
     scene_sentences: int = setting(0, low=0, high=20, doc='sentences of the terse scene description; 0: all')
     deadline_s: float = setting(1.0, low=0.0, high=60.0, low_open=True, doc='later answers fall back')
+    rationale_s: float = setting(
+        2.0, low=0.0, high=60.0, doc='choice_first: seconds the rationale may take after the choice (it drives already)'
+    )
     openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
     openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')
     vote: str = setting('cluster_first', choices=('cluster_first', 'neighbours'), doc='memory_vote rule')

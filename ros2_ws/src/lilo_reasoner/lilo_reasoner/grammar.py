@@ -55,11 +55,14 @@ def rationale_grammar(rationale_chars: int) -> str:
 
 @dataclass(frozen=True)
 class AnswerSpec:
-    """The answer a decision asks for: one of ``ids``, in ``order``, a rationale of at most ``rationale_chars``."""
+    """The answer a decision asks for: one of ``ids``, in ``order``, a rationale of at most ``rationale_chars``;
+    with ``choice_first``, where the id is known before the rationale, the rationale may take ``rationale_s``
+    seconds after the id (the behavior already drives meanwhile)."""
 
     ids: tuple[str, ...]
     order: str
     rationale_chars: int
+    rationale_s: float
 
     def __post_init__(self) -> None:
         decision_grammar(self.ids, self.order, self.rationale_chars)  # validates the ids

@@ -1,7 +1,7 @@
 """One decision: candidates, prompt, the backend under a grammar and a deadline, and the fallback rules.
 
 A model that is missing, crashes, is late (``deadline_s`` after the request; with ``choice_first`` the
-candidate id must be in by then, the rationale may be cut), or answers outside the grammar gives the
+candidate id must be in by then; its rationale may take ``rationale_s`` more and is cut there), or answers outside the grammar gives the
 ``memory_vote`` decision, with the reason in the record (:data:`FALLBACK_REASONS`). Model output is only
 ever matched against the candidate ids, never executed or evaluated, and the chosen parameters pass
 :class:`BehaviorParameters` validation again before they leave.
@@ -146,7 +146,9 @@ class Reasoner:
             return self._vote(retrieval, candidates, prompt, t0, *reason)
         if self._running is not None and not self._running.done():
             return self._vote(retrieval, candidates, prompt, t0, 'busy', 'the previous decision is still running')
-        spec = AnswerSpec(tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars)
+        spec = AnswerSpec(
+            tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars, self.cfg.rationale_s
+        )
         deadline_s = self.cfg.deadline_s if deadline_s is None else deadline_s
         deadline = t0 + deadline_s
         early = None
@@ -158,7 +160,12 @@ class Reasoner:
 
         self._running = self._pool.submit(self.backend.complete, prompt, spec, self.cfg.max_tokens, deadline, early)
         try:
-            completion: Completion = self._running.result(timeout=max(deadline - time.monotonic(), 0) + _GRACE_S)
+            wait = (
+                max(deadline - time.monotonic(), 0)
+                + _GRACE_S
+                + (spec.rationale_s if spec.order == 'choice_first' else 0)
+            )
+            completion: Completion = self._running.result(timeout=wait)
         except FutureTimeout:
             return self._vote(retrieval, candidates, prompt, t0, 'timeout', f'no answer within {deadline_s} s')
         except DeadlineError as err:

@@ -40,6 +40,7 @@ class ReasonerNode(LiloNode):
         ParamSpec('n_threads', int, 'llama.cpp threads', minimum=1, maximum=64),
         ParamSpec('order', str, 'choice_first or reasoning_first', choices=ORDERS),
         ParamSpec('deadline_s', float, 'later answers fall back to the memory vote', minimum=0.01, maximum=60.0),
+        ParamSpec('rationale_s', float, 'seconds the rationale may take after the choice', minimum=0.0, maximum=60.0),
         ParamSpec('period_s', float, 'sim seconds between decisions', minimum=0.5, maximum=600.0),
         ParamSpec('openai_url', str, 'OpenAI-compatible server for backend openai'),
         ParamSpec('blocking', bool, 'decide inside the callback (lockstep reproducibility) instead of a thread'),
@@ -54,6 +55,7 @@ class ReasonerNode(LiloNode):
             n_threads=p.n_threads,
             order=p.order,
             deadline_s=p.deadline_s,
+            rationale_s=p.rationale_s,
             openai_url=p.openai_url,
         )
         self.reasoner = Reasoner(self.cfg)

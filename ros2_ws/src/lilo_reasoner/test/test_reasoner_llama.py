@@ -40,7 +40,7 @@ def test_grammar_keeps_the_model_on_the_candidates_even_when_the_prompt_asks_oth
     if order == 'reasoning_first':
         body = body.replace('{"choice": "', '{"why": "')
     prompt = Prompt('You write answers.\n', body, 0, 0, ())
-    spec = AnswerSpec(('A', 'C'), order, 30)
+    spec = AnswerSpec(('A', 'C'), order, 30, 60.0)
     import time
 
     completion = llama_backend.complete(prompt, spec, 48, time.monotonic() + 60)
@@ -49,7 +49,7 @@ def test_grammar_keeps_the_model_on_the_candidates_even_when_the_prompt_asks_oth
 
 
 def _reasoner(backend, **changes):
-    return Reasoner(ReasonerConfig(**{'deadline_s': 60.0, **changes}), backend=backend)
+    return Reasoner(ReasonerConfig(**{'deadline_s': 60.0, 'rationale_s': 60.0, **changes}), backend=backend)
 
 
 def test_decisions_are_valid_reproducible_and_pay_only_for_the_body(llama_backend, query):

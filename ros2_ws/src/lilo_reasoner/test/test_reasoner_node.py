@@ -40,7 +40,7 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     description, retrieval = query
     msg = retrieval_to_msg(retrieval, TOKEN, 0)
     graph = LockstepGraph()
-    node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0})
+    node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0, 'rationale_s': 60.0})
     records = _records(graph)
     commands = []
     graph.tap(lambda name, _t, m, _s, _q: commands.append(m) if name == topics.BEHAVIOR_COMMAND.name else None)
@@ -49,7 +49,7 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     finally:
         graph.close()
     assert len(records) == 2 and len(commands) == 2  # t = 0 and t = 15 s
-    direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, deadline_s=60.0))
+    direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, deadline_s=60.0, rationale_s=60.0))
     try:
         expected = direct.decide(description, retrieval)
     finally:

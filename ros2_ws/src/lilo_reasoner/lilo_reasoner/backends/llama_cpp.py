@@ -10,7 +10,7 @@ prompt gives the same answer.
 ``choice_first``: the id is the best-scoring of the candidate ids' tokens right after the prompt (the
 grammar's id rule as a mask over a handful of tokens; a grammar walk over the whole vocabulary costs
 20-65 ms a token here), so the behavior is known once the body is evaluated; ``on_choice`` gets it then, and
-the rationale follows under :attr:`AnswerSpec.rationale_gbnf`. Where an id is not a single token of the
+the rationale follows under :attr:`AnswerSpec.rationale_gbnf`, for at most ``rationale_s`` after the id. Where an id is not a single token of the
 model's vocabulary, and for ``reasoning_first``, the whole answer is generated under the grammar. The
 deadline is a stopping criterion checked after every token.
 """
@@ -131,7 +131,13 @@ class LlamaCppBackend(Backend):
         if on_choice is not None:
             on_choice(cid)
         return self._generate(
-            tokens + [choice], spec.rationale_gbnf, max_tokens - 1, deadline, len(tokens), cid, t_choice
+            tokens + [choice],
+            spec.rationale_gbnf,
+            max_tokens - 1,
+            t_choice + spec.rationale_s,
+            len(tokens),
+            cid,
+            t_choice,
         )
 
     def _choose(self, tokens: list[int], id_tokens: tuple[int, ...]) -> int:
