@@ -130,8 +130,8 @@ def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | N
     return f'{n.scenario_type}{desc} {won.id if won is not None else n.best_behavior.name} {n.best_score - n.default_score:+.1f}'
 
 
-def _body(description, candidates, examples, example_sentences, scene_sentences) -> str:
-    lines = [f'Scene: {_first_sentences(terse_description(description), scene_sentences)}\n']
+def _body(scene, candidates, examples, example_sentences, scene_sentences) -> str:
+    lines = [f'Scene: {_first_sentences(scene, scene_sentences)}\n']
     lines.append(
         'Similar: ' + ('; '.join(_example(n, candidates, example_sentences) for n in examples) or 'none') + '.\n'
     )
@@ -161,13 +161,14 @@ def build_prompt(
     prefix = prompt_prefix(candidates, template)
     _, body_head, body_tail = wrap(template, '')
     tail = body_tail + answer_opening(order)
+    scene = terse_description(description)
     examples = list(retrieval.neighbours[:max_examples])
     ex_sent: int | None = None if example_sentences < 0 else example_sentences
     scene_sent: int | None = scene_sentences or None
     steps: list[str] = []
     prefix_tokens = count_tokens(prefix)
     while True:
-        body = body_head + _body(description, candidates, examples, ex_sent, scene_sent) + tail
+        body = body_head + _body(scene, candidates, examples, ex_sent, scene_sent) + tail
         tokens = prefix_tokens + count_tokens(body)
         if tokens <= budget:
             return Prompt(prefix, body, tokens, len(examples), tuple(steps))
@@ -178,7 +179,7 @@ def build_prompt(
             ex_sent = 0
             step = 'shorten examples'
         elif scene_sent is None or scene_sent > 1:
-            scene_sent = (terse_description(description).count('. ') + 1 if scene_sent is None else scene_sent) - 1
+            scene_sent = (scene.count('. ') + 1 if scene_sent is None else scene_sent) - 1
             scene_sent = max(scene_sent, 1)
             step = 'shorten scene'
         elif examples:

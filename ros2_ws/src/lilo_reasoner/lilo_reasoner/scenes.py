@@ -14,6 +14,7 @@ import numpy as np
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import DataError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
+from lilo_encoder.checkpoint import EncoderCheckpoint
 from lilo_encoder.inference import SceneEmbedder
 from lilo_perception.motion_description import describe_scene
 from lilo_perception.scene_tensors import scenario_tensors
@@ -31,7 +32,9 @@ class Scene:
 class SceneSource:
     """Scenes of one split of a dataset folder, embedded with one encoder checkpoint (default: packaged)."""
 
-    def __init__(self, data_dir: str | Path, split: str, checkpoint: Path | None = None, threads: int = 1):
+    def __init__(
+        self, data_dir: str | Path, split: str, checkpoint: Path | EncoderCheckpoint | None = None, threads: int = 1
+    ):
         self.data_dir, self.split = Path(data_dir), split
         self.maps_root = maps_root(self.data_dir)
         self.embedder = SceneEmbedder(checkpoint, threads=threads)

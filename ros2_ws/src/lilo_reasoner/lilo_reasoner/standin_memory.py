@@ -45,7 +45,7 @@ class Experience:
 
 
 class StandinMemory:
-    checkpoint: Path | None = None  # its embeddings come from the packaged encoder
+    checkpoint = None  # its embeddings come from the packaged encoder
 
     def __init__(self, experiences: list[Experience], presets: tuple[str, ...], source: str = 'stand-in memory'):
         if not experiences:
@@ -164,8 +164,8 @@ class BankMemory:
         from lilo_memory.operations import embedder_for
 
         self.bank = MemoryBank.open(path, readonly=True)
-        embedder_for(self.bank)  # refuses a missing or changed encoder checkpoint, naming it
-        self.checkpoint: Path | None = Path(self.bank.encoder_path)
+        # the bank's own encoder, loaded once; refused, naming it, if the file is missing or changed
+        self.checkpoint = embedder_for(self.bank).ckpt
 
     def retrieve(self, embedding: np.ndarray, k: int = 8, exclude_token: str | None = None) -> Retrieval:
         extra = 1 if exclude_token is not None and exclude_token in self.bank.row_of else 0
