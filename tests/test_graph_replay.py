@@ -218,18 +218,22 @@ def test_the_reasoner_reproduces_its_recorded_behavior_commands(bag, memory, che
 
 def test_the_bags_replay_a_proven_behavior_and_a_neighbour_vote():
     # What makes the reasoner and memory checks above bite: one bag drives its cluster's proven behavior, the
-    # other, in no proving cluster, a behavior its neighbours won with (the memory vote reads them whole).
+    # other, in no proving cluster, what its neighbours' vote decides against a winner among them (the memory
+    # vote reads them whole: each neighbour's winner and both scores).
     from lilo_memory.retrieval_msg import msg_to_retrieval
+    from lilo_reasoner.backends.memory_vote import memory_vote
+    from lilo_reasoner.candidates import build_candidates
 
     seen = {}
     for t in SCENARIO_TYPES:
         bag = read_bag(BAGS_DIR / bag_name(t))
         (retrieval, *_) = [msg_to_retrieval(m) for m in recorded(bag, topics.MEMORY_RETRIEVAL.name)]
         driven = {c.name for c in commands(recorded(bag, topics.BEHAVIOR_COMMAND.name))}
-        winners = {n.best_behavior.name for n in retrieval.neighbours if n.best_score > n.default_score}
-        seen[t] = (retrieval.proven_behavior is not None, driven, winners)
-    assert any(proven and driven - {'default'} for proven, driven, _ in seen.values()), seen
-    assert any(not proven and driven and driven <= winners for proven, driven, winners in seen.values()), seen
+        winners = {n.best_behavior.name for n in retrieval.neighbours if n.improved()}
+        vote = memory_vote(retrieval, build_candidates(retrieval), 'neighbours')[0].behavior.name
+        seen[t] = (retrieval.proven_behavior is not None, driven, winners, vote)
+    assert any(proven and driven - {'default'} for proven, driven, _, _ in seen.values()), seen
+    assert any(not proven and winners and driven == {vote} for proven, driven, winners, vote in seen.values()), seen
 
 
 def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):

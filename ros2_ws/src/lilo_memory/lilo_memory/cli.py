@@ -33,7 +33,14 @@ def _add(args) -> int:
 
     with MemoryBank.open(args.memory) as bank:
         out = add_from_dataset(
-            bank, args.data, args.split, args.types, args.per_type, not args.no_simulate, args.workers or 1
+            bank,
+            args.data,
+            args.split,
+            args.types,
+            args.per_type,
+            not args.no_simulate,
+            args.workers or 1,
+            tuple(args.cache_from),
         )
     _print(out, args.json)
     return 0
@@ -52,6 +59,7 @@ def _evolve(args) -> int:
             workers=args.workers,
             use_ray=args.ray,
             ray_address=args.ray_address,
+            cache_from=tuple(args.cache_from),
         )
     _print(out, args.json)
     return 0
@@ -148,6 +156,13 @@ def register(subparsers) -> None:
     q.add_argument('--per-type', type=int, help='at most this many scenarios per type')
     q.add_argument('--no-simulate', action='store_true', help='store the experiences without a default drive')
     q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
+    q.add_argument(
+        '--cache-from',
+        nargs='*',
+        default=[],
+        metavar='MEMORY',
+        help='other memory files whose simulation caches are read first (same scenario and code version)',
+    )
     q.set_defaults(func=_add)
 
     q = sub.add_parser('evolve', help='cluster, then prove a behavior per changed cluster (grid search)')
@@ -157,6 +172,13 @@ def register(subparsers) -> None:
     q.add_argument('--workers', type=int, help='local simulation processes (default: CPU count)')
     q.add_argument('--ray', action='store_true', help='simulate on Ray instead of the local pool')
     q.add_argument('--ray-address', help='Ray cluster address (default: a local 2-CPU cluster)')
+    q.add_argument(
+        '--cache-from',
+        nargs='*',
+        default=[],
+        metavar='MEMORY',
+        help='other memory files whose simulation caches are read first (same scenario and code version)',
+    )
     q.set_defaults(func=_evolve)
 
     q = sub.add_parser('search', help='the k nearest records and the cluster of one dataset scenario')

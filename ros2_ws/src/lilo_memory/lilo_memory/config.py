@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from lilo_common.config import Config, setting
+from lilo_memory.retrieval import IMPROVEMENT_MARGIN
 
 
 @dataclass(frozen=True)
@@ -33,7 +34,10 @@ class MemoryConfig(Config):
     )
     min_validation: int = setting(2, low=1, high=1000, doc='fewest validation members; smaller clusters keep default')
     margin: float = setting(
-        1.0, low=0.0, high=100.0, doc='CLS-NR points the proven behavior must beat the default by on validation'
+        IMPROVEMENT_MARGIN,
+        low=0.0,
+        high=100.0,
+        doc='CLS-NR points the proven behavior must beat the default by on validation',
     )
     halving_start: int = setting(2, low=1, high=1000, doc='successive halving: scenarios in the first rung')
     halving_keep: float = setting(0.5, low=0.1, high=0.9, high_open=False, doc='successive halving: share kept')

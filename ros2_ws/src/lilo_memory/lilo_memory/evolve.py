@@ -25,6 +25,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -82,7 +83,12 @@ class SimulationStats:
 
 @dataclass
 class CachedSimulator:
-    """CLS-NR (0-100) of (scenario, behavior) pairs, from the memory's cache or by simulation."""
+    """CLS-NR (0-100) of (scenario, behavior) pairs, from the memory's cache or by simulation.
+
+    ``cache_from``: other memory files whose caches are read (never written) before simulating. A result is
+    taken only for the same scenario (token and log name) and the same code version, and is copied into this
+    memory as if simulated here: simulation is deterministic, so the memory ends up exactly as without them,
+    only sooner (experiments that build several memories of the same scenarios share their simulations)."""
 
     bank: MemoryBank
     data_dir: str
@@ -90,6 +96,7 @@ class CachedSimulator:
     use_ray: bool = False
     ray_address: str | None = None
     share: bool = True
+    cache_from: tuple[str, ...] = ()
     stats: SimulationStats = field(default_factory=SimulationStats)
 
     def scores(self, behaviors: list[BehaviorParameters], tokens: list[str]) -> dict[tuple[str, str], float]:
@@ -106,6 +113,8 @@ class CachedSimulator:
                 else:
                     self.stats.cache_hits += 1
                     out[token, b.value_hash] = _score(hit)
+        if missing and self.cache_from:
+            self._borrow(missing, out)
         if not missing:
             return out
         root = maps_root(self.data_dir)
@@ -136,6 +145,31 @@ class CachedSimulator:
         evaluate_behaviors(tasks, on_result, self.workers, self.use_ray, self.ray_address)
         self.stats.seconds += time.perf_counter() - t0
         return out
+
+    def _borrow(self, missing: dict[str, list[BehaviorParameters]], out: dict[tuple[str, str], float]) -> None:
+        """Move the pairs other memories hold from ``missing`` into this memory's cache and ``out``."""
+        borrowed: list[SimResult] = []
+        for path in self.cache_from:
+            if Path(path).resolve() == Path(self.bank.path).resolve() or not missing:
+                continue
+            with MemoryBank.open(path, readonly=True) as other:
+                for token in list(missing):
+                    row, mine = other.row_of.get(token), self.bank.row_of[token]
+                    if row is None or other.refs[row][0] != self.bank.refs[mine][0]:
+                        continue
+                    todo = []
+                    for b in missing[token]:
+                        hit = other.cached(token, b, self.bank.code_version)
+                        (todo if hit is None else borrowed).append(b if hit is None else hit)
+                    if todo:
+                        missing[token] = todo
+                    else:
+                        del missing[token]
+        if borrowed:
+            self.bank.put_results(borrowed)
+            for r in borrowed:
+                out[r.token, r.behavior.value_hash] = _score(r)
+            self.stats.cache_hits += len(borrowed)
 
     def means(self, behaviors: list[BehaviorParameters], tokens: list[str]) -> dict[str, float]:
         s = self.scores(behaviors, tokens)
@@ -228,12 +262,15 @@ def evolve(
     ray_address: str | None = None,
     share: bool = True,
     clusters: list[int] | None = None,
+    cache_from: tuple[str, ...] = (),
 ) -> dict:
     """Cluster, then evolve every cluster whose membership changed (or ``clusters``); returns a report."""
     t0 = time.perf_counter()
     grid = grid if isinstance(grid, Grid) else load_grid(grid)
     events = update_clusters(bank)
-    sim = CachedSimulator(bank, str(data_dir), workers or os.cpu_count() or 1, use_ray, ray_address, share)
+    sim = CachedSimulator(
+        bank, str(data_dir), workers or os.cpu_count() or 1, use_ray, ray_address, share, tuple(cache_from)
+    )
     todo = (
         clusters
         if clusters is not None

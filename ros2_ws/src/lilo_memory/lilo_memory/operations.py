@@ -48,9 +48,11 @@ def add_from_dataset(
     per_type: int | None = None,
     simulate: bool = True,
     workers: int = 1,
+    cache_from: tuple[str, ...] = (),
 ) -> dict:
     """Add the split's scenarios not yet in the memory; with ``simulate`` each is also driven with the
-    default behavior first (cached, so evolve reuses it). Returns counts and the clustering events."""
+    default behavior first (cached, so evolve reuses it; ``cache_from``: see :class:`CachedSimulator`).
+    Returns counts and the clustering events."""
     from lilo_memory.evolve import CachedSimulator, update_clusters
 
     refs = [r for r in load_split(data_dir, split, types=types, per_type=per_type) if r.token not in bank.row_of]
@@ -59,7 +61,7 @@ def add_from_dataset(
         bank.add(exp, bank.encoder_hash)
     simulated = 0
     if simulate and exps:
-        sim = CachedSimulator(bank, str(data_dir), workers)
+        sim = CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from))
         sim.scores([get_preset('default')], [e.token for e in exps])
         simulated = sim.stats.simulated
     events = update_clusters(bank)

@@ -7,6 +7,11 @@ from dataclasses import dataclass
 
 from lilo_planner.behavior import BehaviorParameters
 
+#: CLS-NR points a behavior must beat the default by to count as better: the memory's acceptance margin for a
+#: cluster's proven behavior, and what makes one neighbour's best behavior a win. The best of a grid search on
+#: a single scenario beats the default by a fraction of a point almost always, by the luck of the search.
+IMPROVEMENT_MARGIN = 1.0
+
 
 @dataclass(frozen=True)
 class Neighbour:
@@ -21,6 +26,10 @@ class Neighbour:
     best_score: float  # CLS-NR (0-100) with best_behavior
     default_score: float  # CLS-NR (0-100) with the default behavior
     description: str  # the motion description stored with it
+
+    def improved(self, margin: float = IMPROVEMENT_MARGIN) -> bool:
+        """Whether its best behavior beat the default on it by ``margin`` (False when either is not simulated)."""
+        return self.best_score - self.default_score >= margin
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,11 @@ import pytest
 from lilo_encoder.checkpoint import default_checkpoint_path
 from lilo_memory.bank import MemoryBank
 from lilo_memory.config import MemoryConfig
-from lilo_memory.evolve import evolve
+from lilo_memory.evolve import CachedSimulator, evolve
 from lilo_memory.experiences import resolve_ref
 from lilo_memory.grid import load_grid
 from lilo_memory.operations import add_from_dataset, init_memory
+from lilo_planner.behavior import get_preset
 
 TYPES = ['following_lane_with_lead', 'stationary_in_traffic', 'near_multiple_vehicles', 'changing_lane']
 # one cluster of everything (eps = 2 covers the sphere), so the test evolves exactly one cluster
@@ -89,3 +90,28 @@ def test_shared_work_gives_the_same_scores(memory, small_dataset):
     assert [r['status'] for r in shared] == ['ok', 'ok']
     assert [r['score'] for r in shared] == [r['score'] for r in alone]
     assert [r['metrics'] for r in shared] == [r['metrics'] for r in alone]
+
+
+def test_a_memory_reusing_another_ones_simulations_ends_as_if_it_ran_them(memory, small_dataset, tmp_path):
+    first = MemoryBank.open(memory)
+    evolve(first, small_dataset, grid='small', halving=True, workers=1)  # a cache hit where the test above ran
+    second = tmp_path / 'second.db'
+    with init_memory(second, default_checkpoint_path(), CONFIG) as bank:
+        add_from_dataset(bank, small_dataset, 'val14', types=TYPES, per_type=1, cache_from=(str(memory),))
+        out = evolve(bank, small_dataset, grid='small', halving=True, workers=1, cache_from=(str(memory),))
+        assert out['simulated'] == 0 and out['cache_hits'] > 0
+        ((a, b),) = zip(first.clusters.values(), bank.clusters.values(), strict=True)
+        assert (a.proven, a.proven_val_score, a.default_val_score) == (
+            b.proven,
+            b.proven_val_score,
+            b.default_val_score,
+        )
+        assert all(bank.best_of(t) == first.best_of(t) for t in bank.tokens)
+    # a record of another log under the same token is never taken from the other memory
+    with MemoryBank.open(memory, readonly=True) as other, MemoryBank.open(second) as bank:
+        token = bank.tokens[0]
+        bank.refs[0] = ('another-log', *bank.refs[0][1:])
+        bank._conn.execute('DELETE FROM results WHERE token = ?', (token,))
+        sim = CachedSimulator(bank, str(small_dataset), 1, cache_from=(str(memory),))
+        sim.scores([get_preset('default')], [token])
+        assert sim.stats.simulated == 1 and other.cached(token, get_preset('default')) is not None

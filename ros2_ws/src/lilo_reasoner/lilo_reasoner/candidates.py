@@ -48,7 +48,7 @@ def build_candidates(
     extra: list[tuple[BehaviorParameters, str, float | None]] = []
     if retrieval.proven_behavior is not None:
         extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
-    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours if n.best_score > n.default_score]
+    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours if n.improved()]
     for behavior, proven, gain in extra:
         i = next((i for i, c in enumerate(out) if c.behavior.value_hash == behavior.value_hash), None)
         if i is None:

@@ -120,14 +120,19 @@ def _first_sentences(text: str, n: int | None) -> str:
 
 
 def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
-    """One few-shot example: type, (its terse description,) the winning candidate and its gain."""
-    won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
+    """One few-shot example: type, (its terse description,) the winning candidate and its gain; the default
+    (the first candidate) with +0.0 where nothing beat it by the memory's margin."""
+    if not n.improved():
+        won, gain = candidates[0], 0.0
+    else:
+        won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
+        gain = n.best_score - n.default_score
     desc = (
         ''
         if sentences == 0 or not n.description
         else f' ({_first_sentences(terse_description(n.description), sentences)})'
     )
-    return f'{n.scenario_type}{desc} {won.id if won is not None else n.best_behavior.name} {n.best_score - n.default_score:+.1f}'
+    return f'{n.scenario_type}{desc} {won.id if won is not None else n.best_behavior.name} {gain:+.1f}'
 
 
 def _body(scene, candidates, examples, example_sentences, scene_sentences) -> str:

@@ -62,8 +62,9 @@ def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(q
     assert len(similar) == 4  # nearest first, each: type (its terse description) winner gain
     for line, n in zip(similar, retrieval.neighbours):
         won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
+        won, gain = (won, n.best_score - n.default_score) if n.improved() else (candidates[0], 0.0)
         desc = terse_description(n.description).rstrip('.')
-        assert line == f'{n.scenario_type} ({desc}.) {won.id} {n.best_score - n.default_score:+.1f}'
+        assert line == f'{n.scenario_type} ({desc}.) {won.id} {gain:+.1f}'
     assert prompt.body.endswith('Answer: {"choice": "')
     assert 'Presets:\nA default: gap 1 m' in prompt.prefix and description not in prompt.prefix
 
@@ -110,18 +111,52 @@ def test_memory_vote_takes_the_cluster_proof_first_then_the_weighted_neighbours(
     with_proof = dataclasses.replace(retrieval, cluster_id=3, proven_behavior=proven, proven_gain=2.0)
     chosen, why = memory_vote(with_proof, candidates, 'cluster_first')
     assert chosen.behavior == proven and 'cluster 3 proved wide_offsets' in why
-    # the vote: each neighbour's winning behavior weighted by its similarity, only where it beat the default
+    # the vote: each neighbour's winning behavior where it beat the default by the margin, else the default,
+    # weighted by its similarity
     chosen, _ = memory_vote(with_proof, candidates, 'neighbours')
     weights = {}
     for n in retrieval.neighbours:
-        if n.best_score > n.default_score:
-            weights[n.best_behavior.value_hash] = weights.get(n.best_behavior.value_hash, 0.0) + max(
-                1.0 - n.distance, 1e-3
-            )
-    expected = max(weights, key=weights.get) if weights else get_preset('default').value_hash
-    assert chosen.behavior.value_hash == expected
+        key = n.best_behavior.value_hash if n.improved() else get_preset('default').value_hash
+        weights[key] = weights.get(key, 0.0) + max(1.0 - n.distance, 1e-3)
+    assert chosen.behavior.value_hash == max(weights, key=weights.get)
     nobody = dataclasses.replace(retrieval, neighbours=(), proven_behavior=None)
     assert memory_vote(nobody, candidates, 'cluster_first')[0].behavior == get_preset('default')
+
+
+def test_memory_vote_counts_a_neighbour_win_only_beyond_the_margin(query):
+    _, retrieval = query
+    n0 = retrieval.neighbours[0]
+    cautious, default = get_preset('cautious'), get_preset('default')
+
+    def near(gain, distance, behavior=cautious):
+        return dataclasses.replace(
+            n0, best_behavior=behavior, best_score=90.0 + gain, default_score=90.0, distance=distance
+        )
+
+    def vote(*neighbours):
+        r = dataclasses.replace(retrieval, neighbours=neighbours, cluster_id=-1, proven_behavior=None)
+        return memory_vote(r, build_candidates(r), 'cluster_first')
+
+    # the nearest scene won by a fraction of a point: that is the default's vote, not cautious's
+    chosen, why = vote(near(0.5, 0.1), near(2.0, 0.3))
+    assert chosen.behavior == default and why == 'memory: 1 of 2 similar scenes did best with the default'
+    # two clear wins outweigh one scene where nothing beat the default
+    chosen, why = vote(near(0.0, 0.1, default), near(2.0, 0.2), near(1.0, 0.3))
+    assert chosen.behavior == cautious and why == 'memory: 2 of 3 similar scenes won with cautious'
+    # a neighbour never simulated with the default abstains
+    chosen, _ = vote(dataclasses.replace(near(0.0, 0.0), default_score=float('nan')), near(3.0, 0.5))
+    assert chosen.behavior == cautious
+
+
+def test_an_example_below_the_margin_shows_the_default(query):
+    description, retrieval = query
+    n = dataclasses.replace(
+        retrieval.neighbours[0], best_behavior=get_preset('cautious'), best_score=80.4, default_score=80.0
+    )
+    retrieval = dataclasses.replace(retrieval, neighbours=(n,))
+    candidates, prompt = _prompt(description, retrieval, sentences=0)
+    assert f'Similar: {n.scenario_type} A +0.0' in prompt.body
+    assert all(c.preset for c in candidates)  # a win below the margin adds no candidate
 
 
 def test_memory_vote_backend_decides_without_a_model(query):

@@ -31,7 +31,9 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     scored = exp.refs('test14-hard')
     full = _memory(exp, 'full', None)
     splits = {split: exp.learned(split, exp.refs(split)) for split in ('train', 'learn14-hard')}
-    stats = build_statistics_memory(exp.out / 'memory_statistics.db', exp.data, splits, exp.workers or 1)
+    stats_path = exp.out / 'memory_statistics.db'
+    others = tuple(memory_steps.other_memories(exp, stats_path))
+    stats = build_statistics_memory(stats_path, exp.data, splits, exp.workers or 1, others)
     memory_steps.evolve(exp, stats)
     llm = {'reasoner': reasoner} | ({'model': model} if model else {})
     variants = {

@@ -38,6 +38,16 @@ def _parallel(exp: Experiment) -> list[str]:
     return _workers(exp)
 
 
+def other_memories(exp: Experiment, path: Path) -> list[str]:
+    """The experiment's other memories: their simulations of the same scenarios are reused (CachedSimulator)."""
+    return sorted(str(p) for p in Path(exp.out).glob('*.db') if p.resolve() != Path(path).resolve())
+
+
+def _cache_from(exp: Experiment, path: Path) -> list[str]:
+    others = other_memories(exp, path)
+    return ['--cache-from', *others] if others else []
+
+
 def init(exp: Experiment, path: Path, encoder: str | Path | None = None) -> Path:
     """A new memory for ``encoder`` (default: the packaged encoder); an existing one is reused as it is."""
     from lilo_encoder.checkpoint import default_checkpoint_path
@@ -67,13 +77,26 @@ def add(exp: Experiment, path: Path, split: str, types=None) -> int:
             *(['--types', *types] if types else []),
             *(['--per-type', str(per_type)] if per_type else []),
             *_workers(exp),
+            *_cache_from(exp, path),
         )
     return len(refs)
 
 
 def evolve(exp: Experiment, path: Path) -> None:
     halving = ['--halving'] if exp.sizes.halving else []
-    lilo('memory', 'evolve', '--memory', path, '--data', exp.data, '--grid', exp.sizes.grid, *halving, *_parallel(exp))
+    lilo(
+        'memory',
+        'evolve',
+        '--memory',
+        path,
+        '--data',
+        exp.data,
+        '--grid',
+        exp.sizes.grid,
+        *halving,
+        *_parallel(exp),
+        *_cache_from(exp, path),
+    )
 
 
 def info(path: Path) -> dict:

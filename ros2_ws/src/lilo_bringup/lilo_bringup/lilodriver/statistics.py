@@ -36,8 +36,11 @@ def is_statistics_memory(bank) -> bool:
     return bank.encoder_hash == STATISTICS_HASH
 
 
-def build_statistics_memory(path: Path, data_dir, splits: dict[str, list], workers: int = 1) -> Path:
-    """A memory of the given refs (``split -> refs``) keyed by scene statistics; reused if it exists."""
+def build_statistics_memory(
+    path: Path, data_dir, splits: dict[str, list], workers: int = 1, cache_from: tuple[str, ...] = ()
+) -> Path:
+    """A memory of the given refs (``split -> refs``) keyed by scene statistics; reused if it exists
+    (``cache_from``: other memories whose simulations are reused, lilo_memory's CachedSimulator)."""
     from lilo_encoder.scene_statistics import STATISTICS
     from lilo_memory.bank import MemoryBank
     from lilo_memory.evolve import CachedSimulator, update_clusters
@@ -52,6 +55,8 @@ def build_statistics_memory(path: Path, data_dir, splits: dict[str, list], worke
         for split, refs in splits.items():
             for experience in embed_refs(refs, data_dir, embedder, bank.config.embed_iteration, split):
                 bank.add(experience, STATISTICS_HASH)
-        CachedSimulator(bank, str(data_dir), workers).scores([get_preset('default')], list(bank.tokens))
+        CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from)).scores(
+            [get_preset('default')], list(bank.tokens)
+        )
         update_clusters(bank)
     return path

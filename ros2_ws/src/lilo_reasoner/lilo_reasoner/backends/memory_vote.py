@@ -1,13 +1,18 @@
 """The decision without a language model: the cluster's proven behavior, or the neighbours' weighted vote.
 
 It is the fallback of every LLM backend and the "without LLM" ablation. ``cluster_first``: the query's
-cluster's proven behavior when there is one, else the vote; ``neighbours``: always the vote. The vote gives
-each neighbour the weight ``1 - distance`` (cosine similarity, floored at a small positive value) for the
-behavior that scored best on it, counted only where that behavior beat the default there; the default wins
-when nobody voted. Ties go to the earlier candidate, so the result is deterministic.
+cluster's proven behavior when there is one, else the vote; ``neighbours``: always the vote. Each neighbour votes
+with the weight ``1 - distance`` (cosine similarity, floored at a small positive value): for the behavior that
+scored best on it where that behavior beat the default there by the memory's margin
+(:meth:`Neighbour.improved`), else for the default. A neighbour the default drove as well as anything tried is
+evidence for the default; without that vote a single scene's search luck (a fraction of a point) would move
+every similar scene off it. Neighbours never simulated with the default abstain; the default wins when nobody
+voted. Ties go to the earlier candidate, so the result is deterministic.
 """
 
 from __future__ import annotations
+
+import math
 
 from lilo_memory.retrieval import Retrieval
 from lilo_reasoner.candidates import Candidate, candidate_for
@@ -25,12 +30,15 @@ def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: s
                 f'({retrieval.proven_gain:+.1f} points over default)'
             )
     weights = {c.id: 0.0 for c in candidates}
+    votes = {c.id: 0 for c in candidates}
     for n in retrieval.neighbours:
-        c = candidate_for(candidates, n.best_behavior)
-        if c is not None and n.best_score > n.default_score:
+        if math.isnan(n.default_score):
+            continue
+        c = candidate_for(candidates, n.best_behavior) if n.improved() else candidates[0]
+        if c is not None:
             weights[c.id] += max(1.0 - n.distance, _MIN_WEIGHT)
+            votes[c.id] += 1
     best = max(candidates, key=lambda c: (weights[c.id], -candidates.index(c)))
-    if weights[best.id] <= 0.0:
-        return candidates[0], 'memory: no similar scene improved on the default'
-    voters = sum(1 for n in retrieval.neighbours if n.best_behavior.value_hash == best.behavior.value_hash)
-    return best, f'memory: {voters} of {len(retrieval.neighbours)} similar scenes won with {best.behavior.name}'
+    if best is candidates[0]:
+        return best, f'memory: {votes[best.id]} of {len(retrieval.neighbours)} similar scenes did best with the default'
+    return best, f'memory: {votes[best.id]} of {len(retrieval.neighbours)} similar scenes won with {best.behavior.name}'
