@@ -12,7 +12,7 @@
 from __future__ import annotations
 
 from lilo_bringup.experiments import memory_steps
-from lilo_bringup.experiments.common import Experiment, markdown_table
+from lilo_bringup.experiments.common import Experiment, markdown_table, token_scores
 from lilo_bringup.experiments.diagnostics import decision_stats
 from lilo_bringup.lilodriver.factory import NO_MEMORY
 from lilo_bringup.lilodriver.statistics import build_statistics_memory
@@ -42,12 +42,13 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         'without memory (presets only)': {'memory': NO_MEMORY, **llm},
         'without scene encoder (statistics)': {'memory': str(stats), **llm},
     }
+    pdm_summary = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)
     rows, chain = {}, {}
     for i, (label, options) in enumerate(variants.items()):
         summary = exp.evaluate(f'ablation{i}', 'lilodriver', 'test14-hard', scored, options)
         rows[label] = summary['final_score']
-        chain[label] = decision_stats(summary['results'])
-    pdm = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)['final_score']
+        chain[label] = decision_stats(summary['results'], token_scores(pdm_summary))
+    pdm = pdm_summary['final_score']
     full_score = rows['full']
     lines = ['## CLS-NR (0-100) on test14-hard', '']
     lines += markdown_table(

@@ -193,6 +193,11 @@ def type_scores(summary: dict) -> dict[str, float]:
     return dict(summary['per_type'])
 
 
+def token_scores(summary: dict) -> dict[str, float]:
+    """Each finished scenario's CLS-NR (0-1) by token: the per-scenario baseline of decision_stats."""
+    return {r['token']: r['score'] for r in summary['results'] if r['status'] == 'ok'}
+
+
 def group_score(summary: dict, types) -> float | None:
     """Mean CLS-NR (0-100) over the scenarios of ``types`` (None when there is none)."""
     scores = [100.0 * r['score'] for r in summary['results'] if r['status'] == 'ok' and r['scenario_type'] in types]

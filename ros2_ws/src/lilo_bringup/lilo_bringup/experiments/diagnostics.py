@@ -3,7 +3,8 @@
 Per decision: did the query fall in a cluster (a retrieval miss otherwise), were its nearest neighbours of
 the scenario's own type (the type is read here, for the report, never by retrieval), did the cluster have a
 proven behavior, and did the reasoner choose it (or fall back). Per scenario: the score against the
-default behavior's score on the same scenario, when the caller has it.
+default behavior's score on the same scenario (PDM-Closed's evaluation), when the caller has it: the mean
+gain and how many scenarios got better or worse.
 """
 
 from __future__ import annotations
@@ -37,9 +38,13 @@ def decision_stats(results: list[dict], default_scores: dict[str, float] | None 
         'non_default_choice': non_default / n,
         'decision_ms_median': float(np.median(latency)),
     }
-    if default_scores:
-        gains = [100.0 * (r['score'] - default_scores[r['token']]) for r in results if r['token'] in default_scores]
-        out['mean_gain_vs_default'] = float(np.mean(gains)) if gains else None
+    gains = np.asarray(
+        [100.0 * (r['score'] - default_scores[r['token']]) for r in results if r['token'] in (default_scores or {})]
+    )
+    if len(gains):
+        out['mean_gain_vs_default'] = float(gains.mean())
+        out['better_than_default'] = int((gains > 0).sum())
+        out['worse_than_default'] = int((gains < 0).sum())
     acc = out['neighbour_type_accuracy']
     out['summary'] = (
         f'{n} decisions; {100 * out["in_cluster"]:.0f}% in a cluster, '
@@ -48,5 +53,11 @@ def decision_stats(results: list[dict], default_scores: dict[str, float] | None 
         + f', {100 * out["non_default_choice"]:.0f}% not the default, {100 * out["fallback"]:.0f}% fallbacks; '
         + (f'neighbours of the same type {100 * acc:.0f}%' if acc is not None else 'no neighbours')
         + f'; median {out["decision_ms_median"]:.0f} ms a decision'
+        + (
+            f'; against the default behavior on the same scenarios {out["mean_gain_vs_default"]:+.2f} points '
+            f'({out["better_than_default"]} better, {out["worse_than_default"]} worse of {len(gains)})'
+            if len(gains)
+            else ''
+        )
     )
     return out

@@ -10,7 +10,14 @@ One memory file lives through every phase, so its simulation cache serves each l
 from __future__ import annotations
 
 from lilo_bringup.experiments import memory_steps
-from lilo_bringup.experiments.common import RARE_TYPES, Experiment, common_types, group_score, markdown_table
+from lilo_bringup.experiments.common import (
+    RARE_TYPES,
+    Experiment,
+    common_types,
+    group_score,
+    markdown_table,
+    token_scores,
+)
 from lilo_bringup.experiments.diagnostics import decision_stats
 
 COMMON_ENCODER = 'scene_encoder_common.pt'
@@ -47,7 +54,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         # each phase is its own evaluation folder: the memory changed, so nothing may be resumed across phases
         summary = exp.evaluate(f'lifelong_phase{i}', 'lilodriver', 'test14-hard', scored, options)
         phases.append({'name': name, 'added': added, **phase_scores(summary, types)})
-        chain[name] = decision_stats(summary['results'])
+        chain[name] = decision_stats(summary['results'], token_scores(pdm))
         chain[name]['memory'] = memory_steps.info(path)
     baseline = {'name': 'PDM-Closed', **phase_scores(pdm, types)}
 

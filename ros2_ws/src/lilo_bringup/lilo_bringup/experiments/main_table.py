@@ -9,7 +9,7 @@ memory's own view: which clusters proved a behavior, and how often the decisions
 from __future__ import annotations
 
 from lilo_bringup.experiments import memory_steps
-from lilo_bringup.experiments.common import SCORED_SPLITS, Experiment, markdown_table
+from lilo_bringup.experiments.common import SCORED_SPLITS, Experiment, markdown_table, token_scores
 from lilo_bringup.experiments.diagnostics import decision_stats
 
 BASELINES = (('log replay (expert)', 'log_replay'), ('IDM', 'idm'), ('PDM-Closed', 'pdm_closed'))
@@ -19,8 +19,12 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     exp.ensure_splits(('train', 'learn14-hard', *SCORED_SPLITS))
     scored = {split: exp.refs(split) for split in SCORED_SPLITS}
     rows: dict[str, dict[str, float | None]] = {}
+    defaults: dict[str, dict[str, float]] = {}
     for label, planner in BASELINES:
-        rows[label] = {s: exp.evaluate(planner, planner, s, refs)['final_score'] for s, refs in scored.items()}
+        summaries = {s: exp.evaluate(planner, planner, s, refs) for s, refs in scored.items()}
+        rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}
+        if planner == 'pdm_closed':
+            defaults = {s: token_scores(summaries[s]) for s in SCORED_SPLITS}
 
     # one memory: evolved on train (initial), scored; then learn14-hard added, evolved again, scored. The
     # second evolve reuses every simulation of the first from the memory's cache.
@@ -33,7 +37,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         tag = 'lilodriver_' + label.split('(')[1].rstrip(')')
         summaries = {s: exp.evaluate(tag, 'lilodriver', s, refs, options) for s, refs in scored.items()}
         rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}
-        chain[label] = {s: decision_stats(summaries[s]['results']) for s in SCORED_SPLITS}
+        chain[label] = {s: decision_stats(summaries[s]['results'], defaults[s]) for s in SCORED_SPLITS}
         chain[label]['memory'] = memory_steps.info(path)
 
     lines = ['## CLS-NR (0-100) on held-out splits', '']
