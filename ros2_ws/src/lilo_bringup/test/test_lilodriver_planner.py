@@ -119,3 +119,15 @@ def test_evaluation_records_the_decisions_and_the_report_shows_them(small_datase
     text = report.read_text()
     assert '## Decisions' in text and 'cluster proved wide_offsets' in text
     assert (tmp_path / 'figures' / f'drive_{refs[0].token}.png').is_file()
+
+
+def test_the_planners_reasoner_is_warm_before_its_first_decision():
+    # an evaluation worker opens the reasoner once; its static prompt prefix is evaluated then, as the reasoner
+    # node does at start, so that no worker's first decision pays it and misses its deadline
+    from lilo_bringup.lilodriver.factory import open_reasoner
+    from lilo_reasoner.candidates import preset_candidates
+    from lilo_reasoner.prompt import prompt_prefix
+
+    reasoner = open_reasoner('llama_cpp', None)
+    assert reasoner.backend._evaluated == prompt_prefix(preset_candidates(reasoner.presets), reasoner.backend.template)
+    assert open_reasoner('memory_vote', None).backend is None  # nothing to warm without a model

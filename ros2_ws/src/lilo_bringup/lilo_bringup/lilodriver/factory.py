@@ -47,7 +47,11 @@ def open_reasoner(backend: str, model: str | None):
     from lilo_reasoner.reasoner import Reasoner
 
     cfg = {'backend': backend} | ({'model': model} if model else {})
-    return Reasoner(ReasonerConfig.from_dict(cfg))
+    reasoner = Reasoner(ReasonerConfig.from_dict(cfg))
+    # the static prompt prefix once per process, as the reasoner node does at start: otherwise each evaluation
+    # worker's first decision pays it (about 2.4 s) and misses its deadline
+    reasoner.warm()
+    return reasoner
 
 
 def build(
