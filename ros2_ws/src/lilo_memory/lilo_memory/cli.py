@@ -127,6 +127,16 @@ def _measure(args) -> int:
     return 0
 
 
+def cache_from(q) -> None:
+    q.add_argument(
+        '--cache-from',
+        nargs='*',
+        default=[],
+        metavar='MEMORY',
+        help='other memory files whose simulation caches are read first (same scenario and code version)',
+    )
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'memory',
@@ -156,13 +166,7 @@ def register(subparsers) -> None:
     q.add_argument('--per-type', type=int, help='at most this many scenarios per type')
     q.add_argument('--no-simulate', action='store_true', help='store the experiences without a default drive')
     q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
-    q.add_argument(
-        '--cache-from',
-        nargs='*',
-        default=[],
-        metavar='MEMORY',
-        help='other memory files whose simulation caches are read first (same scenario and code version)',
-    )
+    cache_from(q)
     q.set_defaults(func=_add)
 
     q = sub.add_parser('evolve', help='cluster, then prove a behavior per changed cluster (grid search)')
@@ -172,13 +176,7 @@ def register(subparsers) -> None:
     q.add_argument('--workers', type=int, help='local simulation processes (default: CPU count)')
     q.add_argument('--ray', action='store_true', help='simulate on Ray instead of the local pool')
     q.add_argument('--ray-address', help='Ray cluster address (default: a local 2-CPU cluster)')
-    q.add_argument(
-        '--cache-from',
-        nargs='*',
-        default=[],
-        metavar='MEMORY',
-        help='other memory files whose simulation caches are read first (same scenario and code version)',
-    )
+    cache_from(q)
     q.set_defaults(func=_evolve)
 
     q = sub.add_parser('search', help='the k nearest records and the cluster of one dataset scenario')
