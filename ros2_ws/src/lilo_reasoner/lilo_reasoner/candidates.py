@@ -14,7 +14,7 @@ import string
 from dataclasses import dataclass
 
 from lilo_common.errors import ConfigError
-from lilo_memory.retrieval import Retrieval
+from lilo_memory.retrieval import Neighbour, Retrieval
 from lilo_planner.behavior import BehaviorParameters, load_presets
 
 IDS = string.ascii_uppercase
@@ -63,6 +63,14 @@ def build_candidates(
 def candidate_for(candidates: tuple[Candidate, ...], behavior: BehaviorParameters) -> Candidate | None:
     """The candidate with the same values as ``behavior`` (names may differ)."""
     return next((c for c in candidates if c.behavior.value_hash == behavior.value_hash), None)
+
+
+def neighbour_winner(n: Neighbour, candidates: tuple[Candidate, ...]) -> tuple[Candidate | None, float]:
+    """What one neighbour is evidence for, and by how many points: its best behavior's candidate where that beat
+    the default there by the memory's margin (None when it has no id), else the default (``candidates[0]``)."""
+    if not n.improved():
+        return candidates[0], 0.0
+    return candidate_for(candidates, n.best_behavior), n.best_score - n.default_score
 
 
 def by_id(candidates: tuple[Candidate, ...], cid: str) -> Candidate | None:

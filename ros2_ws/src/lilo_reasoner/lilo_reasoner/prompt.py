@@ -27,7 +27,7 @@ from lilo_common.errors import ConfigError
 from lilo_memory.retrieval import Neighbour, Retrieval
 from lilo_perception.motion_description import terse_description
 from lilo_planner.behavior import BehaviorParameters
-from lilo_reasoner.candidates import Candidate
+from lilo_reasoner.candidates import Candidate, neighbour_winner
 from lilo_reasoner.grammar import answer_opening
 
 _DEFAULT = BehaviorParameters()
@@ -122,11 +122,7 @@ def _first_sentences(text: str, n: int | None) -> str:
 def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
     """One few-shot example: type, (its terse description,) the winning candidate and its gain; the default
     (the first candidate) with +0.0 where nothing beat it by the memory's margin."""
-    if not n.improved():
-        won, gain = candidates[0], 0.0
-    else:
-        won = next((c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash), None)
-        gain = n.best_score - n.default_score
+    won, gain = neighbour_winner(n, candidates)
     desc = (
         ''
         if sentences == 0 or not n.description

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from lilo_memory.retrieval import Retrieval
-from lilo_reasoner.candidates import Candidate, candidate_for
+from lilo_reasoner.candidates import Candidate, candidate_for, neighbour_winner
 
 _MIN_WEIGHT = 1e-3
 
@@ -34,7 +34,7 @@ def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: s
     for n in retrieval.neighbours:
         if math.isnan(n.default_score):
             continue
-        c = candidate_for(candidates, n.best_behavior) if n.improved() else candidates[0]
+        c, _ = neighbour_winner(n, candidates)
         if c is not None:
             weights[c.id] += max(1.0 - n.distance, _MIN_WEIGHT)
             votes[c.id] += 1
