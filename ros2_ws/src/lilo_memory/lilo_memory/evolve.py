@@ -25,6 +25,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -146,25 +147,28 @@ class CachedSimulator:
         self.stats.seconds += time.perf_counter() - t0
         return out
 
+    @cached_property
+    def _others(self) -> list[MemoryBank]:
+        """The ``cache_from`` memories, opened read-only once, the first time a pair is missing."""
+        mine = Path(self.bank.path).resolve()
+        return [MemoryBank.open(p, readonly=True) for p in self.cache_from if Path(p).resolve() != mine]
+
     def _borrow(self, missing: dict[str, list[BehaviorParameters]], out: dict[tuple[str, str], float]) -> None:
         """Move the pairs other memories hold from ``missing`` into this memory's cache and ``out``."""
         borrowed: list[SimResult] = []
-        for path in self.cache_from:
-            if Path(path).resolve() == Path(self.bank.path).resolve() or not missing:
-                continue
-            with MemoryBank.open(path, readonly=True) as other:
-                for token in list(missing):
-                    row, mine = other.row_of.get(token), self.bank.row_of[token]
-                    if row is None or other.refs[row][0] != self.bank.refs[mine][0]:
-                        continue
-                    todo = []
-                    for b in missing[token]:
-                        hit = other.cached(token, b, self.bank.code_version)
-                        (todo if hit is None else borrowed).append(b if hit is None else hit)
-                    if todo:
-                        missing[token] = todo
-                    else:
-                        del missing[token]
+        for other in self._others:
+            for token in list(missing):
+                row, mine = other.row_of.get(token), self.bank.row_of[token]
+                if row is None or other.refs[row][0] != self.bank.refs[mine][0]:
+                    continue
+                todo = []
+                for b in missing[token]:
+                    hit = other.cached(token, b, self.bank.code_version)
+                    (todo if hit is None else borrowed).append(b if hit is None else hit)
+                if todo:
+                    missing[token] = todo
+                else:
+                    del missing[token]
         if borrowed:
             self.bank.put_results(borrowed)
             for r in borrowed:
