@@ -40,15 +40,20 @@ def preset_candidates(presets: dict[str, BehaviorParameters] | None = None) -> t
 
 
 def build_candidates(
-    retrieval: Retrieval, presets: dict[str, BehaviorParameters] | None = None
+    retrieval: Retrieval, presets: dict[str, BehaviorParameters] | None = None, neighbours: int | None = None
 ) -> tuple[Candidate, ...]:
     """The presets (the one the query's cluster proved marked), then behaviors with new values: the cluster's
-    proven one, then the neighbours' winners (nearest first), so every few-shot example's winner has an id."""
+    proven one, then the neighbours' winners (nearest first), so every few-shot example's winner has an id.
+
+    ``neighbours``: the winners of the nearest ``neighbours`` only. The model's candidates are those its prompt
+    gives evidence for (the proven behavior and the examples' winners): a farther neighbour's winner would
+    cost the decision about 20 prompt tokens for a behavior the prompt says nothing about. The result is a
+    prefix of the full list (same ids), which the memory vote, counting every neighbour, uses."""
     out = list(preset_candidates(presets))
     extra: list[tuple[BehaviorParameters, str, float | None]] = []
     if retrieval.proven_behavior is not None:
         extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
-    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours if n.improved()]
+    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved()]
     for behavior, proven, gain in extra:
         i = next((i for i, c in enumerate(out) if c.behavior.value_hash == behavior.value_hash), None)
         if i is None:

@@ -4,8 +4,9 @@ Prefix (the same for every decision, so llama.cpp keeps its KV state): the close
 inputs and how to read them, the output, the presets with their parameters in plain words, and two worked
 examples of the answer (made up, not drawn from any split). Body: the scene's motion description in its
 terse form (:func:`lilo_perception.motion_description.terse_description`), the few-shot examples retrieved
-from memory on one line (nearest first: scenario type, the candidate that won there, its gain over the
-default), the proven behaviors, the parameters of non-preset candidates and the opening of the JSON answer.
+from memory on one line (nearest first: scenario type, named once for a run of one type, the candidate that
+won there, its gain over the default), the proven behaviors, the parameters of non-preset candidates (without
+units) and the opening of the JSON answer.
 
 Compact on purpose: every body token costs prompt-evaluation time on two cores (a 135M-270M model
 evaluates 90-280 tokens a second here), and the decision waits for all of them. ``scene_sentences`` keeps the
@@ -41,17 +42,17 @@ SYSTEM = (
     'pedestrians and in dense or slow traffic, but make less progress; a higher accel and speed make more '
     'progress with less margin; wider offsets give room to pass stopped cars and obstacles.\n'
     'You get the scene; "Similar:" the most similar past scenes from memory, nearest first, each as its '
-    'scenario type, the candidate that scored best there and its gain over the default in points; "Proven:" '
+    'scenario type (named once for a run of one type), the candidate that scored best there and its gain over '
+    'the default in points; "Proven:" '
     'behaviors that memory proved for this kind of scene. The candidates are the presets and any behavior '
     'listed after the scene with its letter. Think: situation, risks, what the similar scenes taught, choice. '
     'Prefer a behavior that won in similar scenes or that memory proved; keep A (default) when nothing beat '
     'it. Answer with one JSON object: {"choice": "<letter>", "why": "<short reason>"}.\n'
     'Example 1. Scene: Ego 6.0 m/s, braking. No lead. Near: 2 pedestrians. 2 pedestrians at crosswalk, '
-    'nearest 8 m ahead (walking). Similar: waiting_for_pedestrian_to_cross B +6.3; '
-    'waiting_for_pedestrian_to_cross B +4.0. '
+    'nearest 8 m ahead (walking). Similar: waiting_for_pedestrian_to_cross B +6.3, B +4.0. '
     'Answer: {"choice": "B", "why": "pedestrians ahead and similar scenes won with cautious"}\n'
     'Example 2. Scene: Ego 12.0 m/s, holding speed. Lead vehicle 40 m, closing -0.5 m/s. '
-    'Similar: following_lane_with_lead A +0.0; following_lane_with_lead A +0.0. '
+    'Similar: following_lane_with_lead A +0.0, A +0.0. '
     'Answer: {"choice": "A", "why": "nothing beat the default in similar scenes"}\n'
 )
 
@@ -77,8 +78,13 @@ class Prompt:
         return hashlib.sha256(self.text.encode()).hexdigest()[:12]
 
 
-def describe_behavior(b: BehaviorParameters) -> str:
-    """A behavior's parameters in the prompt's words (all of them for the default, else what differs)."""
+def describe_behavior(b: BehaviorParameters, units: bool = True) -> str:
+    """A behavior's parameters in the prompt's words (all of them for the default, else what differs).
+
+    ``units=False`` is the body's form (the prefix explains the units once): no units, and symmetric offsets
+    as their magnitudes (``offsets +-1/2``): Gemma's tokenizer spends a token on every digit and sign, and a
+    grid-made candidate cost about 40 body tokens in the long form, 20 in this one.
+    """
     parts = []
     for field, label, unit in (
         ('min_gap', 'gap', ' m'),
@@ -90,14 +96,21 @@ def describe_behavior(b: BehaviorParameters) -> str:
     ):
         value = getattr(b, field)
         if b == _DEFAULT or value != getattr(_DEFAULT, field):
-            parts.append(f'{label} {value:g}{unit}')
+            parts.append(f'{label} {value:g}{unit if units else ""}')
     if b == _DEFAULT or b.lateral_offsets != _DEFAULT.lateral_offsets:
-        parts.append(
-            'offsets ' + '/'.join(f'{o:+g}' for o in b.lateral_offsets) + ' m' if b.lateral_offsets else 'no offsets'
-        )
+        parts.append(_offsets(b.lateral_offsets, units))
     if b.speed_limit_fractions != _DEFAULT.speed_limit_fractions:
         parts.append(f'{len(b.speed_limit_fractions)} speed levels up to {max(b.speed_limit_fractions):g}')
     return ', '.join(parts) or 'as default'
+
+
+def _offsets(offsets: tuple[float, ...], units: bool) -> str:
+    if not offsets:
+        return 'no offsets'
+    magnitudes = sorted({abs(o) for o in offsets})
+    if not units and sorted(offsets) == sorted([-m for m in magnitudes] + magnitudes):
+        return 'offsets +-' + '/'.join(f'{m:g}' for m in magnitudes)
+    return 'offsets ' + '/'.join(f'{o:+g}' for o in offsets) + (' m' if units else '')
 
 
 def wrap(template: str, system: str) -> tuple[str, str, str]:
@@ -120,28 +133,42 @@ def _first_sentences(text: str, n: int | None) -> str:
 
 
 def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
-    """One few-shot example: type, (its terse description,) the winning candidate and its gain; the default
-    (the first candidate) with +0.0 where nothing beat it by the memory's margin."""
+    """One few-shot example without its type (:func:`_similar` names it): (its terse description,) the
+    winning candidate and its gain; the default (the first candidate) with +0.0 where nothing beat it by the
+    memory's margin."""
     won, gain = neighbour_winner(n, candidates)
     desc = (
         ''
         if sentences == 0 or not n.description
-        else f' ({_first_sentences(terse_description(n.description), sentences)})'
+        else f'({_first_sentences(terse_description(n.description), sentences)}) '
     )
-    return f'{n.scenario_type}{desc} {won.id if won is not None else n.best_behavior.name} {gain:+.1f}'
+    return f'{desc}{won.id if won is not None else n.best_behavior.name} {gain:+.1f}'
+
+
+def _similar(examples, candidates, sentences) -> str:
+    """The examples, nearest first; a run of examples of one type names the type once (its name is 5-20
+    tokens): ``type A +0.0, F +12.5; other_type B +4.0``."""
+    groups: list[tuple[str, list[str]]] = []
+    for n in examples:
+        text = _example(n, candidates, sentences)
+        if groups and groups[-1][0] == n.scenario_type:
+            groups[-1][1].append(text)
+        else:
+            groups.append((n.scenario_type, [text]))
+    return '; '.join(f'{t} ' + ', '.join(items) for t, items in groups) or 'none'
 
 
 def _body(scene, candidates, examples, example_sentences, scene_sentences) -> str:
-    lines = [f'Scene: {_first_sentences(scene, scene_sentences)}\n']
-    lines.append(
-        'Similar: ' + ('; '.join(_example(n, candidates, example_sentences) for n in examples) or 'none') + '.\n'
-    )
+    lines = [
+        f'Scene: {_first_sentences(scene, scene_sentences)}\n',
+        f'Similar: {_similar(examples, candidates, example_sentences)}.\n',
+    ]
     proven = [c for c in candidates if c.proven]
     if proven:
         lines.append('Proven: ' + '; '.join(f'{c.id} in {c.proven} {c.gain:+.1f}' for c in proven) + '.\n')
     for c in candidates:
         if not c.preset:
-            lines.append(f'{c.id} {c.behavior.name}: {describe_behavior(c.behavior)}.\n')
+            lines.append(f'{c.id}: {describe_behavior(c.behavior, units=False)}.\n')
     return ''.join(lines)
 
 

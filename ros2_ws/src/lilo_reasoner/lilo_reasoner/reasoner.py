@@ -100,7 +100,7 @@ class Reasoner:
             self._pool.submit(self.backend.prepare, Prompt(prefix, '', 0, 0, ())).result()
 
     def prompt(self, description: str, retrieval: Retrieval) -> tuple[tuple[Candidate, ...], Prompt]:
-        candidates = build_candidates(retrieval, self.presets)
+        candidates = build_candidates(retrieval, self.presets, self.cfg.examples)
         template = self.backend.template if self.backend else 'plain'
         prompt = build_prompt(
             description,
@@ -143,9 +143,9 @@ class Reasoner:
         candidates, prompt = self.prompt(description, retrieval)
         if self.backend is None:
             reason = ('model_missing', self.missing) if self.missing else ('', '')
-            return self._vote(retrieval, candidates, prompt, t0, *reason)
+            return self._vote(retrieval, prompt, t0, *reason)
         if self._running is not None and not self._running.done():
-            return self._vote(retrieval, candidates, prompt, t0, 'busy', 'the previous decision is still running')
+            return self._vote(retrieval, prompt, t0, 'busy', 'the previous decision is still running')
         spec = AnswerSpec(
             tuple(c.id for c in candidates), self.cfg.order, self.cfg.rationale_chars, self.cfg.rationale_s
         )
@@ -167,25 +167,25 @@ class Reasoner:
             )
             completion: Completion = self._running.result(timeout=wait)
         except FutureTimeout:
-            return self._vote(retrieval, candidates, prompt, t0, 'timeout', f'no answer within {deadline_s} s')
+            return self._vote(retrieval, prompt, t0, 'timeout', f'no answer within {deadline_s} s')
         except DeadlineError as err:
-            return self._vote(retrieval, candidates, prompt, t0, 'timeout', str(err))
+            return self._vote(retrieval, prompt, t0, 'timeout', str(err))
         except BackendError as err:
-            return self._vote(retrieval, candidates, prompt, t0, 'crash', str(err))
+            return self._vote(retrieval, prompt, t0, 'crash', str(err))
         except Exception as err:  # a backend bug must not stop the car: fall back and say what it was
-            return self._vote(retrieval, candidates, prompt, t0, 'crash', f'{type(err).__name__}: {err}')
+            return self._vote(retrieval, prompt, t0, 'crash', f'{type(err).__name__}: {err}')
         t_end = time.monotonic()
         try:
             cid, rationale, complete = parse_answer(completion.text, spec.ids, self.cfg.order)
         except AnswerError as err:
             if completion.cut:
                 late = f'stopped at the {deadline_s} s deadline before the choice was complete'
-                return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
-            return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
+                return self._vote(retrieval, prompt, t0, 'timeout', late)
+            return self._vote(retrieval, prompt, t0, 'invalid_answer', str(err))
         t_choice = completion.choice_s or t_end
         if t_choice > deadline:
             late = f'the answer came after {t_choice - t0:.2f} s, past the {deadline_s} s deadline'
-            return self._vote(retrieval, candidates, prompt, t0, 'timeout', late)
+            return self._vote(retrieval, prompt, t0, 'timeout', late)
         rationale += '' if complete else ' ...'
         try:
             return self._decision(
@@ -200,7 +200,7 @@ class Reasoner:
                 completion.prompt_tokens,
             )
         except LiloError as err:
-            return self._vote(retrieval, candidates, prompt, t0, 'invalid_answer', str(err))
+            return self._vote(retrieval, prompt, t0, 'invalid_answer', str(err))
 
     def _decision(self, candidates, prompt, cid, rationale, t0, t_choice, t_end, completion_tokens, prompt_tokens):
         """The model's decision for candidate ``cid``; its parameters pass validation again (LiloError)."""
@@ -219,8 +219,9 @@ class Reasoner:
             prompt.hash,
         )
 
-    def _vote(self, retrieval, candidates, prompt, t0, fallback='', detail='') -> Decision:
-        chosen, rationale = memory_vote(retrieval, candidates, self.cfg.vote)
+    def _vote(self, retrieval, prompt, t0, fallback='', detail='') -> Decision:
+        """The memory vote over every neighbour's winner (the model's candidates are a prefix of those)."""
+        chosen, rationale = memory_vote(retrieval, build_candidates(retrieval, self.presets), self.cfg.vote)
         ms = (time.monotonic() - t0) * 1e3
         return Decision(
             chosen.id,

@@ -11,7 +11,7 @@ from lilo_planner.behavior import get_preset, load_presets
 from lilo_reasoner.backends.memory_vote import memory_vote
 from lilo_reasoner.candidates import build_candidates
 from lilo_reasoner.config import ReasonerConfig
-from lilo_reasoner.prompt import PromptError, build_prompt, estimate_tokens
+from lilo_reasoner.prompt import PromptError, build_prompt, describe_behavior, estimate_tokens
 from lilo_reasoner.reasoner import Reasoner
 
 
@@ -50,7 +50,8 @@ def test_a_new_proven_behavior_becomes_a_candidate_with_its_parameters_in_the_pr
     candidates, prompt = _prompt(description, retrieval)
     new = candidates[-1]
     assert new.behavior == tuned and not new.preset and new.proven == 'cluster 7'
-    assert f'\n{new.id} grid_c7: gap 4 m' in prompt.body and f'Proven: {new.id} in cluster 7 +3.5.' in prompt.body
+    assert f'\n{new.id}: gap 4, headway 2, accel 1, TTC 3, speed 0.8.\n' in prompt.body  # no units in the body
+    assert f'Proven: {new.id} in cluster 7 +3.5.' in prompt.body
 
 
 def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(query):
@@ -58,15 +59,60 @@ def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(q
     candidates, prompt = _prompt(description, retrieval)
     assert prompt.examples == len(retrieval.neighbours) == 4
     assert prompt.body.startswith(f'Scene: {terse_description(description)}\nSimilar: ')
-    similar = prompt.body.split('Similar: ')[1].split('\n')[0].rstrip('.').split('; ')
-    assert len(similar) == 4  # nearest first, each: type (its terse description) winner gain
-    for line, n in zip(similar, retrieval.neighbours):
+    similar = prompt.body.split('Similar: ')[1].split('\n')[0].rstrip('.')
+    expected = []  # nearest first, each: (its terse description) winner gain; a run of one type names it once
+    for i, n in enumerate(retrieval.neighbours):
         won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
         won, gain = (won, n.best_score - n.default_score) if n.improved() else (candidates[0], 0.0)
-        desc = terse_description(n.description).rstrip('.')
-        assert line == f'{n.scenario_type} ({desc}.) {won.id} {gain:+.1f}'
+        item = f'({terse_description(n.description).rstrip(".")}.) {won.id} {gain:+.1f}'
+        same = i and retrieval.neighbours[i - 1].scenario_type == n.scenario_type
+        expected.append(f', {item}' if same else f'{"; " if i else ""}{n.scenario_type} {item}')
+    assert similar == ''.join(expected)
     assert prompt.body.endswith('Answer: {"choice": "')
     assert 'Presets:\nA default: gap 1 m' in prompt.prefix and description not in prompt.prefix
+
+
+def test_a_run_of_examples_of_one_type_names_the_type_once(query):
+    description, retrieval = query
+    n = retrieval.neighbours[0]
+    kinds = ('stopping_with_lead', 'stopping_with_lead', 'changing_lane', 'stopping_with_lead')
+    neighbours = tuple(
+        dataclasses.replace(n, scenario_type=t, best_score=n.default_score, scenario_token=f't{i}')
+        for i, t in enumerate(kinds)
+    )
+    _, prompt = _prompt(description, dataclasses.replace(retrieval, neighbours=neighbours), sentences=0)
+    assert 'Similar: stopping_with_lead A +0.0, A +0.0; changing_lane A +0.0; stopping_with_lead A +0.0.\n' in (
+        prompt.body
+    )
+
+
+def test_the_body_describes_a_behavior_without_units_and_symmetric_offsets_by_magnitude():
+    wide = get_preset('wide_offsets')
+    assert describe_behavior(wide) == 'offsets -2/-1/+1/+2 m'  # the prefix's words
+    assert describe_behavior(wide, units=False) == 'offsets +-1/2'
+    lopsided = wide.with_values(name='x', lateral_offsets=(-1.0, 2.0), min_gap=2.5)
+    assert describe_behavior(lopsided, units=False) == 'gap 2.5, offsets -1/+2'
+    assert describe_behavior(wide.with_values(name='y', lateral_offsets=()), units=False) == 'no offsets'
+
+
+def test_the_models_candidates_are_its_examples_winners_and_the_vote_counts_every_neighbour(query):
+    description, retrieval = query
+    n0 = retrieval.neighbours[0]
+    a, b, c = (get_preset('default').with_values(name=f'grid-{i}', min_gap=g) for i, g in enumerate((3.0, 4.0, 5.0)))
+    # the two nearest won with a and b; the two farthest, together weightier, with c
+    neighbours = tuple(
+        dataclasses.replace(
+            n0, best_behavior=w, best_score=90.0, default_score=80.0, distance=d, scenario_token=f't{i}'
+        )
+        for i, (w, d) in enumerate(((a, 0.1), (b, 0.2), (c, 0.3), (c, 0.3)))
+    )
+    r = dataclasses.replace(retrieval, neighbours=neighbours, cluster_id=-1, proven_behavior=None)
+    reasoner = Reasoner(ReasonerConfig(backend='memory_vote', examples=2))
+    candidates, prompt = reasoner.prompt(description, r)
+    full = build_candidates(r)
+    assert [x.behavior for x in candidates[len(load_presets()) :]] == [a, b]  # no id for a behavior not shown
+    assert candidates == full[: len(candidates)] and full[-1].behavior == c
+    assert reasoner.decide(description, r).behavior == c  # the vote still counts the farthest neighbours
 
 
 def test_examples_keep_their_first_sentences(query):

@@ -29,6 +29,8 @@ from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 
 DECISION_PERIOD_S = 15.0
 NEIGHBOURS_K = 8
+#: Seconds a new scenario waits at most for the previous answer to finish (its deadline and rationale_s bound it).
+SETTLE_S = 10.0
 
 
 class Memory(Protocol):
@@ -136,6 +138,12 @@ class LiloDriverPlanner(AbstractPlanner):
             initialization.map_api, self.perception.dense_spacing_m, self.perception.crosswalk_points
         )
         self.pdm.initialize(initialization)
+        # The previous scenario's answer may still be writing its rationale after a timeout; in this worker the
+        # next scenario starts at once and its first decision would fall back as `busy`. A car has no scenario
+        # start: this wait is the evaluation's, bounded by the answer's own limits (deadline + rationale_s).
+        idle = getattr(self.reasoner, 'idle', None)
+        if idle is not None:
+            idle(timeout=SETTLE_S)
         self.decisions = []
         self._start_us: int | None = None
         self._last_decision_us: int | None = None
