@@ -50,6 +50,14 @@ def test_tables(name, small_data, tmp_path):
     if name == 'main':
         assert set(rows) >= {'PDM-Closed', 'LiloDriver (initial)', 'LiloDriver (evolved)'}
         assert set(rows['PDM-Closed']) == {'val14', 'test14-hard'}
+        records = {
+            k: payload['chain'][k]['memory']['records'] for k in ('LiloDriver (initial)', 'LiloDriver (evolved)')
+        }
+        assert 0 < records['LiloDriver (initial)'] < records['LiloDriver (evolved)']
+        # a rerun resumes, and still scores the initial phase with the initial memory (each phase has its file)
+        again = _run(name, small_data, tmp_path, '--reasoner', 'memory_vote')
+        assert again['rows'] == rows
+        assert {k: again['chain'][k]['memory']['records'] for k in records} == records
     elif name == 'safety':
         assert {'collision_rate', 'ttc', 'total'} <= set(rows['LiloDriver (evolved)'])
     else:

@@ -42,13 +42,13 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     exp.ensure_splits(('learn14-hard', 'test14-hard'))
     types = exp.sizes.types or [*common_types(), *RARE_TYPES.values()]
     scored = exp.refs('test14-hard')
-    path = memory_steps.init(exp, exp.out / 'memory_lifelong.db', common_encoder_path())
-    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
     pdm = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)
     steps = [('initial (common)', [t for t in common_types() if t in types])]
     steps += [(f'+ {key}', [t]) for key, t in RARE_TYPES.items() if t in types]
-    phases, chain = [], {}
+    phases, chain, path = [], {}, None
     for i, (name, add_types) in enumerate(steps):
+        path = memory_steps.phase(exp, exp.out / f'memory_lifelong_{i}.db', path, common_encoder_path())
+        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
         added = memory_steps.add(exp, path, 'learn14-hard', add_types)
         memory_steps.evolve(exp, path)
         # each phase is its own evaluation folder: the memory changed, so nothing may be resumed across phases

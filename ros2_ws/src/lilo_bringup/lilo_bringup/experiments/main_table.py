@@ -26,14 +26,17 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         if planner == 'pdm_closed':
             defaults = {s: token_scores(summaries[s]) for s in SCORED_SPLITS}
 
-    # one memory: evolved on train (initial), scored; then learn14-hard added, evolved again, scored. The
-    # second evolve reuses every simulation of the first from the memory's cache.
-    path = memory_steps.init(exp, exp.out / 'memory.db')
-    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
-    chain = {}
-    for label, split in (('LiloDriver (initial)', 'train'), ('LiloDriver (evolved)', 'learn14-hard')):
+    # the initial memory: train added and evolved, scored; the evolved one: a copy of it with learn14-hard
+    # added, evolved again (reusing every simulation of the first from the cache), scored
+    chain, path = {}, None
+    for label, split, name in (
+        ('LiloDriver (initial)', 'train', 'memory_initial.db'),
+        ('LiloDriver (evolved)', 'learn14-hard', 'memory.db'),
+    ):
+        path = memory_steps.phase(exp, exp.out / name, path)
         memory_steps.add(exp, path, split)
         memory_steps.evolve(exp, path)
+        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
         tag = 'lilodriver_' + label.split('(')[1].rstrip(')')
         summaries = {s: exp.evaluate(tag, 'lilodriver', s, refs, options) for s, refs in scored.items()}
         rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}

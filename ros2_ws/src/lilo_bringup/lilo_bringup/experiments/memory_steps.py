@@ -10,9 +10,11 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import sqlite3
 from pathlib import Path
 
 from lilo_bringup.experiments.common import Experiment
+from lilo_common.atomic import atomic_path
 from lilo_common.errors import LiloError
 
 
@@ -55,6 +57,31 @@ def init(exp: Experiment, path: Path, encoder: str | Path | None = None) -> Path
     if not Path(path).exists():
         lilo('memory', 'init', '--out', path, '--encoder', encoder or default_checkpoint_path())
     return Path(path)
+
+
+def phase(exp: Experiment, path: Path, previous: Path | None, encoder: str | Path | None = None) -> Path:
+    """The memory of one phase of an experiment: a file of its own, made the first time as a copy of the
+    previous phase's memory (``previous`` None: a new memory for ``encoder``).
+
+    Why one file per phase: a rerun resumes. Had the phases shared one file, a rerun would score an early
+    phase with a memory that already holds the later phases' records. Adding and evolving a finished phase
+    again change nothing (known tokens are skipped, every simulation is in the cache).
+    """
+    path = Path(path)
+    if previous is None:
+        return init(exp, path, encoder)
+    if not path.exists():
+        src = sqlite3.connect(f'file:{previous}?mode=ro', uri=True)
+        try:
+            with atomic_path(path) as tmp:
+                dst = sqlite3.connect(tmp)
+                try:
+                    src.backup(dst)  # a consistent copy, the WAL's committed pages included
+                finally:
+                    dst.close()
+        finally:
+            src.close()
+    return path
 
 
 def add(exp: Experiment, path: Path, split: str, types=None) -> int:

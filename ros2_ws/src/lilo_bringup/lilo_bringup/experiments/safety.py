@@ -33,9 +33,10 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     rare = [t for t in RARE_TYPES.values() if t in types]
     scored = exp.refs('test14-hard', rare)
     rows = {'PDM-Closed': safety_row(exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored))}
-    path = memory_steps.init(exp, exp.out / 'memory_safety.db', common_encoder_path())
-    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+    path = None
     for label, add_types in (('initial', [t for t in common_types() if t in types]), ('evolved', rare)):
+        path = memory_steps.phase(exp, exp.out / f'memory_safety_{label}.db', path, common_encoder_path())
+        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
         memory_steps.add(exp, path, 'learn14-hard', add_types)
         memory_steps.evolve(exp, path)
         rows[f'LiloDriver ({label})'] = safety_row(
