@@ -35,6 +35,13 @@ class NearestScenes:
 
 
 class FollowCluster:
+    def __init__(self):
+        self.waits = []  # idle() calls: a scenario start waits for a late answer of the previous scenario
+
+    def idle(self, timeout=None):
+        self.waits.append(timeout)
+        return True
+
     def decide(self, description, retrieval):
         assert description  # the motion description reaches the reasoner
         b = retrieval.proven_behavior
@@ -48,7 +55,7 @@ def scenario(small_dataset):
 
 
 def test_decides_at_start_and_every_period_and_drives_the_choice(scenario):
-    from lilo_bringup.lilodriver.planner import LiloDriverPlanner
+    from lilo_bringup.lilodriver.planner import SETTLE_S, LiloDriverPlanner
     from lilo_encoder.inference import SceneEmbedder
     from lilo_perception.scene_tensors import scenario_tensors
 
@@ -56,9 +63,11 @@ def test_decides_at_start_and_every_period_and_drives_the_choice(scenario):
     here = embedder.embed(scenario_tensors(scenario, 0, embedder.perception))
     stored = np.stack([here, -here, np.roll(here, 1)])  # the scene itself is the nearest
     memory = NearestScenes(stored, [get_preset('cautious'), get_preset('crawl'), get_preset('assertive')])
-    planner = LiloDriverPlanner(memory, FollowCluster(), embedder, decision_period_s=2.0)
+    reasoner = FollowCluster()
+    planner = LiloDriverPlanner(memory, reasoner, embedder, decision_period_s=2.0)
     loop = ClosedLoop(scenario)
     planner.initialize(loop.planner_initialization())
+    assert reasoner.waits == [SETTLE_S]  # before its first decision, bounded
     for _ in range(45):
         trajectory = planner.compute_trajectory(loop.planner_input())
         loop.check(trajectory)
