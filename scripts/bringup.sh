@@ -16,6 +16,12 @@
 # stops every node (SIGINT, then SIGTERM, then SIGKILL after a grace period); a node that exits early is
 # reported by name.
 set -uo pipefail
+# Started with SIGINT ignored (`nohup scripts/bringup.sh ... &` from a script, where background jobs ignore it),
+# bash can trap neither it nor restore it, and every node would inherit it: Ctrl-C and the SIGINT shutdown path
+# (the recorder closing its bag) would do nothing. Start again with the default action.
+if [[ $(trap -p INT) == "trap -- '' SIGINT" && -z ${LILO_BRINGUP_SIGINT_RESTORED:-} ]]; then
+  LILO_BRINGUP_SIGINT_RESTORED=1 exec env --default-signal=INT bash "$0" "$@"
+fi
 cd "$(dirname "$0")/.."
 
 usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }

@@ -64,9 +64,11 @@ def fake_ros(tmp_path):
     return {**os.environ, 'PATH': f'{bin_dir}:{os.environ["PATH"]}'}
 
 
-def start(env, *extra):
+def start(env, *extra, sigint_ignored=False):
+    """``sigint_ignored``: start it as ``nohup ... &`` from a script does, with SIGINT ignored on entry."""
+    ignore = ['bash', '-c', 'trap "" INT; exec "$@"', 'ignore-sigint'] if sigint_ignored else []
     return subprocess.Popen(
-        ['bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2', *extra],
+        [*ignore, 'bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2', *extra],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -129,6 +131,18 @@ def test_ctrl_c_stops_every_node(fake_ros):
     for exe in ('perception_node', 'planner_node', 'sim_bridge_node'):
         assert f'[{exe}] {exe} stopped cleanly' in out
     assert 'encoder_node up' not in out
+
+
+def test_ctrl_c_stops_every_node_when_started_with_sigint_ignored(fake_ros):
+    proc = start(fake_ros, sigint_ignored=True)
+    wait_for_nodes(proc, len(NODES))
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out
+    assert 'still running after' not in out  # every node took SIGINT itself: no escalation
+    for exe in NODES:
+        assert f'[{exe}] {exe} stopped cleanly' in out
 
 
 def test_without_acknowledging_nodes_sim_bridge_waits_for_none(fake_ros):
