@@ -38,6 +38,8 @@ def fake_ros(tmp_path):
         try:
             while True:
                 time.sleep(0.05)
+                if time.time() - start > 120.0:  # a failed test leaves no node behind
+                    sys.exit(5)
                 if os.environ.get("FAKE_DIE") == name and time.time() - start > 1.0:
                     sys.exit(3)
                 if name == "sim_bridge_node" and os.environ.get("FAKE_FINISH") and time.time() - start > 1.0:
