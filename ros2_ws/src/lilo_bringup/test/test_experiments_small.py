@@ -73,4 +73,6 @@ def test_efficiency_with_the_default_llm(small_data, tmp_path):
     payload = _run('efficiency', small_data, tmp_path)
     stages = payload['stages']
     assert stages['planner step']['n'] > 100 and stages['LLM decision']['n'] >= 1
+    assert stages['LLM choice']['n'] == stages['LLM decision']['n']
+    assert stages['LLM choice']['median_ms'] <= stages['LLM decision']['median_ms']
     assert stages['update']['median_ms'] is not None

@@ -45,7 +45,9 @@ class FollowCluster:
     def decide(self, description, retrieval):
         assert description  # the motion description reaches the reasoner
         b = retrieval.proven_behavior
-        return SimpleNamespace(behavior=b, rationale=f'cluster proved {b.name}', backend='test', candidates=[b])
+        return SimpleNamespace(
+            behavior=b, rationale=f'cluster proved {b.name}', backend='test', candidates=[b], latency_ms=1.0
+        )
 
 
 @pytest.fixture(scope='module')

@@ -2,8 +2,9 @@
 
 LiloDriver drives ``test14-hard`` scenarios in this process (one worker: the stages are timed, not the
 pool) and keeps every stage's time per call: the 10 Hz planner step (PDM-Closed), perception (scene
-tensors and motion description), the encoder, the memory retrieval and the reasoner's decision; the
-memory update is one durable add of a ``learn14-hard`` experience into a scratch memory. Median and p95 in milliseconds, beside the paper's
+tensors and motion description), the encoder, the memory retrieval, and the reasoner's choice (until the
+behavior is known) and whole decision (with the rationale); the memory update is one durable add of a
+``learn14-hard`` experience into a scratch memory. Median and p95 in milliseconds, beside the paper's
 figures (LLaMA-7B on a GPU; retrieval 0.1 s, update 0.2 s, decision 0.4 s as the paper reports them).
 """
 
@@ -25,13 +26,17 @@ PAPER_MS = {
     'encoder': None,
     'retrieval': 100.0,
     'update': 200.0,
+    'LLM choice': None,
     'LLM decision': 400.0,
 }
+#: 'LLM choice': until the behavior is known (the id token, when the planner switches); 'LLM decision': the
+#: whole answer with its rationale, which the behavior does not wait for (the paper reports only this one).
 STAGES = {
     'planner step': 'planner_step',
     'perception': 'perception',
     'encoder': 'encoder',
     'retrieval': 'retrieval',
+    'LLM choice': 'choice',
     'LLM decision': 'decision',
 }
 

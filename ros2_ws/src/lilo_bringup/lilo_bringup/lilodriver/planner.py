@@ -194,6 +194,8 @@ class LiloDriverPlanner(AbstractPlanner):
         lap('retrieval')
         decision = self.reasoner.decide(description, retrieval)
         lap('decision')
+        # until the behavior was known (the id token); 'decision' also waits for the rationale
+        self.timings['choice'].append(float(decision.latency_ms) * 1e-3)
         behavior: BehaviorParameters = decision.behavior
         self.pdm.set_behavior(behavior)
         record = DecisionRecord(
