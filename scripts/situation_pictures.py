@@ -31,6 +31,8 @@ INGREDIENTS = {
     'hard_braking_lead': ('stopping_with_lead', 'a lead braking at more than 4 m/s^2'),
     'stop_and_go': ('following_lane_with_lead', 'a stop-and-go wave through the lead'),
     'double_parked': ('changing_lane', 'a double-parked car with cones behind it'),
+    'blocked_lane': ('changing_lane', 'a lane change under way past a broken-down car'),
+    'crawler': ('changing_lane', 'a lane change under way out from behind a crawling car'),
 }
 
 

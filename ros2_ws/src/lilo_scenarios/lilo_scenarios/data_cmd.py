@@ -1,8 +1,9 @@
 """`lilo data generate|info|render`: the synthetic nuPlan-format benchmark on disk.
 
-- ``generate --split S --out DIR [--per-type N] [--seed S] [--workers N] [--pool-factor F]``: writes
-  DIR/maps and DIR/splits/<split>/*.db (each file to a temporary name first), with a progress bar; the
-  hard splits are selected from F x N candidates per type scored by PDM-Closed (selection.json).
+- ``generate --split S --out DIR [--per-type N] [--seed S] [--workers N] [--pool-factor F] [--types T ..]``:
+  writes DIR/maps and DIR/splits/<split>/*.db (each file to a temporary name first), with a progress bar;
+  the hard splits are selected from F x N candidates per type scored by PDM-Closed (selection.json).
+  ``--types`` regenerates only those types and leaves the others' logs (and selection records) alone.
 - ``info DIR [--json]``: scenarios per split and type (``--json``: the last line is one JSON object).
 - ``render DIR --scenario TOKEN --out FILE.png``: draws one scenario.
 """
@@ -21,6 +22,7 @@ from lilo_common.errors import DataError
 def register(subparsers) -> None:
     from lilo_scenarios.generate import SPLITS
     from lilo_scenarios.selection import POOL_FACTOR
+    from lilo_scenarios.situations import SCENARIO_TYPES
 
     p = subparsers.add_parser('data', help='generate, inspect and render the synthetic nuPlan-format benchmark')
     sub = p.add_subparsers(dest='data_command', metavar='ACTION', required=True)
@@ -43,6 +45,14 @@ def register(subparsers) -> None:
         type=int,
         default=POOL_FACTOR,
         help=f'hard splits: candidates generated and scored per kept scenario (default {POOL_FACTOR})',
+    )
+    g.add_argument(
+        '--types',
+        nargs='+',
+        choices=SCENARIO_TYPES,
+        default=SCENARIO_TYPES,
+        metavar='TYPE',
+        help='only these scenario types (the others already in the split are kept; default: all 14)',
     )
     g.set_defaults(func=_generate)
 
@@ -72,6 +82,7 @@ def _generate(args) -> int:
         workers=args.workers,
         progress=True,
         pool_factor=args.pool_factor,
+        types=tuple(args.types),
     )
     print(f'wrote {len(paths)} scenarios of split {args.split} to {args.out / SPLITS_DIR / args.split}')
     return 0

@@ -68,6 +68,21 @@ def read_selection(split_folder) -> dict:
     return json.loads((Path(split_folder) / SELECTION_FILE).read_text())
 
 
+def _keep_other_types(folder: Path, record: dict) -> dict:
+    """A run of some types (``generate_split(types=...)``) leaves the other types' logs in the folder; their
+    records are kept when the earlier selection was made with the same seed, per-type count and pool."""
+    try:
+        old = read_selection(folder)
+    except (OSError, ValueError):
+        return record
+    if any(old.get(k) != record[k] for k in ('seed', 'per_type', 'pool_per_type', 'scorer')):
+        return record
+    run = set(record['cut'])
+    others = [c for c in old.get('candidates', []) if c['scenario_type'] not in run]
+    cut = {**{t: v for t, v in old.get('cut', {}).items() if t not in run}, **record['cut']}
+    return {**record, 'cut': dict(sorted(cut.items())), 'candidates': others + record['candidates']}
+
+
 def pool_dir(out_dir, split: str) -> Path:
     return Path(out_dir) / POOLS_DIR / split
 
@@ -109,7 +124,7 @@ def select_split(
         'cut': cut,
         'candidates': [{k: v for k, v in c.items() if k != 'path'} for c in candidates],
     }
-    write_selection(folder, record)
+    write_selection(folder, _keep_other_types(folder, record))
     shutil.rmtree(pool_dir(out, split), ignore_errors=True)
     if not any((out / POOLS_DIR).iterdir()):
         (out / POOLS_DIR).rmdir()

@@ -1082,6 +1082,11 @@ def near_multiple_vehicles(ctx: _Ctx) -> None:
     add_sidewalk_walkers(ctx, path.line.interpolate(s_anchor)[:2], int(ctx.rng.integers(1, 4)))
 
 
+#: hard changing_lane draws: why the ego changes lanes (else it simply moves over, as in the normal split)
+BLOCKED_LANE_P = 0.35
+CRAWLER_P = 0.35
+
+
 def changing_lane(ctx: _Ctx) -> None:
     net = ctx.net
     lanes = ctx.lanes(lambda e: e.baseline.length > 150.0 and (e.left is not None or e.right is not None))
@@ -1102,13 +1107,26 @@ def changing_lane(ctx: _Ctx) -> None:
     full = extend_forward(net, full, back + 400.0, ctx.rng, turn_weights=weights)
     path = path_from_edges(net, full, {shift: (s_start, length)})
     s_lc = _edge_offset(path, lane.id) + s_start
-    t_lc = ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 1.0)
+    t_lc = ctx.u(0.5, 2.5) if ctx.hard else ctx.u(T_ANCHOR - 1.0, T_ANCHOR + 1.0)
     ego = ctx.ego(path, s_lc - v * t_lc, v)
     # Traffic in both lanes, with a gap in the target lane where the ego merges.
     own_path = path_from_edges(net, extend_forward(net, [lane.id], 400.0, ctx.rng))
     tgt_path = path_from_edges(net, extend_forward(net, [target], 400.0, ctx.rng))
     s_lane0 = ego.s - _edge_offset(path, lane.id)
-    ctx.car(own_path, s_lane0 + ctx.u(25.0, 45.0) + v * 1.0, v * ctx.u(0.85, 1.0))
+    why = ctx.rng.random() if ctx.hard else 1.0
+    if why < BLOCKED_LANE_P:
+        # hard: the own lane is blocked past the change (a broken-down car, hazards on), far enough that the
+        # expert, which treats both lanes as its own while it changes, has left it before it would brake
+        s_block = s_start + length + v * 1.0 + ctx.u(10.0, 25.0)
+        blocked = ctx.car(own_path, s_block, 0.0, parked=True, lateral=ctx.u(-0.3, 0.3))
+        ctx.sit.long_tail.append('blocked_lane')
+    elif why < BLOCKED_LANE_P + CRAWLER_P:
+        # hard: a crawling car close ahead in the own lane (a learner, a truck climbing)
+        slow = ctx.car(own_path, s_lane0 + ctx.u(15.0, 30.0) + v * 1.0, v * ctx.u(0.5, 0.7))
+        slow.driver.speed_factor = ctx.u(0.35, 0.55)
+        ctx.sit.long_tail.append('crawler')
+    else:
+        ctx.car(own_path, s_lane0 + ctx.u(25.0, 45.0) + v * 1.0, v * ctx.u(0.85, 1.0))
     gap_ahead = ctx.u(15.0, 25.0) if ctx.hard else ctx.u(30.0, 50.0)
     ctx.car(tgt_path, s_start + gap_ahead + v * 0.3, v * ctx.u(0.95, 1.1))
     # behind in the target lane: slower and further back; hard: close (10-22 m) and closing in
@@ -1119,6 +1137,16 @@ def changing_lane(ctx: _Ctx) -> None:
             behind.driver.speed_factor = min(behind.driver.speed_factor, 0.8)
     centre = path.line.interpolate(s_lc)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 10 if ctx.hard else 8)))
+    if why < BLOCKED_LANE_P:
+        # no one else changes into or out of the blocked lane: stuck behind the broken-down car halfway over,
+        # it would hold up the target lane for the rest of the log (background drivers do not look for gaps)
+        ego, *others = ctx.sit.vehicles
+        ctx.sit.vehicles = [ego] + [
+            veh
+            for veh in others
+            if veh is blocked
+            or not any(p.edge == lane.id and (p.cover0, p.cover1) != (None, None) for p in veh.path.pieces)
+        ]
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
 
 

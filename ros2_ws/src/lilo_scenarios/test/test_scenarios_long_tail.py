@@ -77,3 +77,30 @@ def test_each_stop_of_a_stop_and_go_wave_is_a_standstill():
             assert rollout.accel[i, k0:k1].min() < -0.9 * decel
             checked += 1
     assert checked >= 2
+
+
+def test_a_hard_lane_change_is_under_way_at_iteration_zero_and_has_a_reason():
+    """Hard changing_lane draws start with the ego between its lanes (scenario iteration 0 is log frame 50),
+    because its own lane is blocked by a broken-down car or held up by a crawling one; the logged expert
+    gets past both."""
+    from lilo_scenarios.generate import Job, accepted_draw
+
+    draws = [accepted_draw(Job('test14-hard', 7, 'changing_lane', k, '')) for k in range(8)]
+    between = [len(sit.ego.path.edge_positions(rollout.s[0, 50])) == 2 for sit, rollout in draws]
+    assert sum(between) >= len(draws) // 2, between
+    reasons = {name for sit, _ in draws for name in sit.long_tail if name in ('blocked_lane', 'crawler')}
+    assert reasons == {'blocked_lane', 'crawler'}
+    for sit, rollout in draws:
+        own = sit.vehicles[1]  # the own lane's car, placed right after the ego
+        start_edges = {e for e, _ in sit.ego.path.edge_positions(rollout.s[0, 10])}
+        if 'blocked_lane' in sit.long_tail:
+            assert own.parked and own.path.edges()[0] in start_edges
+            # the expert ends up past the broken-down car, in the other lane
+            end_edges = {e for e, _ in sit.ego.path.edge_positions(rollout.s[0, -1])}
+            assert own.path.edges()[0] not in end_edges
+            ahead = rollout.pose[0, -1, :2] - rollout.pose[1, -1, :2]
+            heading = rollout.pose[1, -1, 2]
+            assert ahead @ np.array([np.cos(heading), np.sin(heading)]) > 0.0
+        elif 'crawler' in sit.long_tail:
+            limit = sit.net.edges[own.path.edges()[0]].speed_limit
+            assert rollout.speed[1, 50:].max() < 0.7 * limit

@@ -4,6 +4,7 @@ test14-hard and learn14-hard never share a seed, a token or a log."""
 from __future__ import annotations
 
 import hashlib
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,9 @@ def expert_speed_scorer(db_paths, maps_root, workers):
     }
 
 
-def _generate(root: Path, split: str) -> list[Path]:
+def _generate(root: Path, split: str, types=TYPES) -> list[Path]:
     return generate_split(
-        split, root, per_type=1, seed=4, workers=1, types=TYPES, pool_factor=3, scorer=expert_speed_scorer
+        split, root, per_type=1, seed=4, workers=1, types=types, pool_factor=3, scorer=expert_speed_scorer
     )
 
 
@@ -88,3 +89,17 @@ def test_the_generator_imports_only_lilo_common():
         text = path.read_text()
         for other in ('lilo_sim_bridge', 'lilo_planner', 'lilo_memory', 'lilo_encoder'):
             assert f'import {other}' not in text and f'from {other}' not in text, (path.name, other)
+
+
+def test_regenerating_one_type_keeps_the_other_types_logs_and_selection_records(tmp_path):
+    kept = _generate(tmp_path, 'test14-hard')
+    folder = tmp_path / SPLITS_DIR / 'test14-hard'
+    full = read_selection(folder)
+    before = {p.name: p.read_bytes() for p in kept}
+    again = _generate(tmp_path, 'test14-hard', types=('changing_lane',))
+    assert [p.name for p in again] == [p.name for p in kept if 'changing_lane' in p.name]
+    # the same seed gives the record of the full run back, with the other type's candidates and cut kept
+    assert read_selection(folder) == {**full, 'candidates': read_selection(folder)['candidates']}
+    key = itemgetter('scenario_type', 'index')
+    assert sorted(read_selection(folder)['candidates'], key=key) == sorted(full['candidates'], key=key)
+    assert {p.name: p.read_bytes() for p in folder.glob('*.db')} == before
