@@ -1118,7 +1118,7 @@ def changing_lane(ctx: _Ctx) -> None:
         # hard: the own lane is blocked past the change (a broken-down car, hazards on), far enough that the
         # expert, which treats both lanes as its own while it changes, has left it before it would brake
         s_block = s_start + length + v * 1.0 + ctx.u(10.0, 25.0)
-        blocked = ctx.car(own_path, s_block, 0.0, parked=True, lateral=ctx.u(-0.3, 0.3))
+        ctx.car(own_path, s_block, 0.0, parked=True, lateral=ctx.u(-0.3, 0.3))
         ctx.sit.long_tail.append('blocked_lane')
     elif why < BLOCKED_LANE_P + CRAWLER_P:
         # hard: a crawling car close ahead in the own lane (a learner, a truck climbing)
@@ -1140,12 +1140,10 @@ def changing_lane(ctx: _Ctx) -> None:
     if why < BLOCKED_LANE_P:
         # no one else changes into or out of the blocked lane: stuck behind the broken-down car halfway over,
         # it would hold up the target lane for the rest of the log (background drivers do not look for gaps)
-        ego, *others = ctx.sit.vehicles
         ctx.sit.vehicles = [ego] + [
             veh
-            for veh in others
-            if veh is blocked
-            or not any(p.edge == lane.id and (p.cover0, p.cover1) != (None, None) for p in veh.path.pieces)
+            for veh in ctx.sit.vehicles[1:]
+            if not any(p.edge == lane.id and (p.cover0, p.cover1) != (None, None) for p in veh.path.pieces)
         ]
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
 
