@@ -1,6 +1,6 @@
 """PDM-Closed latency per planning step, in nuPlan's closed loop, on one core.
 
-    lilo bench planner [--preset P] [--faithful] [--data DIR] [--split val14] [--scenarios N]
+    lilo bench planner [--preset P] [--variant V] [--data DIR] [--split val14] [--scenarios N]
 
 Without ``--data`` a small val14 set (1 scenario per type) is generated into a temporary folder first.
 Every ``compute_trajectory`` call of every scenario is timed (the first step of a scenario, which repairs
@@ -33,18 +33,24 @@ def main(argv=None) -> int:
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_planner.behavior import resolve_behavior
     from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
+    from lilo_planner.variants import PDM_CLOSED, VARIANTS
     from lilo_sim_bridge.simulation import ClosedLoop
 
     p = argparse.ArgumentParser(prog='lilo bench planner', description=__doc__.splitlines()[0])
     p.add_argument('--preset', default='default', help='behavior preset name or YAML/JSON file')
-    p.add_argument('--faithful', action='store_true', help='reproduce every upstream quirk')
+    p.add_argument(
+        '--variant',
+        default=PDM_CLOSED,
+        choices=VARIANTS,
+        help='PDM-Closed variant (pdm_closed_faithful: upstream quirks)',
+    )
     p.add_argument('--data', default=None, help='dataset folder (default: generate a small val14 set)')
     p.add_argument('--split', default='val14')
     p.add_argument('--scenarios', type=int, default=14, help='at most this many scenarios')
     p.add_argument('--plot', default=None, help='write a PNG: latency histogram and stage breakdown')
     args = p.parse_args(argv)
     behavior = resolve_behavior(args.preset)
-    options = PDMOptions.faithful() if args.faithful else PDMOptions()
+    options = PDMOptions.for_variant(args.variant)
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 

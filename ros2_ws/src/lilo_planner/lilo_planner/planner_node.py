@@ -41,7 +41,8 @@ class PlannerNode(LiloNode):
         ParamSpec(
             'variant',
             str,
-            'pdm_closed (fixed quirks) or pdm_closed_faithful (upstream quirks)',
+            'pdm_closed (fixed quirks), pdm_closed_faithful (upstream quirks) or pdm_closed_lookahead '
+            '(fixed quirks, objects observed out to the braking distance)',
             choices=VARIANTS,
         ),
         ParamSpec('rate_hz', float, 'planning rate on sim time', minimum=0.5, maximum=50.0),

@@ -10,7 +10,8 @@ from lilo_common.errors import ConfigError
 
 PDM_CLOSED = 'pdm_closed'  # upstream quirks fixed
 PDM_CLOSED_FAITHFUL = 'pdm_closed_faithful'  # every upstream quirk kept
-VARIANTS = (PDM_CLOSED, PDM_CLOSED_FAITHFUL)
+PDM_CLOSED_LOOKAHEAD = 'pdm_closed_lookahead'  # quirks fixed, objects observed out to the braking distance
+VARIANTS = (PDM_CLOSED, PDM_CLOSED_FAITHFUL, PDM_CLOSED_LOOKAHEAD)
 PRESET_SEPARATOR = ':'
 
 

@@ -3,7 +3,8 @@
 ``straight_road(n)``: ``n`` roadblocks ``100 + k`` of two eastbound lanes (50 m long, 3.5 m wide; lane
 ``1000 + 10k + 1`` is the left lane at y 0..3.5, ``+ 2`` the right one at y -3.5..0) joined by 10 m roadblock
 connectors ``300 + k`` holding two straight lane connectors (``2000 + 10k + 1`` left, ``+ 2`` right), so
-roadblock k spans x = 60k .. 60k + 50 and its connector x = 60k + 50 .. 60k + 60. Speed limit 15 m/s on lanes, 10 m/s on connectors.
+roadblock k spans x = 60k .. 60k + 50 and its connector x = 60k + 50 .. 60k + 60. Speed limit 15 m/s on lanes,
+10 m/s on connectors, unless given.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from lilo_common.state import AgentType, EgoState, TrackedObjects
 
 W = 3.5
 LANE_SPEED = 15.0
+CONNECTOR_SPEED = 10.0
 
 
 def _line(x0, x1, y, n=11):
@@ -43,7 +45,9 @@ def conn(k, j=0):
     return str(2000 + 10 * k + j + 1)
 
 
-def build_straight_road(n_blocks: int = 4) -> MapData:
+def build_straight_road(
+    n_blocks: int = 4, lane_speed: float = LANE_SPEED, connector_speed: float = CONNECTOR_SPEED
+) -> MapData:
     lanes, conns, conn_polys, baselines, groups, group_conns = [], [], [], [], [], []
     for k in range(n_blocks):
         x0 = 60.0 * k
@@ -60,7 +64,7 @@ def build_straight_road(n_blocks: int = 4) -> MapData:
                         'lane_index': j,
                         'left_boundary_fid': None,
                         'right_boundary_fid': None,
-                        'speed_limit_mps': LANE_SPEED,
+                        'speed_limit_mps': lane_speed,
                     },
                 )
             )
@@ -81,7 +85,7 @@ def build_straight_road(n_blocks: int = 4) -> MapData:
                             'exit_lane_fid': int(fid),
                             'entry_lane_fid': int(lane(k + 1, j)),
                             'lane_group_connector_fid': int(rbc(k)),
-                            'speed_limit_mps': 10.0,
+                            'speed_limit_mps': connector_speed,
                             'traffic_light_stop_line_fids': '',
                             'intersection_fid': 400 + k,
                         },

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
+from lilo_common.maps.map_api import MapAPI
 from lilo_common.state import AgentType, EgoState, TrafficLightStatus
 from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import get_preset
+from lilo_planner.pdm.observation import MAP_RADIUS, braking_radius
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 
 FRONT = PACIFICA.front_length  # rear axle to front bumper
@@ -38,6 +40,29 @@ def test_planner_stops_behind_stopped_lead_at_min_gap(kit, straight_api, preset)
     assert final.vx < 0.1
     assert abs(gap - behavior.min_gap) < 0.6, gap
     assert not planner.last.emergency_brake
+
+
+def test_on_a_45_mph_road_only_the_lookahead_variant_sees_a_standing_car_in_time_to_stop(kit):
+    # 20 m/s on a 7-block road; a broken-down car in the ego's lane with its rear bumper at x = 247.75
+    api = MapAPI(kit.build_straight_road(7, lane_speed=20.0, connector_speed=20.0))
+    car = kit.objects(('broken', kit.VEHICLE, 250.0, 1.75, 0.0, 0.0, 0.0, 4.5, 2.0))
+    rear_bumper = 250.0 - 2.25
+    runs = {}
+    for options in (PDMOptions(), PDMOptions.lookahead_variant()):
+        planner = PDMClosedPlanner(options=options)
+        runs[options.name] = (
+            kit.drive(planner, api, kit.ego_state(x=5.0, v=20.0), 200, objects_at=lambda i: car, n_blocks=7),
+            planner,
+        )
+    fixed, _ = runs['pdm_closed']
+    # PDM's 50 m: the car enters the observation ~45 m ahead, inside the 67 m braking distance at 3 m/s²
+    assert max(s.x for s in fixed) + FRONT > rear_bumper + 0.5
+    states, planner = runs['pdm_closed_lookahead']
+    assert planner.observation.map_radius == pytest.approx(braking_radius(20.0, planner.behavior))
+    assert planner.observation.map_radius > 100.0 > MAP_RADIUS
+    assert max(s.x for s in states) + FRONT < rear_bumper
+    assert states[-1].vx < 0.1
+    assert min(s.vx - t.vx for s, t in zip(states[1:], states)) > -0.1 * planner.behavior.decel_max - 0.05
 
 
 def test_planner_emergency_brake_fires_when_collision_is_imminent_at_low_speed(kit, straight_api):

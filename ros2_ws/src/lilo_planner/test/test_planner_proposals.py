@@ -17,12 +17,15 @@ EGO_HALF = 5.176 / 2
 FRONT = 4.049  # rear axle to front bumper: the fixed variant's free-road rear length
 
 
-def _unroll(objs=None, v=10.0, x=10.0, limit=15.0, quirks=UnrollQuirks(), behavior=BehaviorParameters(), kit=None):
+def _unroll(
+    objs=None, v=10.0, x=10.0, limit=15.0, quirks=UnrollQuirks(), behavior=BehaviorParameters(), kit=None, **kw
+):
+    """The unroll of one planning step on LINE; ``kw`` goes to ProposalUnroll (route_end_always)."""
     obs = PDMObservation()
     ego = EgoState(0, x, 0.0, 0.0, vx=v)
     obs.update(ego, objs if objs is not None else kit.objects(), {}, {})
     paths = StackedPaths(LINE, behavior.path_offsets())
-    return ProposalUnroll(paths, behavior, limit, obs, x, v, quirks=quirks)
+    return ProposalUnroll(paths, behavior, limit, obs, x, v, quirks=quirks, **kw)
 
 
 def test_planner_default_has_15_proposals_in_upstream_order(kit):
@@ -106,6 +109,24 @@ def test_planner_free_road_stop_point(kit):
     faithful = _unroll(kit=kit, quirks=UnrollQuirks(half_length_path_end=True))
     assert np.all(faithful.lead[:, 1, 2] == EGO_HALF)  # upstream: half the ego length
     assert np.all(_unroll(kit=kit).lead[:, 1, 2] == FRONT)
+
+
+def test_the_lookahead_idm_brakes_for_the_route_end_behind_the_car_it_follows(kit):
+    # ego at x = 150, 12 m/s; a car at 12 m/s with its rear bumper at 187.75; the 200 m path ends behind it
+    car = kit.objects(('car', AgentType.VEHICLE, 190.0, 0.0, 0.0, 12.0, 0.0, 4.5, 2.0))
+    upstream = _unroll(car, v=12.0, x=150.0, kit=kit)
+    lookahead = _unroll(car, v=12.0, x=150.0, kit=kit, route_end_always=True)
+    law = dict(min_gap=1.0, headway_time=1.5, accel_max=1.5, decel_max=3.0, exponent=10.0)
+    follow = float(idm_acceleration(12.0, 12.0, 187.75 - (150.0 + FRONT), 15.0, **law))
+    to_end = float(idm_acceleration(12.0, 0.0, 200.0 - 150.0 - FRONT, 15.0, **law))
+    assert follow > 0.5 and to_end < 0.0
+    assert upstream.lead[4, 1, 1] == pytest.approx(12.0) and lookahead.lead[4, 1, 1] == pytest.approx(12.0)
+    assert upstream.a[4, 0] == pytest.approx(follow, abs=1e-9)  # upstream follows the car
+    assert lookahead.a[4, 0] == pytest.approx(to_end, abs=1e-9)  # lookahead slows for the end of the route
+    # far from the end the car alone decides
+    early = kit.objects(('car', AgentType.VEHICLE, 60.0, 0.0, 0.0, 12.0, 0.0, 4.5, 2.0))
+    far = _unroll(early, v=12.0, x=20.0, kit=kit)
+    assert _unroll(early, v=12.0, x=20.0, kit=kit, route_end_always=True).a[4, 0] == pytest.approx(far.a[4, 0])
 
 
 def test_planner_extend_continues_to_8s(kit):

@@ -42,7 +42,8 @@ def _pdm_closed(name: str) -> Callable[[Scenario], AbstractPlanner]:
 
 
 def _pdm_presets() -> dict[str, Callable[[Scenario], AbstractPlanner]]:
-    """``pdm_closed`` (default preset, quirks fixed), ``pdm_closed_faithful`` (every upstream quirk) and
+    """``pdm_closed`` (default preset, quirks fixed), ``pdm_closed_faithful`` (every upstream quirk),
+    ``pdm_closed_lookahead`` (quirks fixed, objects seen out to the braking distance) and
     ``pdm_closed:<preset>`` for each behavior preset of lilo_planner/presets.yaml."""
     from lilo_planner.behavior import load_presets
 

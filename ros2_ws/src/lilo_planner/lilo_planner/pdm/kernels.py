@@ -100,11 +100,14 @@ def unroll(
 
     params: min_gap, headway, accel_max, decel_max, exponent, dt, ego length, ego width, rear-axle-to-centre,
     the free-road rear length (stop point before the path end, from the rear axle).
-    flags: first_step_zero_lead, shared_lead_buffer, negative_speed, lead_update_rate.
+    flags: first_step_zero_lead, shared_lead_buffer, negative_speed, lead_update_rate, route_end_always (the
+    acceleration is also at most the IDM's towards the path end, standing, when an object is the lead: a car
+    that drives on past the end of the route does not pull the ego up to it).
     """
     s0, th, am, bm, expo, dt = params[0], params[1], params[2], params[3], params[4], params[5]
     length, width, r2c, free_rear = params[6], params[7], params[8], params[9]
     zero_first, shared, negative, rate = flags[0] != 0, flags[1] != 0, flags[2] != 0, flags[3]
+    end_always = flags[4] != 0
     n_maps, n_obj = obj_s.shape[0], obj_s.shape[1]
     ego = np.empty((4, 2))
     sqrt_ab = 2.0 * math.sqrt(am * bm)
@@ -159,6 +162,9 @@ def unroll(
             gap = max(lead[r, t, 0] - x[r, t - 1] - lead[r, t, 2], s0)
             free = (max(vv, 0.0) / v0[r]) ** expo
             a = am * (1.0 - free - (s_star / gap) ** 2)
+            if end_always:
+                gap_end = max(path_len[path_of[r]] - x[r, t - 1] - free_rear, s0)
+                a = min(a, am * (1.0 - free - ((s0 + vv * th + vv * vv / sqrt_ab) / gap_end) ** 2))
             a = min(max(a, -bm), am)
             nv = vv + dt * a
             if not negative:

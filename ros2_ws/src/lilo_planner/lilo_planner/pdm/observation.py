@@ -2,7 +2,7 @@
 
 Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manager.py``:
 
-* objects within 50 m of the ego centre, minus tokens already collided with, nearest first, capped per type
+* objects within 50 m of the ego centre (``pdm_closed_lookahead``: within :func:`braking_radius`), minus tokens already collided with, nearest first, capped per type
   (50 vehicles, 25 pedestrians, 10 bicycles, 50 static objects);
 * forecast: rigid translation at |v| along the box heading (flipped by π for a reversing agent), no
   rotation; static objects do not move; one map every ``sample_res`` × 0.1 s up to 8 s (41 maps at 0.2 s);
@@ -26,6 +26,7 @@ import shapely
 from lilo_common.geometry import box_corners, normalize_angle
 from lilo_common.state import AgentType, EgoState, TrackedObjects, TrafficLights, TrafficLightStatus
 from lilo_common.vehicle import PACIFICA, VehicleParameters
+from lilo_planner.behavior import BehaviorParameters
 from lilo_planner.pdm.kernels import overlaps
 
 MAP_RADIUS = 50.0
@@ -35,6 +36,20 @@ RED_LIGHT_DEPTH = 1.0
 RED_LIGHT_PREFIX = 'red_light_'
 #: nuPlan red-light "type": a static object that the scorers skip.
 RED_LIGHT_TYPE = -1
+
+
+def braking_radius(speed: float, behavior: BehaviorParameters, vehicle: VehicleParameters = PACIFICA) -> float:
+    """The observation radius at which a standing object still lets the IDM stop at ``decel_max``.
+
+    PDM's 50 m is shorter than the braking distance above about 16 m/s (3 m/s²: 42 m from 16 m/s plus the
+    tracker's lag), so on a 45 mph road a broken-down car enters the observation too late and every
+    proposal hits it. This radius covers the IDM's standstill gap, one headway of travel (the lead search
+    every 0.2 s and the tracker's lag fit well inside it), the braking distance and the ego's length (the
+    radius runs centre to centre); it is never below PDM's 50 m, so urban speeds see what upstream sees.
+    """
+    v = max(float(speed), 0.0)
+    reach = behavior.min_gap + behavior.headway_time * v + v * v / (2.0 * behavior.decel_max) + vehicle.length
+    return max(MAP_RADIUS, reach)
 
 
 @dataclass

@@ -6,8 +6,9 @@ route's lane connectors, the centerline); then forecast the objects, find the st
 limit feeds the IDM), unroll the proposals, simulate them through the shared controller, score them, and
 either brake or continue the best proposal's IDM unroll to 8 s (81 rear-axle states at 0.1 s).
 
-:class:`PDMOptions` selects the faithful reproduction of upstream quirks (``PDMOptions.faithful()``) or the
-fixed behaviour (the default); docs/planner.md records each decision.
+:class:`PDMOptions` selects the faithful reproduction of upstream quirks (``PDMOptions.faithful()``), the
+fixed behaviour (the default) or the fixed behaviour that also observes objects out to its braking distance
+(``PDMOptions.lookahead()``); docs/planner.md records each decision.
 """
 
 from __future__ import annotations
@@ -27,12 +28,12 @@ from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import BehaviorParameters, get_preset
 from lilo_planner.pdm.emergency_brake import brake_trajectory, should_brake
-from lilo_planner.pdm.observation import PDMObservation, red_light_geometry
+from lilo_planner.pdm.observation import PDMObservation, braking_radius, red_light_geometry
 from lilo_planner.pdm.proposal import CenterlineWindow, ProposalUnroll, StackedPaths, UnrollQuirks, locate_on_centerline
 from lilo_planner.pdm.scoring import DrivableAreaIndex, PDMScorer, ScoreResult
 from lilo_planner.pdm.simulation import simulate_proposals
 from lilo_planner.route import Route
-from lilo_planner.variants import PDM_CLOSED, PDM_CLOSED_FAITHFUL
+from lilo_planner.variants import PDM_CLOSED, PDM_CLOSED_FAITHFUL, PDM_CLOSED_LOOKAHEAD
 
 PROPOSAL_STEPS = 40
 TRAJECTORY_STEPS = 80
@@ -48,6 +49,8 @@ class PDMOptions:
     observation_sample_res: int = 2  # forecast maps every 0.2 s, step k reads map k // 2
     raster_resolution: float = 0.2  # drivable-area raster cell [m]
     region_radius: float = 250.0  # drivable area prepared within this radius, re-centred when left
+    lookahead: bool = False  # objects observed within braking_radius() (not PDM's 50 m); the IDM also brakes
+    #                           for the route end behind a car it follows
     name: str = PDM_CLOSED
 
     @classmethod
@@ -61,9 +64,15 @@ class PDMOptions:
         )
 
     @classmethod
+    def lookahead_variant(cls) -> PDMOptions:
+        return cls(lookahead=True, name=PDM_CLOSED_LOOKAHEAD)
+
+    @classmethod
     def for_variant(cls, variant: str) -> PDMOptions:
         """The options of a variant name of :mod:`lilo_planner.variants`."""
-        return cls.faithful() if variant == PDM_CLOSED_FAITHFUL else cls()
+        if variant == PDM_CLOSED_FAITHFUL:
+            return cls.faithful()
+        return cls.lookahead_variant() if variant == PDM_CLOSED_LOOKAHEAD else cls()
 
 
 @dataclass
@@ -146,16 +155,20 @@ class PDMClosedPlanner(AbstractPlanner):
         self._prepare_area(ego)
         clock.lap('area')
 
+        lane = self._starting_lane(ego)
+        speed_limit = self.map_api.edge(lane).speed_limit_mps if lane is not None else None
+        limit = speed_limit if speed_limit is not None else self.behavior.fallback_target_velocity
+        clock.lap('centerline')
+        if self.options.lookahead:
+            top = limit * self.behavior.target_speed_scale * max(self.behavior.speed_limit_fractions)
+            self.observation.map_radius = braking_radius(max(ego.speed, top), self.behavior)
         self.observation.update(ego, planner_input.current_observation, planner_input.traffic_lights, self._red_lights)
         clock.lap('observation')
 
-        lane = self._starting_lane(ego)
-        speed_limit = self.map_api.edge(lane).speed_limit_mps if lane is not None else None
         self._update_paths(lane, ego)
         clock.lap('centerline')
 
         cl = self._paths.centerline
-        limit = speed_limit if speed_limit is not None else self.behavior.fallback_target_velocity
         horizon = max(abs(ego.vx), limit * self.behavior.target_speed_scale) * PROPOSAL_STEPS * INTERVAL_S
         window = CenterlineWindow(cl, self._ego_s - 20.0, self._ego_s + 2.0 * horizon + 30.0)
         unroll = ProposalUnroll(
@@ -169,6 +182,7 @@ class PDMClosedPlanner(AbstractPlanner):
             TRAJECTORY_STEPS,
             INTERVAL_S,
             self.options.quirks,
+            route_end_always=self.options.lookahead,
         )
         poses = unroll.proposal_poses()
         clock.lap('proposals')

@@ -12,6 +12,8 @@ proposals at once (the only loop is over time steps):
   ``x_lead = x + distance`` and ``v_lead = |v|·cos(Δheading)`` (0 for static objects and red lights); with
   nothing ahead, ``x_lead`` = path length and ``l_rear`` = half the ego length upstream (the front bumper
   then stops ~0.5 m past the path end), the rear-axle-to-front length here (it stops s0 before it);
+  with ``route_end_always`` (``pdm_closed_lookahead``) the acceleration is also capped by the IDM's towards
+  the standing path end when an object leads, so the ego does not follow a car at speed up to a route end;
 * IDM step with exponent 10 (the law of :func:`lilo_planner.idm.idm_acceleration`), explicit Euler
   (x += dt·v, then v += dt·a). The time loop runs compiled (:mod:`lilo_planner.pdm.kernels`).
 
@@ -214,6 +216,7 @@ class ProposalUnroll:
         dt: float = 0.1,
         quirks: UnrollQuirks = UnrollQuirks(),
         vehicle: VehicleParameters = PACIFICA,
+        route_end_always: bool = False,
     ):
         self.paths, self.obs, self.quirks = paths, observation, quirks
         self.proposal_steps, self.trajectory_steps = proposal_steps, trajectory_steps
@@ -259,7 +262,13 @@ class ProposalUnroll:
             ]
         )
         self._flags = np.array(
-            [quirks.first_step_zero_lead, quirks.shared_lead_buffer, quirks.negative_speed, LEAD_UPDATE_RATE],
+            [
+                quirks.first_step_zero_lead,
+                quirks.shared_lead_buffer,
+                quirks.negative_speed,
+                LEAD_UPDATE_RATE,
+                route_end_always,
+            ],
             dtype=np.int64,
         )
         self._run(np.arange(P), 1, proposal_steps)
