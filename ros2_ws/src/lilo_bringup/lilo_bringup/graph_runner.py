@@ -121,12 +121,18 @@ LILODRIVER_NODES = ('perception', 'encoder', 'memory', 'reasoner', 'planner')
 
 
 def lilodriver_overrides(
-    memory: str, reasoner: str | None = None, model: str | None = None, checkpoint: str | None = None
+    memory: str,
+    reasoner: str | None = None,
+    model: str | None = None,
+    checkpoint: str | None = None,
+    lockstep: bool = False,
 ) -> dict[str, dict]:
     """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint (or
     ``checkpoint``, a copy of it elsewhere: the memory node refuses embeddings of another file hash), the
-    reasoner deciding in its callback (``blocking``: the lockstep host then gives the direct run's timing)."""
+    reasoner deciding in its callback (``blocking``: the lockstep host then gives the direct run's timing);
+    ``lockstep``: the reasoner waits for the model (lilo_reasoner.config.LOCKSTEP) instead of its deadline."""
     from lilo_bringup.lilodriver.factory import DEFAULT_REASONER, open_memory
+    from lilo_reasoner.config import LOCKSTEP
 
     return {
         'perception_node': {'publish_description': True},
@@ -136,6 +142,7 @@ def lilodriver_overrides(
             'backend': reasoner or DEFAULT_REASONER,
             'blocking': True,
             **({'model': model} if model else {}),
+            **(LOCKSTEP if lockstep else {}),
         },
     }
 
@@ -193,6 +200,7 @@ def simulate_through_graph(
     memory: str | None = None,
     reasoner: str | None = None,
     model: str | None = None,
+    lockstep: bool = False,
 ):
     """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
     scores exactly as it scores ``run_simulation``'s. ``lilodriver`` runs the five nodes of
@@ -208,7 +216,7 @@ def simulate_through_graph(
         if not memory:
             raise ConfigError('lilodriver through the graph needs --memory M')
         nodes = LILODRIVER_NODES
-        overrides.update(lilodriver_overrides(memory, reasoner, model))
+        overrides.update(lilodriver_overrides(memory, reasoner, model, lockstep=lockstep))
         tap = DecisionTap()
     graph = build_graph('', str(Path(db_path).parent), tokens=[token], nodes=nodes, overrides=overrides)
     if tap is not None:

@@ -54,6 +54,9 @@ def test_tables(name, small_data, tmp_path):
             k: payload['chain'][k]['memory']['records'] for k in ('LiloDriver (initial)', 'LiloDriver (evolved)')
         }
         assert 0 < records['LiloDriver (initial)'] < records['LiloDriver (evolved)']
+        # LiloDriver is scored in lockstep (the simulation waits for the model), as each record says
+        saved = list((tmp_path / 'evals' / 'lilodriver_initial' / 'val14').glob('scenarios/lilodriver/*.json'))
+        assert saved and all(json.loads(f.read_text())['planner_options']['lockstep'] is True for f in saved)
         # a rerun resumes, and still scores the initial phase with the initial memory (each phase has its file)
         again = _run(name, small_data, tmp_path, '--reasoner', 'memory_vote')
         assert again['rows'] == rows

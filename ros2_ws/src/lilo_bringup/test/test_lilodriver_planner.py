@@ -142,3 +142,16 @@ def test_the_planners_reasoner_is_warm_before_its_first_decision():
     reasoner = open_reasoner('llama_cpp', None)
     assert reasoner.backend._evaluated == prompt_prefix(preset_candidates(reasoner.presets), reasoner.backend.template)
     assert open_reasoner('memory_vote', None).backend is None  # nothing to warm without a model
+
+
+def test_a_lockstep_reasoner_waits_for_the_model_where_the_vehicle_one_falls_back():
+    from lilo_bringup.lilodriver.factory import open_reasoner
+    from lilo_reasoner.config import MAX_WAIT_S, ReasonerConfig
+
+    vehicle, lockstep = open_reasoner('memory_vote', None), open_reasoner('memory_vote', None, True)
+    assert (vehicle.cfg.deadline_s, vehicle.cfg.rationale_s) == (
+        ReasonerConfig().deadline_s,
+        ReasonerConfig().rationale_s,
+    )
+    assert lockstep.cfg.deadline_s == lockstep.cfg.rationale_s == MAX_WAIT_S
+    assert vehicle.cfg.deadline_s < 2.0 < MAX_WAIT_S

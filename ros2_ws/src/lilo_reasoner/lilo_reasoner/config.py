@@ -18,6 +18,11 @@ BACKENDS = ('llama_cpp', 'openai', 'memory_vote')
 #: "reasoning_first": chain of thought first, then the id.
 ORDERS = ('choice_first', 'reasoning_first')
 TEMPLATES = ('auto', 'plain', 'chatml')
+#: The longest wait a config admits, for the answer and for its rationale.
+MAX_WAIT_S = 60.0
+#: Lockstep reasoning (evaluation): the simulation waits for the model up to MAX_WAIT_S, so that a decision
+#: does not depend on the machine's load; only a hung model still falls back.
+LOCKSTEP = {'deadline_s': MAX_WAIT_S, 'rationale_s': MAX_WAIT_S}
 
 
 @dataclass(frozen=True)
@@ -39,9 +44,12 @@ class ReasonerConfig(Config):
     examples: int = setting(3, low=0, high=32, doc='few-shot examples from memory at most')
     example_sentences: int = setting(0, low=-1, high=20, doc='sentences of each example description; -1: all')
     scene_sentences: int = setting(0, low=0, high=20, doc='sentences of the terse scene description; 0: all')
-    deadline_s: float = setting(1.0, low=0.0, high=60.0, low_open=True, doc='later answers fall back')
+    deadline_s: float = setting(1.0, low=0.0, high=MAX_WAIT_S, low_open=True, doc='later answers fall back')
     rationale_s: float = setting(
-        2.0, low=0.0, high=60.0, doc='choice_first: seconds the rationale may take after the choice (it drives already)'
+        2.0,
+        low=0.0,
+        high=MAX_WAIT_S,
+        doc='choice_first: seconds the rationale may take after the choice (it drives already)',
     )
     openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
     openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')

@@ -88,6 +88,45 @@ def test_resume_reruns_a_scenario_whose_failure_was_fixed(sim_dataset, tmp_path,
     assert all(r['status'] == 'ok' and 'reason' not in r for r in load_finished(tmp_path, 'flaky').values())
 
 
+def test_resume_reuses_only_the_records_of_the_same_planner_options(sim_dataset, tmp_path, monkeypatch):
+    # a planner with options (as LiloDriver's memory) under an entry-point name; it drives as log_replay
+    refs, roots = load_split(sim_dataset, 'mini')[:2], maps_root(sim_dataset)
+    built = []
+
+    def factory(scenario, memory):
+        built.append(memory)
+        return planner_registry.PLANNERS['log_replay'](scenario)
+
+    class EntryPoint:
+        def load(self):
+            return factory
+
+    monkeypatch.setattr(planner_registry, '_entry_point', lambda name: EntryPoint() if name == 'optioned' else None)
+
+    def run(memory):
+        built.clear()
+        summary = evaluate(
+            'optioned',
+            refs,
+            roots,
+            workers=1,
+            out=tmp_path,
+            resume=True,
+            progress=False,
+            planner_options={'memory': memory},
+        )
+        assert summary['num_scenarios'] == 2
+        return list(built)
+
+    assert run('a.db') == ['a.db', 'a.db']
+    assert run('a.db') == []  # the same options: every record is reused
+    assert run('b.db') == ['b.db', 'b.db']  # another memory: nothing of a.db's run is reused
+    records = load_finished(tmp_path, 'optioned')
+    assert {r['planner_options']['memory'] for r in records.values()} == {'b.db'}
+    assert load_finished(tmp_path, 'optioned', {'memory': 'a.db'}) == {}
+    assert set(load_finished(tmp_path, 'optioned', {'memory': 'b.db'})) == {r.token for r in refs}
+
+
 def test_junk_result_files_are_redone_not_a_traceback(sim_dataset, tmp_path, capsys):
     refs = load_split(sim_dataset, 'mini')
     folder = scenario_dir(tmp_path, 'log_replay')

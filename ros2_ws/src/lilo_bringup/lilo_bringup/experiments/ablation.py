@@ -26,7 +26,7 @@ def _memory(exp: Experiment, name: str, encoder: str | None) -> str:
     return str(path)
 
 
-def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+def run(exp: Experiment, command: str) -> dict:
     exp.ensure_splits(('train', 'learn14-hard', 'test14-hard'))
     scored = exp.refs('test14-hard')
     full = _memory(exp, 'full', None)
@@ -35,12 +35,11 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     others = tuple(memory_steps.other_memories(exp, stats_path))
     stats = build_statistics_memory(stats_path, exp.data, splits, exp.workers or 1, others)
     memory_steps.evolve(exp, stats)
-    llm = {'reasoner': reasoner} | ({'model': model} if model else {})
     variants = {
-        'full': {'memory': full, **llm},
-        'without LLM (memory_vote)': {'memory': full, 'reasoner': 'memory_vote'},
-        'without memory (presets only)': {'memory': NO_MEMORY, **llm},
-        'without scene encoder (statistics)': {'memory': str(stats), **llm},
+        'full': exp.lilodriver_options(full),
+        'without LLM (memory_vote)': exp.lilodriver_options(full, reasoner='memory_vote'),
+        'without memory (presets only)': exp.lilodriver_options(NO_MEMORY),
+        'without scene encoder (statistics)': exp.lilodriver_options(stats),
     }
     pdm_summary = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)
     rows, chain = {}, {}

@@ -45,6 +45,12 @@ def register(subparsers) -> None:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--reasoner', default='llama_cpp', help='reasoner backend of LiloDriver (default llama_cpp)')
     p.add_argument('--model', default=None, help='GGUF model for the llama_cpp backend')
+    p.add_argument(
+        '--wall-clock',
+        action='store_true',
+        help="the reasoner's wall-clock deadline as on the vehicle (default: lockstep, the simulation waits for "
+        'the model, so the scores do not depend on the load)',
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument('--workers', type=int, default=None, help='local worker processes (default: CPUs)')
     group.add_argument('--ray', nargs='?', const='local', default=None, metavar='ADDRESS', help='run on Ray')
@@ -72,10 +78,13 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         ray=args.ray,
+        reasoner=args.reasoner,
+        model=args.model,
+        wall_clock=args.wall_clock,
     )
     command = 'lilo ' + shlex.join(sys.argv[1:] if sys.argv[1:2] == ['experiment'] else ['experiment', args.name])
     module = importlib.import_module(f'lilo_bringup.experiments.{NAMES[args.name]}')
-    payload = module.run(exp, args.reasoner, args.model, command)
+    payload = module.run(exp, command)
     print(
         json.dumps(
             {

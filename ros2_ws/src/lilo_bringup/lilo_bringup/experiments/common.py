@@ -71,6 +71,9 @@ class Experiment:
     seed: int = 0
     workers: int | None = None
     ray: str | None = None
+    reasoner: str = 'llama_cpp'  # LiloDriver's reasoner backend
+    model: str | None = None  # its GGUF (None: the backend's default)
+    wall_clock: bool = False  # the vehicle's wall-clock deadline instead of lockstep reasoning
     tuned: set[str] = field(default_factory=set)
     scored: set[str] = field(default_factory=set)
     started: float = field(default_factory=time.perf_counter)
@@ -99,6 +102,18 @@ class Experiment:
     @property
     def maps_root(self) -> Path:
         return maps_root(self.data)
+
+    def lilodriver_options(self, memory, reasoner: str | None = None, lockstep: bool | None = None) -> dict:
+        """The ``lilo eval`` options of LiloDriver on ``memory`` with this experiment's reasoner and model.
+
+        Lockstep unless ``--wall-clock``: the simulation waits for the model, so a scenario's decisions, and its
+        score, do not depend on how busy the machine is; the latencies are still recorded."""
+        lockstep = not self.wall_clock if lockstep is None else lockstep
+        return (
+            {'memory': str(memory), 'reasoner': reasoner or self.reasoner}
+            | ({'model': self.model} if self.model else {})
+            | ({'lockstep': True} if lockstep else {})
+        )
 
     # -- the ledger -----------------------------------------------------------------------------------------
     def learned(self, split: str, refs: list[ScenarioRef]) -> list[ScenarioRef]:
@@ -130,7 +145,8 @@ class Experiment:
             planner_options=options,
         )
         wanted = {r.token for r in refs}
-        summary['results'] = [r for t, r in sorted(load_finished(out, planner).items()) if t in wanted]
+        finished = load_finished(out, planner, options or {})
+        summary['results'] = [r for t, r in sorted(finished.items()) if t in wanted]
         return summary
 
     def check_held_out(self) -> None:

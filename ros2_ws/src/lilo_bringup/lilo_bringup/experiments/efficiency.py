@@ -48,7 +48,7 @@ def _stats(seconds: list[float]) -> dict[str, float | None]:
     return {'median_ms': float(np.median(ms)), 'p95_ms': float(np.percentile(ms, 95)), 'n': int(len(ms))}
 
 
-def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+def run(exp: Experiment, command: str) -> dict:
     from lilo_common.nuplan_db.scenario_builder import load_scenario
     from lilo_sim_bridge.planner_registry import build_planner
     from lilo_sim_bridge.simulation import run_simulation
@@ -57,7 +57,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     path = memory_steps.init(exp, exp.out / 'memory_efficiency.db')
     memory_steps.add(exp, path, 'learn14-hard')
     memory_steps.evolve(exp, path)
-    options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+    options = exp.lilodriver_options(path, lockstep=False)  # timed as on the vehicle: its deadline holds
     scored = exp.refs('test14-hard')
     exp.scored |= {r.token for r in scored}
     timings: dict[str, list[float]] = {k: [] for k in STAGES.values()}
@@ -71,7 +71,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     rows['update'] = _stats(_update_times(exp, path, exp.refs('learn14-hard')))
     lines = [
         f'Machine: {platform.processor() or platform.machine()}, {_cpus()} CPU(s) visible; '
-        f'backend `{reasoner}`' + (f', model `{model}`' if model else '') + f'; {len(scored)} scenarios.',
+        f'backend `{exp.reasoner}`' + (f', model `{exp.model}`' if exp.model else '') + f'; {len(scored)} scenarios.',
         '',
     ]
     lines += markdown_table(

@@ -38,7 +38,7 @@ def phase_scores(summary: dict, types: list[str]) -> dict[str, float | None]:
     return out
 
 
-def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+def run(exp: Experiment, command: str) -> dict:
     exp.ensure_splits(('learn14-hard', 'test14-hard'))
     types = exp.sizes.types or [*common_types(), *RARE_TYPES.values()]
     scored = exp.refs('test14-hard')
@@ -48,7 +48,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     phases, chain, path = [], {}, None
     for i, (name, add_types) in enumerate(steps):
         path = memory_steps.phase(exp, exp.out / f'memory_lifelong_{i}.db', path, common_encoder_path())
-        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+        options = exp.lilodriver_options(path)
         added = memory_steps.add(exp, path, 'learn14-hard', add_types)
         memory_steps.evolve(exp, path)
         # each phase is its own evaluation folder: the memory changed, so nothing may be resumed across phases

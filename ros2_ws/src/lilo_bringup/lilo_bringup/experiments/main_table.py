@@ -15,7 +15,7 @@ from lilo_bringup.experiments.diagnostics import decision_stats
 BASELINES = (('log replay (expert)', 'log_replay'), ('IDM', 'idm'), ('PDM-Closed', 'pdm_closed'))
 
 
-def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+def run(exp: Experiment, command: str) -> dict:
     exp.ensure_splits(('train', 'learn14-hard', *SCORED_SPLITS))
     scored = {split: exp.refs(split) for split in SCORED_SPLITS}
     rows: dict[str, dict[str, float | None]] = {}
@@ -36,7 +36,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
         path = memory_steps.phase(exp, exp.out / name, path)
         memory_steps.add(exp, path, split)
         memory_steps.evolve(exp, path)
-        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+        options = exp.lilodriver_options(path)
         tag = 'lilodriver_' + label.split('(')[1].rstrip(')')
         summaries = {s: exp.evaluate(tag, 'lilodriver', s, refs, options) for s, refs in scored.items()}
         rows[label] = {s: summaries[s]['final_score'] for s in SCORED_SPLITS}

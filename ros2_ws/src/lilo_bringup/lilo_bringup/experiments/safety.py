@@ -27,7 +27,7 @@ def safety_row(summary: dict) -> dict[str, float | None]:
     }
 
 
-def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict:
+def run(exp: Experiment, command: str) -> dict:
     exp.ensure_splits(('learn14-hard', 'test14-hard'))
     types = exp.sizes.types or [*common_types(), *RARE_TYPES.values()]
     rare = [t for t in RARE_TYPES.values() if t in types]
@@ -36,7 +36,7 @@ def run(exp: Experiment, reasoner: str, model: str | None, command: str) -> dict
     path = None
     for label, add_types in (('initial', [t for t in common_types() if t in types]), ('evolved', rare)):
         path = memory_steps.phase(exp, exp.out / f'memory_safety_{label}.db', path, common_encoder_path())
-        options = {'memory': str(path), 'reasoner': reasoner} | ({'model': model} if model else {})
+        options = exp.lilodriver_options(path)
         memory_steps.add(exp, path, 'learn14-hard', add_types)
         memory_steps.evolve(exp, path)
         rows[f'LiloDriver ({label})'] = safety_row(

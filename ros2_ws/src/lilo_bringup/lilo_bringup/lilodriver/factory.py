@@ -1,6 +1,6 @@
 """``lilodriver`` in lilo_sim_bridge's planner registry (the ``lilo.planners`` entry point).
 
-``lilo eval --planner lilodriver --memory M [--reasoner B] [--model PATH]`` calls :func:`build` once per
+``lilo eval --planner lilodriver --memory M [--reasoner B] [--model PATH] [--lockstep]`` calls :func:`build` once per
 scenario in each worker; the memory, the reasoner and the encoder are opened once per process (cached by
 their arguments), because loading torch weights or a GGUF model per scenario would cost more than the drive.
 """
@@ -42,11 +42,13 @@ def open_embedder(memory_path: str | None):
 
 
 @lru_cache(maxsize=8)
-def open_reasoner(backend: str, model: str | None):
-    from lilo_reasoner.config import ReasonerConfig
+def open_reasoner(backend: str, model: str | None, lockstep: bool = False):
+    """The reasoner of ``backend`` (and ``model``); ``lockstep``: the drive waits for the model
+    (:data:`lilo_reasoner.config.LOCKSTEP`) instead of falling back after the wall-clock deadline."""
+    from lilo_reasoner.config import LOCKSTEP, ReasonerConfig
     from lilo_reasoner.reasoner import Reasoner
 
-    cfg = {'backend': backend} | ({'model': model} if model else {})
+    cfg = {'backend': backend} | ({'model': model} if model else {}) | (LOCKSTEP if lockstep else {})
     reasoner = Reasoner(ReasonerConfig.from_dict(cfg))
     # the static prompt prefix once per process, as the reasoner node does at start: otherwise each evaluation
     # worker's first decision pays it (about 2.4 s) and misses its deadline
@@ -60,8 +62,10 @@ def build(
     reasoner: str = DEFAULT_REASONER,
     model: str | None = None,
     options=None,
+    lockstep: bool = False,
 ) -> LiloDriverPlanner:
-    """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``)."""
+    """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``); ``lockstep``:
+    see :func:`open_reasoner`."""
     if not memory:
         raise ConfigError(
             f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
@@ -70,4 +74,5 @@ def build(
         bank, embedder = NoMemory(), open_embedder(None)
     else:
         bank, embedder = open_memory(str(memory)), open_embedder(str(memory))
-    return LiloDriverPlanner(bank, open_reasoner(reasoner or DEFAULT_REASONER, model), embedder, options=options)
+    reasoner_ = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep))
+    return LiloDriverPlanner(bank, reasoner_, embedder, options=options)

@@ -38,6 +38,14 @@ def register(subparsers) -> None:
     lilo.add_argument('--memory', default=None, metavar='M', help='memory bank (lilo memory init/add/evolve)')
     lilo.add_argument('--reasoner', default=None, metavar='B', help='reasoner backend (default: llama_cpp)')
     lilo.add_argument('--model', default=None, metavar='PATH', help='GGUF model of the llama_cpp backend')
+    lilo.add_argument(
+        '--lockstep',
+        action='store_const',
+        const=True,
+        default=None,
+        help="the simulation waits for the model instead of the reasoner's wall-clock deadline (scores then do "
+        'not depend on the load)',
+    )
     p.set_defaults(func=_run)
 
 

@@ -13,7 +13,7 @@ from lilo_sim_bridge.evaluation.results import OutputLock, load_finished
 from lilo_sim_bridge.evaluation.runner import evaluate
 
 #: ``lilo eval`` options that go to the planner's factory (an entry-point planner's keyword arguments).
-PLANNER_OPTIONS = ('memory', 'reasoner', 'model')
+PLANNER_OPTIONS = ('memory', 'reasoner', 'model', 'lockstep')
 
 
 def planner_options(args: argparse.Namespace) -> dict:
@@ -52,7 +52,7 @@ def _evaluate_and_report(args, refs, roots, out: Path) -> int:
         graph=getattr(args, 'graph', False),
         planner_options=planner_options(args),
     )
-    results = list(load_finished(out, args.planner).values())
+    results = list(load_finished(out, args.planner, planner_options(args)).values())
     wanted = {r.token for r in refs}
     results = [r for r in results if r['token'] in wanted]
     report = write_report(out, summary, results, roots, {r.token: r.db_path for r in refs})

@@ -5,7 +5,8 @@ evaluated into one OUT never overwrite each other's records) and is written atom
 finishes, by the evaluation runner and by the sim_bridge node alike. Every record holds ``planner``,
 ``token``, ``scenario_type``, ``log_name``, ``map_name`` and ``status``; an ``ok`` record adds ``score``
 (CLS-NR in [0, 1]), ``metrics`` (each in [0, 1] or null), ``statistics``, ``expert_path``, ``ego_path``;
-a ``failed`` one adds ``reason``. Scores are 0–1 in records and 0–100 (:func:`to_percent`) in the summary,
+a ``failed`` one adds ``reason``. ``planner_options`` (the factory's options, e.g. LiloDriver's memory; ``{}``
+when absent) tells ``--resume`` which records a run with other options must not reuse. Scores are 0–1 in records and 0–100 (:func:`to_percent`) in the summary,
 the report and the scenario-result message. Non-finite numbers are refused when writing (JSON has none).
 
 :class:`OutputLock` keeps a second evaluation out of an OUT folder that one is writing (an advisory lock
@@ -119,6 +120,8 @@ def check_record(data, source) -> dict:
     for key in ('expert_path', 'ego_path'):
         if not isinstance(data.get(key), list):
             raise DataError(f'{source}: an ok record needs the list {key!r}')
+    if not isinstance(data.get('planner_options', {}), dict):
+        raise DataError(f'{source}: planner_options must be an object')
     return data
 
 
@@ -128,9 +131,10 @@ def write_result(out: Path, record: dict) -> Path:
     return write_json_atomic(path, check_record(record, path))
 
 
-def load_finished(out: Path, planner: str) -> dict[str, dict]:
+def load_finished(out: Path, planner: str, options: dict | None = None) -> dict[str, dict]:
     """The valid records in OUT for ``planner``, by token; an unreadable or invalid file is logged and
-    left out (``--resume`` redoes its scenario and overwrites it)."""
+    left out (``--resume`` redoes its scenario and overwrites it). With ``options``, only the records of a run
+    with exactly these planner options."""
     done = {}
     folder = scenario_dir(out, planner)
     if not folder.is_dir():
@@ -142,7 +146,8 @@ def load_finished(out: Path, planner: str) -> dict[str, dict]:
             log.warning('ignoring result file %s: %s', p, err)
             continue
         if data['planner'] == planner and p.stem == data['token']:
-            done[data['token']] = data
+            if options is None or data.get('planner_options', {}) == options:
+                done[data['token']] = data
     return done
 
 

@@ -130,7 +130,7 @@ def _run_task(task: dict) -> dict:
     timing = {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing}
     # a planner that reasons (LiloDriver) keeps its decisions in ``decisions``; recorded with the result
     extra = {'decisions': [d.to_dict() for d in decisions]} if decisions is not None else {}
-    return ok_record(task['planner'], scenario, history, metrics, timing=timing, **extra)
+    return ok_record(task['planner'], scenario, history, metrics, timing=timing, planner_options=options, **extra)
 
 
 def _watch_parent() -> None:
@@ -307,7 +307,7 @@ def _evaluate(
     results: dict[str, dict] = {}
     if resume and out is not None:
         wanted = {r.token for r in refs}
-        finished = load_finished(out, planner_name).items()
+        finished = load_finished(out, planner_name, dict(planner_options or {})).items()
         results = {t: r for t, r in finished if t in wanted and r['status'] == 'ok'}
     tasks = [scenario_task(planner_name, r, maps_root, graph, planner_options) for r in refs if r.token not in results]
     bar = tqdm(
