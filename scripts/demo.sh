@@ -7,14 +7,16 @@
 #     (`lilo memory evolve`: DBSCAN clusters, a closed-loop grid search proves a behavior per cluster);
 #  3. drive every test14-hard scenario with LiloDriver through the six nodes (sim_bridge -> perception ->
 #     encoder -> memory -> reasoner -> planner, lockstep host) with the default LLM (a missing model falls
-#     back to the memory vote, and the decisions say so);
+#     back to the memory vote, and the decisions say so); the simulation waits for the model (--lockstep), so
+#     the demo's scores do not depend on how busy the machine is;
 #  4. score the expert (log replay) and PDM-Closed (default behavior) on the same scenarios, print the three
 #     side by side per type, and the reasoner's decisions with their rationales. Each `lilo eval` writes a
 #     markdown report with pictures; LiloDriver's shows every decision beside the drive.
 #
 # Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1),
 # LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
-# called directly, the same scores).
+# called directly, the same scores), LILO_DEMO_LOCKSTEP (1; 0: the vehicle's 1 s wall-clock deadline, a late
+# answer becomes the memory vote).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LILO=.venv/bin/lilo
@@ -24,6 +26,7 @@ PER_TYPE=${LILO_DEMO_PER_TYPE:-1}
 GRID=${LILO_DEMO_GRID:-small}
 REASONER=${LILO_DEMO_REASONER:-llama_cpp}
 GRAPH=$([ "${LILO_DEMO_GRAPH:-1}" = 1 ] && echo --graph || true)
+LOCKSTEP=$([ "${LILO_DEMO_LOCKSTEP:-1}" = 1 ] && echo --lockstep || true)
 MEMORY=$OUT/memory.db
 mkdir -p "$OUT"
 
@@ -46,13 +49,13 @@ $LILO memory evolve --memory "$MEMORY" --data "$DATA" --grid "$GRID" --workers 2
 $LILO memory info --memory "$MEMORY"
 
 echo
-echo "== LiloDriver on test14-hard ${GRAPH:+through the six nodes }(reasoner: $REASONER)"
+echo "== LiloDriver on test14-hard ${GRAPH:+through the six nodes }(reasoner: $REASONER${LOCKSTEP:+, lockstep})"
 run_eval() {  # planner out [options...]
   local planner=$1 out=$2; shift 2
   $LILO eval --planner "$planner" --data "$DATA" --split test14-hard --workers 2 --out "$out" "$@" \
     >"$out.log" 2>&1 || { cat "$out.log"; exit 1; }
 }
-run_eval lilodriver "$OUT/eval_lilodriver" --memory "$MEMORY" --reasoner "$REASONER" $GRAPH
+run_eval lilodriver "$OUT/eval_lilodriver" --memory "$MEMORY" --reasoner "$REASONER" $GRAPH $LOCKSTEP
 echo "== the expert and PDM-Closed on the same scenarios"
 run_eval log_replay "$OUT/eval_log_replay"
 run_eval pdm_closed "$OUT/eval_pdm_closed"

@@ -5,7 +5,7 @@ whole closed loop must match. ``test_graph_decides_on_whole_neighbours``: train 
 the small grid's generated behaviors (real simulations), so the val14 right turn's neighbours won with
 ``small-01`` — no preset — by a gain over the default, and its cluster proved nothing yet: the memory vote is
 decided by the neighbours' winners, which the graph's reasoner sees only because MemoryRetrieval carries them
-whole. In both a decision on a tick's scene drives from the next tick on (the graph's planner answers a frame
+whole (run in lockstep, so the reasoner node gets the lockstep deadline too). In both a decision on a tick's scene drives from the next tick on (the graph's planner answers a frame
 before the reasoner's command from that frame arrives), so the drives match tick for tick.
 """
 
@@ -20,8 +20,9 @@ TYPE = 'following_lane_with_lead'
 TURN = 'starting_right_turn'
 
 
-def _runs(small_dataset, tmp_path, memory, scenario_type):
-    """The direct and the graph run's result of the val14 ``scenario_type`` (memory_vote reasoner)."""
+def _runs(small_dataset, tmp_path, memory, scenario_type, **options):
+    """The direct and the graph run's result of the val14 ``scenario_type`` (memory_vote reasoner; ``options``:
+    more LiloDriver options, as lockstep)."""
     refs = load_split(small_dataset, 'val14', types=[scenario_type])
     runs = {}
     for graph in (False, True):
@@ -34,7 +35,7 @@ def _runs(small_dataset, tmp_path, memory, scenario_type):
             out=out,
             progress=False,
             graph=graph,
-            planner_options={'memory': str(memory), 'reasoner': 'memory_vote'},
+            planner_options={'memory': str(memory), 'reasoner': 'memory_vote', **options},
         )
         runs[graph] = load_finished(out, 'lilodriver')[refs[0].token]
     return runs[False], runs[True]
@@ -75,7 +76,9 @@ def test_graph_decides_on_whole_neighbours(small_dataset, tmp_path):
     with init_memory(memory, default_checkpoint_path()) as bank:
         add_from_dataset(bank, learn, 'train')
         CachedSimulator(bank, str(learn)).scores(list(load_grid('small').candidates[1:]), list(bank.tokens))
-    direct, nodes = _runs(small_dataset, tmp_path, memory, TURN)
+    # in lockstep (the reasoner node waits for its backend as the direct run does), recorded with each result
+    direct, nodes = _runs(small_dataset, tmp_path, memory, TURN, lockstep=True)
+    assert direct['planner_options']['lockstep'] is True and nodes['planner_options'] == direct['planner_options']
     first = direct['decisions'][0]
     assert first['proven_behavior'] is None and first['cluster_id'] >= 0
     winners = [n for n in first['neighbours'] if n['best_score'] > n['default_score']]

@@ -250,8 +250,8 @@ class MemoryBank:
                 'db_path, map_name FROM experiences ORDER BY id'
             ).fetchall()
             results = conn.execute(
-                'SELECT token, behavior_json, score FROM results WHERE status = ? AND code_version = ?',
-                ('ok', self.code_version),
+                'SELECT token, behavior_json, score, code_version, created_at FROM results WHERE status = ?',
+                ('ok',),
             ).fetchall()
             clusters = conn.execute('SELECT * FROM clusters ORDER BY id').fetchall()
             meta = dict(conn.execute('SELECT key, value FROM meta'))
@@ -276,7 +276,12 @@ class MemoryBank:
         self._best: dict[str, tuple[BehaviorParameters, float]] = {}
         self._default: dict[str, float] = {}
         default_hash = get_preset('default').value_hash
-        for token, bjson, score in results:
+        version = _scoring_versions(results, self.code_version)
+        #: records whose scores come from an older code version (none simulated with this one yet)
+        self.stale_tokens = {t for t, v in version.items() if v != self.code_version}
+        for token, bjson, score, cv, _at in results:
+            if cv != version[token]:
+                continue
             behavior = BehaviorParameters.from_dict(json.loads(bjson))
             if behavior.value_hash == default_hash:
                 self._default[token] = score
@@ -399,6 +404,10 @@ class MemoryBank:
     def _note_result(self, r: SimResult) -> None:
         if r.status != 'ok' or r.code_version != self.code_version:
             return
+        if r.token in self.stale_tokens:  # the first score of this code version replaces the older ones
+            self.stale_tokens.discard(r.token)
+            self._best.pop(r.token, None)
+            self._default.pop(r.token, None)
         if r.behavior.value_hash == get_preset('default').value_hash:
             self._default[r.token] = r.score
         best = self._best.get(r.token)
@@ -600,9 +609,30 @@ class MemoryBank:
             'noise': int(np.sum(self.labels == NOISE)),
             'results_cached': self.count_results(),
             'code_version': self.code_version,
+            'scored_by_older_code': len(self.stale_tokens),
             'splits': {s: self.splits.count(s) for s in sorted(set(self.splits))},
             'clusters': [c.to_dict() for c in sorted(self.clusters.values(), key=lambda c: c.id)],
         }
+
+
+def _scoring_versions(results, current: str) -> dict[str, str]:
+    """Per token, the code version whose results the memory reads: this one where it has any, else the
+    newest one that scored the token (by ``created_at``).
+
+    Why not this version only: the code version hashes every source file that decides a score, so any edit
+    of the planner or the simulator, a comment included, starts a new one. A memory that read only this
+    version's results would forget what every experience taught it at each software update: its neighbours
+    would lose their scores and best behaviors. The simulation cache stays exact (``cached`` reuses only
+    this version's results), so what evolve simulates again is always simulated with this code.
+    """
+    newest: dict[str, tuple[str, float]] = {}
+    has_current: set[str] = set()
+    for token, _b, _s, cv, at in results:
+        if cv == current:
+            has_current.add(token)
+        elif token not in newest or float(at) > newest[token][1]:
+            newest[token] = (cv, float(at))
+    return {t: current if t in has_current else newest[t][0] for t in has_current | set(newest)}
 
 
 def members_hash(tokens: list[str]) -> str:

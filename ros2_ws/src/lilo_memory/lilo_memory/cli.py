@@ -97,7 +97,8 @@ def _info(args) -> int:
     if args.json:
         print(json.dumps(info, indent=1, sort_keys=True))
     else:
-        for key in ('path', 'records', 'encoder_hash', 'index', 'eps', 'min_samples', 'noise', 'results_cached'):
+        keys = ('path', 'records', 'encoder_hash', 'index', 'eps', 'min_samples', 'noise', 'results_cached')
+        for key in (*keys, 'scored_by_older_code'):
             print(f'{key}: {info[key]}')
         for c in info['clusters']:
             print(f'  cluster {c["id"]}: {c["size"]} records, proven {c["proven_identity"]} (+{c["proven_gain"]:.2f})')

@@ -97,6 +97,35 @@ def test_search_returns_nearest_with_best_behaviors_and_a_reader_sees_commits(tm
         reader.add(_exp(99, vecs[0]), ENC)
 
 
+def test_a_software_update_keeps_what_the_memory_learned_until_it_is_simulated_again(tmp_path):
+    # results of two older code versions (any edit of the planner's source is a new version)
+    vecs = unit(np.random.default_rng(1).standard_normal((3, DIM)))
+    default, other = get_preset('default'), get_preset('default').with_values(name='cautious', min_gap=2.5)
+    bank = _bank(tmp_path)
+    bank.add(_exp(0, vecs[0]), ENC, SimResult('tok00000', other, 'oldest', 'ok', 99.0, {}))
+    time.sleep(0.01)
+    for i, v in enumerate(vecs):
+        results = [SimResult(f'tok{i:05d}', default, 'older', 'ok', 60.0 + i, {})]
+        if i == 0:
+            bank.put_results(results + [SimResult('tok00000', other, 'older', 'ok', 90.0, {})])
+        else:
+            bank.add(_exp(i, v), ENC, results[0])
+    bank.close()
+    reader = MemoryBank.open(tmp_path / 'm.db', readonly=True)
+    # the newest older version is read, whole: not the oldest's 99, not nothing
+    assert reader.best_of('tok00000') == (other, 90.0)
+    (first,) = reader.search(vecs[0], 1).neighbours
+    assert (first.best_score, first.default_score) == (90.0, 60.0)
+    assert reader.info()['scored_by_older_code'] == 3
+    assert reader.cached('tok00000', default) is None  # the simulation cache reuses this version's results only
+    reader.close()
+    bank = MemoryBank.open(tmp_path / 'm.db')
+    bank.put_results([SimResult('tok00000', default, bank.code_version, 'ok', 70.0, {})])
+    assert bank.best_of('tok00000') == (default, 70.0)  # simulated again: the older scores give way
+    assert bank.info()['scored_by_older_code'] == 2
+    assert MemoryBank.open(tmp_path / 'm.db', readonly=True).best_of('tok00000') == (default, 70.0)
+
+
 def test_hnsw_index_recall_against_exact():
     rng = np.random.default_rng(1)
     vecs = unit(rng.standard_normal((3000, 16)))

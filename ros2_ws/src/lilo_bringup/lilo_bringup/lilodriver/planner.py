@@ -15,6 +15,7 @@ direct run and the node graph share this code.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass
@@ -72,6 +73,11 @@ class DecisionRecord:
         return asdict(self)
 
 
+def _score(value: float) -> float | None:
+    """A neighbour's score for the record: None where it was never simulated (NaN; JSON has no NaN)."""
+    return round(float(value), 4) if math.isfinite(value) else None
+
+
 def neighbour_dict(n) -> dict:
     return {
         'token': n.scenario_token,
@@ -79,8 +85,8 @@ def neighbour_dict(n) -> dict:
         'distance': round(float(n.distance), 6),
         'cluster_id': int(n.cluster_id),
         'best_behavior': n.best_behavior.identity,
-        'best_score': round(float(n.best_score), 4),
-        'default_score': round(float(n.default_score), 4),
+        'best_score': _score(n.best_score),
+        'default_score': _score(n.default_score),
     }
 
 
