@@ -74,5 +74,5 @@ def build(
         bank, embedder = NoMemory(), open_embedder(None)
     else:
         bank, embedder = open_memory(str(memory)), open_embedder(str(memory))
-    reasoner_ = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep))
-    return LiloDriverPlanner(bank, reasoner_, embedder, options=options)
+    decider = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep))
+    return LiloDriverPlanner(bank, decider, embedder, options=options)

@@ -2,8 +2,9 @@
 
 Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manager.py``:
 
-* objects within 50 m of the ego centre (``pdm_closed_lookahead``: within :func:`braking_radius`), minus tokens already collided with, nearest first, capped per type
-  (50 vehicles, 25 pedestrians, 10 bicycles, 50 static objects);
+* objects within 50 m of the ego centre (``pdm_closed_lookahead``: within :func:`braking_radius`), minus
+  tokens already collided with, nearest first, capped per type (50 vehicles, 25 pedestrians, 10 bicycles,
+  50 static objects);
 * forecast: rigid translation at |v| along the box heading (flipped by π for a reversing agent), no
   rotation; static objects do not move; one map every ``sample_res`` × 0.1 s up to 8 s (41 maps at 0.2 s);
   a 0.1 s step ``k`` reads map ``k // sample_res`` (:meth:`map_index`);

@@ -8,7 +8,7 @@ either brake or continue the best proposal's IDM unroll to 8 s (81 rear-axle sta
 
 :class:`PDMOptions` selects the faithful reproduction of upstream quirks (``PDMOptions.faithful()``), the
 fixed behaviour (the default) or the fixed behaviour that also observes objects out to its braking distance
-(``PDMOptions.lookahead()``); docs/planner.md records each decision.
+(``PDMOptions.lookahead_variant()``); docs/planner.md records each decision.
 """
 
 from __future__ import annotations

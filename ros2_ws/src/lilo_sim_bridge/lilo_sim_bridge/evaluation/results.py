@@ -6,7 +6,8 @@ finishes, by the evaluation runner and by the sim_bridge node alike. Every recor
 ``token``, ``scenario_type``, ``log_name``, ``map_name`` and ``status``; an ``ok`` record adds ``score``
 (CLS-NR in [0, 1]), ``metrics`` (each in [0, 1] or null), ``statistics``, ``expert_path``, ``ego_path``;
 a ``failed`` one adds ``reason``. ``planner_options`` (the factory's options, e.g. LiloDriver's memory; ``{}``
-when absent) tells ``--resume`` which records a run with other options must not reuse. Scores are 0–1 in records and 0–100 (:func:`to_percent`) in the summary,
+when absent) tells ``--resume`` which records a run with other options must not reuse. Scores are 0–1 in
+records and 0–100 (:func:`to_percent`) in the summary,
 the report and the scenario-result message. Non-finite numbers are refused when writing (JSON has none).
 
 :class:`OutputLock` keeps a second evaluation out of an OUT folder that one is writing (an advisory lock
