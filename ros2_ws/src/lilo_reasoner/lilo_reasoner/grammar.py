@@ -80,7 +80,8 @@ def parse_answer(text: str, ids: tuple[str, ...], order: str) -> tuple[str, str,
     """``(id, rationale, complete)`` from the generated text (without the opening).
 
     A ``choice_first`` answer cut short after its id (token limit or deadline) still counts: the id was
-    generated, only the rationale is partial (``complete`` False). Anything else that is not the grammar's
+    generated, only the rationale is partial (``complete`` False), or missing where the rationale's deadline
+    passed before its first token (a loaded machine). Anything else that is not the grammar's
     object naming one of ``ids`` raises :class:`AnswerError`.
     """
     full = answer_opening(order) + text
@@ -93,7 +94,7 @@ def parse_answer(text: str, ids: tuple[str, ...], order: str) -> tuple[str, str,
             raise AnswerError(f'the answer names {obj["choice"]!r}, not one of the candidates {", ".join(ids)}')
         return obj['choice'], obj['why'].strip(), True
     if order == 'choice_first':
-        m = re.match(r'([A-Z])"(?:, "why": "([^"\\]*))?', text)
+        m = re.match(r'([A-Z])(?:$|"(?:, "why": "([^"\\]*))?)', text)
         if m and m.group(1) in ids:
             return m.group(1), (m.group(2) or '').strip(), False
     raise AnswerError(f'the answer is not the expected JSON object: {text[:80]!r}')

@@ -22,10 +22,14 @@ def test_parser_refuses_everything_but_a_candidate():
     ids = ('A', 'B')
     assert parse_answer('B", "why": "pedestrians ahead"}', ids, 'choice_first') == ('B', 'pedestrians ahead', True)
     assert parse_answer('A", "why": "cut sho', ids, 'choice_first') == ('A', 'cut sho', False)
+    # the rationale's deadline passed before its first token: the chosen id alone is still the answer
+    assert parse_answer('B', ids, 'choice_first') == ('B', '', False)
     assert parse_answer('slow traffic", "choice": "A"}', ids, 'reasoning_first') == ('A', 'slow traffic', True)
     for text, order in (
         ('C", "why": "x"}', 'choice_first'),
         ('I would pick B', 'choice_first'),
+        ('AB', 'choice_first'),
+        ('C', 'choice_first'),
         ('slow traffic", "choice": "', 'reasoning_first'),
         ('', 'choice_first'),
     ):
