@@ -229,7 +229,7 @@ def test_the_bags_replay_a_proven_behavior_and_a_neighbour_vote():
         bag = read_bag(BAGS_DIR / bag_name(t))
         (retrieval, *_) = [msg_to_retrieval(m) for m in recorded(bag, topics.MEMORY_RETRIEVAL.name)]
         driven = {c.name for c in commands(recorded(bag, topics.BEHAVIOR_COMMAND.name))}
-        winners = {n.best_behavior.name for n in retrieval.neighbours if n.improved()}
+        winners = {n.best_behavior.name for n in retrieval.neighbours if n.improved(retrieval.margin)}
         vote = memory_vote(retrieval, build_candidates(retrieval), 'neighbours')[0].behavior.name
         seen[t] = (retrieval.proven_behavior is not None, driven, winners, vote)
     assert any(proven and driven - {'default'} for proven, driven, _, _ in seen.values()), seen

@@ -340,7 +340,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lilo_msgs/msg/MemoryRetrieval
       type_description_hash: 
-        RIHS01_ca71b685bbf7e9e6f534e4725043dec24a8cee82551604a113b86da352ac1415
+        RIHS01_9b5148d3c44b40844eb52eaaadf4385d09aea28f4c3cb858acb270fb6f77e83c
   - message_count: 1
     topic_metadata:
       name: /lilo/behavior_command

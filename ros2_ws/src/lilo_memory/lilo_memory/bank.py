@@ -593,7 +593,8 @@ class MemoryBank:
                     break
         info = self.clusters.get(cluster_id)
         proven = info.proven if info else None
-        return Retrieval(tuple(neighbours), cluster_id, proven, float(info.proven_gain) if proven else 0.0)
+        gain = float(info.proven_gain) if proven else 0.0
+        return Retrieval(tuple(neighbours), cluster_id, proven, gain, float(self.config.margin))
 
     def info(self) -> dict:
         """Summary for ``lilo memory info --json``."""

@@ -27,8 +27,9 @@ class Neighbour:
     default_score: float  # CLS-NR (0-100) with the default behavior
     description: str  # the motion description stored with it
 
-    def improved(self, margin: float = IMPROVEMENT_MARGIN) -> bool:
-        """Whether its best behavior beat the default on it by ``margin`` (False when either is not simulated)."""
+    def improved(self, margin: float) -> bool:
+        """Whether its best behavior beat the default on it by ``margin`` (False when either is not simulated);
+        readers pass :attr:`Retrieval.margin`, the margin of the memory that found it."""
         return self.best_score - self.default_score >= margin
 
 
@@ -40,3 +41,4 @@ class Retrieval:
     cluster_id: int  # -1: the query falls in no cluster
     proven_behavior: BehaviorParameters | None  # the cluster's proven behavior; None: the default stands
     proven_gain: float  # its CLS-NR gain over the default on the cluster's validation members (points)
+    margin: float = IMPROVEMENT_MARGIN  # the memory's acceptance margin: what makes a neighbour's best behavior a win

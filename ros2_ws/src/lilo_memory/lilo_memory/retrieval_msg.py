@@ -39,7 +39,7 @@ def retrieval_to_msg(r: Retrieval, scenario_token: str, time_us: int):
     )
     proven = None if r.proven_behavior is None else behavior_to_command(r.proven_behavior, SOURCE, time_us=time_us)
     return codecs.retrieval_data_to_msg(
-        codecs.RetrievalData(scenario_token, time_us, neighbours, r.cluster_id, proven, r.proven_gain)
+        codecs.RetrievalData(scenario_token, time_us, neighbours, r.cluster_id, proven, r.proven_gain, r.margin)
     )
 
 
@@ -69,4 +69,4 @@ def msg_to_retrieval(msg) -> Retrieval:
         for i, n in enumerate(data.neighbours)
     )
     proven = None if data.proven is None else _behavior(data.proven, 'proven_behavior')
-    return Retrieval(neighbours, data.cluster_id, proven, data.proven_gain)
+    return Retrieval(neighbours, data.cluster_id, proven, data.proven_gain, data.margin)

@@ -16,9 +16,11 @@ from lilo_common.messages import codecs
 from lilo_common.messages.fuzz import mutate
 from lilo_common.messages.typestore import deserialize, serialize
 from lilo_memory.bank import Experience, MemoryBank, SimResult
+from lilo_memory.config import MemoryConfig
 from lilo_memory.evolve import update_clusters
 from lilo_memory.grid import load_grid
 from lilo_memory.index import unit
+from lilo_memory.retrieval import IMPROVEMENT_MARGIN
 from lilo_memory.retrieval_msg import msg_to_retrieval, retrieval_to_msg
 from lilo_planner.behavior import get_preset, load_presets
 
@@ -69,6 +71,23 @@ def test_a_bank_retrieval_survives_the_message_exactly(bank):
     assert msg_to_retrieval(msg) == r
     empty = b.search(centres[1], 3)
     assert empty.proven_behavior is None and msg_to_retrieval(_wire(retrieval_to_msg(empty, 'q', 0))) == empty
+
+
+def test_the_retrieval_carries_the_margin_of_the_memory_that_found_it(tmp_path):
+    # a memory configured with its own acceptance margin: its readers (vote, candidates, examples) judge a
+    # neighbour's win by that margin, not the default one, on either side of the message
+    b = MemoryBank.create(tmp_path / 'strict.db', ENC, DIM, MemoryConfig(margin=4.0))
+    v = unit(np.ones(DIM))
+    b.add(Experience('tok', '', '', '', 'type0', 'train', v, ''), ENC)
+    r = b.search(v, 1)
+    assert r.margin == 4.0 != IMPROVEMENT_MARGIN
+    assert msg_to_retrieval(_wire(retrieval_to_msg(r, 'q', 0))).margin == 4.0
+    msg = retrieval_to_msg(r, 'q', 0)
+    for bad in (-1.0, math.nan, math.inf):
+        msg.improvement_margin = bad
+        with pytest.raises(DataError, match=r'MemoryRetrieval: improvement_margin must be a finite number'):
+            msg_to_retrieval(msg)
+    b.close()
 
 
 def test_unsimulated_scores_travel_as_nan(bank):

@@ -5,3 +5,4 @@ MemoryNeighbor[] neighbors    # nearest first
 int32 cluster_id              # the scene's archetype, -1 when none
 BehaviorCommand proven_behavior  # the cluster's best behavior (empty name when none)
 float64 proven_gain           # its CLS-NR gain over the default on the cluster's validation members (points)
+float64 improvement_margin    # the memory's margin: CLS-NR points a neighbour's best behavior must beat the default by to be its win

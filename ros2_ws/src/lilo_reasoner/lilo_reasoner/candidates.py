@@ -53,7 +53,7 @@ def build_candidates(
     extra: list[tuple[BehaviorParameters, str, float | None]] = []
     if retrieval.proven_behavior is not None:
         extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
-    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved()]
+    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved(retrieval.margin)]
     for behavior, proven, gain in extra:
         i = next((i for i, c in enumerate(out) if c.behavior.value_hash == behavior.value_hash), None)
         if i is None:
@@ -70,10 +70,10 @@ def candidate_for(candidates: tuple[Candidate, ...], behavior: BehaviorParameter
     return next((c for c in candidates if c.behavior.value_hash == behavior.value_hash), None)
 
 
-def neighbour_winner(n: Neighbour, candidates: tuple[Candidate, ...]) -> tuple[Candidate | None, float]:
+def neighbour_winner(n: Neighbour, candidates: tuple[Candidate, ...], margin: float) -> tuple[Candidate | None, float]:
     """What one neighbour is evidence for, and by how many points: its best behavior's candidate where that beat
-    the default there by the memory's margin (None when it has no id), else the default (``candidates[0]``)."""
-    if not n.improved():
+    the default there by the memory's ``margin`` (None when it has no id), else the default (``candidates[0]``)."""
+    if not n.improved(margin):
         return candidates[0], 0.0
     return candidate_for(candidates, n.best_behavior), n.best_score - n.default_score
 

@@ -132,11 +132,11 @@ def _first_sentences(text: str, n: int | None) -> str:
     return out if out.endswith('.') else out + '.'
 
 
-def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | None) -> str:
+def _example(n: Neighbour, candidates: tuple[Candidate, ...], margin: float, sentences: int | None) -> str:
     """One few-shot example without its type (:func:`_similar` names it): (its terse description,) the
     winning candidate and its gain; the default (the first candidate) with +0.0 where nothing beat it by the
     memory's margin."""
-    won, gain = neighbour_winner(n, candidates)
+    won, gain = neighbour_winner(n, candidates, margin)
     desc = (
         ''
         if sentences == 0 or not n.description
@@ -145,12 +145,12 @@ def _example(n: Neighbour, candidates: tuple[Candidate, ...], sentences: int | N
     return f'{desc}{won.id if won is not None else n.best_behavior.name} {gain:+.1f}'
 
 
-def _similar(examples, candidates, sentences) -> str:
+def _similar(examples, candidates, margin, sentences) -> str:
     """The examples, nearest first; a run of examples of one type names the type once (its name is 5-20
     tokens): ``type A +0.0, F +12.5; other_type B +4.0``."""
     groups: list[tuple[str, list[str]]] = []
     for n in examples:
-        text = _example(n, candidates, sentences)
+        text = _example(n, candidates, margin, sentences)
         if groups and groups[-1][0] == n.scenario_type:
             groups[-1][1].append(text)
         else:
@@ -158,10 +158,10 @@ def _similar(examples, candidates, sentences) -> str:
     return '; '.join(f'{t} ' + ', '.join(items) for t, items in groups) or 'none'
 
 
-def _body(scene, candidates, examples, example_sentences, scene_sentences) -> str:
+def _body(scene, candidates, examples, margin, example_sentences, scene_sentences) -> str:
     lines = [
         f'Scene: {_first_sentences(scene, scene_sentences)}\n',
-        f'Similar: {_similar(examples, candidates, example_sentences)}.\n',
+        f'Similar: {_similar(examples, candidates, margin, example_sentences)}.\n',
     ]
     proven = [c for c in candidates if c.proven]
     if proven:
@@ -196,7 +196,7 @@ def build_prompt(
     steps: list[str] = []
     prefix_tokens = count_tokens(prefix)
     while True:
-        body = body_head + _body(scene, candidates, examples, ex_sent, scene_sent) + tail
+        body = body_head + _body(scene, candidates, examples, retrieval.margin, ex_sent, scene_sent) + tail
         tokens = prefix_tokens + count_tokens(body)
         if tokens <= budget:
             return Prompt(prefix, body, tokens, len(examples), tuple(steps))

@@ -63,7 +63,7 @@ def test_prompt_carries_the_few_shot_examples_and_ends_with_the_answer_opening(q
     expected = []  # nearest first, each: (its terse description) winner gain; a run of one type names it once
     for i, n in enumerate(retrieval.neighbours):
         won = next(c for c in candidates if c.behavior.value_hash == n.best_behavior.value_hash)
-        won, gain = (won, n.best_score - n.default_score) if n.improved() else (candidates[0], 0.0)
+        won, gain = (won, n.best_score - n.default_score) if n.improved(retrieval.margin) else (candidates[0], 0.0)
         item = f'({terse_description(n.description).rstrip(".")}.) {won.id} {gain:+.1f}'
         same = i and retrieval.neighbours[i - 1].scenario_type == n.scenario_type
         expected.append(f', {item}' if same else f'{"; " if i else ""}{n.scenario_type} {item}')
@@ -162,7 +162,7 @@ def test_memory_vote_takes_the_cluster_proof_first_then_the_weighted_neighbours(
     chosen, _ = memory_vote(with_proof, candidates, 'neighbours')
     weights = {}
     for n in retrieval.neighbours:
-        key = n.best_behavior.value_hash if n.improved() else get_preset('default').value_hash
+        key = n.best_behavior.value_hash if n.improved(retrieval.margin) else get_preset('default').value_hash
         weights[key] = weights.get(key, 0.0) + max(1.0 - n.distance, 1e-3)
     assert chosen.behavior.value_hash == max(weights, key=weights.get)
     nobody = dataclasses.replace(retrieval, neighbours=(), proven_behavior=None)
@@ -192,6 +192,11 @@ def test_memory_vote_counts_a_neighbour_win_only_beyond_the_margin(query):
     # a neighbour never simulated with the default abstains
     chosen, _ = vote(dataclasses.replace(near(0.0, 0.0), default_score=float('nan')), near(3.0, 0.5))
     assert chosen.behavior == cautious
+    # the margin is the retrieving memory's: under a stricter one the same 2-point wins are the default's
+    strict = dataclasses.replace(retrieval, neighbours=(near(2.0, 0.2), near(2.0, 0.3)), proven_behavior=None)
+    assert memory_vote(strict, build_candidates(strict), 'neighbours')[0].behavior == cautious
+    strict = dataclasses.replace(strict, margin=2.5)
+    assert memory_vote(strict, build_candidates(strict), 'neighbours')[0].behavior == default
 
 
 def test_an_example_below_the_margin_shows_the_default(query):
@@ -203,6 +208,14 @@ def test_an_example_below_the_margin_shows_the_default(query):
     candidates, prompt = _prompt(description, retrieval, sentences=0)
     assert f'Similar: {n.scenario_type} A +0.0' in prompt.body
     assert all(c.preset for c in candidates)  # a win below the margin adds no candidate
+    # a grid winner 2 points up: a new candidate under the default margin, the default under a memory's 2.5
+    grown = get_preset('cautious').with_values(name='grid_g1', min_gap=4.0)
+    n = dataclasses.replace(n, best_behavior=grown, best_score=82.0)
+    retrieval = dataclasses.replace(retrieval, neighbours=(n,))
+    candidates, prompt = _prompt(description, retrieval, sentences=0)
+    assert candidates[-1].behavior == grown and f'{n.scenario_type} {candidates[-1].id} +2.0' in prompt.body
+    candidates, prompt = _prompt(description, dataclasses.replace(retrieval, margin=2.5), sentences=0)
+    assert all(c.preset for c in candidates) and f'Similar: {n.scenario_type} A +0.0' in prompt.body
 
 
 def test_memory_vote_backend_decides_without_a_model(query):

@@ -499,6 +499,7 @@ class RetrievalData:
     cluster_id: int
     proven: BehaviorCommandData | None
     proven_gain: float
+    margin: float  # the memory's improvement margin (CLS-NR points)
 
 
 def retrieval_data_to_msg(data: RetrievalData):
@@ -528,6 +529,7 @@ def retrieval_data_to_msg(data: RetrievalData):
         cluster_id=int(data.cluster_id),
         proven_behavior=proven,
         proven_gain=float(data.proven_gain),
+        improvement_margin=float(data.margin),
     )
 
 
@@ -570,6 +572,9 @@ def msg_to_retrieval_data(msg) -> RetrievalData:
     gain = float(msg.proven_gain)
     if not math.isfinite(gain):
         raise DataError(f'{MEMORY_RETRIEVAL}: proven_gain must be finite, got {gain}')
+    margin = float(msg.improvement_margin)
+    if not 0.0 <= margin < math.inf:
+        raise DataError(f'{MEMORY_RETRIEVAL}: improvement_margin must be a finite number of points >= 0, got {margin}')
     return RetrievalData(
         msg.scenario_token,
         stamp_us(msg),
@@ -577,6 +582,7 @@ def msg_to_retrieval_data(msg) -> RetrievalData:
         _cluster_id(msg.cluster_id, MEMORY_RETRIEVAL),
         proven,
         gain,
+        margin,
     )
 
 

@@ -34,7 +34,7 @@ def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: s
     for n in retrieval.neighbours:
         if math.isnan(n.default_score):
             continue
-        c, _ = neighbour_winner(n, candidates)
+        c, _ = neighbour_winner(n, candidates, retrieval.margin)
         if c is not None:
             weights[c.id] += max(1.0 - n.distance, _MIN_WEIGHT)
             votes[c.id] += 1
