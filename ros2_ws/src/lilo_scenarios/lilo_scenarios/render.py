@@ -1,5 +1,7 @@
 """Draw one scenario to a PNG: the map around the ego, the agents at iteration 0 with their future paths,
-the traffic lights, the expert path coloured by speed and, optionally, a planner's path.
+the traffic lights, the expert path coloured by speed and, optionally, a planner's path. A vehicle that
+stands still for the whole log (parked, double-parked, broken down) is drawn hatched and pale, so the
+obstacle a scene is about stands out from the traffic; a legend names what is drawn.
 
 Works on any :class:`lilo_common.scenario.Scenario` (synthetic or real nuPlan) through its map API, so
 the evaluation report reuses :func:`render_scenario`.
@@ -16,6 +18,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import shapely
 from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
 from lilo_common.atomic import atomic_path
@@ -34,6 +38,7 @@ _COLORS = {
     'connector': '#9aa0a8',
     'ego': '#d62728',
     'vehicle': '#2f6db5',
+    'standing': '#a9bdd6',
     'pedestrian': '#ff8c1a',
     'bicycle': '#8c4fd1',
     'static': '#e3c23a',
@@ -45,6 +50,10 @@ _LIGHT = {
     TrafficLightStatus.RED: '#ff3b30',
     TrafficLightStatus.UNKNOWN: '#aaaaaa',
 }
+
+
+#: a vehicle that moves less than this over the whole log (m) is drawn as standing
+STANDING_M = 0.5
 
 
 def _polys(geom) -> list[np.ndarray]:
@@ -136,12 +145,12 @@ def render_scenario(scenario, out_png, planner_path=None, title: str | None = No
                 solid_capstyle='butt',
                 zorder=5,
             )
-    _agents(ax, scenario)
+    kinds = _agents(ax, scenario)
     _expert(ax, fig, scenario)
     if planner_path is not None:
         p = np.asarray(planner_path, dtype=float)
-        ax.plot(p[:, 0], p[:, 1], color=_COLORS['planner'], lw=2.0, ls='--', zorder=9, label='planner')
-        ax.legend(loc='upper right', fontsize=8)
+        ax.plot(p[:, 0], p[:, 1], color=_COLORS['planner'], lw=2.0, ls='--', zorder=9)
+    _legend(ax, kinds, scenario.mission_goal is not None, planner_path is not None)
     ax.set_xlim(centre[0] - half[0], centre[0] + half[0])
     ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
     ax.set_aspect('equal')
@@ -195,31 +204,73 @@ def _arrows(ax, lanes) -> None:
         )
 
 
-def _agents(ax, scenario) -> None:
+def _agents(ax, scenario) -> set[str]:
+    """Draw the agents of iteration 0; returns the kinds drawn (keys of ``_COLORS``) for the legend."""
     first = scenario.objects_at(0)
     futures: dict[str, list] = {}
     for k in range(0, scenario.num_iterations, 2):
         objs = scenario.objects_at(k)
         for tok, pose in zip(objs.track_tokens, objs.pose):
             futures.setdefault(tok, []).append(pose[:2])
+    kinds = set()
     for i, tok in enumerate(first.track_tokens):
         kind = AgentType(int(first.types[i]))
-        color = {
-            AgentType.VEHICLE: _COLORS['vehicle'],
-            AgentType.PEDESTRIAN: _COLORS['pedestrian'],
-            AgentType.BICYCLE: _COLORS['bicycle'],
-        }.get(kind, _COLORS['static'])
+        path = np.array(futures.get(tok, []))
+        moved = len(path) > 1 and float(np.linalg.norm(path - path[0], axis=1).max()) >= STANDING_M
+        name = {AgentType.VEHICLE: 'vehicle', AgentType.PEDESTRIAN: 'pedestrian', AgentType.BICYCLE: 'bicycle'}.get(
+            kind, 'static'
+        )
+        if name == 'vehicle' and not moved:
+            name = 'standing'
+        kinds.add(name)
+        color = _COLORS[name]
         x, y, h = first.pose[i]
         length, width = first.size[i, 0], first.size[i, 1]
         corners = box_corners(x, y, h, length, width)
-        ax.add_patch(plt.Polygon(corners, closed=True, facecolor=color, edgecolor='#1b1b1b', lw=0.6, zorder=7))
+        ax.add_patch(
+            plt.Polygon(
+                corners,
+                closed=True,
+                facecolor=color,
+                edgecolor='#1b1b1b',
+                lw=0.6,
+                hatch='////' if name == 'standing' else None,
+                zorder=7,
+            )
+        )
         if kind.is_agent:
-            path = np.array(futures.get(tok, []))
-            if len(path) > 1 and np.linalg.norm(path[-1] - path[0]) > 0.5:
+            if moved:
                 ax.plot(path[:, 0], path[:, 1], color=color, lw=1.0, alpha=0.7, zorder=6)
             if kind == AgentType.VEHICLE:
                 nose = np.mean(corners[[0, 3]], axis=0)
                 ax.plot([x, nose[0]], [y, nose[1]], color='white', lw=0.8, zorder=8)
+    return kinds
+
+
+#: legend label of each drawn kind, in legend order
+_LABELS = {
+    'vehicle': 'vehicle (line: its path)',
+    'standing': 'vehicle standing all log',
+    'pedestrian': 'pedestrian',
+    'bicycle': 'cyclist',
+    'static': 'static object',
+}
+
+
+def _legend(ax, kinds: set[str], goal: bool, planner: bool) -> None:
+    handles = [Patch(facecolor=_COLORS['ego'], edgecolor='black', label='ego at iteration 0')]
+    handles += [
+        Patch(facecolor=_COLORS[k], edgecolor='#1b1b1b', hatch='////' if k == 'standing' else None, label=_LABELS[k])
+        for k in _LABELS
+        if k in kinds
+    ]
+    if goal:
+        handles.append(
+            Line2D([], [], marker='*', color='#ffd700', markeredgecolor='black', ls='', markersize=10, label='goal')
+        )
+    if planner:
+        handles.append(Line2D([], [], color=_COLORS['planner'], lw=2.0, ls='--', label='planner'))
+    ax.legend(handles=handles, loc='upper right', fontsize=7, framealpha=0.85).set_zorder(11)
 
 
 def _expert(ax, fig, scenario) -> None:
