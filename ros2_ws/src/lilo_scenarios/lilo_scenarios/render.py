@@ -54,6 +54,9 @@ _LIGHT = {
 
 #: a vehicle that moves less than this over the whole log (m) is drawn as standing
 STANDING_M = 0.5
+#: the ``_COLORS`` key of each agent type (anything else is a static object); 'standing' is drawn hatched
+_KIND = {AgentType.VEHICLE: 'vehicle', AgentType.PEDESTRIAN: 'pedestrian', AgentType.BICYCLE: 'bicycle'}
+_HATCH = {'standing': '////'}
 
 
 def _polys(geom) -> list[np.ndarray]:
@@ -217,9 +220,7 @@ def _agents(ax, scenario) -> set[str]:
         kind = AgentType(int(first.types[i]))
         path = np.array(futures.get(tok, []))
         moved = len(path) > 1 and float(np.linalg.norm(path - path[0], axis=1).max()) >= STANDING_M
-        name = {AgentType.VEHICLE: 'vehicle', AgentType.PEDESTRIAN: 'pedestrian', AgentType.BICYCLE: 'bicycle'}.get(
-            kind, 'static'
-        )
+        name = _KIND.get(kind, 'static')
         if name == 'vehicle' and not moved:
             name = 'standing'
         kinds.add(name)
@@ -234,7 +235,7 @@ def _agents(ax, scenario) -> set[str]:
                 facecolor=color,
                 edgecolor='#1b1b1b',
                 lw=0.6,
-                hatch='////' if name == 'standing' else None,
+                hatch=_HATCH.get(name),
                 zorder=7,
             )
         )
@@ -260,7 +261,7 @@ _LABELS = {
 def _legend(ax, kinds: set[str], goal: bool, planner: bool) -> None:
     handles = [Patch(facecolor=_COLORS['ego'], edgecolor='black', label='ego at iteration 0')]
     handles += [
-        Patch(facecolor=_COLORS[k], edgecolor='#1b1b1b', hatch='////' if k == 'standing' else None, label=_LABELS[k])
+        Patch(facecolor=_COLORS[k], edgecolor='#1b1b1b', hatch=_HATCH.get(k), label=_LABELS[k])
         for k in _LABELS
         if k in kinds
     ]
