@@ -108,7 +108,12 @@ def register(subparsers) -> None:
     d = sub.add_parser('decide', help='one decision for one logged scene')
     d.add_argument('--memory', required=True, help='memory file (today: a stand-in from `lilo reasoner standin`)')
     d.add_argument('--data', required=True, help='dataset folder (DIR/maps, DIR/splits/<split>/*.db)')
-    d.add_argument('--split', default='val14', help='split holding the scenario (default: val14)')
+    d.add_argument(
+        '--split',
+        default='learn14-hard',
+        help='split holding the scenario (default: learn14-hard, one the memory learns from; val14 and '
+        'test14-hard are for scoring, and nothing in the prompt may be tuned on what they show)',
+    )
     d.add_argument('--scenario', required=True, metavar='TOKEN', help='scenario token')
     d.add_argument('--iteration', type=int, default=0, help='the frame to decide at (default: 0, the start)')
     d.add_argument('--show-prompt', action='store_true', help='print the prompt too')

@@ -11,7 +11,8 @@ from lilo_reasoner.standin_memory import StandinMemory
 
 def _decide(capsys, small_dataset, memory_file, *extra):
     token = load_split(small_dataset, 'val14', types=['waiting_for_pedestrian_to_cross'])[0].token
-    argv = ['reasoner', 'decide', '--memory', str(memory_file), '--data', str(small_dataset)]
+    # the test dataset holds val14 only; inspecting one decision there tunes nothing
+    argv = ['reasoner', 'decide', '--memory', str(memory_file), '--data', str(small_dataset), '--split', 'val14']
     rc = lilo_main([*argv, '--scenario', token, '--json', *extra])
     out = capsys.readouterr().out
     assert rc == 0, out
@@ -47,7 +48,20 @@ def test_decide_names_a_bad_memory_file(capsys, small_dataset, tmp_path):
     bad = tmp_path / 'memory.json'
     bad.write_text('{"format": "something else"}')
     token = load_split(small_dataset, 'val14')[0].token
-    rc = lilo_main(['reasoner', 'decide', '--memory', str(bad), '--data', str(small_dataset), '--scenario', token])
+    rc = lilo_main(
+        [
+            'reasoner',
+            'decide',
+            '--memory',
+            str(bad),
+            '--data',
+            str(small_dataset),
+            '--split',
+            'val14',
+            '--scenario',
+            token,
+        ]
+    )
     assert rc == 2 and f'{bad}: not a stand-in memory file' in capsys.readouterr().err
 
 
