@@ -2,9 +2,13 @@
 
 A thin adapter around :class:`lilo_planner.pdm.planner.PDMClosedPlanner`: the route and map reference
 (latched) initialise it for each scenario, the frame stream fills the planner's 2 s buffer
-(:class:`FrameAssembler`), and each timer tick plans from the newest frame not planned yet — or, when the
-tick comes before that frame, as soon as the frame arrives. The trajectory is stamped with the ego state it
-was planned from, which is how sim_bridge matches it to its tick.
+(:class:`FrameAssembler`), and each timer tick plans from the tick's own frame: the newest frame, once it is
+stamped at the node's clock or later. Under rclpy the executor runs a ready timer before the ready
+subscriptions of its wait cycle, so the tick's timer may fire before or after the tick's frame arrives; a
+frame older than the clock is one sim_bridge no longer waits for, so the tick waits for its own frame
+instead (and plans it as soon as it is complete). A tick stays due across a new route: the timer may fire
+at the scenario's first /clock before the route arrives, and iteration 0 must still be planned. The
+trajectory is stamped with the ego state it was planned from, which is how sim_bridge matches it to its tick.
 
 Behavior: the ``behavior`` parameter (a preset name or a parameters file) until a valid command arrives on
 the behavior-command topic; a command whose parameters do not hash to its ``hash`` is refused and logged.
@@ -85,7 +89,6 @@ class PlannerNode(LiloNode):
         self.frames.reset(codecs.msg_to_route(msg))
         self.planner = None
         self.planned_us = None
-        self.due = False
         self.publish_active(self.frames.route.time_us)
         self.acknowledge()
 
@@ -135,9 +138,12 @@ class PlannerNode(LiloNode):
         self.try_plan()
 
     def try_plan(self) -> None:
+        """Plan the tick's own frame once the tick is due and that frame is complete (see the module doc)."""
         latest = self.frames.latest
         if not self.due or latest is None or latest.time_us == self.planned_us or self.frames.iteration < 0:
             return
+        if latest.time_us < self.host.now_us():
+            return  # the previous tick's frame: sim_bridge has moved on, this tick's frame is still coming
         planner_input = self.frames.planner_input()
         planner = self._ensure_planner()
         if planner is None:
