@@ -201,3 +201,49 @@ def test_latched_samples_are_kept_per_publisher_and_acks_follow_delivery(tmp_pat
     # the sim-time node counts as a /clock subscriber, as rclpy's TimeSource subscribes it
     assert graph2.endpoints('echo')['subscribes'] == {'/data', '/latched'} and echo.pub.subscription_count() == 1
     assert graph2.nodes['source'].clock.subscription_count() == 1
+
+
+class Ticker(LiloNode):
+    """A sim-time node recording its 1 s timer's firings and the /data messages it received, in order."""
+
+    NAME = 'ticker'
+
+    def __init__(self, host):
+        super().__init__(host)
+        self.events = []
+        host.create_subscription('/data', STRING, lambda m: self.events.append(m.data), STREAM)
+        host.create_timer(1.0, lambda: self.events.append(f'timer {host.now_us() // 1_000_000}'))
+
+
+def clock(graph, seconds, *then):
+    """Publish /clock at ``seconds`` and the /data messages ``then`` in one burst, as sim_bridge does a tick."""
+    items = [('/clock', codecs.CLOCK, codecs.clock_msg(int(seconds * 1e6)), QoS(depth=1, reliable=False))]
+    items += [('/data', STRING, make(STRING, data=text), STREAM) for text in then]
+    graph.publish_burst(items)
+
+
+def test_a_timer_made_ready_by_clock_fires_before_the_messages_published_after_it():
+    # rclpy's executor takes the wait cycle's ready timers before its ready subscriptions
+    graph = LockstepGraph()
+    node = graph.add_node(Ticker, {'use_sim_time': True})
+    clock(graph, 1, 'frame 1')
+    clock(graph, 1.5, 'frame 1.5')
+    clock(graph, 2, 'frame 2')
+    assert node.events == ['timer 1', 'frame 1', 'frame 1.5', 'timer 2', 'frame 2']
+
+
+def test_a_backward_clock_jump_restarts_a_timer_one_period_later_as_rcl_does():
+    graph = LockstepGraph()
+    node = graph.add_node(Ticker, {'use_sim_time': True})
+    for t in (10, 11, 12):
+        clock(graph, t)
+    clock(graph, 12.7)
+    clock(graph, 12.3)  # back, but not past the last call (12): the timer keeps its due time, 13
+    clock(graph, 13)
+    clock(graph, 5)  # back past the last call: no firing at the jump, the next one period later
+    clock(graph, 5.9)
+    clock(graph, 6)
+    clock(graph, 8.5)  # forward past a due time: fires once and moves on by whole periods
+    clock(graph, 9)
+    clock(graph, 9.5)
+    assert node.events == ['timer 10', 'timer 11', 'timer 12', 'timer 13', 'timer 6', 'timer 8', 'timer 9']

@@ -58,3 +58,30 @@ def test_the_planner_plans_every_tick_from_its_own_frame_when_its_timer_comes_fi
     graph.close()
     # Iteration 0 too (its timer fired at the scenario's /clock, before the route), and never a stale frame.
     assert len(ticks) >= 140 and planned == [(t, t) for t in ticks]
+
+
+#: Three val14 types whose scenarios start /clock back in time, then forward (the premise is asserted).
+JUMP_TYPES = ('behind_long_vehicle', 'changing_lane', 'high_lateral_acceleration')
+
+
+def test_scenarios_after_backward_and_forward_clock_jumps_drive_as_the_direct_run(small_dataset, tmp_path):
+    # rcl restarts a timer one period after a backward /clock jump, so at a scenario that starts earlier in sim
+    # time than the last one ended the planner's timer does not fire at iteration 0; sim_bridge publishes
+    # that /clock once and waits for a trajectory.
+    from lilo_bringup.graph_runner import build_graph, run_graph
+    from lilo_common.dataset import load_split, maps_root
+    from lilo_common.nuplan_db.scenario_builder import load_scenario
+    from lilo_sim_bridge.evaluation.results import load_finished
+    from lilo_sim_bridge.evaluation.runner import evaluate
+
+    refs = load_split(small_dataset, 'val14', types=list(JUMP_TYPES))
+    starts = [load_scenario(r, maps_root(small_dataset)).time_us_at(0) for r in refs]
+    assert len(refs) == 3 and starts[1] < starts[0] < starts[2]
+    graph = build_graph(small_dataset, 'val14', types=list(JUMP_TYPES), nodes=('planner',), output_dir=tmp_path / 'g')
+    results = run_graph(graph)
+    assert [(r.scenario_token, r.fallback_ticks) for r in results] == [(r.token, 0) for r in refs]
+    evaluate('pdm_closed', refs, maps_root(small_dataset), workers=1, out=tmp_path / 'direct', progress=False)
+    direct, nodes = load_finished(tmp_path / 'direct', 'pdm_closed'), load_finished(tmp_path / 'g', 'pdm_closed')
+    for ref in refs:
+        assert nodes[ref.token]['score'] == direct[ref.token]['score']
+        assert nodes[ref.token]['ego_path'] == direct[ref.token]['ego_path']

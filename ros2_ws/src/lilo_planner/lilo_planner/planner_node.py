@@ -6,8 +6,10 @@ A thin adapter around :class:`lilo_planner.pdm.planner.PDMClosedPlanner`: the ro
 stamped at the node's clock or later. Under rclpy the executor runs a ready timer before the ready
 subscriptions of its wait cycle, so the tick's timer may fire before or after the tick's frame arrives; a
 frame older than the clock is one sim_bridge no longer waits for, so the tick waits for its own frame
-instead (and plans it as soon as it is complete). A tick stays due across a new route: the timer may fire
-at the scenario's first /clock before the route arrives, and iteration 0 must still be planned. The
+instead (and plans it as soon as it is complete). A new route makes the planner due: iteration 0 is
+planned whatever the timer did at the scenario's first /clock — it may have fired before the route
+arrived, or, when /clock jumped back to an earlier log, not at all (rcl restarts a timer one period after
+a backward jump, and sim_bridge publishes that /clock once and waits for the trajectory). The
 trajectory is stamped with the ego state it was planned from, which is how sim_bridge matches it to its tick.
 
 Behavior: the ``behavior`` parameter (a preset name or a parameters file) until a valid command arrives on
@@ -89,6 +91,7 @@ class PlannerNode(LiloNode):
         self.frames.reset(codecs.msg_to_route(msg))
         self.planner = None
         self.planned_us = None
+        self.due = True  # iteration 0, whatever the timer's phase after the scenario's /clock (module doc)
         self.publish_active(self.frames.route.time_us)
         self.acknowledge()
 

@@ -1,8 +1,11 @@
 """reasoner node: the behavior decision at scenario start and every ``period_s`` of sim time.
 
 A thin adapter around :class:`lilo_reasoner.reasoner.Reasoner`. It keeps the newest motion description and
-memory retrieval of the current scenario (the route starts a scenario); when a decision is due and both
-are in, it decides — off the callback thread (``blocking: false``), so callbacks keep flowing and the
+memory retrieval of the current scenario (the route starts a scenario); a decision is due at the scenario's
+first frame and then at the first frame ``period_s`` after the last decision's, as in the direct run, and is
+made once the description and the retrieval of that same frame are in (their stamps, not the node's clock,
+say which frame they describe: under rclpy a timer made ready by /clock may run before the tick's retrieval
+arrives, and a decision on the previous frame's scene would differ from the direct run's). It decides — off the callback thread (``blocking: false``), so callbacks keep flowing and the
 planner keeps the last behavior meanwhile. The behavior command goes out from the first timer tick after the
 behavior is known (with ``choice_first``, as soon as the candidate id is: the rationale is still being
 written), the decision record once the answer is complete. A decision past its deadline has already been
@@ -67,9 +70,9 @@ class ReasonerNode(LiloNode):
         self.early: Decision | None = None  # the pending decision's behavior, known before its rationale
         self.commanded = False  # the pending decision's command is out
         self.token = ''
-        self.description: str | None = None
-        self.retrieval: Retrieval | None = None
-        self.next_due_us: int | None = None
+        self.description: tuple[int, str] | None = None  # (frame stamp, text)
+        self.retrieval: tuple[int, Retrieval] | None = None  # (frame stamp, retrieval)
+        self.next_due_us: int | None = None  # the frame stamp from which the next decision is due
         pub = host.create_publisher
         self.command_pub = pub(
             topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, topics.BEHAVIOR_COMMAND.qos
@@ -99,11 +102,12 @@ class ReasonerNode(LiloNode):
 
     def on_description(self, msg) -> None:
         if msg.scenario_token == self.token:
-            self.description = msg.text
+            self.description = (codecs.stamp_us(msg), msg.text)
+            self.step()
 
     def on_retrieval(self, msg) -> None:
         if msg.scenario_token == self.token:
-            self.retrieval = msg_to_retrieval(msg)
+            self.retrieval = (codecs.stamp_us(msg), msg_to_retrieval(msg))
             self.step()
 
     def on_timer(self) -> None:
@@ -122,16 +126,17 @@ class ReasonerNode(LiloNode):
             self.pending = None
             if token == self.token:
                 self.publish(future.result(), command=not self.commanded)
-        now = self.host.now_us()
-        due = self.next_due_us is None or now >= self.next_due_us
-        if not due or self.description is None or self.retrieval is None:
+        if self.description is None or self.retrieval is None:
             return
-        self.next_due_us = now + int(self.params.period_s * 1e6)
+        (frame_us, description), (retrieval_us, retrieval) = self.description, self.retrieval
+        if frame_us != retrieval_us or (self.next_due_us is not None and frame_us < self.next_due_us):
+            return  # not one frame's pair yet, or no decision due at this frame
+        self.next_due_us = frame_us + int(self.params.period_s * 1e6)
         if self.pool is None:
-            self.publish(self.reasoner.decide(self.description, self.retrieval))
+            self.publish(self.reasoner.decide(description, retrieval))
         else:
             self.early, self.commanded = None, False
-            future = self.pool.submit(self.reasoner.decide, self.description, self.retrieval, None, self.on_choice)
+            future = self.pool.submit(self.reasoner.decide, description, retrieval, None, self.on_choice)
             self.pending = (self.token, future)
 
     def on_choice(self, d: Decision) -> None:

@@ -15,19 +15,22 @@ from lilo_reasoner.reasoner_node import ReasonerNode
 TOKEN = 'feedc0de00000001'
 
 
-def _drive(graph, description, retrieval_msg, seconds):
-    graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(0), topics.CLOCK.qos)
+def _publish(graph, topic, msg):
+    graph.publish(topic.name, topic.msgtype, msg, topic.qos)
+
+
+def _drive(graph, description, retrieval, seconds, describe=None):
+    """A scenario on the graph's topics: /clock, then each tick's motion description and retrieval stamped with
+    the tick, as perception and the memory publish them (``describe(t_us)``: a tick's own description)."""
     route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
-    graph.publish(topics.ROUTE.name, topics.ROUTE.msgtype, codecs.route_to_msg(route), topics.ROUTE.qos)
-    desc = codecs.motion_description_to_msg(TOKEN, 0, description)
-    graph.publish(
-        topics.MOTION_DESCRIPTION.name, topics.MOTION_DESCRIPTION.msgtype, desc, topics.MOTION_DESCRIPTION.qos
-    )
-    graph.publish(
-        topics.MEMORY_RETRIEVAL.name, topics.MEMORY_RETRIEVAL.msgtype, retrieval_msg, topics.MEMORY_RETRIEVAL.qos
-    )
-    for tick in range(1, int(seconds * 10) + 1):
-        graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(tick * 100_000), topics.CLOCK.qos)
+    for tick in range(int(seconds * 10) + 1):
+        t_us = tick * 100_000
+        _publish(graph, topics.CLOCK, codecs.clock_msg(t_us))
+        if tick == 0:
+            _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
+        text = describe(t_us) if describe else description
+        _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, t_us, text))
+        _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, t_us))
 
 
 def _records(graph):
@@ -38,14 +41,13 @@ def _records(graph):
 
 def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query):
     description, retrieval = query
-    msg = retrieval_to_msg(retrieval, TOKEN, 0)
     graph = LockstepGraph()
     node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0, 'rationale_s': 60.0})
     records = _records(graph)
     commands = []
     graph.tap(lambda name, _t, m, _s, _q: commands.append(m) if name == topics.BEHAVIOR_COMMAND.name else None)
     try:
-        _drive(graph, description, msg, 15.5)
+        _drive(graph, description, retrieval, 15.5)
     finally:
         graph.close()
     assert len(records) == 2 and len(commands) == 2  # t = 0 and t = 15 s
@@ -62,6 +64,29 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     assert data.hash == expected.behavior.value_hash and json.loads(commands[0].parameters_json) == data.parameters
 
 
+def test_each_decision_is_on_its_own_frame_when_the_timer_comes_first(query):
+    # The lockstep host runs the timer made ready by /clock(15 s) before that tick's description and retrieval
+    # arrive (rclpy's order): the decision due at 15 s must still be on the 15 s scene, as in the direct run.
+    description, retrieval = query
+    graph = LockstepGraph()
+    graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
+    records = _records(graph)
+
+    def describe(t_us):
+        return f'{description} (at {t_us} us)'
+
+    try:
+        _drive(graph, description, retrieval, 15.5, describe)
+    finally:
+        graph.close()
+    direct = Reasoner(ReasonerConfig(backend='memory_vote'))
+    try:
+        expected = [direct.decide(describe(t_us), retrieval).prompt_hash for t_us in (0, 15_000_000)]
+    finally:
+        direct.close()
+    assert [(codecs.stamp_us(r), r.prompt_hash) for r in records] == list(zip((0, 15_000_000), expected))
+
+
 def test_the_node_decides_on_the_retrieval_the_memory_published(query):
     # every neighbour whole (behavior values, both scores, description), as the direct run sees it
     _, retrieval = query
@@ -74,7 +99,7 @@ def test_threaded_node_publishes_from_a_later_tick_and_drops_other_scenarios(que
     node = graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': False})
     records = _records(graph)
     try:
-        _drive(graph, description, retrieval_to_msg(retrieval, TOKEN, 0), 0.0)
+        _drive(graph, description, retrieval, 0.0)
         assert node.pending is not None and not records  # decided off the callback thread
         node.pending[1].result(timeout=30)
         graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(100_000), topics.CLOCK.qos)
@@ -97,7 +122,7 @@ def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_
     wanted = (topics.BEHAVIOR_COMMAND.name, topics.REASONER_DECISION.name)
     graph.tap(lambda name, _t, msg, _s, _q: out.append((name, msg)) if name in wanted else None)
     try:
-        _drive(graph, description, retrieval_to_msg(retrieval, TOKEN, 0), 0.0)
+        _drive(graph, description, retrieval, 0.0)
         tick = 1
         while topics.REASONER_DECISION.name not in [n for n, _ in out] and tick < 1200:
             time.sleep(0.02)

@@ -6,10 +6,19 @@ Two virtual clocks, as on a ROS machine with ``use_sim_time``:
   it straight to the next steady timer, so the simulation runs as fast as the nodes compute;
 - *ROS* time, set by whatever is published on ``/clock``; timers of ``use_sim_time`` nodes fire on it.
 
-Delivery rule: messages are delivered in publication order (FIFO, subscribers in creation order), and the
-queue is drained completely — including everything the callbacks publish in turn — before any timer fires.
-So a published message always reaches its subscribers before the next tick. Sim-time timers that are due
-fire after the queue is empty, then the queue is drained again, and so on until the graph is quiescent.
+Delivery and timer rules, as a real rclpy graph can order them (each rule makes a node that assumes a
+friendlier order fail here, not only under DDS):
+
+- messages are delivered in publication order (FIFO, subscribers in creation order), and the queue is drained
+  completely — including everything the callbacks publish in turn — before the next steady timer fires;
+- ROS time changes when a ``/clock`` message is *delivered*: its subscribers get it, and then every sim-time
+  timer it made ready fires (in creation order), before any message queued after that ``/clock`` — rclpy's
+  executor takes a wait cycle's ready timers before its ready subscriptions, so a node's timer may run
+  before the tick's frames arrive (``rclpy/executors.py``, ``_wait_for_ready_callbacks``);
+- a timer follows rcl's bookkeeping (``rcl/src/rcl/timer.c``): created at ROS time *now* it is next due at
+  *now* + period; a call moves it on by whole periods past the time it ran; a forward ``/clock`` jump makes
+  it ready when its due time has passed; a backward jump to before its last call restarts it one period
+  after the new time (it does not fire at the jump), and a smaller backward jump leaves it as it was.
 
 Transient-local (latched) publications are kept per publisher (as DDS keeps them per writer: two nodes
 latching on one topic each keep their last sample) and handed to later transient-local subscribers; a
@@ -68,12 +77,28 @@ class _Topic:
 
 @dataclass
 class _Timer:
+    """rcl's timer state: when it last ran (``last_call_time``) and when it is next due (``next_call_time``)."""
+
     node: str
     period_ns: int
     callback: Callable[[], None]
     on_sim_time: bool
+    last_ns: int
     next_ns: int
     order: int
+
+    def call(self, now_ns: int) -> None:
+        """``rcl_timer_call``: the next due time moves on by whole periods until it is past ``now_ns``."""
+        self.last_ns = now_ns
+        self.next_ns += self.period_ns
+        if self.next_ns <= now_ns:
+            self.next_ns += self.period_ns * (1 + (now_ns - self.next_ns) // self.period_ns)
+
+    def jump(self, now_ns: int) -> None:
+        """``_rcl_timer_time_jump`` after a ROS-time change to ``now_ns``: a jump back past the last call restarts
+        the timer one period later; any other change leaves it (ready when its due time has passed)."""
+        if now_ns < self.last_ns:
+            self.last_ns, self.next_ns = now_ns, now_ns + self.period_ns
 
 
 def _compatible(pub: QoS, sub: QoS) -> bool:
@@ -142,7 +167,7 @@ class LockstepHost(NodeHost):
         on_sim = self.use_sim_time and not steady
         start = self._graph.ros_time_ns if on_sim else self._graph.steady_ns
         self._graph._timers.append(
-            _Timer(self.name, period_ns, callback, on_sim, start + period_ns, len(self._graph._timers))
+            _Timer(self.name, period_ns, callback, on_sim, start, start + period_ns, len(self._graph._timers))
         )
 
     def now_us(self):
@@ -251,7 +276,7 @@ class LockstepGraph:
         due_ns = min(t.next_ns for t in steady)
         self.steady_ns = max(self.steady_ns, due_ns)
         for timer in sorted((t for t in steady if t.next_ns <= self.steady_ns), key=lambda t: t.order):
-            timer.next_ns += timer.period_ns
+            timer.call(self.steady_ns)
             self._guard(timer.node, timer.callback)
             self._settle()
         return True
@@ -291,13 +316,6 @@ class LockstepGraph:
                 f'{node} published {getattr(msg, "__msgtype__", type(msg).__name__)} '
                 f'on {topic.name}, which has type {topic.msgtype}'
             )
-        if topic.name == CLOCK_TOPIC:
-            new_ns = time_us_of(msg.clock) * 1000
-            if new_ns < self.ros_time_ns:  # a backward jump (next scenario): restart sim-time timers
-                for timer in self._timers:
-                    if timer.on_sim_time:
-                        timer.next_ns = new_ns
-            self.ros_time_ns = new_ns
         if qos.transient_local:
             kept = topic.latched.setdefault(publisher, (qos, deque(maxlen=qos.depth)))[1]
             kept.append(msg)
@@ -314,14 +332,22 @@ class LockstepGraph:
             raise NodeDied(node, err) from err
 
     def _settle(self) -> None:
-        while True:
-            while self._queue:
-                topic, msg, only, _publisher = self._queue.popleft()
-                for sub in only or list(topic.subscriptions):
-                    self._guard(sub.node, sub.callback, msg)
-            due = [t for t in self._timers if t.on_sim_time and t.next_ns <= self.ros_time_ns]
-            if not due:
-                return
-            timer = min(due, key=lambda t: (t.next_ns, t.order))
-            timer.next_ns += timer.period_ns * ((self.ros_time_ns - timer.next_ns) // timer.period_ns + 1)
-            self._guard(timer.node, timer.callback)
+        """Deliver the queue; after each ``/clock``, fire the sim-time timers it made ready (module doc)."""
+        while self._queue:
+            topic, msg, only, _publisher = self._queue.popleft()
+            clock = topic.name == CLOCK_TOPIC
+            if clock:
+                self._set_ros_time(time_us_of(msg.clock) * 1000)
+            for sub in only or list(topic.subscriptions):
+                self._guard(sub.node, sub.callback, msg)
+            if clock:
+                for timer in [t for t in self._timers if t.on_sim_time and t.next_ns <= self.ros_time_ns]:
+                    timer.call(self.ros_time_ns)
+                    self._guard(timer.node, timer.callback)
+
+    def _set_ros_time(self, now_ns: int) -> None:
+        if now_ns != self.ros_time_ns:
+            self.ros_time_ns = now_ns
+            for timer in self._timers:
+                if timer.on_sim_time:
+                    timer.jump(now_ns)
