@@ -146,3 +146,15 @@ def test_shutdown_waits_for_the_last_result_to_be_acknowledged(small_dataset, ca
         start = graph.steady_ns
         assert graph.spin() == 'all 1 scenario(s) done'
     assert 'not acknowledged within 0.5 s' in caplog.text and graph.steady_ns - start > 500_000_000
+
+
+def test_sim_bridge_sees_every_node_that_came_up_before_it(small_dataset):
+    # Every node latches its NodeReady on one keyless topic; sim_bridge joins last and must read them all.
+    graph = LockstepGraph()
+    names = [f'slow_node_{i}' for i in range(3)]
+    for name in names:
+        graph.add_node(type(name, (SlowNode,), {'NAME': name}), {'use_sim_time': True})
+    node = bridge(graph, small_dataset, wait_for_nodes=','.join(names), min_subscriptions=3, ready_timeout_s=30.0)
+    assert node.readiness.missing(names) == []
+    graph.spin()
+    assert len(node.results) == 1

@@ -176,11 +176,12 @@ def test_latched_samples_are_kept_per_publisher_and_acks_follow_delivery(tmp_pat
 
     class Late(LiloNode):
         NAME = 'late'
+        DEPTH = 10
 
         def __init__(self, host):
             super().__init__(host)
             self.seen = []
-            host.create_subscription('/ready', STRING, self.on, LATCHED)
+            host.create_subscription('/ready', STRING, self.on, QoS(depth=self.DEPTH, transient_local=True))
 
         def on(self, msg):
             self.seen.append(msg.data)
@@ -190,7 +191,10 @@ def test_latched_samples_are_kept_per_publisher_and_acks_follow_delivery(tmp_pat
     late = graph.add_node(Late, {})
     # DDS keeps the last sample of each writer (depth 1), not the last sample of the topic
     assert late.seen == ['first up', 'second up'] and a.pub.subscription_count() == 1
-    assert acked_in_callback == [True, True]
+    # ... but a late reader's history holds only its depth of them, across the writers of the keyless topic
+    shallow = graph.add_node(type('Shallow', (Late,), {'NAME': 'shallow', 'DEPTH': 1}), {})
+    assert shallow.seen == ['second up']
+    assert acked_in_callback == [True, True, True]
     a.pub.publish(make(STRING, data='queued'))  # queued until the graph next settles: not acknowledged yet
     assert not a.pub.wait_for_all_acked(0.0) and late.seen[-1] == 'second up'
     graph.publish('/other', STRING, make(STRING, data='x'), STREAM)

@@ -21,7 +21,9 @@ friendlier order fail here, not only under DDS):
   after the new time (it does not fire at the jump), and a smaller backward jump leaves it as it was.
 
 Transient-local (latched) publications are kept per publisher (as DDS keeps them per writer: two nodes
-latching on one topic each keep their last sample) and handed to later transient-local subscribers; a
+latching on one topic each keep their last sample) and handed to later transient-local subscribers, which
+keep only the newest ``depth`` of them across all writers (a keyless topic has one instance, whose reader
+history holds ``depth`` samples: a depth-1 reader of a topic with several latched writers gets one); a
 publisher's subscription count and its acknowledgement state (nothing it published still queued) are what
 rclpy's ``get_subscription_count`` and ``wait_for_all_acked`` report. QoS pairs that ROS would not match are
 refused, and an exception that leaves a node's callback — a
@@ -72,7 +74,7 @@ class _Topic:
     subscriptions: list[_Subscription] = field(default_factory=list)
     publisher_qos: list[QoS] = field(default_factory=list)
     publishers: list[str] = field(default_factory=list)  # node names, in creation order
-    latched: dict[int, tuple[QoS, deque]] = field(default_factory=dict)  # publisher id -> its last samples
+    latched: dict[int, tuple[QoS, deque]] = field(default_factory=dict)  # publisher id -> its last (seq, msg)
 
 
 @dataclass
@@ -150,9 +152,9 @@ class LockstepHost(NodeHost):
         sub = _Subscription(self.name, callback, qos)
         t.subscriptions.append(sub)
         if qos.transient_local:
-            for _qos, msgs in t.latched.values():
-                for msg in msgs:
-                    self._graph._queue.append((t, msg, [sub], None))
+            kept = sorted(item for _qos, items in t.latched.values() for item in items)
+            for _seq, msg in kept[-qos.depth :]:
+                self._graph._queue.append((t, msg, [sub], None))
 
     def create_service(self, name, srvtype, callback):
         message_class(srvtype + '_Request')
@@ -194,6 +196,7 @@ class LockstepGraph:
         self._services: dict[str, tuple[str, Callable, str]] = {}
         self._timers: list[_Timer] = []
         self._queue: deque = deque()
+        self._latched_seq = 0  # publication order of latched samples across writers
         self._taps: list[Callable[[str, str, Any, int, QoS], None]] = []
 
     # --- building ---------------------------------------------------------------------------------
@@ -231,8 +234,8 @@ class LockstepGraph:
         Like a transient-local subscriber, a new tap first receives the latched messages already published."""
         self._taps.append(callback)
         for topic in self._topics.values():
-            for qos, msgs in topic.latched.values():
-                for msg in msgs:
+            for qos, items in topic.latched.values():
+                for _seq, msg in items:
                     callback(topic.name, topic.msgtype, msg, self.steady_ns, qos)
 
     def topics(self) -> dict[str, str]:
@@ -318,7 +321,8 @@ class LockstepGraph:
             )
         if qos.transient_local:
             kept = topic.latched.setdefault(publisher, (qos, deque(maxlen=qos.depth)))[1]
-            kept.append(msg)
+            self._latched_seq += 1
+            kept.append((self._latched_seq, msg))
         for tap in self._taps:
             tap(topic.name, topic.msgtype, msg, self.steady_ns, qos)
         self._queue.append((topic, msg, None, publisher))

@@ -51,7 +51,7 @@ class ReadinessTracker:
 
     def __init__(self, host: NodeHost):
         self.last: dict[str, tuple[str, float]] = {}
-        host.create_subscription(topics.READY.name, topics.READY.msgtype, self.on_ready, topics.READY.qos)
+        host.create_subscription(topics.READY.name, topics.READY.msgtype, self.on_ready, topics.READY_READER_QOS)
 
     def on_ready(self, msg) -> None:
         self.last[msg.node] = (msg.scenario_token, float(msg.warmup_s))

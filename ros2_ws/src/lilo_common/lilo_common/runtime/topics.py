@@ -42,6 +42,9 @@ TRAJECTORY = Topic('/lilo/planner/trajectory', c.TRAJECTORY, STREAM)
 PROPOSALS = Topic('/lilo/planner/proposals', c.MARKER_ARRAY, QoS(depth=1))
 #: Each node's readiness (latched per publisher, as DDS keeps transient-local samples per writer).
 READY = Topic('/lilo/graph/ready', 'lilo_msgs/msg/NodeReady', LATCHED)
+#: How sim_bridge reads it: a keyless topic's reader history is shared by all its writers, so a depth-1 reader
+#: that joins late gets one node's sample; room for every node's (tf2_ros reads /tf_static the same way).
+READY_READER_QOS = QoS(depth=100, transient_local=True)
 #: What Foxglove / RViz draw: map -> base_link, and the scene as markers (viz node).
 TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', QoS(depth=100))
 SCENE_MARKERS = Topic('/lilo/viz/scene', c.MARKER_ARRAY, QoS(depth=1))
