@@ -17,13 +17,17 @@ WIRING = {
         FRAMES | {topics.ROUTE.name, topics.MAP.name},
         set(),
     ),
-    'encoder': ({topics.SCENE_EMBEDDING.name, READY}, {topics.SCENE_TENSORS.name}, set()),
+    'encoder': ({topics.SCENE_EMBEDDING.name, READY}, {topics.SCENE_TENSORS.name, topics.ROUTE.name}, set()),
     'memory': (
-        {topics.MEMORY_RETRIEVAL.name},
-        {topics.SCENE_EMBEDDING.name},
+        {topics.MEMORY_RETRIEVAL.name, READY},
+        {topics.SCENE_EMBEDDING.name, topics.ROUTE.name},
         {topics.ADD_EXPERIENCE.name, topics.EVOLVE_MEMORY.name},
     ),
-    'reasoner': ({topics.BEHAVIOR_COMMAND.name}, {topics.MOTION_DESCRIPTION.name, topics.MEMORY_RETRIEVAL.name}, set()),
+    'reasoner': (
+        {topics.BEHAVIOR_COMMAND.name, READY},
+        {topics.MOTION_DESCRIPTION.name, topics.MEMORY_RETRIEVAL.name, topics.ROUTE.name},
+        set(),
+    ),
     'planner': (
         {topics.TRAJECTORY.name, topics.ACTIVE_BEHAVIOR.name, READY},
         FRAMES | {topics.ROUTE.name, topics.MAP.name, topics.BEHAVIOR_COMMAND.name},
@@ -38,8 +42,10 @@ def test_the_table_holds_six_graph_nodes_in_data_flow_order():
     assert [SIM_BRIDGE.key, *keys] == ['sim_bridge', 'perception', 'encoder', 'memory', 'reasoner', 'planner']
     assert set(WIRING) == {n.key for n in NODES}
     assert {'perception', 'encoder', 'planner'} <= set(default_nodes())
-    # whom sim_bridge waits for: the nodes that acknowledge scenarios, and they subscribe the frame stream
-    assert all(n.frame_subscriber for n in NODES if n.acknowledges)
+    # whom sim_bridge waits for: every node of the graph but the display (each is up before the first scenario
+    # and acknowledges each one), and how many frame-stream subscriptions it needs
+    assert [n.key for n in NODES if n.acknowledges] == keys[:5] and not node('viz').acknowledges
+    assert [n.key for n in NODES if n.frame_subscriber] == ['perception', 'planner']
 
 
 @pytest.mark.parametrize('key', list(WIRING))

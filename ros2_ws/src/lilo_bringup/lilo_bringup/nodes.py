@@ -23,7 +23,7 @@ class GraphNode:
     module: str
     class_name: str
     frame_subscriber: bool  # subscribes the simulator's frame stream (sim_bridge waits for the match)
-    acknowledges: bool  # acknowledges each scenario on /lilo/graph/ready (sim_bridge waits for it)
+    acknowledges: bool  # up and acknowledging each scenario on /lilo/graph/ready (sim_bridge waits for it)
     optional: bool = False  # left out unless asked for (display only)
     needs_memory: bool = False  # in the graph only with a memory (``--memory M``): the LiloDriver stages
 
@@ -57,10 +57,10 @@ NODES = (
         True,
         True,
     ),
-    GraphNode('encoder', 'encoder_node', 'lilo_encoder', 'lilo_encoder.encoder_node', 'EncoderNode', False, False),
+    GraphNode('encoder', 'encoder_node', 'lilo_encoder', 'lilo_encoder.encoder_node', 'EncoderNode', False, True),
     # memory: subscribes the embedding, publishes MemoryRetrieval, serves add_experience and evolve
     GraphNode(
-        'memory', 'memory_node', 'lilo_memory', 'lilo_memory.memory_node', 'MemoryNode', False, False, needs_memory=True
+        'memory', 'memory_node', 'lilo_memory', 'lilo_memory.memory_node', 'MemoryNode', False, True, needs_memory=True
     ),
     # reasoner: subscribes the motion description and the retrieval, publishes the behavior command every 15 s
     GraphNode(
@@ -70,7 +70,7 @@ NODES = (
         'lilo_reasoner.reasoner_node',
         'ReasonerNode',
         False,
-        False,
+        True,
         needs_memory=True,
     ),
     GraphNode('planner', 'planner_node', 'lilo_planner', 'lilo_planner.planner_node', 'PlannerNode', True, True),

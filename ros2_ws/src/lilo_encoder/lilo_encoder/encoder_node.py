@@ -2,6 +2,9 @@
 
 A thin adapter around :class:`lilo_encoder.inference.SceneEmbedder`, loaded from the ``checkpoint``
 parameter. The checkpoint's perception config must match the tensors it receives (shapes are checked).
+It reports up on ``/lilo/graph/ready`` once the checkpoint is loaded and its subscriptions exist, and
+acknowledges each scenario when its route arrives (it needs nothing else), so sim_bridge starts no scenario
+whose scene tensors it would miss.
 """
 
 from __future__ import annotations
@@ -41,10 +44,15 @@ class EncoderNode(LiloNode):
             topics.SCENE_EMBEDDING.name, topics.SCENE_EMBEDDING.msgtype, topics.SCENE_EMBEDDING.qos
         )
         self.subscribe(topics.SCENE_TENSORS, self.on_tensors)
+        self.subscribe(topics.ROUTE, self.on_route)
         self.log.info(
             'encoder checkpoint %s (%s), %d classes', path, self.checkpoint_hash, len(self.embedder.ckpt.classes)
         )
-        Readiness(host).up()
+        self.readiness = Readiness(host)
+        self.readiness.up()
+
+    def on_route(self, msg) -> None:
+        self.readiness.scenario(codecs.msg_to_route(msg).scenario_token)
 
     def on_tensors(self, msg) -> None:
         data = codecs.msg_to_scene_tensors(msg)

@@ -8,6 +8,9 @@ on a thread with its own SQLite connection, outside the node's callbacks; the no
 view meanwhile, and a steady timer reloads that view (records, index, clusters) in one step once the evolve
 has committed, so a callback never sees half of it. Experiences added through the service carry no log, so evolve cannot simulate them:
 their stored result counts in retrieval, not in tuning or validation.
+
+Readiness: up on ``/lilo/graph/ready`` once the memory is open and the endpoints exist; each scenario is
+acknowledged when its route arrives (the memory needs nothing per scenario).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import Readiness
 from lilo_memory.bank import Experience, MemoryBank, SimResult
 from lilo_memory.evolve import evolve, update_clusters
 from lilo_memory.retrieval_msg import retrieval_to_msg
@@ -52,6 +56,7 @@ class MemoryNode(LiloNode):
             topics.MEMORY_RETRIEVAL.name, topics.MEMORY_RETRIEVAL.msgtype, topics.MEMORY_RETRIEVAL.qos
         )
         self.subscribe(topics.SCENE_EMBEDDING, self.on_embedding)
+        self.subscribe(topics.ROUTE, self.on_route)
         host.create_service(topics.ADD_EXPERIENCE.name, topics.ADD_EXPERIENCE.srvtype, self.on_add)
         host.create_service(topics.EVOLVE_MEMORY.name, topics.EVOLVE_MEMORY.srvtype, self.on_evolve)
         self.timer(self.params.refresh_period_s, self.on_refresh, steady=True)
@@ -62,6 +67,11 @@ class MemoryNode(LiloNode):
             len(self.bank.clusters),
             self.bank.encoder_hash,
         )
+        self.readiness = Readiness(host)
+        self.readiness.up()
+
+    def on_route(self, msg) -> None:
+        self.readiness.scenario(codecs.msg_to_route(msg).scenario_token)
 
     def on_embedding(self, msg) -> None:
         """An embedding that does not decode or fit the memory is refused by the error policy."""

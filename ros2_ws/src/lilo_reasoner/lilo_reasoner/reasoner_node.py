@@ -13,11 +13,16 @@ replaced by the memory vote inside the reasoner.
 
 Publishes the behavior command (source ``reasoner``, or ``memory`` for a memory-vote decision, with the
 rationale) for the planner, and the full record on the reasoner-decision topic.
+
+Readiness: the model is loaded and its static prompt prefix evaluated (``Reasoner.warm``) before the node
+reports up on ``/lilo/graph/ready`` (with the warm-up time), so no retrieval arrives while it warms; each
+scenario is acknowledged when its route arrives.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from concurrent.futures import Future, ThreadPoolExecutor
 
 from lilo_common.messages import codecs
@@ -25,6 +30,7 @@ from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
+from lilo_common.runtime.readiness import Readiness
 from lilo_memory.retrieval import Retrieval
 from lilo_memory.retrieval_msg import msg_to_retrieval
 from lilo_reasoner.config import BACKENDS, ORDERS, ReasonerConfig
@@ -64,7 +70,9 @@ class ReasonerNode(LiloNode):
         self.reasoner = Reasoner(self.cfg)
         if self.reasoner.missing:
             self.log.error('%s; deciding by memory vote', self.reasoner.missing)
+        began = time.perf_counter()  # the compute it took (the lockstep host's steady clock stands still meanwhile)
         self.reasoner.warm()
+        warmup_s = time.perf_counter() - began
         self.pool = None if p.blocking else ThreadPoolExecutor(max_workers=1, thread_name_prefix='reasoner_node')
         self.pending: tuple[str, Future] | None = None
         self.early: Decision | None = None  # the pending decision's behavior, known before its rationale
@@ -92,6 +100,8 @@ class ReasonerNode(LiloNode):
             p.deadline_s,
             p.period_s,
         )
+        self.readiness = Readiness(host)
+        self.readiness.up(warmup_s, f'model {self.reasoner.model} warm' if self.reasoner.model else '')
 
     # --- inputs -----------------------------------------------------------------------------------
 
@@ -99,6 +109,7 @@ class ReasonerNode(LiloNode):
         token = codecs.msg_to_route(msg).scenario_token
         if token != self.token:
             self.token, self.description, self.retrieval, self.next_due_us = token, None, None, None
+        self.readiness.scenario(token)
 
     def on_description(self, msg) -> None:
         if msg.scenario_token == self.token:

@@ -44,13 +44,18 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     graph = LockstepGraph()
     node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0, 'rationale_s': 60.0})
     records = _records(graph)
-    commands = []
+    commands, ready = [], []
     graph.tap(lambda name, _t, m, _s, _q: commands.append(m) if name == topics.BEHAVIOR_COMMAND.name else None)
+    graph.tap(lambda name, _t, m, _s, _q: ready.append(m) if name == topics.READY.name else None)
     try:
         _drive(graph, description, retrieval, 15.5)
     finally:
         graph.close()
     assert len(records) == 2 and len(commands) == 2  # t = 0 and t = 15 s
+    # up only once the model is warm (sim_bridge starts no scenario before), then the scenario acknowledged
+    up, ack = ready
+    assert (up.node, up.scenario_token, ack.scenario_token) == ('reasoner_node', '', TOKEN)
+    assert up.warmup_s > 0 and 'warm' in up.detail
     direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, deadline_s=60.0, rationale_s=60.0))
     try:
         expected = direct.decide(description, retrieval)
