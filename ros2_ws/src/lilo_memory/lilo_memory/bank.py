@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import sqlite3
 import time
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lilo_common.errors import ConfigError, DataError
+from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_memory.config import MemoryConfig
 from lilo_memory.index import VectorIndex, unit
 from lilo_memory.retrieval import Neighbour, Retrieval
@@ -135,13 +136,26 @@ class ClusterInfo:
         }
 
 
-def _connect(path: Path, readonly: bool, synchronous: str) -> sqlite3.Connection:
-    uri = f'file:{path}?mode={"ro" if readonly else "rw"}'
+def _connect(path: Path, readonly: bool, synchronous: str, immutable: bool = False) -> sqlite3.Connection:
+    uri = f'file:{path}?mode={"ro" if readonly else "rw"}' + ('&immutable=1' if immutable else '')
     conn = sqlite3.connect(uri, uri=True, timeout=30.0, isolation_level=None, check_same_thread=False)
     conn.execute('PRAGMA busy_timeout=30000')
     if not readonly:
         conn.execute(f'PRAGMA synchronous={synchronous}')
     return conn
+
+
+def _read_only_storage(path: Path) -> bool:
+    """Whether the memory's folder refuses new files (a read-only mount, no write permission): a WAL reader
+    then cannot create the ``-shm`` file SQLite needs, although the data is intact."""
+    folder = path.parent
+    return not os.access(folder, os.W_OK) or os.statvfs(folder).f_flag & os.ST_RDONLY != 0
+
+
+def _wal_pending(path: Path) -> bool:
+    """Whether a ``-wal`` file holds frames that the main file does not (commits not checkpointed yet)."""
+    wal = path.with_name(path.name + '-wal')
+    return wal.is_file() and wal.stat().st_size > 0
 
 
 class MemoryBank:
@@ -152,10 +166,12 @@ class MemoryBank:
         self._conn = conn
         self.readonly = readonly
         meta = dict(conn.execute('SELECT key, value FROM meta'))
-        self.encoder_hash = meta['encoder_hash']
+        self.encoder_hash = _field(path, 'meta.encoder_hash', meta.get('encoder_hash'), _text)
         self.encoder_path = meta.get('encoder_path', '')
-        self.dim = int(meta['dim'])
-        self.config = MemoryConfig.from_dict(json.loads(meta['config']), source=f'{path}: stored memory config')
+        self.dim = _field(path, 'meta.dim', meta.get('dim'), _count(1))
+        self.config = _field(
+            path, 'meta.config', meta.get('config'), lambda v: MemoryConfig.from_dict(json.loads(v), source='config')
+        )
         self._version = None
         self._load()
 
@@ -199,9 +215,21 @@ class MemoryBank:
         with open(path, 'rb') as f:
             if f.read(16) != b'SQLite format 3\x00':
                 raise DataError(f'{path} is not a LiloDriver memory (not an SQLite database)')
+        storage_ro = _read_only_storage(path)
+        if not readonly and (storage_ro or not os.access(path, os.W_OK)):
+            raise DataError(
+                f'memory {path} is read-only ({"read-only storage" if storage_ro else "no write permission"}): '
+                'it can be read (info, search, eval) but not written; copy it to writable storage to add or evolve'
+            )
+        immutable = readonly and storage_ro
+        if immutable and _wal_pending(path):
+            raise DataError(
+                f'memory {path} is on read-only storage with commits still in its -wal file, which a reader '
+                'cannot apply there; open it once on writable storage (that checkpoints it), then copy it back'
+            )
         conn = None
         try:
-            conn = _connect(path, readonly, 'NORMAL')
+            conn = _connect(path, readonly, 'NORMAL', immutable)
             tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
             if not _TABLES <= tables:
                 raise DataError(
@@ -241,6 +269,7 @@ class MemoryBank:
     # -- derived view -----------------------------------------------------------------------------------
     def _load(self) -> None:
         """Rebuild index, per-record arrays and cluster table from SQLite."""
+        self._digest = None
         conn = self._conn
         conn.execute('BEGIN')
         try:
@@ -250,7 +279,8 @@ class MemoryBank:
                 'db_path, map_name FROM experiences ORDER BY id'
             ).fetchall()
             results = conn.execute(
-                'SELECT token, behavior_json, score, code_version, created_at FROM results WHERE status = ?',
+                'SELECT token, behavior_json, score, code_version, created_at FROM results WHERE status = ? '
+                'ORDER BY token, behavior_hash, code_version',
                 ('ok',),
             ).fetchall()
             clusters = conn.execute('SELECT * FROM clusters ORDER BY id').fetchall()
@@ -272,7 +302,9 @@ class MemoryBank:
             kind = 'hnsw' if n >= self.config.hnsw_from else 'exact'
         self.index = VectorIndex(self.dim, kind, self.config.hnsw_m, self.config.hnsw_ef_search)
         if n:
-            self.index.add(np.stack([np.frombuffer(r[3], np.float32) for r in rows]))
+            self.index.add(
+                np.stack([_field(self.path, f'experiences.embedding of {r[1]}', r[3], self._vector) for r in rows])
+            )
         self._best: dict[str, tuple[BehaviorParameters, float]] = {}
         self._default: dict[str, float] = {}
         default_hash = get_preset('default').value_hash
@@ -282,18 +314,30 @@ class MemoryBank:
         for token, bjson, score, cv, _at in results:
             if cv != version[token]:
                 continue
-            behavior = BehaviorParameters.from_dict(json.loads(bjson))
+            behavior = _field(self.path, f'results.behavior_json of {token}', bjson, _behavior)
+            score = _field(self.path, f'results.score of {token} ({behavior.identity})', score, _score)
             if behavior.value_hash == default_hash:
                 self._default[token] = score
-            best = self._best.get(token)
-            if best is None or score > best[1] or (score == best[1] and behavior.value_hash == default_hash):
+            if _better(behavior, score, self._best.get(token)):
                 self._best[token] = (behavior, score)
-        self.clusters = {c[0]: _cluster_row(c) for c in clusters}
-        self.eps = float(meta['eps']) if 'eps' in meta else None
-        self.min_samples = int(meta['min_samples']) if 'min_samples' in meta else None
+        self.clusters = {c[0]: _cluster_row(self.path, c) for c in clusters}
+        self.eps = _field(self.path, 'meta.eps', meta['eps'], _eps) if 'eps' in meta else None
+        self.min_samples = (
+            _field(self.path, 'meta.min_samples', meta['min_samples'], _count(1)) if 'min_samples' in meta else None
+        )
         self.density_rule = meta.get('density_rule')
-        self.clustered_rows = int(meta.get('clustered_rows', 0))
-        self.next_cluster_id = int(meta.get('next_cluster_id', 0))
+        self.clustered_rows = _field(self.path, 'meta.clustered_rows', meta.get('clustered_rows', '0'), _count(0, n))
+        self.next_cluster_id = _field(self.path, 'meta.next_cluster_id', meta.get('next_cluster_id', '0'), _count(0))
+
+    def _vector(self, blob) -> np.ndarray:
+        """A stored embedding: ``dim`` finite float32 values of unit length."""
+        if not isinstance(blob, bytes) or len(blob) != 4 * self.dim:
+            size = len(blob) if isinstance(blob, bytes) else type(blob).__name__
+            raise ValueError(f'{size} bytes where {self.dim} float32 values take {4 * self.dim}')
+        v = np.frombuffer(blob, np.float32)
+        if not np.all(np.isfinite(v)) or abs(float(np.linalg.norm(v)) - 1.0) > 1e-3:
+            raise ValueError('not a finite unit vector')
+        return v
 
     def refresh(self) -> bool:
         """Reload the derived view if another connection committed since; True when it did."""
@@ -387,6 +431,8 @@ class MemoryBank:
         return [str(i) for i in ids]
 
     def _put_result(self, r: SimResult) -> None:
+        if r.status == 'ok':  # what _load would refuse is never written
+            _field(self.path, f'the score of result {r.token} ({r.behavior.identity})', r.score, _score)
         self._conn.execute(
             'INSERT OR REPLACE INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
             (
@@ -410,8 +456,7 @@ class MemoryBank:
             self._default.pop(r.token, None)
         if r.behavior.value_hash == get_preset('default').value_hash:
             self._default[r.token] = r.score
-        best = self._best.get(r.token)
-        if best is None or r.score > best[1]:
+        if _better(r.behavior, r.score, self._best.get(r.token)):
             self._best[r.token] = (r.behavior, r.score)
 
     def put_results(self, results: list[SimResult]) -> None:
@@ -442,7 +487,7 @@ class MemoryBank:
         """Every cached result of one scenario (any code version), best first."""
         rows = self._conn.execute(
             'SELECT behavior_json, code_version, status, score, metrics_json FROM results WHERE token = ? '
-            'ORDER BY score DESC',
+            'ORDER BY score DESC, behavior_hash, code_version',
             (token,),
         ).fetchall()
         return [
@@ -564,7 +609,7 @@ class MemoryBank:
     def search(self, embedding: np.ndarray, k: int | None = None, encoder_hash: str | None = None) -> Retrieval:
         """The ``k`` nearest records by cosine (nearest first) and the query's cluster: that of the nearest
         core record within eps among the ``max(k, min_samples)`` nearest (DBSCAN's border rule)."""
-        k = int(k or self.config.k)
+        k = check_k(self.config.k if k is None else k)
         q = self.check_embedding(embedding, encoder_hash, 'query')
         want = max(k, self.min_samples or 0)
         rows, dists = self.index.search(q, want)
@@ -596,6 +641,40 @@ class MemoryBank:
         gain = float(info.proven_gain) if proven else 0.0
         return Retrieval(tuple(neighbours), cluster_id, proven, gain, float(self.config.margin))
 
+    def undriven(self) -> list[str]:
+        """Records with a log but no default drive (any code version, ok or failed): ``lilo memory add``
+        stores the embeddings before it drives them, so a killed add leaves these; its rerun drives them."""
+        rows = self._conn.execute(
+            "SELECT token FROM experiences e WHERE db_path != '' AND NOT EXISTS "
+            '(SELECT 1 FROM results r WHERE r.token = e.token AND r.behavior_hash = ?) ORDER BY id',
+            (get_preset('default').value_hash,),
+        ).fetchall()
+        return [r[0] for r in rows]
+
+    def digest(self) -> str:
+        """A digest of the memory's content (meta, records, results, clusters): what an evaluation with this
+        memory is keyed by, so that ``--resume`` never reuses a result of the same path with other content.
+        Cached until the next reload on a read-only bank (nothing else changes its view)."""
+        if self.readonly and self._digest is not None:
+            return self._digest
+        h = hashlib.sha256()
+        conn = self._conn
+        conn.execute('BEGIN')
+        try:
+            for sql in (
+                'SELECT key, value FROM meta ORDER BY key',
+                'SELECT * FROM experiences ORDER BY id',
+                'SELECT * FROM results ORDER BY token, behavior_hash, code_version',
+                'SELECT * FROM clusters ORDER BY id',
+            ):
+                h.update(sql.encode())
+                for row in conn.execute(sql):
+                    h.update(repr(row).encode())
+        finally:
+            conn.execute('COMMIT')
+        self._digest = h.hexdigest()[:16]
+        return self._digest
+
     def info(self) -> dict:
         """Summary for ``lilo memory info --json``."""
         return {
@@ -609,11 +688,20 @@ class MemoryBank:
             'density_rule': self.density_rule,
             'noise': int(np.sum(self.labels == NOISE)),
             'results_cached': self.count_results(),
+            'without_default_drive': len(self.undriven()),
             'code_version': self.code_version,
             'scored_by_older_code': len(self.stale_tokens),
             'splits': {s: self.splits.count(s) for s in sorted(set(self.splits))},
             'clusters': [c.to_dict() for c in sorted(self.clusters.values(), key=lambda c: c.id)],
         }
+
+
+def check_k(k) -> int:
+    """``k`` neighbours per look-up, or a ConfigError: 0 or a negative k would return nothing, or every record
+    but the last few, without a word."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ConfigError(f'k (neighbours per look-up) must be a whole number of at least 1, got {k!r}')
+    return int(k)
 
 
 def _scoring_versions(results, current: str) -> dict[str, str]:
@@ -640,17 +728,100 @@ def members_hash(tokens: list[str]) -> str:
     return hashlib.sha256('\n'.join(sorted(tokens)).encode()).hexdigest()[:16]
 
 
-def _cluster_row(c) -> ClusterInfo:
+def _better(behavior: BehaviorParameters, score: float, best: tuple[BehaviorParameters, float] | None) -> bool:
+    """Whether ``behavior`` scoring ``score`` replaces ``best`` as a record's best: a higher score wins; of
+    equal scores the default, then the lower value hash. Why a key and not the first seen: results arrive in
+    the order the workers finish, so "the first of tied scores" changed a record's best between runs."""
+    if best is None or score != best[1]:
+        return best is None or score > best[1]
+    return _tie_key(behavior) < _tie_key(best[0])
+
+
+def _tie_key(behavior: BehaviorParameters) -> tuple[bool, str]:
+    return behavior.value_hash != get_preset('default').value_hash, behavior.value_hash
+
+
+def _field(path: Path, name: str, value, parse):
+    """``parse(value)`` of one stored field, or a DataError naming the memory file and the field.
+
+    Why: a memory that SQLite reads fine can still hold values no writer of this code stores (an edited
+    file, another program's rows); each is refused by name instead of a traceback or a silently wrong view."""
+    try:
+        return parse(value)
+    except (ValueError, TypeError, KeyError, LiloError) as err:  # a JSON error is a ValueError
+        shown = repr(value if not isinstance(value, (bytes, str)) or len(value) <= 40 else value[:40])
+        raise DataError(f'memory {path}: {name} = {shown} is not valid ({err})') from None
+
+
+def _text(value) -> str:
+    if not isinstance(value, str) or not value:
+        raise ValueError('a non-empty text is needed')
+    return value
+
+
+def _count(low: int, high: int | None = None):
+    """A parser of a whole number in [low, high] stored as text (SQLite may hand back an int)."""
+
+    def parse(value) -> int:
+        if isinstance(value, bool) or not isinstance(value, (str, int)):
+            raise TypeError(f'a whole number is needed, got {type(value).__name__}')
+        n = int(value)
+        if n < low or (high is not None and n > high):
+            raise ValueError(f'outside [{low}, {"inf" if high is None else high}]')
+        return n
+
+    return parse
+
+
+def _eps(value) -> float:
+    """The stored DBSCAN radius: a finite cosine distance in (0, 2] (a NaN radius matches no neighbour, so
+    every query would leave its cluster)."""
+    eps = float(value)
+    if not (math.isfinite(eps) and 0.0 < eps <= 2.0):
+        raise ValueError('a DBSCAN radius is a finite cosine distance in (0, 2]')
+    return eps
+
+
+def _score(value) -> float:
+    """A stored CLS-NR of an ``ok`` result: a finite number in [0, 100]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= 100.0):
+        raise ValueError('an ok result holds a CLS-NR in [0, 100]')
+    return float(value)
+
+
+def _behavior(text) -> BehaviorParameters:
+    return BehaviorParameters.from_dict(json.loads(text), source='behavior')
+
+
+def _tokens(text) -> list[str]:
+    tokens = json.loads(text)
+    if not isinstance(tokens, list) or not all(isinstance(t, str) for t in tokens):
+        raise ValueError('a JSON list of scenario tokens is needed')
+    return tokens
+
+
+def _finite(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError('a finite number is needed')
+    return float(value)
+
+
+def _optional_score(value) -> float | None:
+    return None if value is None else _score(value)
+
+
+def _cluster_row(path: Path, c) -> ClusterInfo:
     (cid, size, mh, emh, pj, gain, dval, pval, tt, vt, _updated) = c
+    where = f'clusters row {cid}'
     return ClusterInfo(
         cid,
         size,
         mh,
         emh,
-        BehaviorParameters.from_dict(json.loads(pj)) if pj else None,
-        float(gain),
-        dval,
-        pval,
-        json.loads(tt),
-        json.loads(vt),
+        _field(path, f'{where}: proven_json', pj, _behavior) if pj else None,
+        _field(path, f'{where}: proven_gain', gain, _finite),
+        _field(path, f'{where}: default_val_score', dval, _optional_score),
+        _field(path, f'{where}: proven_val_score', pval, _optional_score),
+        _field(path, f'{where}: tuning_tokens', tt, _tokens),
+        _field(path, f'{where}: validation_tokens', vt, _tokens),
     )

@@ -68,9 +68,11 @@ def _evolve(args) -> int:
 def _search(args) -> int:
     from dataclasses import asdict
 
-    from lilo_memory.bank import MemoryBank
+    from lilo_memory.bank import MemoryBank, check_k
     from lilo_memory.operations import search_scenario
 
+    if args.k is not None:
+        check_k(args.k)  # before the encoder loads
     with MemoryBank.open(args.memory, readonly=True) as bank:
         r = search_scenario(bank, args.data, args.scenario, args.split, args.k)
     data = asdict(r)
