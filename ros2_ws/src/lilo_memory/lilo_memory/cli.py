@@ -6,6 +6,7 @@ Heavy modules are imported inside the handlers so that ``lilo --help`` stays fas
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 
@@ -27,9 +28,14 @@ def _init(args) -> int:
     return 0
 
 
+def _warn(text: str | None) -> None:
+    if text:
+        print(f'lilo memory: warning: {text}', file=sys.stderr)
+
+
 def _add(args) -> int:
     from lilo_memory.bank import MemoryBank
-    from lilo_memory.operations import add_from_dataset
+    from lilo_memory.operations import add_from_dataset, undriven_warning
 
     with MemoryBank.open(args.memory) as bank:
         out = add_from_dataset(
@@ -42,6 +48,10 @@ def _add(args) -> int:
             args.workers or 1,
             tuple(args.cache_from),
         )
+        for skip in out['skipped']:
+            _warn(f'skipped {skip["log"]} (scenario {skip["token"]}): {skip["reason"]}')
+        if not args.no_simulate:
+            _warn(undriven_warning(bank))
     _print(out, args.json)
     return 0
 
@@ -69,11 +79,12 @@ def _search(args) -> int:
     from dataclasses import asdict
 
     from lilo_memory.bank import MemoryBank, check_k
-    from lilo_memory.operations import search_scenario
+    from lilo_memory.operations import search_scenario, undriven_warning
 
     if args.k is not None:
         check_k(args.k)  # before the encoder loads
     with MemoryBank.open(args.memory, readonly=True) as bank:
+        _warn(undriven_warning(bank))
         r = search_scenario(bank, args.data, args.scenario, args.split, args.k)
     data = asdict(r)
     for n, nb in zip(data['neighbours'], r.neighbours, strict=True):
@@ -93,13 +104,16 @@ def _search(args) -> int:
 
 def _info(args) -> int:
     from lilo_memory.bank import MemoryBank
+    from lilo_memory.operations import undriven_warning
 
     with MemoryBank.open(args.memory, readonly=True) as bank:
         info = bank.info()
+        _warn(undriven_warning(bank))
     if args.json:
         print(json.dumps(info, indent=1, sort_keys=True))
     else:
         keys = ('path', 'records', 'encoder_hash', 'index', 'eps', 'min_samples', 'noise', 'results_cached')
+        keys += ('without_default_drive',)
         for key in (*keys, 'scored_by_older_code'):
             print(f'{key}: {info[key]}')
         for c in info['clusters']:

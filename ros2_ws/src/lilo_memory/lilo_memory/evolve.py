@@ -35,6 +35,7 @@ from lilo_memory.bank import NOISE, ClusterInfo, MemoryBank, SimResult
 from lilo_memory.clustering import IncrementalDBSCAN, batch_dbscan, density_rule, stable_labels
 from lilo_memory.experiences import resolve_ref
 from lilo_memory.grid import Grid, full_search, load_grid, successive_halving
+from lilo_memory.lock import writing
 from lilo_planner.behavior import BehaviorParameters, get_preset
 from lilo_sim_bridge.evaluation.results import to_percent
 
@@ -268,9 +269,15 @@ def evolve(
     clusters: list[int] | None = None,
     cache_from: tuple[str, ...] = (),
 ) -> dict:
-    """Cluster, then evolve every cluster whose membership changed (or ``clusters``); returns a report."""
-    t0 = time.perf_counter()
+    """Cluster, then evolve every cluster whose membership changed (or ``clusters``); returns a report. The
+    memory's writer lock is held throughout (:mod:`lilo_memory.lock`)."""
     grid = grid if isinstance(grid, Grid) else load_grid(grid)
+    with writing(bank, f'lilo memory evolve --grid {grid.name}'):
+        return _evolve(bank, data_dir, grid, halving, workers, use_ray, ray_address, share, clusters, cache_from)
+
+
+def _evolve(bank, data_dir, grid, halving, workers, use_ray, ray_address, share, clusters, cache_from) -> dict:
+    t0 = time.perf_counter()
     events = update_clusters(bank)
     sim = CachedSimulator(
         bank, str(data_dir), workers or os.cpu_count() or 1, use_ray, ray_address, share, tuple(cache_from)

@@ -7,6 +7,7 @@ moves with its dataset; :func:`resolve_ref` turns it back into a :class:`Scenari
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -16,6 +17,8 @@ from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
 from lilo_memory.bank import Experience, MemoryBank
 
 EMBED_BATCH = 16
+
+log = logging.getLogger('lilo_memory')
 
 
 def stored_db_path(db_path, data_dir) -> str:
@@ -38,8 +41,12 @@ def resolve_ref(bank: MemoryBank, token: str, data_dir) -> ScenarioRef:
     return ScenarioRef(str(path), token, bank.types[row], log_name, map_name, 0)
 
 
-def embed_refs(refs: list[ScenarioRef], data_dir, embedder, iteration: int, split: str) -> list[Experience]:
-    """Experiences of ``refs`` (loaded one at a time, embedded in small batches)."""
+def embed_refs(
+    refs: list[ScenarioRef], data_dir, embedder, iteration: int, split: str, skipped: list[dict] | None = None
+) -> list[Experience]:
+    """Experiences of ``refs`` (loaded one at a time, embedded in small batches). With ``skipped``, a scenario
+    whose log cannot be read is left out, logged as a warning and appended there (``{'log', 'token',
+    'reason'}``): one bad log then costs its own scenarios, not the split's; without, its DataError is raised."""
     from lilo_encoder.inference import stack_tensors
     from lilo_perception.motion_description import describe_scene
     from lilo_perception.scene_tensors import scenario_tensors
@@ -69,7 +76,14 @@ def embed_refs(refs: list[ScenarioRef], data_dir, embedder, iteration: int, spli
         pending.clear()
 
     for ref in refs:
-        scenario = load_scenario(ref, root)
+        try:
+            scenario = load_scenario(ref, root)
+        except DataError as err:
+            if skipped is None:
+                raise
+            log.warning('skipping %s: %s', ref.db_path, err)
+            skipped.append({'log': str(ref.db_path), 'token': ref.token, 'reason': str(err)})
+            continue
         it = min(iteration, scenario.num_iterations - 1)
         tensors = scenario_tensors(scenario, it, cfg)
         pending.append((ref, tensors, describe_scene(tensors, cfg)))

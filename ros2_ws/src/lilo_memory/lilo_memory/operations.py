@@ -12,6 +12,7 @@ from lilo_encoder.encoder_node import file_hash
 from lilo_memory.bank import MemoryBank
 from lilo_memory.config import MemoryConfig
 from lilo_memory.experiences import embed_refs
+from lilo_memory.lock import writing
 from lilo_memory.retrieval import Retrieval
 from lilo_planner.behavior import get_preset
 
@@ -52,25 +53,50 @@ def add_from_dataset(
 ) -> dict:
     """Add the split's scenarios not yet in the memory; with ``simulate`` each is also driven with the
     default behavior first (cached, so evolve reuses it; ``cache_from``: see :class:`CachedSimulator`).
-    Returns counts and the clustering events."""
+    Returns counts, the logs skipped as unreadable and the clustering events.
+
+    The embeddings are committed before the drives, so an add killed in between leaves records without
+    their default drive: a rerun drives those of the split too (``driven_again``), not only the new ones.
+    A log that cannot be read is skipped with a warning and listed in ``skipped``, as an evaluation fails
+    that log alone. The memory's writer lock is held throughout (:mod:`lilo_memory.lock`)."""
     from lilo_memory.evolve import CachedSimulator, update_clusters
 
-    refs = [r for r in load_split(data_dir, split, types=types, per_type=per_type) if r.token not in bank.row_of]
-    exps = embed_refs(refs, data_dir, embedder_for(bank), bank.config.embed_iteration, split)
-    for exp in exps:
-        bank.add(exp, bank.encoder_hash)
-    simulated = 0
-    if simulate and exps:
-        sim = CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from))
-        sim.scores([get_preset('default')], [e.token for e in exps])
-        simulated = sim.stats.simulated
-    events = update_clusters(bank)
+    with writing(bank, f'lilo memory add --split {split}'):
+        refs = load_split(data_dir, split, types=types, per_type=per_type)
+        undriven = set(bank.undriven())
+        again = [r.token for r in refs if r.token in undriven]
+        new, skipped = [r for r in refs if r.token not in bank.row_of], []
+        exps = embed_refs(new, data_dir, embedder_for(bank), bank.config.embed_iteration, split, skipped)
+        for exp in exps:
+            bank.add(exp, bank.encoder_hash)
+        simulated = 0
+        todo = again + [e.token for e in exps]
+        if simulate and todo:
+            sim = CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from))
+            sim.scores([get_preset('default')], todo)
+            simulated = sim.stats.simulated
+        events = update_clusters(bank)
     return {
         'added': len(exps),
         'records': len(bank),
         'simulated': simulated,
+        'driven_again': len(again) if simulate else 0,
+        'skipped': skipped,
+        'without_default_drive': len(bank.undriven()),
         'cluster_events': [{'kind': k, **d} for k, d in events],
     }
+
+
+def undriven_warning(bank: MemoryBank) -> str | None:
+    """The warning ``lilo memory info`` and ``search`` print for records without their default drive."""
+    missing = bank.undriven()
+    if not missing:
+        return None
+    return (
+        f'memory {bank.path}: {len(missing)} record(s) have no default drive (e.g. {missing[0]}; an add was '
+        'cut off or ran with --no-simulate): their neighbours show no default score; rerun `lilo memory add` '
+        'on their split to drive them'
+    )
 
 
 def search_scenario(bank: MemoryBank, data_dir, token: str, split: str | None, k: int | None) -> Retrieval:

@@ -183,13 +183,16 @@ class OutputLock:
 
     ``fcntl.flock`` on ``OUT/.lilo-eval.lock``: the kernel releases it when the holder exits or is killed,
     so a crashed run never leaves OUT locked. Re-entrant within a process (``lilo eval`` holds it around the
-    evaluation and the report, and the evaluation takes it again).
+    evaluation and the report, and the evaluation takes it again). Other writers reuse it with their own
+    lock file and refusal (``BUSY``, formatted with ``target`` and ``holder``): the memory's writer lock.
     """
 
+    BUSY: ClassVar[str] = '{target} is being written by another evaluation ({holder}); wait for it or use another --out'
     _held: ClassVar[dict[Path, int]] = {}
 
-    def __init__(self, out: Path, what: str):
-        self.path = Path(out).absolute() / LOCK_FILE
+    def __init__(self, out: Path, what: str, lock_path: Path | None = None):
+        self.path = Path(lock_path or Path(out) / LOCK_FILE).absolute()
+        self.target = Path(out).absolute()
         self.what = what
         self._fd: int | None = None
         self._nested = False
@@ -206,10 +209,7 @@ class OutputLock:
         except BlockingIOError:
             holder = os.pread(fd, 512, 0).decode(errors='replace').strip() or 'another process'
             os.close(fd)
-            raise ConfigError(
-                f'{self.path.parent} is being written by another evaluation ({holder}); '
-                f'wait for it or use another --out'
-            ) from None
+            raise ConfigError(self.BUSY.format(target=self.target, holder=holder)) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f'pid {os.getpid()}, {self.what}'.encode(), 0)
         self._fd = fd
