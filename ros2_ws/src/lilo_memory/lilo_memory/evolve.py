@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -121,12 +120,11 @@ class CachedSimulator:
             return out
         root = maps_root(self.data_dir)
         tasks = []
-        pairs = sum(len(v) for v in missing.values())
-        per_task = max(1, math.ceil(pairs / max(1, 2 * self.workers)))  # enough tasks to keep workers busy
+        # one behavior per task: each result is committed the moment it arrives (a kill loses only the
+        # simulations in flight); a worker still shares a scenario's load and PDMShared across its tasks
         for token, todo in missing.items():
             ref = resolve_ref(self.bank, token, self.data_dir)
-            for i in range(0, len(todo), per_task):
-                tasks.append(behaviors_task(ref, root, todo[i : i + per_task], share=self.share))
+            tasks += [behaviors_task(ref, root, [b], share=self.share) for b in todo]
         code = self.bank.code_version
         t0 = time.perf_counter()
 

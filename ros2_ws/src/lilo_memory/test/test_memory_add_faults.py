@@ -129,3 +129,31 @@ def test_an_unreadable_log_is_skipped_by_name_and_the_rest_of_the_split_is_added
     assert f'skipped {junk}' in out.err
     with MemoryBank.open(path, readonly=True) as bank:
         assert len(bank) == 2 and bank.cached(bank.tokens[0], get_preset('default')) is not None
+
+
+def test_evolve_commits_each_simulation_as_it_arrives_with_the_scores_of_one_shared_task(small_dataset, tmp_path):
+    from lilo_common.dataset import maps_root
+    from lilo_memory.evolve import CachedSimulator
+    from lilo_memory.experiences import resolve_ref
+    from lilo_memory.grid import load_grid
+    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, run_behaviors_task
+    from lilo_sim_bridge.evaluation.results import to_percent
+
+    path = tmp_path / 'm.db'
+    with init_memory(path, default_checkpoint_path()) as bank:
+        add_from_dataset(bank, small_dataset, 'val14', types=TYPES[:1], per_type=1, simulate=False)
+        token, behaviors = bank.tokens[0], list(load_grid('small').candidates)
+        assert len(behaviors) == 3
+        commits = []
+        put_results = bank.put_results
+
+        def counted(results):  # the real write, counted: how many results each transaction holds
+            commits.append(len(results))
+            put_results(results)
+
+        bank.put_results = counted
+        scores = CachedSimulator(bank, str(small_dataset), workers=1).scores(behaviors, [token])
+        assert commits == [1, 1, 1]
+        ref = resolve_ref(bank, token, small_dataset)
+    together = run_behaviors_task(behaviors_task(ref, maps_root(small_dataset), behaviors))
+    assert [scores[token, b.value_hash] for b in behaviors] == [to_percent(r['score']) for r in together]

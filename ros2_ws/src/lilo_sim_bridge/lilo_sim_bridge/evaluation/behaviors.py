@@ -3,7 +3,8 @@
 A task names one scenario and a list of :class:`BehaviorParameters` (as dicts, so it crosses process and
 Ray boundaries). The scenario is loaded once, and what does not depend on the behavior is built once and
 shared by every candidate: the map API (cached per process), the repaired route with its red-light
-geometry and the drivable-area raster (:class:`~lilo_planner.pdm.planner.PDMShared`). Each candidate then
+geometry and the drivable-area raster (:class:`~lilo_planner.pdm.planner.PDMShared`); a process keeps the
+last scenario it ran with that work, so one-behavior tasks on the same scenario share it too. Each candidate then
 runs the same closed loop and metrics as :func:`lilo_sim_bridge.evaluation.runner.run_task`, and returns the
 same result fields plus the behavior.
 """
@@ -15,6 +16,11 @@ import time
 from lilo_common.errors import LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
 from lilo_sim_bridge.evaluation.runner import run_local, run_on_ray
+
+#: The last (task key, (scenario, PDMShared)) this process ran: the memory sends one behavior per task, so
+#: that each result is committed as it arrives, and a worker's consecutive candidates on one scenario still
+#: load it and build the shared work once.
+_LAST: list = [None, None]
 
 
 def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True) -> dict:
@@ -51,12 +57,19 @@ def _run(task: dict) -> list[dict]:
         task['db_path'], task['token'], task['scenario_type'], task['log_name'], task['map_name'], task['timestamp_us']
     )
     t0 = time.perf_counter()
-    try:
-        scenario = load_scenario(ref, task['maps_root'])
-    except LiloError as exc:
-        return [{**base, 'behavior': b, 'status': 'failed', 'reason': str(exc)} for b in task['behaviors']]
+    share = task.get('share', True)
+    key = (task['maps_root'], task['db_path'], task['token'], task['timestamp_us'])
+    if share and _LAST[0] == key:
+        scenario, shared = _LAST[1]
+    else:
+        try:
+            scenario = load_scenario(ref, task['maps_root'])
+        except LiloError as exc:
+            return [{**base, 'behavior': b, 'status': 'failed', 'reason': str(exc)} for b in task['behaviors']]
+        shared = PDMShared() if share else None
+        if share:
+            _LAST[:] = [key, (scenario, shared)]
     load_s = time.perf_counter() - t0
-    shared = PDMShared() if task.get('share', True) else None
     out = []
     for data in task['behaviors']:
         t1 = time.perf_counter()
