@@ -17,6 +17,8 @@ from lilo_common.nuplan_db.scenario_builder import ScenarioRef, discover_scenari
 SPLITS_DIR = 'splits'
 MAPS_DIR = 'maps'
 MAPS_ROOT_ENV = 'NUPLAN_MAPS_ROOT'
+#: Present in a split folder while `lilo data generate` writes it; removed when the last log is written.
+IN_PROGRESS = '.lilo-generating.json'
 
 
 def split_dir(data_dir, split: str) -> Path:
@@ -32,9 +34,22 @@ def split_dir(data_dir, split: str) -> Path:
     return folder
 
 
+def is_incomplete(folder) -> bool:
+    """Whether a split folder is still being generated, or its generation was cut off (:data:`IN_PROGRESS`)."""
+    return (Path(folder) / IN_PROGRESS).is_file()
+
+
 def split_db_paths(data_dir, split: str) -> list[Path]:
-    """The split's log databases, sorted by path (searched recursively when the folder has none at its top)."""
+    """The split's log databases, sorted by path (searched recursively when the folder has none at its top).
+
+    A split that `lilo data generate` has not finished is refused: part of its logs, or a hard split's
+    logs before its selection, would be scored or learned from as if they were the split."""
     folder = split_dir(data_dir, split)
+    if is_incomplete(folder):
+        raise DataError(
+            f'{folder}: split {split!r} is incomplete (a `lilo data generate` was interrupted or is still '
+            f'running; {IN_PROGRESS} is there); run it again to finish it'
+        )
     paths = sorted(folder.glob('*.db')) or sorted(folder.rglob('*.db'))
     if not paths:
         raise DataError(f'{folder}: split {split!r} holds no .db log databases')

@@ -99,18 +99,13 @@ def _splits(data_dir: Path) -> list[str]:
 
 
 def dataset_counts(data_dir) -> dict[str, dict[str, int]]:
-    """{split: {scenario type: count}} of a dataset folder; DataError for a split still being generated."""
+    """{split: {scenario type: count}} of a dataset folder; DataError for a split still being generated
+    (:func:`~lilo_common.dataset.split_db_paths` refuses it)."""
     from lilo_common.nuplan_db.scenario_builder import discover_scenarios
-    from lilo_scenarios.generate import IN_PROGRESS
 
     data_dir = Path(data_dir)
     out = {}
     for split in _splits(data_dir):
-        if (data_dir / SPLITS_DIR / split / IN_PROGRESS).is_file():
-            raise DataError(
-                f'{data_dir / SPLITS_DIR / split}: split {split!r} is incomplete (a `lilo data generate` was '
-                f'interrupted or is still running); run it again to finish it'
-            )
         refs = discover_scenarios(split_db_paths(data_dir, split))
         out[split] = dict(sorted(Counter(r.scenario_type for r in refs).items()))
     return out

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lilo_common.atomic import remove_stale_temps, write_text_atomic
-from lilo_common.dataset import MAPS_DIR, SPLITS_DIR
+from lilo_common.dataset import IN_PROGRESS, MAPS_DIR, SPLITS_DIR
 from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
 from lilo_common.nuplan_db.log_data import LogData
@@ -72,8 +72,6 @@ def scenario_rng(split: str, seed: int, scenario_type: str, index: int) -> np.ra
 
 
 MAX_DRAWS = 30
-#: Present in a split folder while `lilo data generate` writes it; removed when the last log is written.
-IN_PROGRESS = '.lilo-generating.json'
 
 
 def accepted_draw(job: Job) -> tuple[Situation, Rollout]:

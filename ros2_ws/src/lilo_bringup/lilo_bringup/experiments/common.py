@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lilo_common.atomic import atomic_path, write_text_atomic
-from lilo_common.dataset import load_split, maps_root
+from lilo_common.dataset import SPLITS_DIR, is_incomplete, load_split, maps_root
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef
 
@@ -80,11 +80,13 @@ class Experiment:
 
     # -- data ---------------------------------------------------------------------------------------------
     def ensure_splits(self, splits, types=None) -> None:
-        """Generate the splits that ``self.data`` lacks (deterministic for the seed), each at its size."""
+        """Generate the splits that ``self.data`` lacks or holds incomplete (an interrupted generation, e.g.
+        during a hard split's selection), deterministic for the seed, each at its size."""
         from lilo_scenarios.generate import generate_split
 
         for split in splits:
-            if not (self.data / 'splits' / split).is_dir():
+            folder = self.data / SPLITS_DIR / split
+            if not folder.is_dir() or is_incomplete(folder):
                 generate_split(
                     split,
                     self.data,
