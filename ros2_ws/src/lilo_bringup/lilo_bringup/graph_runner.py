@@ -201,11 +201,13 @@ def simulate_through_graph(
     reasoner: str | None = None,
     model: str | None = None,
     lockstep: bool = False,
+    memory_digest: str | None = None,
 ):
     """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
     scores exactly as it scores ``run_simulation``'s. ``lilodriver`` runs the five nodes of
     :data:`LILODRIVER_NODES` on ``memory`` with the ``reasoner`` backend; its decisions are in
-    ``history.decisions``."""
+    ``history.decisions``; ``memory_digest``: the memory content the evaluation started with (refused if the
+    memory holds other content now)."""
     variant, behavior = graph_planner(planner_name)
     overrides = {
         'sim_bridge_node': {'maps_root': str(maps_root)},
@@ -215,6 +217,10 @@ def simulate_through_graph(
     if planner_name == LILODRIVER:
         if not memory:
             raise ConfigError('lilodriver through the graph needs --memory M')
+        if memory_digest is not None:
+            from lilo_bringup.lilodriver.factory import current_memory
+
+            current_memory(str(memory), memory_digest)
         nodes = LILODRIVER_NODES
         overrides.update(lilodriver_overrides(memory, reasoner, model, lockstep=lockstep))
         tap = DecisionTap()

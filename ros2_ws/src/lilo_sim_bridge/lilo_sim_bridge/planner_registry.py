@@ -8,6 +8,7 @@ group: ``name = module:factory`` with ``factory(scenario, **options)``, so this 
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
@@ -64,6 +65,18 @@ ENTRY_POINT_GROUP = 'lilo.planners'
 def _entry_point(name: str):
     found = entry_points(group=ENTRY_POINT_GROUP, name=name)
     return next(iter(found)) if found else None
+
+
+def planner_identity(name: str, options: dict | None = None) -> dict:
+    """The options a result is recorded with and ``--resume`` compares: ``options`` plus what an entry-point
+    planner adds to name its inputs by content (the factory's module's ``planner_identity(options)``; LiloDriver adds
+    its memory's digest). Why: a memory is named by its path, and a memory changed since under the same path
+    must not have its old results reused."""
+    options = dict(options or {})
+    ep = None if name in PLANNERS else _entry_point(name)
+    module = inspect.getmodule(ep.load()) if ep is not None else None
+    hook = getattr(module, 'planner_identity', None)
+    return hook(options) if hook is not None else options
 
 
 def planner_names() -> list[str]:

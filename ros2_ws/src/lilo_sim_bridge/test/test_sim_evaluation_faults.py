@@ -36,13 +36,30 @@ def eval_args(data, out, planner='log_replay', *extra):
     return ['eval', '--planner', planner, '--data', str(data), '--split', 'mini', '--out', str(out), *extra]
 
 
-def test_two_planners_into_one_out_keep_every_record(sim_dataset, tmp_path):
+def test_a_second_planner_into_one_out_is_refused_and_the_first_keeps_its_summary(sim_dataset, tmp_path):
     refs, roots = load_split(sim_dataset, 'mini'), maps_root(sim_dataset)
     evaluate('log_replay', refs, roots, workers=1, out=tmp_path, progress=False)
-    evaluate('idm', refs, roots, workers=1, out=tmp_path, progress=False)
-    for planner in ('log_replay', 'idm'):
-        records = load_finished(tmp_path, planner)
-        assert len(records) == 3 and {r['planner'] for r in records.values()} == {planner}
+    summary = (tmp_path / 'summary.json').read_text()
+    with pytest.raises(ConfigError, match=r'holds the evaluation of planner log_replay: its summary\.json and report'):
+        evaluate('idm', refs, roots, workers=1, out=tmp_path, progress=False)
+    assert (tmp_path / 'summary.json').read_text() == summary and not load_finished(tmp_path, 'idm')
+    records = load_finished(tmp_path, 'log_replay')
+    assert len(records) == 3 and {r['planner'] for r in records.values()} == {'log_replay'}
+    (tmp_path / 'summary.json').unlink()  # a run killed before its summary: its records still name it
+    with pytest.raises(ConfigError, match='planner log_replay'):
+        evaluate('idm', refs, roots, workers=1, out=tmp_path, progress=False)
+    evaluate('log_replay', refs, roots, workers=1, out=tmp_path, resume=True, progress=False)  # its own rerun
+
+
+def test_a_folder_where_a_result_goes_fails_that_scenario_alone(sim_dataset, tmp_path, capsys):
+    refs = load_split(sim_dataset, 'mini')
+    (scenario_dir(tmp_path, 'log_replay') / f'{refs[0].token}.json').mkdir(parents=True)
+    assert lilo_main(eval_args(sim_dataset, tmp_path, 'log_replay', '--workers', '1')) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed['num_scenarios'] == 2 and printed['num_failed'] == 1
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert 'cannot write its result' in summary['failed'][refs[0].token]
+    assert set(load_finished(tmp_path, 'log_replay')) == {r.token for r in refs[1:]}
 
 
 def test_a_second_evaluation_into_a_busy_out_is_refused(sim_dataset, tmp_path):

@@ -128,10 +128,12 @@ class Experiment:
         """The runner's summary of ``planner`` on ``refs`` (results kept in OUT/evals/<tag>/<split>)."""
         from lilo_sim_bridge.evaluation.results import load_finished
         from lilo_sim_bridge.evaluation.runner import evaluate
+        from lilo_sim_bridge.planner_registry import planner_identity
 
         if split not in SCORED_SPLITS:
             raise HeldOutViolation(f'{self.name}: scores are on {", ".join(SCORED_SPLITS)}, not {split!r}')
         self.scored |= {r.token for r in refs}
+        options = planner_identity(planner, options)  # LiloDriver: its memory by content, not by path
         out = self.out / 'evals' / tag / split
         summary = evaluate(
             planner,
@@ -147,7 +149,7 @@ class Experiment:
             planner_options=options,
         )
         wanted = {r.token for r in refs}
-        finished = load_finished(out, planner, options or {})
+        finished = load_finished(out, planner, options)
         summary['results'] = [r for t, r in sorted(finished.items()) if t in wanted]
         return summary
 

@@ -56,6 +56,32 @@ def open_reasoner(backend: str, model: str | None, lockstep: bool = False):
     return reasoner
 
 
+def planner_identity(options: dict) -> dict:
+    """``options`` with ``memory_digest``, the content digest of the memory (lilo_sim_bridge's
+    ``planner_identity`` hook): results made with a memory that changed since are never reused."""
+    from lilo_memory.bank import MemoryBank
+
+    memory = options.get('memory')
+    if not memory or memory == NO_MEMORY:
+        return dict(options)
+    # opened afresh, not through the cache: an SQLite connection must not be inherited by forked workers
+    with MemoryBank.open(str(memory), readonly=True) as bank:
+        return {**options, 'memory_digest': bank.digest()}
+
+
+def current_memory(path: str, digest: str | None = None):
+    """The memory at ``path`` with its view brought up to date (the cached read-only bank would otherwise
+    drive on what it read first); with ``digest``, a ConfigError unless that is still its content."""
+    bank = open_memory(path)
+    bank.refresh()
+    if digest is not None and bank.digest() != digest:
+        raise ConfigError(
+            f'memory {path} changed since this evaluation started (content {bank.digest()}, the evaluation '
+            f'{digest}); run the evaluation again'
+        )
+    return bank
+
+
 def build(
     scenario: Scenario,
     memory: str | None = None,
@@ -63,9 +89,11 @@ def build(
     model: str | None = None,
     options=None,
     lockstep: bool = False,
+    memory_digest: str | None = None,
 ) -> LiloDriverPlanner:
     """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``); ``lockstep``:
-    see :func:`open_reasoner`."""
+    see :func:`open_reasoner`; ``memory_digest`` (:func:`planner_identity`): the memory content the
+    evaluation started with, refused if the memory holds other content now."""
     if not memory:
         raise ConfigError(
             f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
@@ -73,6 +101,6 @@ def build(
     if memory == NO_MEMORY:
         bank, embedder = NoMemory(), open_embedder(None)
     else:
-        bank, embedder = open_memory(str(memory)), open_embedder(str(memory))
+        bank, embedder = current_memory(str(memory), memory_digest), open_embedder(str(memory))
     decider = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep))
     return LiloDriverPlanner(bank, decider, embedder, options=options)

@@ -17,7 +17,11 @@ PLANNER_OPTIONS = ('memory', 'reasoner', 'model', 'lockstep')
 
 
 def planner_options(args: argparse.Namespace) -> dict:
-    return {k: getattr(args, k) for k in PLANNER_OPTIONS if getattr(args, k, None) is not None}
+    """The factory options given on the command line, with what names the planner's inputs by content."""
+    from lilo_sim_bridge.planner_registry import planner_identity
+
+    given = {k: getattr(args, k) for k in PLANNER_OPTIONS if getattr(args, k, None) is not None}
+    return planner_identity(args.planner, given)
 
 
 def run_eval_command(args: argparse.Namespace) -> int:
@@ -39,6 +43,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
 
 def _evaluate_and_report(args, refs, roots, out: Path) -> int:
     """The evaluation, then its report, with OUT locked throughout (no other run writes between them)."""
+    options = planner_options(args)
     summary = evaluate(
         args.planner,
         refs,
@@ -50,9 +55,9 @@ def _evaluate_and_report(args, refs, roots, out: Path) -> int:
         resume=args.resume,
         split=args.split,
         graph=getattr(args, 'graph', False),
-        planner_options=planner_options(args),
+        planner_options=options,
     )
-    results = list(load_finished(out, args.planner, planner_options(args)).values())
+    results = list(load_finished(out, args.planner, options).values())
     wanted = {r.token for r in refs}
     results = [r for r in results if r['token'] in wanted]
     report = write_report(out, summary, results, roots, {r.token: r.db_path for r in refs})

@@ -152,6 +152,26 @@ def load_finished(out: Path, planner: str, options: dict | None = None) -> dict[
     return done
 
 
+def check_one_planner(out: Path, planner: str) -> None:
+    """ConfigError if OUT holds another planner's evaluation: records are per planner, but OUT/summary.json
+    and OUT/report.md are one planner's, and a second planner would overwrite the first one's."""
+    out = Path(out)
+    others = set()
+    if (out / SCENARIOS_DIR).is_dir():
+        others = {p.name for p in (out / SCENARIOS_DIR).iterdir() if p.name != planner and any(p.glob('[!.]*.json'))}
+    try:
+        summary = json.loads((out / SUMMARY).read_text())
+    except (OSError, ValueError):
+        summary = None
+    if isinstance(summary, dict) and isinstance(summary.get('planner'), str) and summary['planner'] != planner:
+        others.add(summary['planner'])
+    if others:
+        raise ConfigError(
+            f'{out} holds the evaluation of planner {", ".join(sorted(others))}: its summary.json and report.md '
+            f'would be overwritten; evaluate {planner} into another --out'
+        )
+
+
 def build_summary(planner: str, split: str | None, results: list[dict]) -> dict:
     """summary.json: final_score and per_type on 0–100, failed scenarios by token, every metric value."""
     results = sorted(results, key=lambda r: r['token'])

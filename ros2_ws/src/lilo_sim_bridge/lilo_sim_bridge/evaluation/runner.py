@@ -28,12 +28,14 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lilo_common.atomic import remove_stale_temps
+from lilo_common.cli import describe_os_error
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
 from lilo_sim_bridge.evaluation.results import (
     SUMMARY,
     OutputLock,
     build_summary,
+    check_one_planner,
     failed_record,
     load_finished,
     ok_record,
@@ -48,6 +50,8 @@ RAY_CONNECT_TIMEOUT_S = 30.0
 RAY_START_TIMEOUT_S = 180.0
 #: How often a pool worker checks that its parent is alive.
 PARENT_WATCH_S = 0.5
+
+log = logging.getLogger(__name__)
 
 
 def graph_runner():
@@ -271,17 +275,20 @@ def evaluate(
     (default: CPU count; 1 = in this process); ``use_ray``: run the same tasks on Ray at ``ray_address``
     (None or 'local' = a local 2-CPU cluster); ``graph``: drive each scenario through the node graph on the
     lockstep host (lilo_bringup's graph runner, see :func:`graph_runner`) instead of calling the planner directly;
-    ``planner_options``: passed to an entry-point planner's factory (and to the graph runner) in every task.
+    ``planner_options``: passed to an entry-point planner's factory (and to the graph runner) in every task,
+    with what names its inputs by content (:func:`~lilo_sim_bridge.planner_registry.planner_identity`).
     """
-    from lilo_sim_bridge.planner_registry import check_planner
+    from lilo_sim_bridge.planner_registry import check_planner, planner_identity
 
     check_planner(planner_name, planner_options)
+    planner_options = planner_identity(planner_name, planner_options)
     if graph:
         graph_runner().graph_planner(planner_name)
     out = Path(out) if out is not None else None
     refs = sorted(refs, key=lambda r: r.token)
     with OutputLock(out, f'planner {planner_name}') if out is not None else nullcontext():
         if out is not None:
+            check_one_planner(out, planner_name)
             for folder in (out, scenario_dir(out, planner_name)):
                 remove_stale_temps(folder)
         return _evaluate(
@@ -321,7 +328,11 @@ def _evaluate(
 
     def on_result(result: dict) -> None:
         if out is not None:
-            write_result(out, result)
+            try:
+                write_result(out, result)
+            except OSError as err:  # e.g. a folder where the record goes: this scenario fails, the run goes on
+                result = failed_record(result, f'cannot write its result: {describe_os_error(err)}')
+                log.error('scenario %s: %s', result['token'], result['reason'])
         results[result['token']] = result
         bar.update(1)
         failed = sum(r['status'] != 'ok' for r in results.values())
