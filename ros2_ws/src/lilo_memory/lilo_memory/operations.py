@@ -55,8 +55,9 @@ def add_from_dataset(
     default behavior first (cached, so evolve reuses it; ``cache_from``: see :class:`CachedSimulator`).
     Returns counts, the logs skipped as unreadable and the clustering events.
 
-    The embeddings are committed before the drives, so an add killed in between leaves records without
-    their default drive: a rerun drives those of the split too (``driven_again``), not only the new ones.
+    The new records are committed together, before the drives, so an add killed in between leaves records
+    without their default drive: a rerun drives those of the split too (``driven_again``), not only the new
+    ones.
     A log that cannot be read is skipped with a warning and listed in ``skipped``, as an evaluation fails
     that log alone. The memory's writer lock is held throughout (:mod:`lilo_memory.lock`)."""
     from lilo_memory.evolve import CachedSimulator, update_clusters
@@ -67,8 +68,8 @@ def add_from_dataset(
         again = [r.token for r in refs if r.token in undriven]
         new, skipped = [r for r in refs if r.token not in bank.row_of], []
         exps = embed_refs(new, data_dir, embedder_for(bank), bank.config.embed_iteration, split, skipped)
-        for exp in exps:
-            bank.add(exp, bank.encoder_hash)
+        if exps:
+            bank.add_many(exps, bank.encoder_hash)  # one transaction: every new record or none
         simulated = 0
         todo = again + [e.token for e in exps]
         if simulate and todo:
