@@ -104,7 +104,7 @@ def test_every_node_gets_its_own_process_and_param_file(fake_ros):
     ) in out
     assert '--use-sim-time' not in out
     # sim_bridge waits for the acknowledging nodes, the frame subscribers and the recorder
-    acks = ','.join(n.executable for n in GRAPH_NODES if n.available and n.acknowledges and not n.optional)
+    acks = ','.join(n.executable for n in GRAPH_NODES if n.executable in NODES and n.acknowledges)
     subs = sum(n.frame_subscriber for n in GRAPH_NODES if n.available and not n.optional)
     assert f'wait_for_nodes:={acks} -p min_subscriptions:={subs} -p wait_for_recorder:=true' in out
     for n in GRAPH_NODES:
@@ -148,7 +148,7 @@ def test_ctrl_c_stops_every_node_when_started_with_sigint_ignored(fake_ros):
 
 
 def test_without_acknowledging_nodes_sim_bridge_waits_for_none(fake_ros):
-    proc = start({**fake_ros, 'FAKE_FINISH': '1'}, '--without', 'planner', 'perception')
+    proc = start({**fake_ros, 'FAKE_FINISH': '1'}, '--without', 'planner', 'perception', 'encoder')
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out
     assert "wait_for_nodes:='' -p min_subscriptions:=0 -p wait_for_recorder:=false" in out
