@@ -13,8 +13,9 @@
 # --record runs `ros2 bag record -a -s mcap --storage-preset-profile zstd_fast` (wall-clock receive times,
 # no --use-sim-time) and sim_bridge waits for its subscriptions. Otherwise (or with --inprocess) the same
 # graph runs in one process on the lockstep host. Each scenario's score is printed as it finishes. Ctrl-C
-# stops every node (SIGINT, then SIGTERM, then SIGKILL after a grace period); a node that exits early is
-# reported by name.
+# (or SIGTERM, or a hang-up) stops every node (SIGINT, then SIGTERM, then SIGKILL after a grace period); a node
+# that exits early is reported by name, and a run that fails (the graph never ready, results not acknowledged,
+# a dead node) exits non-zero.
 set -uo pipefail
 # Started with SIGINT ignored (`nohup scripts/bringup.sh ... &` from a script, where background jobs ignore it),
 # bash can trap neither it nor restore it, and every node would inherit it: Ctrl-C and the SIGINT shutdown path
@@ -118,7 +119,10 @@ stop_all() {
   done
   for name in "${!PIDS[@]}"; do wait "${PIDS[$name]}" 2>/dev/null; done
 }
+# Ctrl-C, `kill`, and a hang-up (the terminal or the ssh session gone) stop every node; without the HUP trap an
+# ssh drop would end this script and leave every node (each in its own process group) running.
 trap 'echo "bringup: Ctrl-C, stopping every node" >&2; stop_all; exit 130' INT TERM
+trap 'echo "bringup: hang-up (SIGHUP), stopping every node" >&2; stop_all; exit 129' HUP
 
 # start NAME CMD...: run CMD with its output prefixed by [NAME]. The prefixer ignores SIGINT, so what a node
 # prints while it shuts down on Ctrl-C still gets through.
@@ -164,6 +168,10 @@ while true; do
       unset "PIDS[$name]"
       if [[ $name == sim_bridge_node && $code -eq 0 ]]; then
         echo "bringup: sim_bridge finished every scenario; stopping the other nodes" >&2
+      elif [[ $name == sim_bridge_node ]]; then
+        # exit code 1: the graph never became ready, or the last results were not acknowledged (its log says which)
+        echo "bringup: sim_bridge failed (exit code $code); stopping the other nodes" >&2
+        status=1
       else
         echo "bringup: node $name died (exit code $code); stopping the other nodes" >&2
         status=1

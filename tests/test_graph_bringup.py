@@ -135,6 +135,28 @@ def test_ctrl_c_stops_every_node(fake_ros):
     assert 'encoder_node up' not in out
 
 
+def test_a_hang_up_stops_every_node(fake_ros):
+    # an ssh drop sends SIGHUP: the nodes run in their own process groups and would outlive the script
+    proc = start(fake_ros)
+    wait_for_nodes(proc, len(NODES))
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGHUP)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 129, out
+    assert 'hang-up (SIGHUP), stopping every node' in out
+    for exe in NODES:
+        assert f'[{exe}] {exe} stopped cleanly' in out
+
+
+def test_a_failing_sim_bridge_fails_the_run(fake_ros):
+    # sim_bridge exits 1 when the graph never became ready or its results were not acknowledged
+    proc = start({**fake_ros, 'FAKE_DIE': 'sim_bridge_node'})
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert 'bringup: sim_bridge failed (exit code 3); stopping the other nodes' in out
+    assert '[planner_node] planner_node stopped cleanly' in out
+
+
 def test_ctrl_c_stops_every_node_when_started_with_sigint_ignored(fake_ros):
     proc = start(fake_ros, sigint_ignored=True)
     wait_for_nodes(proc, len(NODES))

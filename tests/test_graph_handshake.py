@@ -4,6 +4,8 @@ before the nodes it waits for are up and matched, iteration 0 only after they ac
 
 import logging
 
+import pytest
+
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.host import LiloNode
@@ -88,7 +90,7 @@ def test_nothing_starts_until_subscriptions_match_and_a_missing_node_is_named(sm
     node = bridge(graph, small_dataset, wait_for_nodes='planner_node', min_subscriptions=1, ready_timeout_s=3.0)
     with caplog.at_level(logging.INFO, logger='lilo.sim_bridge_node'):
         reason = graph.spin()
-    assert node.results == [] and node.next_index == 0
+    assert node.results == [] and node.next_index == 0 and graph.failed
     assert 'graph not ready: planner_node' in reason and '/lilo/ego/state (0/1 subscriptions)' in reason
     assert 'first scenario: waiting for planner_node' in caplog.text
     # The recorder counts too: with wait_for_recorder every topic needs one more subscription.
@@ -136,7 +138,7 @@ def test_shutdown_waits_for_the_last_result_to_be_acknowledged(small_dataset, ca
         return len(asked) > 4 and real(timeout_s)
 
     result_pub.wait_for_all_acked = slow_ack
-    assert graph.spin() == 'all 1 scenario(s) done'
+    assert graph.spin() == 'all 1 scenario(s) done' and not graph.failed
     assert len(node.results) == 1 and len(asked) == 5  # it asked until the subscribers had it all
     # Never acknowledged: it gives up after result_ack_timeout_s and says so.
     graph = LockstepGraph()
@@ -144,8 +146,10 @@ def test_shutdown_waits_for_the_last_result_to_be_acknowledged(small_dataset, ca
     node.pubs[topics.SCENARIO_RESULT.name].wait_for_all_acked = lambda timeout_s: False
     with caplog.at_level(logging.WARNING, logger='lilo.sim_bridge_node'):
         start = graph.steady_ns
-        assert graph.spin() == 'all 1 scenario(s) done'
-    assert 'not acknowledged within 0.5 s' in caplog.text and graph.steady_ns - start > 500_000_000
+        reason = graph.spin()
+    # a run whose results nobody took is a failure (the process exits non-zero), and says why
+    assert reason == 'all 1 scenario(s) done, but the scenario results were not acknowledged within 0.5 s'
+    assert graph.failed and reason in caplog.text and graph.steady_ns - start > 500_000_000
 
 
 def test_sim_bridge_sees_every_node_that_came_up_before_it(small_dataset):
@@ -158,3 +162,33 @@ def test_sim_bridge_sees_every_node_that_came_up_before_it(small_dataset):
     assert node.readiness.missing(names) == []
     graph.spin()
     assert len(node.results) == 1
+
+
+def test_a_graph_that_never_becomes_ready_fails_the_run(small_dataset):
+    from lilo_bringup.graph_runner import build_graph, run_graph
+    from lilo_common.errors import LiloError
+
+    overrides = {'sim_bridge_node': {'wait_for_nodes': 'planner_node,ghost_node', 'ready_timeout_s': 1.0}}
+    graph = build_graph(small_dataset, 'val14', types=[TYPE], nodes=('planner',), overrides=overrides)
+    with pytest.raises(LiloError, match=r'sim_bridge stopped the run: graph not ready: ghost_node$'):
+        run_graph(graph)
+
+
+def test_up_is_stamped_with_the_system_clock_and_each_result_at_its_last_clock(small_dataset):
+    from lilo_planner.planner_node import PlannerNode
+
+    graph = LockstepGraph()
+    seen = publications(graph)
+    node = bridge(graph, small_dataset, wait_for_nodes='planner_node', min_subscriptions=1, ready_timeout_s=30.0)
+    graph.spin(max_steady_s=2.5)  # sim_bridge waits for the planner, which comes up 2.5 s later
+    came_up_us = graph.steady_ns // 1000  # the lockstep host's system clock is its steady clock
+    graph.add_node(PlannerNode)
+    graph.spin()
+    (up, ack) = [m for t, m, _ in seen if t == topics.READY.name]
+    # not 0 (1970): the planner's sim clock had no time yet
+    assert (up.scenario_token, codecs.time_us_of(up.stamp)) == ('', came_up_us) and came_up_us >= 2_500_000
+    route = next(m for t, m, _ in seen if t == topics.ROUTE.name)
+    assert codecs.time_us_of(ack.stamp) == codecs.stamp_us(route)
+    clocks = [codecs.time_us_of(m.clock) for t, m, _ in seen if t == topics.CLOCK.name]
+    (result,) = [m for t, m, _ in seen if t == topics.SCENARIO_RESULT.name]
+    assert codecs.stamp_us(result) == clocks[-1] == codecs.stamp_us(route) + 200_000 and len(node.results) == 1

@@ -209,3 +209,34 @@ def test_one_executor_spins_and_the_node_is_destroyed_even_when_close_raises(fak
         run_node(Failing, ['failing_node'])
     names = [e[0] for e in FakeNode.events]
     assert names == ['init', 'add_node', 'close', 'executor_shutdown', 'destroy_node', 'try_shutdown']
+
+
+class GivingUp(LiloNode):
+    """Stops the run as a failure at once (as sim_bridge does when the graph never becomes ready)."""
+
+    NAME = 'giving_up_node'
+
+    def __init__(self, host):
+        super().__init__(host)
+        host.request_shutdown('graph not ready: planner_node', failed=True)
+
+
+def test_a_failed_shutdown_exits_non_zero_and_says_why(fake_rclpy, capsys):
+    from lilo_common.runtime.rclpy_host import run_node
+
+    assert run_node(GivingUp, ['giving_up_node']) == 1
+    assert 'giving_up_node: error: graph not ready: planner_node' in capsys.readouterr().err
+
+
+class Done(LiloNode):
+    NAME = 'done_node'
+
+    def __init__(self, host):
+        super().__init__(host)
+        host.request_shutdown('all 1 scenario(s) done')
+
+
+def test_a_finished_run_exits_zero(fake_rclpy):
+    from lilo_common.runtime.rclpy_host import run_node
+
+    assert run_node(Done, ['done_node']) == 0

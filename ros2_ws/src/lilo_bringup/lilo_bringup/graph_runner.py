@@ -83,7 +83,8 @@ def run_graph(
     on_result: Callable[[codecs.ScenarioResultData], None] | None = None,
     record_tensors: bool = False,
 ) -> list[codecs.ScenarioResultData]:
-    """Spin ``graph`` until sim_bridge has run every scenario; the results in scenario order."""
+    """Spin ``graph`` until sim_bridge has run every scenario; the results in scenario order. LiloError when
+    sim_bridge stopped the run as a failure (the graph never became ready, a result was never acknowledged)."""
     recorder = BagRecorder(record, exclude=() if record_tensors else HEAVY_TOPICS) if record else None
     if recorder is not None:
         graph.tap(recorder.record)
@@ -99,6 +100,8 @@ def run_graph(
         if recorder is not None:
             recorder.close()
         graph.close()
+    if graph.failed:
+        raise LiloError(f'sim_bridge stopped the run: {graph.shutdown_reason}')
     return list(graph.nodes['sim_bridge_node'].results)
 
 
@@ -263,10 +266,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--model', default=None, help='GGUF model (path or packaged name) with --memory')
     parser.add_argument('-v', '--verbose', action='store_true', help='log every node message')
     args = parser.parse_args(argv)
-    # Ctrl-C and `kill` stop the graph cleanly (bag closed, nodes closed), even when a script started us in
-    # the background, where SIGINT arrives ignored.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    # Ctrl-C, `kill` and a hang-up stop the graph cleanly (bag closed, nodes closed), even when a script started
+    # us in the background, where SIGINT arrives ignored.
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.default_int_handler)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format='[%(name)s] %(levelname)s: %(message)s'
     )

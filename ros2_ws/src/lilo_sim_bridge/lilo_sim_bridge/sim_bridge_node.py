@@ -22,7 +22,10 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
   (the evaluation's record schema and writer, :mod:`lilo_sim_bridge.evaluation.results`);
 - the Trigger service starts the next scenario (or ``auto_advance`` does); after the last one, when
   ``shutdown_when_done``, the node waits until every subscriber acknowledged the last scenario result
-  (``wait_for_all_acked``, at most ``result_ack_timeout_s``) and then requests shutdown.
+  (``wait_for_all_acked``, at most ``result_ack_timeout_s``) and then requests shutdown;
+- a graph that is not ready within ``ready_timeout_s``, or results nobody acknowledged within
+  ``result_ack_timeout_s``, end the run as a failure (the process exits non-zero, so bringup reports it);
+- the scenario result is stamped with the last /clock of its scenario (the last iteration published).
 """
 
 from __future__ import annotations
@@ -164,7 +167,7 @@ class SimBridgeNode(LiloNode):
         now = self.host.steady_s()
         if now - self.waiting_since > self.params.ready_timeout_s:
             self.log.error('%s: still missing after %.1f s: %s', what, self.params.ready_timeout_s, ', '.join(missing))
-            self.host.request_shutdown(f'graph not ready: {", ".join(missing)}')
+            self.host.request_shutdown(f'graph not ready: {", ".join(missing)}', failed=True)
             return True
         if now - self.last_wait_log >= 5.0:
             self.log.info('%s: waiting for %s', what, ', '.join(missing))
@@ -271,8 +274,11 @@ class SimBridgeNode(LiloNode):
             if self.pubs[topics.SCENARIO_RESULT.name].wait_for_all_acked(0.0):
                 self.host.request_shutdown(reason)
             elif now - since > self.params.result_ack_timeout_s:
-                self.log.warning('scenario results not acknowledged within %.1f s', self.params.result_ack_timeout_s)
-                self.host.request_shutdown(reason)
+                self.host.request_shutdown(
+                    f'{reason}, but the scenario results were not acknowledged within '
+                    f'{self.params.result_ack_timeout_s:.1f} s',
+                    failed=True,
+                )
             return
         if self.loop is None:
             if not self.waiting_for_trigger:
@@ -343,7 +349,7 @@ class SimBridgeNode(LiloNode):
             loop.fallback_ticks,
             behavior_name,
             behavior_hash,
-            scenario.time_us_at(loop.iteration),
+            self.last_clock_us,
         )
         self.results.append(result)
         self._publish(topics.SCENARIO_RESULT, codecs.scenario_result_to_msg(result))

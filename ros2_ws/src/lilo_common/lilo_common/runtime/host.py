@@ -95,8 +95,14 @@ class NodeHost(ABC):
         """Monotonic seconds (timeouts)."""
 
     @abstractmethod
-    def request_shutdown(self, reason: str) -> None:
-        """Ask the host to stop the graph (the last scenario is done, or a fatal error)."""
+    def wall_us(self) -> int:
+        """The system clock in microseconds (what a node without sim time reads as ROS time): the stamp of an
+        event before sim time exists, such as a node coming up before the first /clock."""
+
+    @abstractmethod
+    def request_shutdown(self, reason: str, *, failed: bool = False) -> None:
+        """Ask the host to stop the graph: the last scenario is done, or (``failed``) the run could not do its
+        job — the graph never became ready, a result was never acknowledged —, and the process exits non-zero."""
 
 
 def _stamp(msg) -> str:

@@ -178,9 +178,14 @@ class LockstepHost(NodeHost):
     def steady_s(self):
         return self._graph.steady_ns * 1e-9
 
-    def request_shutdown(self, reason):
-        self.logger.info('shutdown requested: %s', reason)
+    def wall_us(self):
+        # The graph's own steady clock stands in for the system clock: a run stays reproducible.
+        return self._graph.steady_ns // 1000
+
+    def request_shutdown(self, reason, *, failed=False):
+        (self.logger.error if failed else self.logger.info)('shutdown requested: %s', reason)
         self._graph.shutdown_reason = reason
+        self._graph.failed = failed
 
 
 class LockstepGraph:
@@ -190,6 +195,7 @@ class LockstepGraph:
         self.steady_ns = 0
         self.ros_time_ns = 0
         self.shutdown_reason: str | None = None
+        self.failed = False  # the shutdown was a failure (request_shutdown(..., failed=True))
         self.nodes: dict[str, LiloNode] = {}
         self.sim_time_nodes: set[str] = set()
         self._topics: dict[str, _Topic] = {}

@@ -15,7 +15,9 @@ param file that no one declares; like the lockstep host, this host refuses them 
 otherwise silently leave its parameter at the file's other value).
 
 Spinning: one ``SingleThreadedExecutor`` per process; the node's ``close()`` and ``destroy_node()`` run on
-every exit path, ``destroy_node`` even when ``close`` raises.
+every exit path, ``destroy_node`` even when ``close`` raises. The exit status is 0 when the node asked to stop
+(or on SIGINT), 1 when it asked to stop as a failure (``request_shutdown(..., failed=True)``: sim_bridge's graph
+never became ready, or its last result was never acknowledged), 2 on a configuration or data error.
 """
 
 from __future__ import annotations
@@ -173,6 +175,7 @@ class RclpyHost(NodeHost):
         self.name = node_cls.NAME
         self.logger = _RosLogger(self.ros_node.get_logger())
         self.shutdown_reason: str | None = None
+        self.failed = False
         try:
             self.params = declare_parameters(self.ros_node, node_cls)
             self.node = node_cls(self)
@@ -213,9 +216,13 @@ class RclpyHost(NodeHost):
     def steady_s(self):
         return time.monotonic()
 
-    def request_shutdown(self, reason):
-        self.logger.info('shutdown requested: %s', reason)
+    def wall_us(self):
+        return time.time_ns() // 1000
+
+    def request_shutdown(self, reason, *, failed=False):
+        (self.logger.error if failed else self.logger.info)('shutdown requested: %s', reason)
         self.shutdown_reason = reason
+        self.failed = failed
 
 
 class _RosLogger:
@@ -256,6 +263,9 @@ def run_node(node_cls: type[LiloNode], args: list[str] | None = None) -> int:
         executor.add_node(host.ros_node)
         while rclpy.ok() and host.shutdown_reason is None:
             executor.spin_once(timeout_sec=0.1)
+        if host.failed:
+            print(f'{node_cls.NAME}: error: {host.shutdown_reason}', file=sys.stderr)
+            code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except LiloError as err:

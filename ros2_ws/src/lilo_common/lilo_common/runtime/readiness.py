@@ -19,23 +19,27 @@ NODE_READY = topics.READY.msgtype
 
 
 class Readiness:
-    """A node's readiness publisher: :meth:`up` after construction, :meth:`scenario` per scenario."""
+    """A node's readiness publisher: :meth:`up` after construction, :meth:`scenario` per scenario.
+
+    "Up" is stamped with the system clock: a ``use_sim_time`` node comes up before sim_bridge's first /clock,
+    when its ROS clock still reads 0 (1970). A scenario acknowledgement is stamped with the node's clock (the
+    scenario's time, which its first /clock set)."""
 
     def __init__(self, host: NodeHost):
         self.host = host
         self._pub = host.create_publisher(topics.READY.name, topics.READY.msgtype, topics.READY.qos)
 
     def up(self, warmup_s: float = 0.0, detail: str = '') -> None:
-        self._publish('', warmup_s, detail)
+        self._publish('', warmup_s, detail, self.host.wall_us())
 
     def scenario(self, token: str, warmup_s: float = 0.0, detail: str = '') -> None:
-        self._publish(token, warmup_s, detail)
+        self._publish(token, warmup_s, detail, self.host.now_us())
 
-    def _publish(self, token: str, warmup_s: float, detail: str) -> None:
+    def _publish(self, token: str, warmup_s: float, detail: str, stamp_us: int) -> None:
         self._pub.publish(
             make(
                 NODE_READY,
-                stamp=codecs.time_msg(self.host.now_us()),
+                stamp=codecs.time_msg(stamp_us),
                 node=self.host.name,
                 scenario_token=token,
                 warmup_s=float(warmup_s),
