@@ -39,14 +39,18 @@ def test_viz_markers_and_tf_match_the_scene(small_dataset):
 
     scenes = by_topic[topics.SCENE_MARKERS.name]
     assert len(scenes) == len(trajectories) == 3
+    agent_ids = []
     for scene in scenes:
-        first, *markers = scene.markers
-        assert first.action == 3  # DELETEALL: the previous tick's boxes go
-        t = codecs.time_us_of(first.header.stamp)
+        clears = [m for m in scene.markers if m.action == 3]
+        markers = [m for m in scene.markers if m.action != 3]
+        # DELETEALL in each namespace that holds markers (RViz2 and Foxglove clear only the one named), first
+        assert scene.markers[: len(clears)] == clears and {m.ns for m in clears} == {m.ns for m in markers}
+        t = codecs.time_us_of(clears[0].header.stamp)
         by_ns = {}
         for m in markers:
             by_ns.setdefault(m.ns, []).append(m)
         assert len(by_ns['agents']) == len(objects[t]) > 0
+        agent_ids.append(dict(zip(objects[t].track_tokens, (m.id for m in by_ns['agents']))))
         np.testing.assert_allclose(
             sorted((m.pose.position.x, m.pose.position.y) for m in by_ns['agents']),
             sorted(map(tuple, objects[t].pose[:, :2])),
@@ -58,8 +62,36 @@ def test_viz_markers_and_tf_match_the_scene(small_dataset):
         np.testing.assert_allclose([(p.x, p.y) for p in line.points], trajectories[t].states[:, :2])
         (text,) = by_ns['behavior']
         assert text.text.startswith('default (default)')
+    # an agent keeps its marker id from tick to tick (ids from track ids, not list positions), no two share one
+    ids = {}
+    for tick in agent_ids:
+        assert len(set(tick.values())) == len(tick)
+        for track, mid in tick.items():
+            assert ids.setdefault(track, mid) == mid, track
+    assert len(ids) > 1
 
     (map_array,) = by_topic[topics.MAP_MARKERS.name]
-    namespaces = [m.ns for m in map_array.markers[1:]]
+    drawn = [m for m in map_array.markers if m.action != 3]
+    cleared = [m.ns for m in map_array.markers if m.action == 3]
+    namespaces = [m.ns for m in drawn]
     assert namespaces.count('route') > 0 and namespaces.count('lanes') > 0 and 'crosswalks' in namespaces
-    assert all(len(m.points) >= 2 for m in map_array.markers[1:])
+    assert sorted(cleared) == sorted(set(namespaces)) and all(len(m.points) >= 2 for m in drawn)
+
+
+def test_an_agent_marker_id_follows_its_track_not_its_place_in_the_frame(small_dataset):
+    from lilo_common.dataset import load_split, maps_root
+    from lilo_common.nuplan_db.scenario_builder import load_scenario
+    from lilo_common.visualization import scene_markers
+
+    (ref,) = load_split(small_dataset, 'val14', types=['near_multiple_vehicles'])
+    scenario = load_scenario(ref, maps_root(small_dataset))
+    objects = scenario.objects_at(0)
+    assert len(objects) > 2
+    shuffled = objects.select(np.arange(len(objects))[::-1])
+
+    def ids(objs):
+        markers = scene_markers(scenario.ego_states[0], objs, None, '').markers
+        agents = [m for m in markers if m.ns == 'agents' and m.action != 3]
+        return dict(zip(objs.track_tokens, (m.id for m in agents)))
+
+    assert ids(shuffled) == ids(objects) and len(set(ids(objects).values())) == len(objects)

@@ -3,12 +3,16 @@
 behavior in use with its rationale), so a graph or a recorded bag opens in Foxglove or RViz as a moving scene.
 
 Pure functions from core types to typestore messages; the viz node (:mod:`lilo_bringup.viz_node`) only
-wires topics to them. Map markers go out once per scenario (latched), scene markers once per tick, each
-scene array starting with a DELETEALL so that a display drops the previous tick's agents.
+wires topics to them. Map markers go out once per scenario (latched), scene markers once per tick. Each array
+starts with one DELETEALL per namespace it draws in (:data:`SCENE_NAMESPACES`, :data:`MAP_NAMESPACES`): RViz2
+and Foxglove delete only the markers of a DELETEALL's own namespace when it names one, so a DELETEALL in a
+namespace that holds nothing left the previous tick's agents on screen. An agent's marker id comes from its
+track id (:func:`track_marker_id`), so a display sees the same object keep its marker from tick to tick.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -27,6 +31,9 @@ CUBE, LINE_STRIP, TEXT = 1, 4, 9
 ADD, DELETEALL = 0, 3
 #: Metres around the ego that the map markers cover (nuPlan's planners look about 100 m ahead).
 MAP_RADIUS_M = 120.0
+#: The namespaces each array draws in; each array clears exactly these.
+SCENE_NAMESPACES = ('agents', 'ego', 'trajectory', 'behavior')
+MAP_NAMESPACES = ('route', 'lanes', 'crosswalks')
 
 COLORS = {
     'lane': (0.55, 0.55, 0.55, 0.8),
@@ -57,6 +64,29 @@ def _points(xy, z: float = 0.0):
 
 def _marker(hdr, ns: str, mid: int, kind: int, **fields):
     return make(MARKER, header=hdr, ns=ns, id=mid, type=kind, action=ADD, **fields)
+
+
+def _delete_all(hdr, namespaces) -> list:
+    return [make(MARKER, header=hdr, ns=ns, id=0, action=DELETEALL) for ns in namespaces]
+
+
+def track_marker_id(track_id: str) -> int:
+    """A marker id (int32, non-negative) for a track id, the same in every frame and every process."""
+    return int.from_bytes(hashlib.blake2b(track_id.encode(), digest_size=4).digest(), 'big') & 0x7FFFFFFF
+
+
+def _track_ids(track_ids) -> list[int]:
+    """Each track's marker id; on the rare collision of two tracks in one frame, the next free id (the later
+    track, in track-id order, so the choice does not depend on the objects' order in the frame)."""
+    ids: dict[str, int] = {}
+    used: set[int] = set()
+    for track in sorted(set(track_ids)):
+        mid = track_marker_id(track)
+        while mid in used:
+            mid = (mid + 1) & 0x7FFFFFFF
+        ids[track] = mid
+        used.add(mid)
+    return [ids[t] for t in track_ids]
 
 
 def _pose(x: float, y: float, z: float, heading: float):
@@ -111,7 +141,7 @@ def map_markers(map_api: MapAPI, center_xy, route_roadblock_ids, time_us: int, r
     """Lane and connector centrelines near ``center_xy`` (route lanes highlighted) and crosswalk outlines."""
     hdr = header(time_us)
     route = set(route_roadblock_ids)
-    markers = [make(MARKER, header=hdr, ns='map', id=0, action=DELETEALL)]
+    markers = _delete_all(hdr, MAP_NAMESPACES)
     ids = sorted(map_api.objects_within(center_xy, radius, 'lanes')) + sorted(
         map_api.objects_within(center_xy, radius, 'lane_connectors')
     )
@@ -136,14 +166,15 @@ def scene_markers(
     behavior_text: str,
     vehicle: VehicleParameters = PACIFICA,
 ) -> object:
-    """One tick: every tracked object as a box, the ego box, the chosen trajectory, the behavior as text."""
+    """One tick: every tracked object as a box (its marker id from its track id), the ego box, the chosen
+    trajectory, the behavior as text."""
     hdr = header(ego.time_us)
-    markers = [make(MARKER, header=hdr, ns='scene', id=0, action=DELETEALL)]
-    for i in range(len(objects)):
+    markers = _delete_all(hdr, SCENE_NAMESPACES)
+    for i, mid in enumerate(_track_ids(objects.track_tokens)):
         x, y, heading = objects.pose[i]
         length, width, height = objects.size[i]
         rgba = COLORS.get(AgentType(int(objects.types[i])), STATIC_COLOR)
-        markers.append(_box(hdr, 'agents', i, x, y, heading, length, width, max(height, 0.5), rgba))
+        markers.append(_box(hdr, 'agents', mid, x, y, heading, length, width, max(height, 0.5), rgba))
     cx, cy, heading = ego.center(vehicle)
     markers.append(_box(hdr, 'ego', 0, cx, cy, heading, vehicle.length, vehicle.width, vehicle.height, COLORS['ego']))
     if trajectory is not None:
