@@ -42,9 +42,11 @@ def test_log_time_follows_the_clock_and_stays_increasing_when_it_jumps_back(tmp_
         rec.record('/heavy', STRING, make(STRING, data='x' * 1000), 0, STREAM)
     rec.record('/clock', codecs.CLOCK, codecs.clock_msg(50_000_000), 0, STREAM)  # next scenario, earlier log
     rec.record('/data', STRING, make(STRING, data='50.0'), 0, STREAM)
+    rec.record('/clock', codecs.CLOCK, codecs.clock_msg(86_400_000_000), 0, STREAM)  # next one, a day later
+    rec.record('/data', STRING, make(STRING, data='86400.0'), 0, STREAM)
     rec.close()
     times = log_times(bag)
-    assert [t for t, _ in times] == ['/latched', '/clock', '/data', '/clock', '/data', '/clock', '/data']
+    assert [t for t, _ in times] == ['/latched'] + ['/clock', '/data'] * 4
     ns = [t for _, t in times]
     assert ns == sorted(set(ns))
     # The first scenario is on sim time itself (ties get the next nanosecond); a latched message published
@@ -53,8 +55,11 @@ def test_log_time_follows_the_clock_and_stays_increasing_when_it_jumps_back(tmp_
     # After the jump back the bag continues one gap later, shifted by a constant that the metadata records.
     shift = 100_100_000_001 + SCENARIO_GAP_NS - 50 * S
     assert ns[5] == 50 * S + shift
+    # A jump forward to another log is re-based the same way: the bag spans ticks, not the days between logs.
+    shift2 = ns[6] + SCENARIO_GAP_NS - 86_400 * S
+    assert ns[7] == 86_400 * S + shift2 and ns[-1] - ns[0] < 1 * S
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    assert json.loads(meta['custom_data']['lilo.clock_offsets_ns']) == [[50 * S, shift]]
+    assert json.loads(meta['custom_data']['lilo.clock_offsets_ns']) == [[50 * S, shift], [86_400 * S, shift2]]
     assert meta['ros_distro'] == 'jazzy' and meta['starting_time']['nanoseconds_since_epoch'] == 100 * S
     assert {t['topic_metadata']['name'] for t in meta['topics_with_message_count']} == {'/latched', '/clock', '/data'}
     # The copy embedded in the MCAP file agrees and names the file that is there; chunks are zstd.
@@ -87,6 +92,8 @@ def test_a_graph_bag_is_on_the_scenarios_sim_time(small_dataset, tmp_path):
     offsets = {log - sim for log, sim in clocks}
     # 2 scenarios x 5 ticks; log time is sim time (ties: + a few ns) up to one shift per scenario at most
     assert len(clocks) == 10 and len({round(o, -3) for o in offsets}) <= 2 and min(offsets) < 1000
+    # the second scenario's log is weeks away from the first's; the bag continues right after the first
+    assert abs(clocks[5][1] - clocks[4][1]) > 86_400 * S and clocks[5][0] - clocks[4][0] < 1 * S
     assert start == clocks[0][1] > 1.6e18  # 2021: the log's own date, not 1970
     ns = [t for _, t, _, _ in messages]
     assert ns == sorted(set(ns))

@@ -5,10 +5,11 @@ offered QoS, so ``ros2 bag info`` and the mcap library see the same schema a ROS
 
 The bag's timeline is sim time. A message is logged at the newest ``/clock`` time seen, so ``ros2 bag info``
 shows the scenario's own date and ``ros2 bag play`` (with ``--clock``) replays at real speed. Scenarios come
-from different logs, so ``/clock`` may jump back when the next one starts; the recorder then shifts the rest
-of the bag by a constant offset so that it continues :data:`SCENARIO_GAP_NS` after the last message, and
-log times stay strictly increasing (ties get the next nanosecond): every reader replays the messages in
-publication order. Within a scenario, log time minus the shift equals ``/clock``; the shifts are listed in
+from different logs, so ``/clock`` jumps when the next one starts, back or forward by days; the recorder then
+shifts the rest of the bag by a constant offset so that it continues :data:`SCENARIO_GAP_NS` after the last
+message (a forward step of more than :data:`SCENARIO_JUMP_NS` is such a jump: a tick steps /clock 0.1 s), so a
+bag of several scenarios spans their ticks, not the weeks between their logs, and log times stay strictly
+increasing (ties get the next nanosecond): every reader replays the messages in publication order. Within a scenario, log time minus the shift equals ``/clock``; the shifts are listed in
 the metadata's ``custom_data`` (``lilo.clock_offsets_ns``). Messages published before the first ``/clock``
 (latched node state) are logged at the first ``/clock`` time.
 
@@ -39,6 +40,8 @@ BAG_VERSION = 9
 ROS_DISTRO = 'jazzy'
 #: Where the next scenario starts on the bag's timeline after /clock jumped back (one 10 Hz tick).
 SCENARIO_GAP_NS = 100_000_000
+#: A forward /clock step larger than this starts another scenario's log (sim_bridge steps /clock 0.1 s a tick).
+SCENARIO_JUMP_NS = 1_000_000_000
 CLOCK_TOPIC = '/clock'
 _ZERO = QosTime(0, 0)
 
@@ -58,7 +61,8 @@ def offered_qos(qos: QoS) -> Qos:
 
 
 class SimTimeline:
-    """Log times from ``/clock``: equal to sim time up to a per-scenario shift, strictly increasing."""
+    """Log times from ``/clock``: equal to sim time up to a per-scenario shift, strictly increasing, with
+    :data:`SCENARIO_GAP_NS` between one scenario's last message and the next one's first."""
 
     def __init__(self, gap_ns: int = SCENARIO_GAP_NS):
         self.gap_ns = gap_ns
@@ -68,7 +72,9 @@ class SimTimeline:
         self.last_ns = -1
 
     def on_clock(self, clock_ns: int) -> None:
-        if self.clock_ns is not None and clock_ns + self.offset_ns <= self.last_ns:
+        if self.clock_ns is not None and (
+            clock_ns + self.offset_ns <= self.last_ns or clock_ns - self.clock_ns > SCENARIO_JUMP_NS
+        ):
             self.offset_ns = self.last_ns + self.gap_ns - clock_ns
             self.offsets.append((clock_ns, self.offset_ns))
         self.clock_ns = clock_ns
