@@ -101,3 +101,23 @@ def test_a_graph_bag_is_on_the_scenarios_sim_time(small_dataset, tmp_path):
     first = [log for log, sim in clocks[:5]]
     assert abs(first[-1] - first[0] - 4 * 100_000_000) < 1000
     assert topics.SCENE_TENSORS.name not in {m[0] for m in messages}
+
+
+def test_channels_carry_the_type_hash_and_messages_their_publish_time(tmp_path):
+    # what rosbag2 Jazzy's mcap plugin writes: topic_type_hash beside the QoS, publish time apart from log time
+    from lilo_common.messages.typestore import typestore
+
+    bag = tmp_path / 'run'
+    rec = BagRecorder(bag)
+    rec.record('/clock', codecs.CLOCK, codecs.clock_msg(100_000_000), 7_000, STREAM)
+    rec.record('/data', STRING, make(STRING, data='x'), 8_000, STREAM)
+    rec.close()
+    (mcap_file,) = bag.glob('*.mcap')
+    with open(mcap_file, 'rb') as fh:
+        seen = [(channel.topic, channel.metadata, message) for _, channel, message in make_reader(fh).iter_messages()]
+    for topic, metadata, _ in seen:
+        msgtype = codecs.CLOCK if topic == '/clock' else STRING
+        assert metadata['topic_type_hash'] == typestore().hash_rihs01(msgtype) and metadata['offered_qos_profiles']
+    assert [(m.log_time, m.publish_time) for _, _, m in seen] == [(100 * S, 7_000), (100 * S + 1, 8_000)]
+    with Reader(bag) as reader:  # and rosbags still reads it
+        assert [conn.topic for conn, _, _ in reader.messages()] == ['/clock', '/data']

@@ -13,6 +13,12 @@ increasing (ties get the next nanosecond): every reader replays the messages in 
 the metadata's ``custom_data`` (``lilo.clock_offsets_ns``). Messages published before the first ``/clock``
 (latched node state) are logged at the first ``/clock`` time.
 
+As rosbag2 Jazzy's mcap plugin does (``rosbag2_storage_mcap/src/mcap_storage.cpp``), each channel carries
+``topic_type_hash`` (the RIHS01 hash) beside ``offered_qos_profiles`` in its metadata, and a message's
+``publish_time`` is when it was published (rosbag2's ``send_timestamp``; here the publishing host's system
+clock, which the lockstep host keeps as its steady clock) apart from its ``log_time`` on the sim timeline.
+rosbags' MCAP writer (pinned 0.11.9) writes neither, so :class:`_JazzyMcapWriter` extends it.
+
 Chunks are compressed with zstd: MCAP storage-level compression, the one rosbags' MCAP writer offers
 (``CompressionMode.STORAGE``; the mcap library would also write lz4), and one of the three chunk
 compressions rosbag2 Jazzy's mcap plugin reads (none, lz4, zstd: ``rosbag2_storage_mcap/src/mcap_storage.cpp``).
@@ -24,11 +30,22 @@ from __future__ import annotations
 
 import json
 import shutil
+from io import BytesIO
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.rosbag2.storage_mcap import (
+    Channel,
+    McapWriter,
+    write_channel,
+    write_record,
+    write_string,
+    write_uint16,
+    write_uint32,
+    write_uint64,
+)
 
 from lilo_common.atomic import write_text_atomic
 from lilo_common.errors import ConfigError
@@ -58,6 +75,43 @@ def offered_qos(qos: QoS) -> Qos:
         _ZERO,
         False,
     )
+
+
+class _JazzyMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer with what rosbag2 Jazzy writes besides (module doc): the channels'
+    ``topic_type_hash`` metadata, and each message's publish time (:attr:`publish_time_ns`, set before each
+    write) apart from its log time. The two methods follow rosbags 0.11.9's own, record for record."""
+
+    publish_time_ns: int = 0
+
+    def add_connection(self, connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (('offered_qos_profiles', offered_qos_profiles), ('topic_type_hash', connection.digest)):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        ext = connection.ext
+        self.channels.append(
+            Channel(connection.id, connection.msgtype, connection.topic, ext.serialization_format, metadata.getvalue())
+        )
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+    def write(self, connection, timestamp: int, data) -> None:
+        self.message_start_time = min(timestamp, self.message_start_time)
+        self.message_end_time = max(timestamp, self.message_end_time)
+        self.channel_stats[connection.id] += 1
+        self.chunk.message_start_time = min(timestamp, self.chunk.message_start_time)
+        self.chunk.message_end_time = max(timestamp, self.chunk.message_end_time)
+        self.chunk.msgs[connection.id].append((timestamp, self.chunk.bio.tell()))
+        rec = BytesIO()
+        write_uint16(rec, connection.id)
+        write_uint32(rec, 0)
+        write_uint64(rec, timestamp)
+        write_uint64(rec, self.publish_time_ns)
+        rec.write(data)
+        write_record(self.chunk.bio, 0x05, rec)
+        if self.chunk.bio.tell() > 2**20:
+            self.close_chunk()
 
 
 class SimTimeline:
@@ -103,6 +157,7 @@ class BagRecorder:
             shutil.rmtree(self._staging)
         self._staging.mkdir(parents=True)
         self._writer = Writer(self._staging / self.path.name, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._writer.STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _JazzyMcapWriter}
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         self._jazzy_metadata()
@@ -121,8 +176,9 @@ class BagRecorder:
 
         storage.close = close_as_jazzy
 
-    def record(self, topic: str, msgtype: str, msg, _time_ns: int, qos: QoS) -> None:
-        """Write one message at the bag's sim-time timeline (the tap's steady time is not used)."""
+    def record(self, topic: str, msgtype: str, msg, published_ns: int, qos: QoS) -> None:
+        """Write one message at the bag's sim-time timeline; ``published_ns``: when it was published, on the
+        publisher's system clock (the tap's steady time), the message's publish time."""
         if topic in self.exclude:
             return
         if msgtype == CLOCK and topic == CLOCK_TOPIC:
@@ -131,17 +187,18 @@ class BagRecorder:
             for item in pending:
                 self._write(*item)
         if self.timeline.clock_ns is None:
-            self._pending.append((topic, msgtype, msg, qos))
+            self._pending.append((topic, msgtype, msg, published_ns, qos))
             return
-        self._write(topic, msgtype, msg, qos)
+        self._write(topic, msgtype, msg, published_ns, qos)
 
-    def _write(self, topic, msgtype, msg, qos) -> None:
+    def _write(self, topic, msgtype, msg, published_ns, qos) -> None:
         conn = self._connections.get(topic)
         if conn is None:
             conn = self._writer.add_connection(
                 topic, msgtype, typestore=typestore(), offered_qos_profiles=[offered_qos(qos)]
             )
             self._connections[topic] = conn
+        self._writer.storage.publish_time_ns = published_ns
         self._writer.write(conn, self.timeline.stamp(), serialize(msg, msgtype))
         self.count += 1
 
