@@ -262,9 +262,9 @@ class LockstepGraph:
         self.publish_burst([(topic, msgtype, msg, qos)])
 
     def publish_burst(self, items) -> None:
-        """Publish ``(topic, msgtype, msg, qos)`` items as one callback would: all queued, then delivered, then
-        the timers that came due. Bag replay sends each simulator tick this way, so a node sees the tick's
-        messages before its timer fires, exactly as when the tick was recorded."""
+        """Publish ``(topic, msgtype, msg, qos)`` items as one callback would: all queued, then delivered in
+        order, the sim-time timers a ``/clock`` among them makes ready firing right after it (module doc). Bag
+        replay sends each simulator tick this way, so a node meets the tick as on the live graph."""
         for topic, msgtype, msg, qos in items:
             self._publish(self._topic(topic, msgtype), qos, msg, 'lockstep', None)
         self._settle()

@@ -55,7 +55,8 @@ def replay(
     """Publish the ``inputs`` messages (optionally rewritten by ``transform``) and collect ``outputs``.
 
     The inputs go out in bursts, one per simulator tick (a new burst at each ``/clock``), as sim_bridge
-    published them within one callback: the nodes see a tick's frame before their timers fire. A recorded
+    published them within one callback; a timer the tick's ``/clock`` makes ready fires before the tick's
+    frames arrive, as the lockstep host orders any tick (rclpy's executor may). A recorded
     output also ends a burst: the inputs recorded after it (another node's answer within the same tick, such
     as the reasoner's behavior command after the planner's first trajectory) reached the node after it had
     acted on what came before."""
