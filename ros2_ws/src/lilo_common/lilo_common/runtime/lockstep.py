@@ -4,7 +4,7 @@ Two virtual clocks, as on a ROS machine with ``use_sim_time``:
 
 - *steady* time, which only the clock source (sim_bridge, ``use_sim_time: false``) uses. The graph jumps
   it straight to the next steady timer, so the simulation runs as fast as the nodes compute;
-- *ROS* time, set by whatever is published on ``/clock``; timers of ``use_sim_time`` nodes fire on it.
+- *ROS* time, set by each ``/clock`` message as it is delivered; timers of ``use_sim_time`` nodes fire on it.
 
 Delivery and timer rules, as a real rclpy graph can order them (each rule makes a node that assumes a
 friendlier order fail here, not only under DDS):
