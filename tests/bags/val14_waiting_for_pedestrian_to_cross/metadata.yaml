@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 14900000010
-    message_count: 1572
+    message_count: 1577
     path: val14_waiting_for_pedestrian_to_cross.mcap
     starting_time:
       nanoseconds_since_epoch: 1626767768500000000
-  message_count: 1572
+  message_count: 1577
   relative_file_paths:
   - val14_waiting_for_pedestrian_to_cross.mcap
   ros_distro: jazzy
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 1626767768500000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 5
+  - message_count: 10
     topic_metadata:
       name: /lilo/graph/ready
       offered_qos_profiles:
