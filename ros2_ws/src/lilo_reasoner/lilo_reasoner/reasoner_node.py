@@ -5,8 +5,9 @@ memory retrieval of the current scenario (the route starts a scenario); a decisi
 first frame and then at the first frame ``period_s`` after the last decision's, as in the direct run, and is
 made once the description and the retrieval of that same frame are in (their stamps, not the node's clock,
 say which frame they describe: under rclpy a timer made ready by /clock may run before the tick's retrieval
-arrives, and a decision on the previous frame's scene would differ from the direct run's). It decides — off the callback thread (``blocking: false``), so callbacks keep flowing and the
-planner keeps the last behavior meanwhile. The behavior command goes out from the first timer tick after the
+arrives, and a decision on the previous frame's scene would differ from the direct run's). It decides off
+the callback thread (``blocking: false``), so callbacks keep flowing and the planner keeps the last behavior
+meanwhile. The behavior command goes out from the first timer tick after the
 behavior is known (with ``choice_first``, as soon as the candidate id is: the rationale is still being
 written), the decision record once the answer is complete. A decision past its deadline has already been
 replaced by the memory vote inside the reasoner.
