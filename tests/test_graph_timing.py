@@ -85,3 +85,28 @@ def test_scenarios_after_backward_and_forward_clock_jumps_drive_as_the_direct_ru
     for ref in refs:
         assert nodes[ref.token]['score'] == direct[ref.token]['score']
         assert nodes[ref.token]['ego_path'] == direct[ref.token]['ego_path']
+
+
+def test_the_six_node_graph_decides_and_plans_iteration_0_after_every_clock_jump(small_dataset, tmp_path):
+    # The whole LiloDriver graph over the same jumps: every node acknowledges each scenario, the reasoner
+    # decides on each scenario's first frame and the planner plans it, so no tick brakes.
+    from lilo_bringup.graph_runner import run_graph
+    from lilo_bringup.regression_bags import bag_graph, seeded_checkpoint, serving_copy
+
+    checkpoint = seeded_checkpoint(tmp_path / 'seeded.pt')
+    graph = bag_graph(
+        small_dataset, serving_copy(tmp_path / 'memory.db'), checkpoint, types=list(JUMP_TYPES), max_iterations=5
+    )
+    decisions, starts = [], []
+    graph.tap(
+        lambda topic, _type, msg, _s, _q: (
+            decisions.append((msg.scenario_token, codecs.stamp_us(msg)))
+            if topic == topics.REASONER_DECISION.name
+            else starts.append((msg.scenario_token, codecs.stamp_us(msg)))
+            if topic == topics.ROUTE.name
+            else None
+        )
+    )
+    results = run_graph(graph)
+    assert [r.fallback_ticks for r in results] == [0, 0, 0]
+    assert decisions == starts and len(starts) == 3
