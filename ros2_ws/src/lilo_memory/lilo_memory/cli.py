@@ -1,4 +1,4 @@
-"""`lilo memory init|add|evolve|search|info|report`: the memory bank from the command line.
+"""`lilo memory init|add|evolve|search|info|measure|library|report`: the memory bank from the command line.
 
 Heavy modules are imported inside the handlers so that ``lilo --help`` stays fast.
 """
@@ -144,6 +144,31 @@ def _measure(args) -> int:
     return 0
 
 
+def _library(args) -> int:
+    from lilo_common.atomic import write_text_atomic
+    from lilo_memory.library_runs import library_table
+    from lilo_memory.rivals import markdown_lines
+
+    fixed_from = tuple(s for s in (args.fixed_from or '').split(',') if s)
+    table = library_table(
+        args.data,
+        args.split,
+        Path(args.out),
+        args.grid,
+        fixed_from,
+        args.types,
+        args.per_type,
+        args.workers or 1,
+        tuple(args.cache_from),
+    )
+    data = {'split': args.split, **table.to_dict()}
+    write_text_atomic(Path(args.out) / f'table-{args.split}.json', json.dumps(data, indent=1, sort_keys=True))
+    print('\n'.join(markdown_lines(table, args.split)))
+    if args.json:
+        print(json.dumps(data, sort_keys=True))
+    return 0
+
+
 def cache_from(q) -> None:
     q.add_argument(
         '--cache-from',
@@ -216,6 +241,24 @@ def register(subparsers) -> None:
     q.add_argument('--grid', default='default', help='grid whose best candidate is the oracle')
     q.add_argument('--workers', type=int, help='simulation processes (default 2)')
     q.set_defaults(func=_measure)
+
+    q = sub.add_parser(
+        'library', help='every library behavior on every scenario of a split: default, best fixed, per type, oracle'
+    )
+    common(q, memory=False, data=True)
+    q.add_argument('--split', required=True, help='the split scored')
+    q.add_argument('--out', required=True, help='folder kept for resuming: OUT/<split>/<token>.json per scenario')
+    q.add_argument('--grid', default='default', help='the grid whose candidates open the library (then the presets)')
+    q.add_argument(
+        '--fixed-from',
+        metavar='SPLIT[,SPLIT]',
+        help='choose best fixed and the best per type on these splits (e.g. train,learn14-hard); default: hindsight',
+    )
+    q.add_argument('--types', nargs='*', metavar='TYPE', help='only these scenario types')
+    q.add_argument('--per-type', type=int, help='at most this many scenarios per type (every split)')
+    q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
+    cache_from(q)
+    q.set_defaults(func=_library)
 
     q = sub.add_parser('report', help='a picture of the embedding space with clusters, and a table')
     common(q)

@@ -1,0 +1,228 @@
+"""The strongest rivals of an adaptive planner, from every library behavior's score on every scenario.
+
+A gain counts only against the best a non-adaptive planner can do (issue 23). Given the CLS-NR (0-100) of
+each behavior of the shared library (:func:`lilo_memory.library.behavior_library`) on each scenario, this
+module holds the arithmetic of the rivals' table, kept free of ROS and of simulation so that it is tested
+on plain numbers:
+
+- **default**: the library's first behavior (PDM-Closed's upstream config);
+- **best fixed**: the one behavior with the best mean over a set of scenarios. Chosen on the learning
+  splits (``train`` + ``learn14-hard``) and scored on a held-out one, it is a planner; chosen on the scored
+  split itself, it is hindsight;
+- **best per type**: one behavior per scenario type, chosen the same way;
+- **oracle**: the best behavior of each scenario in hindsight, the ceiling of any chooser among the
+  library's behaviors, not a planner;
+- **headroom share**: how much of the oracle's gain over best fixed a chooser captures, and its **regret**
+  (oracle − chosen) per type.
+
+Ties go to the earlier behavior in library order (the default first), as the grid search breaks them, so
+a behavior that only equals the default never displaces it. A failed simulation scores 0, as it does in
+the memory's grid search.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lilo_common.errors import ConfigError
+
+#: a scenario counts as passed at this CLS-NR (0-100): *fine* when the default passes, *fixed* when only
+#: another behavior does, *unfixed* when none does
+PASS = 90.0
+
+Scores = Mapping[str, Mapping[str, float]]  # token -> behavior identity -> CLS-NR (0-100)
+
+
+def check_complete(scores: Scores, order: Sequence[str], source: str = 'library scores') -> None:
+    """Every scenario must hold a score for every behavior of ``order``; the first gap is named."""
+    for token, per in scores.items():
+        missing = [b for b in order if b not in per]
+        if missing:
+            raise ConfigError(f'{source}: scenario {token} has no score for {missing[0]} ({len(missing)} missing)')
+
+
+def means(scores: Scores, order: Sequence[str], tokens=None) -> dict[str, float]:
+    """Mean score of each behavior over ``tokens`` (default: every scenario)."""
+    tokens = sorted(scores) if tokens is None else list(tokens)
+    if not tokens:
+        raise ConfigError('no scenarios to average')
+    return {b: float(np.mean([scores[t][b] for t in tokens])) for b in order}
+
+
+def _argmax(values: Mapping[str, float], order: Sequence[str]) -> str:
+    best = order[0]
+    for b in order[1:]:
+        if values[b] > values[best]:
+            best = b
+    return best
+
+
+def best_fixed(scores: Scores, order: Sequence[str], tokens=None) -> str:
+    """The behavior with the best mean over ``tokens`` (ties: the earlier in ``order``)."""
+    return _argmax(means(scores, order, tokens), order)
+
+
+def best_per_type(scores: Scores, types: Mapping[str, str], order: Sequence[str]) -> dict[str, str]:
+    """For each scenario type, the behavior with the best mean over that type's scenarios."""
+    by_type: dict[str, list[str]] = {}
+    for token in sorted(scores):
+        by_type.setdefault(types[token], []).append(token)
+    return {t: best_fixed(scores, order, tokens) for t, tokens in sorted(by_type.items())}
+
+
+def oracle(scores: Scores) -> dict[str, float]:
+    """Each scenario's best score over the library (hindsight)."""
+    return {t: max(per.values()) for t, per in scores.items()}
+
+
+def headroom_share(chosen: float | None, fixed: float | None, ceiling: float | None) -> float | None:
+    """(chosen − best fixed) / (oracle − best fixed): 1 captures the whole headroom, 0 none, < 0 loses to best
+    fixed; None where there is no headroom (the oracle is not above best fixed) or a figure is missing."""
+    if None in (chosen, fixed, ceiling) or ceiling - fixed <= 1e-9:
+        return None
+    return (chosen - fixed) / (ceiling - fixed)
+
+
+def regret(chosen: Mapping[str, float], scores: Scores, types: Mapping[str, str]) -> dict[str, float]:
+    """Mean (oracle − chosen) per type over the scenarios ``chosen`` scores, and under ``'total'``."""
+    best = oracle(scores)
+    missing = sorted(set(chosen) - set(best))
+    if missing:
+        raise ConfigError(f'no library scores for scenario {missing[0]} ({len(missing)} missing)')
+    gaps: dict[str, list[float]] = {}
+    for token, score in chosen.items():
+        gaps.setdefault(types[token], []).append(best[token] - score)
+    out = {t: float(np.mean(v)) for t, v in sorted(gaps.items())}
+    if chosen:
+        out['total'] = float(np.mean([best[t] - s for t, s in chosen.items()]))
+    return out
+
+
+@dataclass(frozen=True)
+class RivalRow:
+    """One row of the table: a scenario type, or ``'total'``."""
+
+    n: int
+    default: float
+    best_fixed: float
+    best_per_type: float
+    oracle: float
+    fine: int
+    fixed: int
+    unfixed: int
+    per_type_behavior: str | None  # the type's chosen behavior (None in the total row)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class RivalTable:
+    """The rivals on one split. ``fixed_behavior`` and ``per_type_behaviors`` say what was chosen and
+    ``chosen_on`` where (``'hindsight'`` when on the scored scenarios themselves)."""
+
+    order: tuple[str, ...]
+    fixed_behavior: str
+    per_type_behaviors: dict[str, str]
+    chosen_on: str
+    rows: dict[str, RivalRow]  # type -> row, then 'total'
+    means: dict[str, float]  # every behavior's mean on this split
+
+    @property
+    def headroom(self) -> float:
+        """Oracle − best fixed over the whole split."""
+        return self.rows['total'].oracle - self.rows['total'].best_fixed
+
+    def to_dict(self) -> dict:
+        return {
+            'order': list(self.order),
+            'fixed_behavior': self.fixed_behavior,
+            'per_type_behaviors': self.per_type_behaviors,
+            'chosen_on': self.chosen_on,
+            'rows': {k: r.to_dict() for k, r in self.rows.items()},
+            'means': self.means,
+            'headroom': self.headroom,
+        }
+
+
+def rival_table(
+    scores: Scores,
+    types: Mapping[str, str],
+    order: Sequence[str],
+    fixed: str | None = None,
+    per_type: Mapping[str, str] | None = None,
+    chosen_on: str = 'hindsight',
+) -> RivalTable:
+    """The rivals' table of one split. ``fixed`` / ``per_type``: the behaviors chosen elsewhere (the
+    learning splits); left out, they are chosen on ``scores`` themselves (hindsight). A type that the other
+    split lacks falls back to ``fixed``."""
+    order = tuple(order)
+    if not scores:
+        raise ConfigError('no scenarios in the library scores')
+    check_complete(scores, order)
+    fixed = fixed or best_fixed(scores, order)
+    chosen_types = dict(per_type) if per_type is not None else best_per_type(scores, types, order)
+    for b in (fixed, *chosen_types.values()):
+        if b not in order:
+            raise ConfigError(f'behavior {b} is not in the library')
+    best = oracle(scores)
+    default = order[0]
+    by_type: dict[str, list[str]] = {}
+    for token in sorted(scores):
+        by_type.setdefault(types[token], []).append(token)
+
+    def row(tokens: list[str], type_behavior) -> RivalRow:
+        def pick(t: str) -> str:
+            return type_behavior or chosen_types.get(types[t], fixed)
+
+        return RivalRow(
+            n=len(tokens),
+            default=float(np.mean([scores[t][default] for t in tokens])),
+            best_fixed=float(np.mean([scores[t][fixed] for t in tokens])),
+            best_per_type=float(np.mean([scores[t][pick(t)] for t in tokens])),
+            oracle=float(np.mean([best[t] for t in tokens])),
+            fine=sum(scores[t][default] >= PASS for t in tokens),
+            fixed=sum(scores[t][default] < PASS <= best[t] for t in tokens),
+            unfixed=sum(best[t] < PASS for t in tokens),
+            per_type_behavior=type_behavior,
+        )
+
+    rows = {t: row(tokens, chosen_types.get(t, fixed)) for t, tokens in sorted(by_type.items())}
+    rows['total'] = row(sorted(scores), None)
+    return RivalTable(
+        order,
+        fixed,
+        {t: chosen_types.get(t, fixed) for t in by_type},
+        chosen_on,
+        rows,
+        means(scores, order),
+    )
+
+
+def _short(identity: str) -> str:
+    return identity.split('@', maxsplit=1)[0]
+
+
+def markdown_lines(table: RivalTable, split: str) -> list[str]:
+    """The table as markdown: per type and in total, default / best fixed / best per type / oracle (0-100)."""
+    where = 'in hindsight, on this split' if table.chosen_on == 'hindsight' else f'on {table.chosen_on}'
+    lines = [
+        f'{split}: {table.rows["total"].n} scenarios x {len(table.order)} library behaviors. Best fixed '
+        f'`{_short(table.fixed_behavior)}` and the best per type chosen {where}; the oracle is each '
+        "scenario's best behavior in hindsight, a ceiling, not a planner. fine / fixed / unfixed: the default "
+        f'passes {PASS:.0f} / only another behavior does / none does.',
+        '',
+        '| type | n | default | best fixed | best per type (behavior) | oracle | oracle − best fixed | fine | fixed | unfixed |',
+        '|---|---|---|---|---|---|---|---|---|---|',
+    ]
+    for name, r in table.rows.items():
+        label = f'**{name}**' if name == 'total' else name
+        per_type = f'{r.best_per_type:.2f}' + (f' (`{_short(r.per_type_behavior)}`)' if r.per_type_behavior else '')
+        lines.append(
+            f'| {label} | {r.n} | {r.default:.2f} | {r.best_fixed:.2f} | {per_type} | {r.oracle:.2f} | '
+            f'{r.oracle - r.best_fixed:+.2f} | {r.fine} | {r.fixed} | {r.unfixed} |'
+        )
+    return lines

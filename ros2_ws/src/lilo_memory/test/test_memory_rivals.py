@@ -1,0 +1,69 @@
+"""The rivals' arithmetic on hand-made scores: best fixed, best per type, oracle, headroom and regret."""
+
+import pytest
+
+from lilo_common.errors import ConfigError
+from lilo_memory.rivals import best_fixed, best_per_type, headroom_share, oracle, regret, rival_table
+
+ORDER = ('default', 'slow', 'wide')
+# two types; 'slow' wins type a, 'wide' wins type b, 'slow' has the best mean overall
+SCORES = {
+    'a1': {'default': 50.0, 'slow': 90.0, 'wide': 40.0},
+    'a2': {'default': 60.0, 'slow': 80.0, 'wide': 95.0},
+    'b1': {'default': 70.0, 'slow': 60.0, 'wide': 100.0},
+    'b2': {'default': 100.0, 'slow': 70.0, 'wide': 60.0},
+}
+TYPES = {'a1': 'a', 'a2': 'a', 'b1': 'b', 'b2': 'b'}
+
+
+def test_best_fixed_per_type_and_oracle():
+    assert best_fixed(SCORES, ORDER) == 'slow'  # means: default 70, slow 75, wide 73.75
+    assert best_fixed(SCORES, ORDER, ['a1', 'a2']) == 'slow'
+    assert best_per_type(SCORES, TYPES, ORDER) == {'a': 'slow', 'b': 'default'}
+    assert oracle(SCORES) == {'a1': 90.0, 'a2': 95.0, 'b1': 100.0, 'b2': 100.0}
+
+
+def test_ties_keep_the_earlier_behavior_so_the_default_is_never_displaced_by_an_equal():
+    scores = {'x': {'default': 80.0, 'slow': 80.0, 'wide': 70.0}}
+    assert best_fixed(scores, ORDER) == 'default'
+    assert best_fixed(scores, ('slow', 'default', 'wide')) == 'slow'
+
+
+def test_the_table_in_hindsight():
+    table = rival_table(SCORES, TYPES, ORDER)
+    assert table.chosen_on == 'hindsight'
+    assert table.fixed_behavior == 'slow'
+    total = table.rows['total']
+    assert (total.n, total.default, total.best_fixed, total.oracle) == (4, 70.0, 75.0, 96.25)
+    assert total.best_per_type == pytest.approx((90 + 80 + 70 + 100) / 4)
+    assert table.headroom == pytest.approx(21.25)
+    a = table.rows['a']
+    assert (a.default, a.best_fixed, a.best_per_type, a.oracle, a.per_type_behavior) == (55.0, 85.0, 85.0, 92.5, 'slow')
+    # fine: the default passes (b2); fixed: only another behavior passes (a1, a2, b1); unfixed: none
+    assert (total.fine, total.fixed, total.unfixed) == (1, 3, 0)
+
+
+def test_behaviors_chosen_on_another_split_are_scored_here():
+    table = rival_table(SCORES, TYPES, ORDER, fixed='wide', per_type={'a': 'wide'}, chosen_on='train')
+    assert table.fixed_behavior == 'wide' and table.chosen_on == 'train'
+    assert table.rows['total'].best_fixed == pytest.approx(73.75)
+    assert table.per_type_behaviors == {'a': 'wide', 'b': 'wide'}  # b was not chosen there: best fixed
+    assert table.rows['b'].best_per_type == pytest.approx(80.0)
+
+
+def test_headroom_share_and_regret():
+    assert headroom_share(80.0, 70.0, 90.0) == pytest.approx(0.5)
+    assert headroom_share(60.0, 70.0, 90.0) == pytest.approx(-0.5)
+    assert headroom_share(80.0, 90.0, 90.0) is None
+    assert headroom_share(None, 70.0, 90.0) is None
+    chosen = {'a1': 90.0, 'a2': 80.0, 'b1': 70.0}
+    assert regret(chosen, SCORES, TYPES) == pytest.approx({'a': 7.5, 'b': 30.0, 'total': 15.0})
+
+
+def test_gaps_are_named():
+    with pytest.raises(ConfigError, match='a1 has no score for wide'):
+        rival_table({'a1': {'default': 1.0, 'slow': 2.0}}, TYPES, ORDER)
+    with pytest.raises(ConfigError, match='zz'):
+        regret({'zz': 1.0}, SCORES, TYPES)
+    with pytest.raises(ConfigError, match='not in the library'):
+        rival_table(SCORES, TYPES, ORDER, fixed='other')
