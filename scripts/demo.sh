@@ -9,9 +9,15 @@
 #     encoder -> memory -> reasoner -> planner, lockstep host) with the default LLM (a missing model falls
 #     back to the memory vote, and the decisions say so); the simulation waits for the model (--lockstep), so
 #     the demo's scores do not depend on how busy the machine is;
-#  4. score the expert (log replay) and PDM-Closed (default behavior) on the same scenarios, print the three
-#     side by side per type, and the reasoner's decisions with their rationales. Each `lilo eval` writes a
-#     markdown report with pictures; LiloDriver's shows every decision beside the drive.
+#  4. score the expert (log replay) and PDM-Closed (default behavior) on the same scenarios;
+#  5. the strongest non-adaptive rivals (`lilo memory library`): every behavior of the library (the grid, then
+#     the presets) on every scenario of learn14-hard and test14-hard; best fixed is the one behavior with the
+#     best mean on learn14-hard (the demo's learning split), scored on test14-hard; the oracle is each
+#     test14-hard scenario's best behavior in hindsight (a ceiling, not a planner). The grid search's
+#     simulations are reused from the memory (--cache-from);
+#  6. print the five side by side per type, LiloDriver's share of the oracle's headroom over best fixed and
+#     its regret, and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
+#     report with pictures; LiloDriver's shows every decision beside the drive.
 #
 # Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1),
 # LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
@@ -59,19 +65,36 @@ run_eval lilodriver "$OUT/eval_lilodriver" --memory "$MEMORY" --reasoner "$REASO
 echo "== the expert and PDM-Closed on the same scenarios"
 run_eval log_replay "$OUT/eval_log_replay"
 run_eval pdm_closed "$OUT/eval_pdm_closed"
+echo "== best fixed (chosen on learn14-hard) and the oracle: every library behavior on every scenario"
+$LILO memory library --data "$DATA" --split test14-hard --fixed-from learn14-hard --grid "$GRID" \
+  --out "$OUT/library" --cache-from "$MEMORY" --workers 2 >"$OUT/library.log" 2>&1 || { cat "$OUT/library.log"; exit 1; }
 
 .venv/bin/python - "$OUT" <<'PY'
 import json, sys
 from pathlib import Path
 from lilo_sim_bridge.evaluation.results import scenario_dir
 out = Path(sys.argv[1])
+from lilo_memory.rivals import headroom_share
 names = {'log_replay': 'expert', 'pdm_closed': 'PDM-Closed', 'lilodriver': 'LiloDriver'}
 runs = {n: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p, n in names.items()}
-types = sorted(runs['LiloDriver']['per_type'])
-print(f"\n{'test14-hard scenario type':<56}" + ''.join(f'{n:>12}' for n in runs))
+per_type = {n: dict(r['per_type']) for n, r in runs.items()}
+total = {n: r['final_score'] for n, r in runs.items()}
+rivals = json.loads((out / 'library' / 'table-test14-hard.json').read_text())
+for key, name in (('best_fixed', 'best fixed'), ('oracle', 'oracle')):
+    per_type[name] = {t: row[key] for t, row in rivals['rows'].items() if t != 'total'}
+    total[name] = rivals['rows']['total'][key]
+types = sorted(per_type['LiloDriver'])
+print(f"\n{'test14-hard scenario type':<56}" + ''.join(f'{n:>12}' for n in per_type))
 for t in types:
-    print(f'{t:<56}' + ''.join(f"{r['per_type'].get(t, float('nan')):>12.1f}" for r in runs.values()))
-print(f"{'CLS-NR (0-100)':<56}" + ''.join(f"{r['final_score']:>12.1f}" for r in runs.values()))
+    print(f'{t:<56}' + ''.join(f"{p.get(t, float('nan')):>12.1f}" for p in per_type.values()))
+print(f"{'CLS-NR (0-100)':<56}" + ''.join(f'{v:>12.1f}' for v in total.values()))
+fixed = rivals['fixed_behavior'].split('@')[0]
+share = headroom_share(total['LiloDriver'], total['best fixed'], total['oracle'])
+print(f"\nbest fixed: `{fixed}`, the library's best mean on {rivals['chosen_on']} (the memory's split), scored here;"
+      " oracle: each scenario's best library behavior in hindsight (a ceiling, not a planner).")
+print(f"LiloDriver captures {'-' if share is None else f'{100 * share:.0f} %'} of the oracle's headroom over"
+      f" best fixed ({total['oracle'] - total['best fixed']:.1f} points); mean regret (oracle - LiloDriver)"
+      f" {total['oracle'] - total['LiloDriver']:.1f}.")
 print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
 for path in sorted(scenario_dir(out / 'eval_lilodriver', 'lilodriver').glob('*.json')):
     result = json.loads(path.read_text())

@@ -27,7 +27,7 @@ def small_data(tmp_path_factory):
 
 def _run(name, data, out, *extra) -> dict:
     assert lilo(['experiment', name, '--small', '--data', str(data), '--out', str(out), '--workers', '2', *extra]) == 0
-    payload = json.loads((out / f'{name}.json').read_text())
+    payload = json.loads((out / f'{name}.json').read_text()) | {'out': str(out)}
     assert (out / f'{name}.md').is_file()
     assert payload['tuned_tokens'] and payload['scored_tokens']
     assert not set(payload['tuned_tokens']) & set(payload['scored_tokens'])
@@ -41,6 +41,28 @@ def test_lifelong_phases(small_data, tmp_path):
     for phase in payload['phases']:
         assert {'name', 'Common', 'W', 'N', 'C', 'T', 'Total'} <= set(phase)
     assert (tmp_path / 'a' / 'figures' / 'lifelong_phases.png').is_file()
+    fixed, oracle = payload['references']
+    assert fixed['name'].startswith('best fixed') and oracle['name'].startswith('oracle')
+    assert oracle['Total'] >= max(fixed['Total'], payload['baseline']['Total']) - 1e-6
+    assert all('headroom_share' in p and 'regret' in p for p in payload['phases'])
+
+
+def _check_rivals(payload: dict) -> None:
+    """Best fixed was chosen on the learning splits (tuned) and the oracle bounds every library behavior."""
+    learning = {json.loads(p.read_text())['token'] for p in _library_files(payload, ('train', 'learn14-hard'))}
+    assert learning and learning <= set(payload['tuned_tokens'])
+    for table in payload['rivals'].values():
+        total = table['rows']['total']
+        assert table['chosen_on'] == 'train + learn14-hard'
+        assert total['oracle'] >= max(total['best_fixed'], total['default'], total['best_per_type']) - 1e-9
+        assert max(table['means'].values()) <= total['oracle'] + 1e-9
+
+
+def _library_files(payload: dict, splits):
+    from pathlib import Path
+
+    out = Path(payload['out'])
+    return [p for s in splits for p in (out / 'library' / s).glob('*.json')]
 
 
 @pytest.mark.parametrize('name', ['main', 'safety', 'ablation'])
@@ -50,6 +72,11 @@ def test_tables(name, small_data, tmp_path):
     if name == 'main':
         assert set(rows) >= {'PDM-Closed', 'LiloDriver (initial)', 'LiloDriver (evolved)'}
         assert set(rows['PDM-Closed']) == {'val14', 'test14-hard'}
+        _check_rivals(payload)
+        oracle = rows['oracle (per-scenario best in hindsight; not a planner)']
+        # the library's default is PDM-Closed's own run: the oracle is never below it
+        assert all(oracle[s] >= rows['PDM-Closed'][s] - 1e-6 for s in oracle)
+        assert any(k.startswith('best fixed (') for k in rows)
         records = {
             k: payload['chain'][k]['memory']['records'] for k in ('LiloDriver (initial)', 'LiloDriver (evolved)')
         }
@@ -70,6 +97,8 @@ def test_tables(name, small_data, tmp_path):
             'without memory (presets only)',
             'without scene encoder (statistics)',
         }
+        assert all(set(v) == {'val14', 'test14-hard'} for v in rows.values())  # the ablation's val14 column
+        _check_rivals(payload)
 
 
 def test_efficiency_with_the_default_llm(small_data, tmp_path):

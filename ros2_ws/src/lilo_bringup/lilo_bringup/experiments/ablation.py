@@ -1,4 +1,5 @@
-"""``lilo experiment ablation``: the paper's Table IV, each component removed in turn, on ``test14-hard``.
+"""``lilo experiment ablation``: the paper's Table IV, each component removed in turn, on ``val14`` and
+``test14-hard``.
 
 - full: the evolved memory (``train`` + ``learn14-hard``) and the chosen reasoner backend;
 - without LLM: the same memory, the ``memory_vote`` backend (the retrieved neighbours' vote or the cluster's
@@ -7,12 +8,16 @@
   retrieval, :data:`lilo_bringup.lilodriver.factory.NO_MEMORY`);
 - without the scene encoder: a memory of the same records, evolved the same way, but keyed by the hand-made
   scene-statistics vector (lilo_bringup.lilodriver.statistics) instead of the learned embedding.
+
+Beside them, PDM-Closed, best fixed (chosen on the learning splits) and the oracle (hindsight, not a
+planner), with each variant's share of the oracle's headroom over best fixed
+(:mod:`lilo_bringup.experiments.rivals`).
 """
 
 from __future__ import annotations
 
-from lilo_bringup.experiments import memory_steps
-from lilo_bringup.experiments.common import Experiment, markdown_table, token_scores
+from lilo_bringup.experiments import memory_steps, rivals
+from lilo_bringup.experiments.common import SCORED_SPLITS, Experiment, markdown_table, token_scores
 from lilo_bringup.experiments.diagnostics import decision_stats
 from lilo_bringup.lilodriver.factory import NO_MEMORY
 from lilo_bringup.lilodriver.statistics import build_statistics_memory
@@ -27,8 +32,8 @@ def _memory(exp: Experiment, name: str, encoder: str | None) -> str:
 
 
 def run(exp: Experiment, command: str) -> dict:
-    exp.ensure_splits(('train', 'learn14-hard', 'test14-hard'))
-    scored = exp.refs('test14-hard')
+    exp.ensure_splits(('train', 'learn14-hard', *SCORED_SPLITS))
+    scored = {split: exp.refs(split) for split in SCORED_SPLITS}
     full = _memory(exp, 'full', None)
     splits = {split: exp.learned(split, exp.refs(split)) for split in ('train', 'learn14-hard')}
     stats_path = exp.out / 'memory_statistics.db'
@@ -41,22 +46,70 @@ def run(exp: Experiment, command: str) -> dict:
         'without memory (presets only)': exp.lilodriver_options(NO_MEMORY),
         'without scene encoder (statistics)': exp.lilodriver_options(stats),
     }
-    pdm_summary = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)
-    rows, chain = {}, {}
+    pdm = {s: exp.evaluate('pdm_closed', 'pdm_closed', s, refs) for s, refs in scored.items()}
+    choice = rivals.choose(exp)
+    tables, library = {}, {}
+    for s, refs in scored.items():
+        tables[s], library[s] = rivals.table(exp, choice, s, refs)
+    types = {r.token: r.scenario_type for refs in scored.values() for r in refs}
+    rows, chain, against = {}, {}, {}
     for i, (label, options) in enumerate(variants.items()):
-        summary = exp.evaluate(f'ablation{i}', 'lilodriver', 'test14-hard', scored, options)
-        rows[label] = summary['final_score']
-        chain[label] = decision_stats(summary['results'], token_scores(pdm_summary))
-    pdm = pdm_summary['final_score']
-    full_score = rows['full']
-    lines = ['## CLS-NR (0-100) on test14-hard', '']
+        rows[label], chain[label], against[label] = {}, {}, {}
+        for s, refs in scored.items():
+            summary = exp.evaluate(f'ablation{i}', 'lilodriver', s, refs, options)
+            rows[label][s] = summary['final_score']
+            chain[label][s] = decision_stats(summary['results'], token_scores(pdm[s]))
+            chosen = rivals.percent(token_scores(summary))
+            against[label][s] = rivals.versus(chosen, tables[s], library[s], types)
+    full_row = rows['full']
+
+    def cost(row: dict, s: str):
+        return (full_row[s] - row[s]) if None not in (row[s], full_row[s]) else None
+
+    references = {
+        'PDM-Closed (default behavior)': {s: pdm[s]['final_score'] for s in SCORED_SPLITS},
+        f'best fixed (`{choice.name}`, chosen on train + learn14-hard)': {
+            s: tables[s].rows['total'].best_fixed for s in SCORED_SPLITS
+        },
+        'oracle (per-scenario best in hindsight; not a planner)': {
+            s: tables[s].rows['total'].oracle for s in SCORED_SPLITS
+        },
+    }
+    lines = ['## CLS-NR (0-100) on the held-out splits', '']
     lines += markdown_table(
-        ['variant', 'score', 'cost vs full', 'decisions'],
         [
-            [k, v, (full_score - v) if None not in (v, full_score) else None, chain[k]['summary']]
+            'variant',
+            *SCORED_SPLITS,
+            *(f'{s} cost vs full' for s in SCORED_SPLITS),
+            *(f'{s} headroom share' for s in SCORED_SPLITS),
+            'decisions (test14-hard)',
+        ],
+        [
+            [
+                k,
+                *(v[s] for s in SCORED_SPLITS),
+                *(cost(v, s) for s in SCORED_SPLITS),
+                *(rivals.share_text(against[k][s]['headroom_share']) for s in SCORED_SPLITS),
+                chain[k]['test14-hard']['summary'],
+            ]
             for k, v in rows.items()
         ]
-        + [['PDM-Closed (default behavior)', pdm, (full_score - pdm) if None not in (pdm, full_score) else None, '']],
+        + [
+            [k, *(v[s] for s in SCORED_SPLITS), *(cost(v, s) for s in SCORED_SPLITS), '', '', '']
+            for k, v in references.items()
+        ],
     )
-    lines += ['', 'Target: removing any one component costs ≥ 1 point.']
-    return exp.finish({'rows': rows, 'pdm_closed': pdm, 'chain': chain}, lines, command)
+    lines += [
+        '',
+        'Target: removing any one component costs ≥ 1 point. Headroom share: (variant − best fixed) / '
+        '(oracle − best fixed).',
+    ]
+    payload = {
+        'rows': rows,
+        'pdm_closed': references['PDM-Closed (default behavior)'],
+        'references': references,
+        'chain': chain,
+        'rivals': {s: tables[s].to_dict() for s in SCORED_SPLITS},
+        'against_rivals': against,
+    }
+    return exp.finish(payload, lines, command)

@@ -124,15 +124,19 @@ class Experiment:
         self.tuned |= {r.token for r in refs}
         return refs
 
+    def scoring(self, split: str, refs) -> None:
+        """Record ``refs`` as scored; only a scored split may be (an evaluation, the rivals' oracle)."""
+        if split not in SCORED_SPLITS:
+            raise HeldOutViolation(f'{self.name}: scores are on {", ".join(SCORED_SPLITS)}, not {split!r}')
+        self.scored |= {r.token for r in refs}
+
     def evaluate(self, tag: str, planner: str, split: str, refs, options: dict | None = None) -> dict:
         """The runner's summary of ``planner`` on ``refs`` (results kept in OUT/evals/<tag>/<split>)."""
         from lilo_sim_bridge.evaluation.results import load_finished
         from lilo_sim_bridge.evaluation.runner import evaluate
         from lilo_sim_bridge.planner_registry import planner_identity
 
-        if split not in SCORED_SPLITS:
-            raise HeldOutViolation(f'{self.name}: scores are on {", ".join(SCORED_SPLITS)}, not {split!r}')
-        self.scored |= {r.token for r in refs}
+        self.scoring(split, refs)
         options = planner_identity(planner, options)  # LiloDriver: its memory by content, not by path
         out = self.out / 'evals' / tag / split
         summary = evaluate(

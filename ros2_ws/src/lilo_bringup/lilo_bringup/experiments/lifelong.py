@@ -4,12 +4,15 @@ The encoder is the one trained on common types only (lilo_encoder's ``scene_enco
 initial memory holds the common types of ``learn14-hard``; it then meets, in order, W, N, C and T (the
 rare types of ``learn14-hard``), evolving after each. After every phase LiloDriver is scored on
 ``test14-hard``, which nothing tunes on: Common (all common types together), W, N, C, T and Total.
-One memory file lives through every phase, so its simulation cache serves each later evolve.
+Each phase has its own memory file, a copy of the previous one, so its simulation cache serves each later
+evolve. Beside the phases: best fixed (one library behavior, chosen on ``train`` + ``learn14-hard``) and the
+oracle (each scenario's best behavior in hindsight, not a planner), and each phase's share of the oracle's
+headroom over best fixed and its regret (:mod:`lilo_bringup.experiments.rivals`).
 """
 
 from __future__ import annotations
 
-from lilo_bringup.experiments import memory_steps
+from lilo_bringup.experiments import memory_steps, rivals
 from lilo_bringup.experiments.common import (
     RARE_TYPES,
     Experiment,
@@ -38,14 +41,27 @@ def phase_scores(summary: dict, types: list[str]) -> dict[str, float | None]:
     return out
 
 
+def _columns(per_token: dict[str, float], types_of: dict[str, str], types: list[str]) -> dict[str, float | None]:
+    """The phase table's columns (0-100) of per-token scores, as phase_scores gives them for a run."""
+
+    def mean(group) -> float | None:
+        values = [v for t, v in per_token.items() if types_of[t] in group]
+        return round(sum(values) / len(values), 4) if values else None
+
+    out = {'Common': mean([t for t in common_types() if t in types])}
+    out.update({key: mean([t]) for key, t in RARE_TYPES.items()})
+    out['Total'] = mean(set(types_of.values()))
+    return out
+
+
 def run(exp: Experiment, command: str) -> dict:
-    exp.ensure_splits(('learn14-hard', 'test14-hard'))
+    exp.ensure_splits(('train', 'learn14-hard', 'test14-hard'))
     types = exp.sizes.types or [*common_types(), *RARE_TYPES.values()]
     scored = exp.refs('test14-hard')
     pdm = exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored)
     steps = [('initial (common)', [t for t in common_types() if t in types])]
     steps += [(f'+ {key}', [t]) for key, t in RARE_TYPES.items() if t in types]
-    phases, chain, path = [], {}, None
+    phases, chosen, chain, path = [], [], {}, None
     for i, (name, add_types) in enumerate(steps):
         path = memory_steps.phase(exp, exp.out / f'memory_lifelong_{i}.db', path, common_encoder_path())
         options = exp.lilodriver_options(path)
@@ -54,13 +70,32 @@ def run(exp: Experiment, command: str) -> dict:
         # each phase is its own evaluation folder: the memory changed, so nothing may be resumed across phases
         summary = exp.evaluate(f'lifelong_phase{i}', 'lilodriver', 'test14-hard', scored, options)
         phases.append({'name': name, 'added': added, **phase_scores(summary, types)})
+        chosen.append(rivals.percent(token_scores(summary)))
         chain[name] = decision_stats(summary['results'], token_scores(pdm))
         chain[name]['memory'] = memory_steps.info(path)
     baseline = {'name': 'PDM-Closed', **phase_scores(pdm, types)}
+    choice = rivals.choose(exp)
+    table, library = rivals.table(exp, choice, 'test14-hard', scored)
+    types_of = {r.token: r.scenario_type for r in scored}
+    references = [
+        {'name': f'best fixed (`{choice.name}`, chosen on train + learn14-hard)'}
+        | _columns({t: v[choice.fixed] for t, v in library.items()}, types_of, types),
+        {'name': 'oracle (per-scenario best in hindsight; not a planner)'}
+        | _columns({t: max(v.values()) for t, v in library.items()}, types_of, types),
+    ]
+    for p, phase_chosen in zip(phases, chosen, strict=True):
+        versus = rivals.versus(phase_chosen, table, library, types_of)
+        p['headroom_share'], p['regret'] = versus['headroom_share'], versus['regret'].get('total')
 
     lines = ['## CLS-NR (0-100) on test14-hard after each phase', '']
     lines += markdown_table(['phase', *COLUMNS], [[p['name'], *(p[c] for c in COLUMNS)] for p in phases])
     lines += markdown_table(['baseline', *COLUMNS], [[baseline['name'], *(baseline[c] for c in COLUMNS)]])[2:]
+    lines += markdown_table(['rival', *COLUMNS], [[r['name'], *(r[c] for c in COLUMNS)] for r in references])[2:]
+    lines += ['', "Each phase against best fixed: the share of the oracle's headroom it captures, its mean regret.", '']
+    lines += markdown_table(
+        ['phase', 'headroom share', 'regret (oracle − LiloDriver)'],
+        [[p['name'], rivals.share_text(p['headroom_share']), p['regret']] for p in phases],
+    )
     lines += ['', f'![per-type scores by phase]({_figure(exp, phases, baseline)})', '', '## Targets', '']
     lines += _targets(phases)
     lines += ['', '## The chain, phase by phase', '']
@@ -71,7 +106,14 @@ def run(exp: Experiment, command: str) -> dict:
             f'- {name}: {mem.get("records")} records, {len(mem.get("clusters", []))} clusters '
             f'({proven} proven); {stats["summary"]}'
         )
-    return exp.finish({'phases': phases, 'baseline': baseline, 'chain': chain}, lines, command)
+    payload = {
+        'phases': phases,
+        'baseline': baseline,
+        'references': references,
+        'rivals': table.to_dict(),
+        'chain': chain,
+    }
+    return exp.finish(payload, lines, command)
 
 
 def _targets(phases: list[dict]) -> list[str]:

@@ -1,0 +1,110 @@
+"""The strongest non-adaptive rivals in every experiment table: best fixed and the oracle (issue 23).
+
+- **best fixed**: the one behavior of the shared library (the experiment's grid, then the presets) with the
+  best mean CLS-NR on the learning splits (``train`` + ``learn14-hard``), chosen before any scored split is
+  looked at, then scored on ``val14`` / ``test14-hard``. The ledger counts it as tuned on the learning
+  splits' tokens;
+- **oracle**: each scored scenario's best behavior of the same library, in hindsight: the ceiling of any
+  chooser, not a planner;
+- for LiloDriver: the share of the oracle's headroom over best fixed that it captures and its mean regret
+  (oracle − chosen) per type.
+
+Every (scenario, behavior) simulation is kept under ``OUT/library/<split>/`` (resumed on a rerun) and is
+first looked up in the experiment's memories (``lilo memory evolve --cache-from``), so the grid search's
+simulations of the learning splits are not run twice. The arithmetic is :mod:`lilo_memory.rivals`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lilo_bringup.experiments import memory_steps
+from lilo_bringup.experiments.common import LEARN_SPLITS, Experiment
+from lilo_common.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Choice:
+    """Best fixed and the best per type, chosen on the learning splits."""
+
+    order: tuple[str, ...]
+    fixed: str
+    per_type: dict[str, str]
+    learning_mean: float  # best fixed's mean on the learning splits
+
+    @property
+    def name(self) -> str:
+        return self.fixed.split('@', maxsplit=1)[0]
+
+
+def _behaviors(exp: Experiment):
+    from lilo_memory.library import behavior_library
+
+    return behavior_library(exp.sizes.grid)
+
+
+def _scores(exp: Experiment, split: str, refs) -> dict[str, dict[str, float]]:
+    from lilo_memory.library_runs import library_scores
+
+    caches = tuple(memory_steps.other_memories(exp, exp.out / 'library'))
+    return library_scores(
+        refs,
+        exp.data,
+        _behaviors(exp),
+        exp.out / 'library' / split,
+        workers=exp.workers or 1,
+        cache_from=caches,
+        progress=False,
+        use_ray=exp.ray is not None,
+        ray_address=None if exp.ray in (None, 'local') else exp.ray,
+    )
+
+
+def choose(exp: Experiment) -> Choice:
+    """Best fixed and the best per type on ``train`` + ``learn14-hard`` (the ledger records them as tuned)."""
+    from lilo_memory.rivals import best_fixed, best_per_type, means
+
+    order = tuple(b.identity for b in _behaviors(exp))
+    pooled: dict[str, dict[str, float]] = {}
+    types: dict[str, str] = {}
+    for split in LEARN_SPLITS:
+        refs = exp.learned(split, exp.refs(split))
+        pooled |= _scores(exp, split, refs)
+        types |= {r.token: r.scenario_type for r in refs}
+    if not pooled:
+        raise ConfigError(f'{exp.name}: no learning scenarios to choose best fixed on')
+    fixed = best_fixed(pooled, order)
+    return Choice(order, fixed, best_per_type(pooled, types, order), means(pooled, order)[fixed])
+
+
+def table(exp: Experiment, choice: Choice, split: str, refs):
+    """The rivals' table of a scored split: the learning splits' choices scored there, and the oracle."""
+    from lilo_memory.rivals import rival_table
+
+    exp.scoring(split, refs)
+    scores = _scores(exp, split, refs)
+    types = {r.token: r.scenario_type for r in refs}
+    return rival_table(scores, types, choice.order, choice.fixed, choice.per_type, ' + '.join(LEARN_SPLITS)), scores
+
+
+def versus(chosen: dict[str, float], rivals, scores, types: dict[str, str]) -> dict:
+    """A chooser against the rivals on one split: its mean, the headroom share it captures, its regret per
+    type. ``chosen``: its CLS-NR (0-100) per token."""
+    from lilo_memory.rivals import headroom_share, regret
+
+    total = rivals.rows['total']
+    mean = sum(chosen.values()) / len(chosen) if chosen else None
+    return {
+        'score': mean,
+        'headroom_share': headroom_share(mean, total.best_fixed, total.oracle),
+        'regret': regret(chosen, scores, types),
+    }
+
+
+def percent(token_scores: dict[str, float]) -> dict[str, float]:
+    """The runner's 0-1 per-token scores as 0-100."""
+    return {t: 100.0 * s for t, s in token_scores.items()}
+
+
+def share_text(share: float | None) -> str:
+    return '–' if share is None else f'{100.0 * share:.0f} %'
