@@ -1,6 +1,7 @@
 """Draw one test14-hard scenario of each long-tail ingredient for docs/situations.md.
 
-Usage: .venv/bin/python scripts/situation_pictures.py [OUT_DIR] (default docs/img/situations). For each
+Usage: .venv/bin/python scripts/situation_pictures.py [OUT_DIR [NAME ...]] (default docs/img/situations,
+every ingredient; NAME: only these). For each
 ingredient it walks the scenarios of one type (test14-hard stream, seed 0, index 0, 1, ...) until an
 accepted draw holds the ingredient, writes its log into a temporary dataset and renders it with the
 scene renderer (``lilo data render``).
@@ -33,10 +34,12 @@ INGREDIENTS = {
     'double_parked': ('changing_lane', 'a double-parked car with cones behind it'),
     'blocked_lane': ('changing_lane', 'a lane change under way past a broken-down car'),
     'crawler': ('changing_lane', 'a lane change under way out from behind a crawling car'),
+    'tight_gap': ('starting_left_turn', 'unprotected left turn whose one gap is 4.5-6 s'),
+    'standing_long_vehicle': ('behind_long_vehicle', 'a bus standing off-centre in the own lane for good'),
 }
 
 
-def main(out_dir: Path) -> None:
+def main(out_dir: Path, names=()) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp)
@@ -44,6 +47,8 @@ def main(out_dir: Path) -> None:
         db_dir = data / 'splits' / 'test14-hard'
         db_dir.mkdir(parents=True)
         for name, (scenario_type, caption) in INGREDIENTS.items():
+            if names and name not in names:
+                continue
             for index in range(60):
                 job = Job('test14-hard', 0, scenario_type, index, str(db_dir))
                 sit, rollout = accepted_draw(job)
@@ -59,4 +64,4 @@ def main(out_dir: Path) -> None:
 
 
 if __name__ == '__main__':
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path('docs/img/situations'))
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path('docs/img/situations'), tuple(sys.argv[2:]))

@@ -115,6 +115,13 @@ class _Ctx:
         self.column: set[Vehicle] = set()  # the oncoming column (see add_oncoming)
         for iid, inter in sorted(self.net.intersections.items()):
             self.sit.light_offsets[iid] = float(rng.uniform(0.0, inter.plan.cycle_s))
+        # The timidity traps (issue 23) draw from a stream of their own, so that a draw without one is the
+        # same, byte for byte, as before they existed (every other draw comes from ``rng``).
+        self.trap_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+
+    def trap(self, normal: float, hard: float) -> bool:
+        """True with probability ``normal`` (``hard`` in the hard splits), drawn from the traps' own stream."""
+        return bool(self.trap_rng.random() < (hard if self.hard else normal))
 
     def u(self, lo, hi) -> float:
         return float(self.rng.uniform(lo, hi))
@@ -468,6 +475,17 @@ def add_red_light_runner(ctx: _Ctx, iid: int, ego_slot: int, t_green: float) -> 
     return ctx.car(path, s0, v, driver=driver)
 
 
+#: the timidity traps (issue 23): probability (normal, hard) and size. Tight gaps: of the unprotected left
+#: turns, those whose one gap in the oncoming column lasts 4.5-6 s instead of 6-9 s.
+TIGHT_GAP_P = (0.3, 0.5)
+TIGHT_GAP_S = (4.5, 6.0)
+#: the long vehicle ahead standing in the ego's own lane for the rest of the log (a bus at a stop, a truck
+#: broken down), 0.75-0.9 m off the lane's centre, away from the neighbouring lane the expert overtakes in:
+#: a lateral offset of 2 m passes it, 1 m does not. Of the behind_long_vehicle draws on a multi-lane road.
+STANDING_P = (0.3, 0.5)
+STANDING_LATERAL = (0.75, 0.9)
+
+
 def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -> None:
     """An unprotected left turn: the opposite approach shares the ego's green (a permissive phase) and a
     column of oncoming cars (0-2 queued at the line of each lane, then, on one lane or sometimes two, more
@@ -499,7 +517,12 @@ def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -
         t = t_green + ctx.u(1.0, 3.0)
         green = net.intersections[iid].plan.green_s
         gap_from = t_green + ctx.u(3.0, max(green - 7.0, 3.5))
-        gap = (gap_from, gap_from + ctx.u(6.0, 9.0))
+        if ctx.trap(TIGHT_GAP_P[0], TIGHT_GAP_P[1]):
+            # a tight gap: just long enough for a brisk human from a standstill, too short for a careful one
+            gap = (gap_from, gap_from + ctx.u(*TIGHT_GAP_S))
+            ctx.sit.long_tail.append('tight_gap')
+        else:
+            gap = (gap_from, gap_from + ctx.u(6.0, 9.0))
         while pos > 10.0:
             s0 = length - v * t
             if s0 < pos - 8.0 and s0 > 5.0 and not gap[0] < t < gap[1]:
@@ -812,9 +835,41 @@ def behind_long_vehicle(ctx: _Ctx) -> None:
     )
     if ctx.rng.random() < 0.5:
         lead.virtual_stops.append((ctx.u(4.0, 9.0), ctx.u(10.0, 14.0), lead.s + ctx.u(40.0, 70.0)))
+    edge = ctx.net.edges[lane]
+    if (edge.left is not None or edge.right is not None) and ctx.trap(*STANDING_P):
+        standing_long_vehicle(ctx, ego, lead, path, lane)
     centre = path.line.interpolate(s_anchor)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 3)))
+
+
+def standing_long_vehicle(ctx: _Ctx, ego: Vehicle, bus: Vehicle, path: Path, lane: int) -> None:
+    """The long vehicle ahead stops in the ego's lane, off its centre (a bus pulling in at a stop, a truck
+    breaking down), and stands there for the rest of the log; the expert overtakes it in the neighbouring
+    lane (the left one where there is one). Only a planner that moves over far enough passes
+    (PDM-Closed's 2 m proposal does, its 1 m one does not); one that waits behind it makes no progress.
+    Draws from the traps' stream only; where there is no room for it, nothing changes."""
+    net, r = ctx.net, ctx.trap_rng
+    edge = net.edges[lane]
+    side = 1.0 if edge.left is not None else -1.0  # the overtaking side (left positive)
+    other = edge.left if side > 0 else edge.right
+    s_lane = _edge_offset(path, lane)
+    s_stop = bus.s + float(r.uniform(25.0, 45.0))  # where the bus's centre comes to rest
+    lc_end = s_stop - bus.length / 2 - float(r.uniform(6.0, 12.0))
+    lc_len = float(r.uniform(25.0, 35.0))
+    lc_start = lc_end - lc_len
+    lane_end = s_lane + net.edges[lane].baseline.length
+    if lc_start < max(s_lane + 1.0, ego.s + ego.front + 5.0) or s_stop + bus.length / 2 > lane_end - 2.0:
+        return
+    edges = path.edges()
+    i = edges.index(lane)
+    full = extend_forward(net, [*edges[: i + 1], other], path.length + 200.0, r)
+    new = path_from_edges(net, full, {i: (lc_start - s_lane, lc_len)})
+    ego.path = smooth_path(new, 2.5 if ctx.sit.expert_style != 'corner_cutting' else float(r.uniform(3.5, 5.0)))
+    bus.lateral = -side * float(r.uniform(*STANDING_LATERAL))
+    bus.drift = None
+    bus.virtual_stops = [(0.0, LOG_S + 1.0, s_stop)]
+    ctx.sit.long_tail.append('standing_long_vehicle')
 
 
 def high_magnitude_speed(ctx: _Ctx) -> None:

@@ -104,3 +104,65 @@ def test_a_hard_lane_change_is_under_way_at_iteration_zero_and_has_a_reason():
         elif 'crawler' in sit.long_tail:
             limit = sit.net.edges[own.path.edges()[0]].speed_limit
             assert rollout.speed[1, 50:].max() < 0.7 * limit
+
+
+def test_a_long_vehicle_standing_off_centre_in_the_own_lane_passes_only_at_2_m_and_the_expert_overtakes():
+    from lilo_common.vehicle import PACIFICA
+    from lilo_scenarios.situations import LOG_S
+
+    sit = next(s for s in _situations('behind_long_vehicle', 12) if 'standing_long_vehicle' in s.long_tail)
+    bus = next(v for v in sit.vehicles[1:] if v.virtual_stops and v.virtual_stops[0][1] > LOG_S)
+    rollout = simulate_situation(sit)
+    i = sit.vehicles.index(bus)
+    assert (rollout.speed[i, -60:] < 0.05).all()  # it stands for good
+    # its near edge reaches past the ego's edge at a 1 m offset but not at a 2 m one (PDM-Closed's proposals)
+    near_edge = bus.width / 2 - abs(bus.lateral)
+    assert 1.0 - PACIFICA.width / 2 < near_edge < 2.0 - PACIFICA.width / 2
+    # the expert has overtaken it by the end of the log, without touching anything
+    s_ego = float(bus.path.line.project(rollout.pose[0, -1, None, :2])[0][0])
+    assert s_ego > rollout.s[i, -1] + bus.length / 2
+    assert not expert_problems(sit, rollout, ego_columns(rollout))
+
+
+def test_a_tight_gap_at_an_unprotected_left_turn_is_taken_by_the_expert():
+    sit = next(s for s in _situations('starting_left_turn', 12) if 'tight_gap' in s.long_tail)
+    rollout = simulate_situation(sit)
+    t_go = sit.ego.virtual_stops[-1][1]
+    assert (rollout.speed[0, int(t_go / 0.05) - 20 : int(t_go / 0.05)] < 0.5).all()  # it waited at the line
+    assert rollout.speed[0, -1] > 1.0 and not expert_problems(sit, rollout, ego_columns(rollout))
+
+
+def test_a_draw_without_a_timidity_trap_is_the_draw_from_before_the_traps(monkeypatch):
+    """The traps draw from a stream of their own: an attempt that takes none is the one drawn without them, and
+    leaves the scenario's stream where it was (so the attempts after it are the same too)."""
+    from lilo_scenarios import situations
+
+    def attempt(t, k):
+        rng = scenario_rng('test14-hard', 7, t, k)
+        town = situations.TOWN_CHOICES[t][int(rng.integers(len(situations.TOWN_CHOICES[t])))]
+        ctx = situations._Ctx(t, rng, True, town)
+        try:
+            situations.SITUATIONS[t](ctx)
+        except situations.Retry:
+            return None, rng
+        return ctx.sit, rng
+
+    def fingerprint(sit):
+        return [(v.s, v.v, v.length, v.path.length, v.lateral) for v in sit.vehicles] + [
+            p.xy[::40].tobytes() for p in sit.pedestrians
+        ]
+
+    jobs = [(t, k) for t in ('behind_long_vehicle', 'starting_left_turn') for k in range(8)]
+    with_traps = [attempt(t, k) for t, k in jobs]
+    assert any({'standing_long_vehicle', 'tight_gap'} & set(s.long_tail) for s, _ in with_traps if s)
+    monkeypatch.setattr(situations, 'STANDING_P', (0.0, 0.0))
+    monkeypatch.setattr(situations, 'TIGHT_GAP_P', (0.0, 0.0))
+    compared = 0
+    for (trapped, rng_a), (t, k) in zip(with_traps, jobs, strict=True):
+        if trapped is None or {'standing_long_vehicle', 'tight_gap'} & set(trapped.long_tail):
+            continue
+        plain, rng_b = attempt(t, k)
+        assert fingerprint(trapped) == fingerprint(plain)
+        assert rng_a.random() == rng_b.random()
+        compared += 1
+    assert compared >= 6
