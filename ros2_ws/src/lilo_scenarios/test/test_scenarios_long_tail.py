@@ -106,8 +106,13 @@ def test_a_hard_lane_change_is_under_way_at_iteration_zero_and_has_a_reason():
             assert rollout.speed[1, 50:].max() < 0.7 * limit
 
 
-def test_a_long_vehicle_standing_off_centre_in_the_own_lane_passes_only_at_2_m_and_the_expert_overtakes():
+def test_a_long_vehicle_standing_off_centre_in_the_own_lane_passes_only_at_2_m_and_the_expert_overtakes(tmp_path):
+    from lilo_common.dataset import maps_root
+    from lilo_common.nuplan_db.scenario_builder import discover_scenarios, load_scenario
+    from lilo_common.nuplan_db.writer import write_log
     from lilo_common.vehicle import PACIFICA
+    from lilo_scenarios.generate import write_maps
+    from lilo_scenarios.log_builder import build_log
     from lilo_scenarios.situations import LOG_S
 
     sit = next(s for s in _situations('behind_long_vehicle', 12) if 'standing_long_vehicle' in s.long_tail)
@@ -122,6 +127,12 @@ def test_a_long_vehicle_standing_off_centre_in_the_own_lane_passes_only_at_2_m_a
     s_ego = float(bus.path.line.project(rollout.pose[0, -1, None, :2])[0][0])
     assert s_ego > rollout.s[i, -1] + bus.length / 2
     assert not expert_problems(sit, rollout, ego_columns(rollout))
+    # and its log reads back as a nuPlan scenario with the bus standing in it
+    write_maps(tmp_path)
+    db = write_log(build_log(sit, rollout, 'lilo-standing'), tmp_path / 'lilo-standing.db')
+    (ref,) = discover_scenarios([db])
+    scenario = load_scenario(ref, maps_root(tmp_path))
+    assert ref.scenario_type == 'behind_long_vehicle' and scenario.log_name == 'lilo-standing'
 
 
 def test_a_tight_gap_at_an_unprotected_left_turn_is_taken_by_the_expert():

@@ -78,7 +78,8 @@ def choose(exp: Experiment) -> Choice:
 
 
 def table(exp: Experiment, choice: Choice, split: str, refs):
-    """The rivals' table of a scored split: the learning splits' choices scored there, and the oracle."""
+    """(the rivals' table of a scored split, its library scores {token: {behavior: CLS-NR}}): the learning
+    splits' choices scored there, and the oracle; the split's tokens go into the ledger as scored."""
     from lilo_memory.rivals import rival_table
 
     exp.scoring(split, refs)
