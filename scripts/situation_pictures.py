@@ -34,7 +34,6 @@ INGREDIENTS = {
     'double_parked': ('changing_lane', 'a double-parked car with cones behind it'),
     'blocked_lane': ('changing_lane', 'a lane change under way past a broken-down car'),
     'crawler': ('changing_lane', 'a lane change under way out from behind a crawling car'),
-    'tight_gap': ('starting_left_turn', 'unprotected left turn whose one gap is 4.5-6 s'),
     'standing_long_vehicle': ('behind_long_vehicle', 'a bus standing off-centre in the own lane for good'),
 }
 

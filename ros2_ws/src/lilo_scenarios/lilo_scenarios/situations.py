@@ -475,17 +475,6 @@ def add_red_light_runner(ctx: _Ctx, iid: int, ego_slot: int, t_green: float) -> 
     return ctx.car(path, s0, v, driver=driver)
 
 
-#: the timidity traps (issue 23): probability (normal, hard) and size. Tight gaps: of the unprotected left
-#: turns, those whose one gap in the oncoming column lasts 4.5-6 s instead of 6-9 s.
-TIGHT_GAP_P = (0.3, 0.5)
-TIGHT_GAP_S = (4.5, 6.0)
-#: the long vehicle ahead standing in the ego's own lane for the rest of the log (a bus at a stop, a truck
-#: broken down), 0.75-0.9 m off the lane's centre, away from the neighbouring lane the expert overtakes in:
-#: a lateral offset of 2 m passes it, 1 m does not. Of the behind_long_vehicle draws on a multi-lane road.
-STANDING_P = (0.3, 0.5)
-STANDING_LATERAL = (0.75, 0.9)
-
-
 def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -> None:
     """An unprotected left turn: the opposite approach shares the ego's green (a permissive phase) and a
     column of oncoming cars (0-2 queued at the line of each lane, then, on one lane or sometimes two, more
@@ -517,12 +506,7 @@ def add_oncoming(ctx: _Ctx, iid: int, lane_id: int, slot: int, t_green: float) -
         t = t_green + ctx.u(1.0, 3.0)
         green = net.intersections[iid].plan.green_s
         gap_from = t_green + ctx.u(3.0, max(green - 7.0, 3.5))
-        if ctx.trap(TIGHT_GAP_P[0], TIGHT_GAP_P[1]):
-            # a tight gap: just long enough for a brisk human from a standstill, too short for a careful one
-            gap = (gap_from, gap_from + ctx.u(*TIGHT_GAP_S))
-            ctx.sit.long_tail.append('tight_gap')
-        else:
-            gap = (gap_from, gap_from + ctx.u(6.0, 9.0))
+        gap = (gap_from, gap_from + ctx.u(6.0, 9.0))
         while pos > 10.0:
             s0 = length - v * t
             if s0 < pos - 8.0 and s0 > 5.0 and not gap[0] < t < gap[1]:
@@ -819,6 +803,14 @@ def following_lane_with_lead(ctx: _Ctx) -> None:
     centre = path.line.interpolate(s_anchor)[:2]
     add_background(ctx, centre, int(ctx.rng.integers(4, 9)))
     add_sidewalk_walkers(ctx, centre, int(ctx.rng.integers(0, 4)))
+
+
+#: a timidity trap (issue 23), probability (normal, hard) of the behind_long_vehicle draws on a multi-lane
+#: road: the long vehicle ahead stands in the ego's own lane for the rest of the log (a bus at a stop, a truck
+#: broken down), 0.75-0.9 m off the lane's centre, away from the neighbouring lane the expert overtakes in, so
+#: that a lateral offset of 2 m passes it and 1 m does not.
+STANDING_P = (0.3, 0.5)
+STANDING_LATERAL = (0.75, 0.9)
 
 
 def behind_long_vehicle(ctx: _Ctx) -> None:

@@ -135,14 +135,6 @@ def test_a_long_vehicle_standing_off_centre_in_the_own_lane_passes_only_at_2_m_a
     assert ref.scenario_type == 'behind_long_vehicle' and scenario.log_name == 'lilo-standing'
 
 
-def test_a_tight_gap_at_an_unprotected_left_turn_is_taken_by_the_expert():
-    sit = next(s for s in _situations('starting_left_turn', 12) if 'tight_gap' in s.long_tail)
-    rollout = simulate_situation(sit)
-    t_go = sit.ego.virtual_stops[-1][1]
-    assert (rollout.speed[0, int(t_go / 0.05) - 20 : int(t_go / 0.05)] < 0.5).all()  # it waited at the line
-    assert rollout.speed[0, -1] > 1.0 and not expert_problems(sit, rollout, ego_columns(rollout))
-
-
 def test_a_draw_without_a_timidity_trap_is_the_draw_from_before_the_traps(monkeypatch):
     """The traps draw from a stream of their own: an attempt that takes none is the one drawn without them, and
     leaves the scenario's stream where it was (so the attempts after it are the same too)."""
@@ -163,14 +155,13 @@ def test_a_draw_without_a_timidity_trap_is_the_draw_from_before_the_traps(monkey
             p.xy[::40].tobytes() for p in sit.pedestrians
         ]
 
-    jobs = [(t, k) for t in ('behind_long_vehicle', 'starting_left_turn') for k in range(8)]
+    jobs = [('behind_long_vehicle', k) for k in range(12)]
     with_traps = [attempt(t, k) for t, k in jobs]
-    assert any({'standing_long_vehicle', 'tight_gap'} & set(s.long_tail) for s, _ in with_traps if s)
+    assert any('standing_long_vehicle' in s.long_tail for s, _ in with_traps if s)
     monkeypatch.setattr(situations, 'STANDING_P', (0.0, 0.0))
-    monkeypatch.setattr(situations, 'TIGHT_GAP_P', (0.0, 0.0))
     compared = 0
     for (trapped, rng_a), (t, k) in zip(with_traps, jobs, strict=True):
-        if trapped is None or {'standing_long_vehicle', 'tight_gap'} & set(trapped.long_tail):
+        if trapped is None or 'standing_long_vehicle' in trapped.long_tail:
             continue
         plain, rng_b = attempt(t, k)
         assert fingerprint(trapped) == fingerprint(plain)
