@@ -76,6 +76,49 @@ def red_light_geometry(connector) -> RedLightGeometry:
     )
 
 
+@dataclass(frozen=True)
+class SceneForecast:
+    """The constant-velocity forecast of *every* object of one frame (before PDM's radius and caps).
+
+    Non-reactive agents replay the log, so this depends only on the frame, never on the ego: planners that
+    drive the same scenario (the behaviors of the grid search) compute it once per iteration and share it
+    (:class:`lilo_planner.pdm.planner.PDMShared`); each then selects its rows around its own ego. Every
+    value is computed per object, so a selected row equals the forecast of the selected objects alone
+    (tested)."""
+
+    corners: np.ndarray  # (M, N, 4, 2)
+    centers: np.ndarray  # (M, N, 2)
+    headings: np.ndarray  # (N,)
+    speeds: np.ndarray  # (N,) 0 for static objects
+    is_agent: np.ndarray  # (N,) bool
+    radius: np.ndarray  # (N,) half diagonals
+
+
+def forecast_scene(objects: TrackedObjects, num_maps: int, sample_res: int) -> SceneForecast:
+    """Forecast maps every ``sample_res`` x 0.1 s of all ``objects`` (module doc: rigid translation at |v|
+    along the box heading, flipped for a reversing agent; static objects stand)."""
+    headings = objects.pose[:, 2].astype(float)
+    speeds = objects.speed.astype(float)
+    agent = objects.is_agent.astype(bool)
+    vel_angle = np.arctan2(objects.velocity[:, 1], objects.velocity[:, 0])
+    reverse = np.abs(normalize_angle(headings - vel_angle)) >= np.pi / 2
+    direction = np.where(reverse, headings + np.pi, headings)
+    step_speed = np.where(agent, speeds, 0.0)
+    times = np.arange(num_maps) * 0.1 * sample_res
+    corners0 = box_corners(objects.pose[:, 0], objects.pose[:, 1], headings, objects.size[:, 0], objects.size[:, 1])
+    shift = (
+        times[:, None, None] * step_speed[None, :, None] * np.stack([np.cos(direction), np.sin(direction)], -1)[None]
+    )  # (M, N, 2)
+    return SceneForecast(
+        corners0[None] + shift[:, :, None, :],
+        objects.pose[None, :, :2] + shift,
+        headings,
+        step_speed,
+        agent,
+        0.5 * np.hypot(objects.size[:, 0], objects.size[:, 1]),
+    )
+
+
 class PDMObservation:
     """Forecast occupancy of one planning step (arrays), plus the scenario-long collided-token set."""
 
@@ -103,6 +146,7 @@ class PDMObservation:
         self.radius = np.zeros(0)
         self.corners = np.zeros((self.num_maps, 0, 4, 2))
         self.centers = np.zeros((self.num_maps, 0, 2))
+        self._active: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.tokens)
@@ -117,28 +161,22 @@ class PDMObservation:
         objects: TrackedObjects,
         lights: TrafficLights,
         red_light_candidates: dict[str, RedLightGeometry],
+        scene: SceneForecast | None = None,
     ) -> None:
-        """Forecast the current objects; ``red_light_candidates`` are the route's lane connectors by id."""
+        """Forecast the current objects; ``red_light_candidates`` are the route's lane connectors by id.
+
+        ``scene``: the forecast of every object of ``objects`` (:func:`forecast_scene`), when the caller
+        shares it between planners driving the same log; otherwise it is computed here."""
         cx, cy, _ = ego.center(self.vehicle)
         keep = self._select(objects, np.array([cx, cy]))
-        sel = objects.select(keep)
-        n = len(sel)
-        headings = sel.pose[:, 2].astype(float)
-        speeds = sel.speed.astype(float)
-        agent = sel.is_agent.astype(bool)
-        vel_angle = np.arctan2(sel.velocity[:, 1], sel.velocity[:, 0])
-        reverse = np.abs(normalize_angle(headings - vel_angle)) >= np.pi / 2
-        direction = np.where(reverse, headings + np.pi, headings)
-        step_speed = np.where(agent, speeds, 0.0)
-        times = np.arange(self.num_maps) * 0.1 * self.sample_res
-        corners0 = box_corners(sel.pose[:, 0], sel.pose[:, 1], headings, sel.size[:, 0], sel.size[:, 1])
-        shift = (
-            times[:, None, None]
-            * step_speed[None, :, None]
-            * np.stack([np.cos(direction), np.sin(direction)], -1)[None]
-        )  # (M, n, 2)
-        corners = corners0[None] + shift[:, :, None, :]
-        centers = sel.pose[None, :, :2] + shift
+        n = len(keep)
+        if scene is None:  # forecast the selected objects only
+            scene, rows = forecast_scene(objects.select(keep), self.num_maps, self.sample_res), slice(None)
+        else:
+            rows = keep
+        corners = scene.corners[:, rows]
+        centers = scene.centers[:, rows]
+        agent = scene.is_agent[rows]
 
         reds = [
             red_light_candidates[c]
@@ -152,17 +190,17 @@ class PDMObservation:
             r_centers = np.stack([r.center for r in reds])
             centers = np.concatenate([centers, np.broadcast_to(r_centers, (self.num_maps,) + r_centers.shape)], 1)
         k = len(reds)
-        self.tokens = list(sel.track_tokens) + [r.token for r in reds]
-        self.types = np.concatenate([sel.types.astype(np.int16), np.full(k, RED_LIGHT_TYPE, np.int16)])
+        self.tokens = [objects.track_tokens[i] for i in keep] + [r.token for r in reds]
+        self.types = np.concatenate([objects.types[keep].astype(np.int16), np.full(k, RED_LIGHT_TYPE, np.int16)])
         self.is_agent = np.concatenate([agent, np.zeros(k, bool)])
         self.is_red_light = np.concatenate([np.zeros(n, bool), np.ones(k, bool)])
-        self.headings = np.concatenate([headings, [r.heading for r in reds]])
-        self.speeds = np.concatenate([np.where(agent, speeds, 0.0), np.zeros(k)])
-        half = 0.5 * np.hypot(sel.size[:, 0], sel.size[:, 1])
+        self.headings = np.concatenate([scene.headings[rows], [r.heading for r in reds]])
+        self.speeds = np.concatenate([scene.speeds[rows], np.zeros(k)])
         r_half = [0.5 * np.hypot(*(r.corners[0] - r.corners[2])) for r in reds]
-        self.radius = np.concatenate([half, r_half])
+        self.radius = np.concatenate([scene.radius[rows], r_half])
         self.corners = np.ascontiguousarray(corners)
         self.centers = np.ascontiguousarray(centers)
+        self._active = None
         self._mark_collided(ego, reds)
 
     def _select(self, objects: TrackedObjects, center: np.ndarray) -> np.ndarray:
@@ -197,7 +235,11 @@ class PDMObservation:
                     self.collided.add(r.token)
 
     def active_mask(self) -> np.ndarray:
-        """Objects not yet collided with (the lead search and both scorers skip the others)."""
-        if not self.collided:
-            return np.ones(len(self.tokens), dtype=bool)
-        return np.array([t not in self.collided for t in self.tokens], dtype=bool)
+        """Objects not yet collided with (the lead search and both scorers skip the others); read-only,
+        computed once per update (the collided set grows only in :meth:`update`)."""
+        if self._active is None:
+            if not self.collided:
+                self._active = np.ones(len(self.tokens), dtype=bool)
+            else:
+                self._active = np.array([t not in self.collided for t in self.tokens], dtype=bool)
+        return self._active

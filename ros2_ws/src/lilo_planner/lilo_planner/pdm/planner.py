@@ -23,12 +23,18 @@ import shapely
 from lilo_common.geometry import normalize_angle
 from lilo_common.planning import AbstractPlanner, PlannerInitialization, PlannerInput, Trajectory
 from lilo_common.scenario import INTERVAL_S
-from lilo_common.state import EgoState
+from lilo_common.state import EgoState, TrackedObjects
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA
 from lilo_planner.behavior import BehaviorParameters, get_preset
 from lilo_planner.pdm.emergency_brake import brake_trajectory, should_brake
-from lilo_planner.pdm.observation import PDMObservation, braking_radius, red_light_geometry
+from lilo_planner.pdm.observation import (
+    PDMObservation,
+    SceneForecast,
+    braking_radius,
+    forecast_scene,
+    red_light_geometry,
+)
 from lilo_planner.pdm.proposal import CenterlineWindow, ProposalUnroll, StackedPaths, UnrollQuirks, locate_on_centerline
 from lilo_planner.pdm.scoring import DrivableAreaIndex, PDMScorer, ScoreResult
 from lilo_planner.pdm.simulation import simulate_proposals
@@ -79,10 +85,25 @@ class PDMOptions:
 class PDMShared:
     """Behavior-independent work of one scenario, shared by the planners that drive it one after another
     (the memory's grid search): the repaired route with its red-light geometry, keyed by the route and the
-    first pose, and each drivable-area raster, keyed by its centre. Entries are read-only once built."""
+    first pose, each drivable-area raster, keyed by its centre, and the forecast of every object of each
+    replayed frame (:class:`~lilo_planner.pdm.observation.SceneForecast`), keyed by the frame object itself
+    (non-reactive agents: every planner of the scenario is handed the same frames). Entries are read-only
+    once built. A planner given no PDMShared keeps a private one without forecasts, so a long-lived planner
+    does not hold a scenario's frames."""
 
     routes: dict = field(default_factory=dict)
     areas: dict = field(default_factory=dict)
+    forecasts: dict | None = field(default_factory=dict)
+
+    def scene_forecast(self, objects: TrackedObjects, num_maps: int, sample_res: int) -> SceneForecast | None:
+        """The shared forecast of frame ``objects`` (None when this instance shares none)."""
+        if self.forecasts is None:
+            return None
+        key = (id(objects), num_maps, sample_res)
+        hit = self.forecasts.get(key)
+        if hit is None or hit[0] is not objects:  # the frame is held, so its id cannot be reused meanwhile
+            hit = self.forecasts[key] = (objects, forecast_scene(objects, num_maps, sample_res))
+        return hit[1]
 
 
 @dataclass
@@ -107,7 +128,7 @@ class PDMClosedPlanner(AbstractPlanner):
     ):
         self.behavior = behavior or get_preset('default')
         self.options = options
-        self.shared = shared if shared is not None else PDMShared()
+        self.shared = shared if shared is not None else PDMShared(forecasts=None)
         self.name = options.name
         self.timings: dict[str, float] = defaultdict(float)  # seconds per stage, summed over steps
         self.last = StepRecord()
@@ -162,7 +183,9 @@ class PDMClosedPlanner(AbstractPlanner):
         if self.options.lookahead:
             top = limit * self.behavior.target_speed_scale * max(self.behavior.speed_limit_fractions)
             self.observation.map_radius = braking_radius(max(ego.speed, top), self.behavior)
-        self.observation.update(ego, planner_input.current_observation, planner_input.traffic_lights, self._red_lights)
+        frame = planner_input.current_observation
+        scene = self.shared.scene_forecast(frame, self.observation.num_maps, self.observation.sample_res)
+        self.observation.update(ego, frame, planner_input.traffic_lights, self._red_lights, scene)
         clock.lap('observation')
 
         self._update_paths(lane, ego)
