@@ -4,7 +4,7 @@ import numpy as np
 import shapely
 
 from lilo_common.geometry import box_corners
-from lilo_planner.pdm.kernels import first_hits, overlaps
+from lilo_planner.pdm.kernels import first_hits, first_ttc_hits, overlaps
 from lilo_planner.pdm.raster import PolygonSetRaster
 from lilo_planner.pdm.scoring import DrivableAreaIndex, PDMScorer
 
@@ -85,3 +85,83 @@ def test_planner_driving_direction_runs():
     assert list(PDMScorer._driving_direction(centers, oncoming)) == [1.0, 1.0, 0.0]
     oncoming[1, 10:20] = True  # 5 m: half
     assert PDMScorer._driving_direction(centers, oncoming)[1] == 0.5
+
+
+def test_planner_ttc_kernel_finds_the_first_hits_of_the_projected_boxes_exactly():
+    """first_ttc_hits builds the projected boxes itself; it must find what first_hits finds on the
+    (P, T * K, 4, 2) array of projected boxes that it replaces, in dense random traffic."""
+    rng = np.random.default_rng(3)
+    P, T, N, M = 6, 41, 25, 21
+    times = np.arange(0, 10, 3) * 0.1
+    K = len(times)
+    ego = box_corners(rng.uniform(0, 40, (P, T)), rng.uniform(-4, 4, (P, T)), rng.uniform(-0.3, 0.3, (P, T)), 5.2, 2.3)
+    heading = rng.uniform(-0.3, 0.3, (P, T))
+    speed = rng.uniform(0, 15, (P, T))
+    vel = np.stack([np.cos(heading), np.sin(heading)], -1) * speed[..., None]
+    obj = box_corners(rng.uniform(0, 60, (M, N)), rng.uniform(-6, 6, (M, N)), rng.uniform(-3, 3, (M, N)), 4.5, 2.0)
+    obj_c = obj.mean(-2)
+    reach = np.full(N, 0.5 * np.hypot(4.5, 2.0))
+    ego_reach = 0.5 * float(np.hypot(5.2, 2.3))
+    map_idx = np.minimum((np.arange(T)[:, None] + np.arange(0, 10, 3)[None]).ravel() // 2, M - 1).astype(np.int64)
+    valid = speed >= 1.0
+    active = rng.uniform(size=N) > 0.2
+    proj = (ego[:, :, None] + (vel[:, :, None, :] * times[None, None, :, None])[:, :, :, None, :]).reshape(
+        P, T * K, 4, 2
+    )
+    expected = first_hits(proj, proj.mean(-2), ego_reach, obj, obj_c, reach, map_idx, np.repeat(valid, K, 1), active)
+    got = first_ttc_hits(ego, vel, times, ego_reach, obj, obj_c, reach, map_idx, valid, active)
+    assert (expected >= 0).sum() > 20  # the traffic is dense enough to hit
+    assert np.array_equal(got, expected)
+
+
+def _frenet_numpy(pts, s_grid, k, centers, corners):
+    """The numpy projection that kernels.frenet_boxes replaced (the reference, operation for operation)."""
+    M, N = centers.shape[:2]
+    flat = centers.reshape(-1, 2)
+    best_s = best_d = best_t = best_dist = None
+    for kk in (k, np.maximum(k - 1, 0)):
+        a, b = pts[kk, :2], pts[kk + 1, :2]
+        ab = b - a
+        seg = np.maximum(np.linalg.norm(ab, axis=1), 1e-9)
+        t_hat = ab / seg[:, None]
+        rel = flat - a
+        along = np.sum(rel * t_hat, 1)
+        lat = t_hat[:, 0] * rel[:, 1] - t_hat[:, 1] * rel[:, 0]
+        dist = np.hypot(np.clip(along, 0.0, seg) - along, lat)
+        s_here = s_grid[kk] + along
+        if best_s is None:
+            best_s, best_d, best_t, best_dist = s_here, lat, t_hat, dist
+        else:
+            better = dist < best_dist
+            best_s = np.where(better, s_here, best_s)
+            best_d = np.where(better, lat, best_d)
+            best_t = np.where(better[:, None], t_hat, best_t)
+            best_dist = np.where(better, dist, best_dist)
+    tangent = best_t.reshape(M, N, 2)
+    normal = np.stack([-tangent[..., 1], tangent[..., 0]], -1)
+    rel = corners - centers[:, :, None, :]
+    d_c = best_d.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, normal)
+    s_c = best_s.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, tangent)
+    return best_s.reshape(M, N), d_c.min(-1), d_c.max(-1), s_c.min(-1), s_c.max(-1)
+
+
+def test_planner_frenet_kernel_equals_the_numpy_projection_to_the_bit():
+    from scipy.spatial import cKDTree
+
+    from lilo_common.geometry import Polyline
+    from lilo_planner.pdm.kernels import frenet_boxes
+
+    rng = np.random.default_rng(5)
+    theta = np.linspace(0.0, 2.5, 400)
+    line = Polyline(np.column_stack([60.0 * np.sin(theta), 60.0 * (1.0 - np.cos(theta))]))
+    s_grid = np.arange(0.0, line.length, 0.5)
+    pts = np.ascontiguousarray(line.interpolate(s_grid)[:, :2])
+    M, N = 41, 30
+    base = line.interpolate(rng.uniform(0, line.length, N))
+    centers = base[None, :, :2] + np.cumsum(rng.normal(0, 0.4, (M, N, 2)), 0) + rng.normal(0, 3.0, (1, N, 2))
+    corners = box_corners(centers[..., 0], centers[..., 1], rng.uniform(-3, 3, (M, N)), 4.5, 2.0)
+    _, k = cKDTree(pts).query(centers.reshape(-1, 2))
+    k = np.clip(k, 0, len(s_grid) - 2).astype(np.int64)
+    got = frenet_boxes(pts, s_grid, k, np.ascontiguousarray(centers), corners)
+    for a, b in zip(got, _frenet_numpy(pts, s_grid, k, centers, corners), strict=True):
+        assert np.array_equal(a, b)

@@ -175,6 +175,49 @@ def unroll(
 
 
 @numba.njit(cache=True)
+def frenet_boxes(pts, s_grid, nearest, centers, corners):
+    """Frenet extents of forecast boxes on a centerline sampled at ``pts`` (G, 2) / ``s_grid`` (G,).
+
+    ``nearest`` (M * N,): each centre's nearest sample (clipped to G - 2). The centre is projected on the
+    segment after that sample and on the one before it, the closer projection is kept (ties: the segment
+    after), and the four corners are put in that segment's frame. Returns s (M, N) of the centre and the
+    corners' d_lo, d_hi, s_min, s_max. The arithmetic is the numpy of :class:`FrenetObjects` it replaces,
+    operation for operation, so the values are the same to the bit.
+    """
+    M, N = centers.shape[0], centers.shape[1]
+    s_out = np.empty((M, N))
+    d_lo, d_hi = np.empty((M, N)), np.empty((M, N))
+    s_min, s_max = np.empty((M, N)), np.empty((M, N))
+    for m in range(M):
+        for n in range(N):
+            k0 = nearest[m * N + n]
+            px, py = centers[m, n, 0], centers[m, n, 1]
+            best_s, best_d, tx, ty, best_dist = 0.0, 0.0, 0.0, 0.0, 0.0
+            for j in range(2):
+                kk = k0 if j == 0 else max(k0 - 1, 0)
+                ax, ay = pts[kk, 0], pts[kk, 1]
+                abx, aby = pts[kk + 1, 0] - ax, pts[kk + 1, 1] - ay
+                seg = max(math.sqrt(abx * abx + aby * aby), 1e-9)
+                ux, uy = abx / seg, aby / seg
+                rx, ry = px - ax, py - ay
+                along = rx * ux + ry * uy
+                lat = ux * ry - uy * rx
+                dist = math.hypot(min(max(along, 0.0), seg) - along, lat)
+                if j == 0 or dist < best_dist:
+                    best_s, best_d, tx, ty, best_dist = s_grid[kk] + along, lat, ux, uy, dist
+            s_out[m, n] = best_s
+            lo_d, hi_d, lo_s, hi_s = 1e300, -1e300, 1e300, -1e300
+            for c in range(4):
+                rx, ry = corners[m, n, c, 0] - px, corners[m, n, c, 1] - py
+                d = best_d + (rx * -ty + ry * tx)
+                sc = best_s + (rx * tx + ry * ty)
+                lo_d, hi_d = min(lo_d, d), max(hi_d, d)
+                lo_s, hi_s = min(lo_s, sc), max(hi_s, sc)
+            d_lo[m, n], d_hi[m, n], s_min[m, n], s_max[m, n] = lo_d, hi_d, lo_s, hi_s
+    return s_out, d_lo, d_hi, s_min, s_max
+
+
+@numba.njit(cache=True)
 def overlaps(a, b):
     """(N,) bool: whether boxes a[i] and b[i] (N, 4, 2) intersect."""
     out = np.zeros(a.shape[0], dtype=np.bool_)
@@ -210,6 +253,54 @@ def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, ob
                 if _overlap(ego_corners[p, t], obj_corners[m, n]):
                     out[p, n] = t
                     break
+    return out
+
+
+@numba.njit(cache=True)
+def first_ttc_hits(
+    ego_corners, velocity, shift_times, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active
+):
+    """:func:`first_hits` of the ego boxes projected ahead: box (p, t) moved by ``velocity[p, t] *
+    shift_times[k]`` is candidate q = t * K + k (the order upstream's TTC loop meets them), against map
+    ``map_idx[q]``; returns the first q per (p, n), -1 if never. The projected boxes are built here, one at
+    a time, instead of a (P, T * K, 4, 2) array per planning step; the arithmetic is numpy's (corner +
+    velocity * time; centre = the corners' sum / 4), so the hits are the same.
+    """
+    P, T, K = ego_corners.shape[0], ego_corners.shape[1], shift_times.shape[0]
+    N = obj_centers.shape[1]
+    out = np.full((P, N), -1, dtype=np.int64)
+    box = np.empty((4, 2))
+    for p in range(P):
+        left = 0
+        for n in range(N):
+            left += active[n]
+        for t in range(T):
+            if left == 0:
+                break
+            if not valid[p, t]:
+                continue
+            for k in range(K):
+                q = t * K + k
+                m = map_idx[q]
+                sx, sy = velocity[p, t, 0] * shift_times[k], velocity[p, t, 1] * shift_times[k]
+                cx, cy = 0.0, 0.0
+                for c in range(4):
+                    box[c, 0] = ego_corners[p, t, c, 0] + sx
+                    box[c, 1] = ego_corners[p, t, c, 1] + sy
+                    cx += box[c, 0]
+                    cy += box[c, 1]
+                cx, cy = cx / 4.0, cy / 4.0
+                for n in range(N):
+                    if not active[n] or out[p, n] >= 0:
+                        continue
+                    r = ego_reach + obj_reach[n]
+                    dx = cx - obj_centers[m, n, 0]
+                    dy = cy - obj_centers[m, n, 1]
+                    if dx * dx + dy * dy > r * r:
+                        continue
+                    if _overlap(box, obj_corners[m, n]):
+                        out[p, n] = q
+                        left -= 1
     return out
 
 

@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from lilo_common.geometry import Polyline, normalize_angle
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.kernels import unroll
+from lilo_planner.pdm.kernels import frenet_boxes, unroll
 from lilo_planner.pdm.observation import PDMObservation
 
 IDM_EXPONENT = 10.0
@@ -160,37 +160,12 @@ class FrenetObjects:
             self.d_lo = self.d_hi = self.s_min = self.s_max = np.zeros((M, N))
             return
         tree = cKDTree(pts[:, :2])
-        flat = centers.reshape(-1, 2)
-        _, k = tree.query(flat)
-        k = np.clip(k, 0, len(s_grid) - 2)
-        # refine on the segment after and before the nearest sample; keep the closer projection
-        best_s, best_d, best_t, best_dist = None, None, None, None
-        for kk in (k, np.maximum(k - 1, 0)):
-            a, b = pts[kk, :2], pts[kk + 1, :2]
-            ab = b - a
-            seg = np.maximum(np.linalg.norm(ab, axis=1), 1e-9)
-            t_hat = ab / seg[:, None]
-            rel = flat - a
-            along = np.sum(rel * t_hat, 1)
-            lat = t_hat[:, 0] * rel[:, 1] - t_hat[:, 1] * rel[:, 0]
-            dist = np.hypot(np.clip(along, 0.0, seg) - along, lat)
-            s_here = s_grid[kk] + along
-            if best_s is None:
-                best_s, best_d, best_t, best_dist = s_here, lat, t_hat, dist
-            else:
-                better = dist < best_dist
-                best_s = np.where(better, s_here, best_s)
-                best_d = np.where(better, lat, best_d)
-                best_t = np.where(better[:, None], t_hat, best_t)
-                best_dist = np.where(better, dist, best_dist)
-        tangent = best_t.reshape(M, N, 2)
-        normal = np.stack([-tangent[..., 1], tangent[..., 0]], -1)
-        rel = observation.corners - centers[:, :, None, :]  # (M, N, 4, 2)
-        d_c = best_d.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, normal)
-        s_c = best_s.reshape(M, N)[..., None] + np.einsum('mnkd,mnd->mnk', rel, tangent)
-        self.s = best_s.reshape(M, N)
-        self.d_lo, self.d_hi = d_c.min(-1), d_c.max(-1)
-        self.s_min, self.s_max = s_c.min(-1), s_c.max(-1)
+        _, k = tree.query(centers.reshape(-1, 2))
+        k = np.clip(k, 0, len(s_grid) - 2).astype(np.int64)
+        # refine on the segment after and before the nearest sample (the closer projection), then the corners
+        self.s, self.d_lo, self.d_hi, self.s_min, self.s_max = frenet_boxes(
+            np.ascontiguousarray(pts[:, :2]), s_grid, k, centers, observation.corners
+        )
 
     def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray, half_width: float) -> np.ndarray:
         """(M, L, N): boxes of each map that touch each path's corridor (square caps)."""

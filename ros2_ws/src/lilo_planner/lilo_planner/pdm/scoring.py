@@ -27,7 +27,7 @@ from lilo_common.comfort import DEVKIT_BOUNDS, phase_unwrap, within_bounds
 from lilo_common.geometry import box_corners
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
-from lilo_planner.pdm.kernels import area_flags, first_hits
+from lilo_planner.pdm.kernels import area_flags, first_hits, first_ttc_hits
 from lilo_planner.pdm.observation import PDMObservation
 from lilo_planner.pdm.raster import PolygonSetRaster
 
@@ -80,6 +80,7 @@ class ScoreResult:
 class PDMScorer:
     def __init__(self, area: DrivableAreaIndex, dt: float = 0.1, vehicle: VehicleParameters = PACIFICA):
         self.area, self.dt, self.vehicle = area, dt, vehicle
+        self._ego_reach = 0.5 * float(np.hypot(vehicle.length, vehicle.width))  # broad phase of the hit tests
 
     def score(self, states: np.ndarray, observation: PDMObservation, centerline) -> ScoreResult:
         """``centerline``: anything with ``project(points) -> (arc length, lateral)`` (the progress path)."""
@@ -126,11 +127,10 @@ class PDMScorer:
         active = obs.active_mask() & ~obs.is_red_light
         if not active.any():
             return (np.zeros(0, dtype=np.int64),) * 3
-        ego_reach = 0.5 * float(np.hypot(self.vehicle.length, self.vehicle.width))
         first = first_hits(
             np.ascontiguousarray(ego_corners),
             np.ascontiguousarray(ego_corners.mean(-2)),
-            ego_reach,
+            self._ego_reach,
             obs.corners,
             obs.centers,
             obs.radius,
@@ -172,15 +172,27 @@ class PDMScorer:
         heading = states[..., S.HEADING]
         vel = np.stack([np.cos(heading), np.sin(heading)], -1) * speeds[..., None]  # (P, T, 2)
         K = len(TTC_STEPS)
-        shift = vel[:, :, None, :] * (TTC_STEPS * self.dt)[None, None, :, None]  # (P, T, K, 2)
-        proj = corners[:, :, None] + shift[:, :, :, None, :]  # (P, T, K, 4, 2)
-        proj = proj.reshape(P, T * K, 4, 2)
         step = (np.arange(T)[:, None] + TTC_STEPS[None, :]).ravel()  # (T*K,)
-        map_idx = obs.map_index(step)
-        moving = np.repeat(speeds >= STOPPED_SPEED, K, axis=1)  # (P, T*K)
-        p, q, n = self._first_hits(proj, map_idx, moving, obs)
+        map_idx = obs.map_index(step).astype(np.int64)
+        active = obs.active_mask() & ~obs.is_red_light
+        if not active.any():
+            return score, when
+        first = first_ttc_hits(
+            corners,
+            vel,
+            TTC_STEPS * self.dt,
+            self._ego_reach,
+            obs.corners,
+            obs.centers,
+            obs.radius,
+            map_idx,
+            speeds >= STOPPED_SPEED,
+            active,
+        )
+        p, n = np.nonzero(first >= 0)
         if len(p) == 0:
             return score, when
+        q = first[p, n]
         t = q // K
         rear_axle = states[p, t, :3]
         track = obs.centers[map_idx[q], n]
