@@ -3,8 +3,10 @@
 A task names one scenario and a list of :class:`BehaviorParameters` (as dicts, so it crosses process and
 Ray boundaries). The scenario is loaded once, and what does not depend on the behavior is built once and
 shared by every candidate: the map API (cached per process), the repaired route with its red-light
-geometry and the drivable-area raster (:class:`~lilo_planner.pdm.planner.PDMShared`); a process keeps the
-last scenario it ran with that work, so one-behavior tasks on the same scenario share it too. Each candidate then
+geometry, the drivable-area raster and the forecast of every object of every replayed frame
+(:class:`~lilo_planner.pdm.planner.PDMShared`; the scores are those of each candidate alone, pinned by
+``tests/test_pdm_pinned_scores.py``); a process keeps the last scenario it ran with that work, so
+one-behavior tasks on the same scenario share it too. Each candidate then
 runs the same closed loop and metrics as :func:`lilo_sim_bridge.evaluation.runner.run_task`, and returns the
 same result fields plus the behavior.
 """
