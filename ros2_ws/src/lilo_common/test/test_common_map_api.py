@@ -91,3 +91,28 @@ def test_common_map_api_objects_within_and_nearest(api):
     assert api.nearest_edge((30, 0)) == ('1', 0.0)
     ids, dist = api.nearest_edges(np.array([[80, -2], [57, -10]]))
     assert ids == ['4', '11'] and dist == pytest.approx([0.0, 6.5])
+
+
+def test_common_map_api_containment_equals_shapely_within_on_a_generated_town(small_dataset):
+    """edges_containing and is_in_layer test prepared polygons against bounding-box candidates; they must
+    find exactly what shapely's ``within`` finds, also on lane borders, junction overlaps and off the road."""
+    import shapely
+
+    from lilo_common.dataset import maps_root
+    from lilo_common.maps.map_api import get_map_api, map_versions
+
+    root = maps_root(small_dataset)
+    town = get_map_api(root, sorted(map_versions(root))[0])
+    rng = np.random.default_rng(11)
+    lanes = list(town.lanes.values())[:40]
+    on_border = np.array([lane.polygon.exterior.coords[0] for lane in lanes])
+    near = np.concatenate([lane.baseline.xy[::7] for lane in lanes])
+    xy = np.concatenate([on_border, near + rng.normal(0, 2.0, near.shape), rng.uniform(-300, 300, (200, 2))])
+    ids = list(town.lanes) + list(town.lane_connectors)
+    polys = [town.edge(e).polygon for e in ids]
+    expected = [[ids[j] for j, poly in enumerate(polys) if shapely.Point(p).within(poly)] for p in xy]
+    got = town.edges_containing(xy)
+    assert [sorted(g) for g in got] == [sorted(e) for e in expected]
+    assert sum(map(len, got)) > 50
+    walk = [shapely.Point(p).within(shapely.union_all([w.polygon for w in town.walkways.values()])) for p in xy]
+    assert town.is_in_layer(xy, 'walkways').tolist() == walk

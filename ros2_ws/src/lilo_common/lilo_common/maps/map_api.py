@@ -87,12 +87,28 @@ class _Layer:
     ids: list[str]
     geoms: np.ndarray
     tree: shapely.STRtree
+    _prepared: bool = False
 
     @classmethod
     def build(cls, ids: list[str], geoms: list) -> _Layer:
         arr = np.empty(len(geoms), dtype=object)
         arr[:] = geoms
         return cls(list(ids), arr, shapely.STRtree(arr))
+
+    def containing(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point index, object index) of every (N, 2) point strictly inside an object (shapely ``within``).
+
+        The tree gives the bounding-box candidates, the prepared objects test them (``contains_xy``, the
+        same DE-9IM predicate with the operands swapped): a tree query with ``predicate='within'`` prepares
+        the *points* instead and cost a third of the CLS-NR metrics' time."""
+        point_idx, geom_idx = self.tree.query(shapely.points(xy))
+        if len(point_idx) == 0:
+            return point_idx, geom_idx
+        if not self._prepared:
+            shapely.prepare(self.geoms)
+            self._prepared = True
+        inside = shapely.contains_xy(self.geoms[geom_idx], xy[point_idx, 0], xy[point_idx, 1])
+        return point_idx[inside], geom_idx[inside]
 
 
 class MapAPI:
@@ -294,9 +310,9 @@ class MapAPI:
 
     def edges_containing(self, points) -> list[list[str]]:
         """For each (N, 2) point, the ids of the lanes and then lane connectors that contain it."""
-        pts = self._points(points)
-        hits = [[] for _ in range(len(pts))]
-        point_idx, edge_idx = self._edges.tree.query(pts, predicate='within')
+        xy = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
+        hits = [[] for _ in range(len(xy))]
+        point_idx, edge_idx = self._edges.containing(xy)
         order = np.lexsort((edge_idx, point_idx))
         ids = self._edges.ids
         for p, e in zip(point_idx[order], edge_idx[order]):
@@ -305,9 +321,9 @@ class MapAPI:
 
     def is_in_layer(self, points, layer: str) -> np.ndarray:
         """(N,) bool: whether each point lies inside some object of ``layer``."""
-        pts = self._points(points)
-        inside = np.zeros(len(pts), dtype=bool)
-        point_idx, _ = self._layer(layer).tree.query(pts, predicate='within')
+        xy = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
+        inside = np.zeros(len(xy), dtype=bool)
+        point_idx, _ = self._layer(layer).containing(xy)
         inside[point_idx] = True
         return inside
 
