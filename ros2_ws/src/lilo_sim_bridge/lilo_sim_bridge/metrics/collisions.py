@@ -21,6 +21,7 @@ from lilo_common.collision import (
     collision_group,
     is_at_fault,
 )
+from lilo_common.geometry import box_corners
 from lilo_sim_bridge.metrics.context import MetricContext, MetricResult
 
 NAME = 'no_ego_at_fault_collisions'
@@ -46,7 +47,9 @@ def find_collisions(ctx: MetricContext) -> list[Collision]:
     if counts.sum() == 0:
         return []
     step = np.repeat(np.arange(len(counts)), counts)
-    corners = np.concatenate([o.corners() for o in ctx.observations if len(o)])
+    pose = np.concatenate([o.pose for o in ctx.observations if len(o)])
+    size = np.concatenate([o.size for o in ctx.observations if len(o)])
+    corners = box_corners(pose[:, 0], pose[:, 1], pose[:, 2], size[:, 0], size[:, 1])  # every frame at once
     overlap = boxes_overlap(ctx.corners[step], corners)
     offsets = np.concatenate([[0], np.cumsum(counts)])
     collided: set[str] = set()
