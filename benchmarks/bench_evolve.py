@@ -8,8 +8,10 @@ packaged encoder, nothing simulated), then every grid candidate is simulated on 
 of one scenario share the behavior-independent work; ``--no-share`` rebuilds it per candidate). The clock
 runs from the first task handed to the pool to the last result stored in the memory, so the pool's start
 and the workers' imports count. The last line is one JSON object with ``sims_per_min``, the simulations,
-the seconds, the workers and the 1-minute load average (the figure depends on what else the machine runs).
-Target (issue 26): >= 300 a minute on two workers with the default grid. Nothing is tuned or learned from
+the seconds, the workers and the 1-minute load average (the figure depends on what else the machine runs),
+and beside it the workers' CPU time per simulation with ``sims_per_min_cpu_bound``: what the workers
+reach when each has a core to itself (workers x 60 / CPU seconds per simulation), the figure to compare
+across loads. Target (issue 26): >= 300 a minute on two workers with the default grid. Nothing is tuned or learned from
 the figure; the default split is ``train``.
 """
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import tempfile
 from pathlib import Path
 
@@ -51,7 +54,9 @@ def main(argv=None) -> int:
             chosen = [t for k in range(per_type) for ts in by_type.values() if k < len(ts) for t in ts[k : k + 1]]
             chosen = chosen[: args.scenarios]
             sim = CachedSimulator(bank, str(args.data), args.workers, share=not args.no_share)
+            cpu0 = _cpu_s(args.workers)
             sim.scores(list(grid.candidates), chosen)
+            cpu = _cpu_s(args.workers) - cpu0
             stats = sim.stats
     out = {
         'grid': grid.name,
@@ -61,12 +66,21 @@ def main(argv=None) -> int:
         'failed': stats.failed,
         'seconds': round(stats.seconds, 2),
         'sims_per_min': round(60.0 * stats.simulated / stats.seconds, 1),
+        'cpu_s_per_sim': round(cpu / stats.simulated, 3),
+        'sims_per_min_cpu_bound': round(args.workers * 60.0 * stats.simulated / cpu, 1),
         'workers': args.workers,
         'share': not args.no_share,
         'load_average': round(os.getloadavg()[0], 2),
     }
     print(json.dumps(out))
     return 0
+
+
+def _cpu_s(workers: int) -> float:
+    """CPU seconds of the simulating processes: the pool's reaped workers, or this process for one worker."""
+    who = resource.RUSAGE_CHILDREN if workers > 1 else resource.RUSAGE_SELF
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
 
 
 if __name__ == '__main__':
