@@ -15,26 +15,16 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+from lilo_common.ament import package_share
 from lilo_common.errors import ConfigError
 
 PACKAGE = 'lilo_msgs'
 PACKAGED_COPY = Path(__file__).resolve().parent / 'interfaces'
 
 
-def _ament_share() -> Path | None:
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    except ImportError:
-        return None
-    try:
-        return Path(get_package_share_directory(PACKAGE))
-    except PackageNotFoundError:
-        return None
-
-
 def candidate_dirs() -> list[Path]:
     source_tree = Path(__file__).resolve().parents[3] / PACKAGE
-    found = [_ament_share(), PACKAGED_COPY, source_tree, Path(sys.prefix) / 'share' / PACKAGE]
+    found = [package_share(PACKAGE), PACKAGED_COPY, source_tree, Path(sys.prefix) / 'share' / PACKAGE]
     return [p for p in found if p is not None]
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from lilo_common.ament import package_share
 from lilo_common.config import check_value
 from lilo_common.errors import ConfigError
 
@@ -113,15 +114,9 @@ def resolve_parameters(specs: tuple[ParamSpec, ...], values: dict[str, Any], nod
 def package_config_file(package: str, filename: str) -> Path:
     """``config/<filename>`` of a lilo package: its ROS share folder, an installed share, or the source tree."""
     candidates = []
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-        try:
-            candidates.append(Path(get_package_share_directory(package)) / 'config' / filename)
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
+    share = package_share(package)
+    if share is not None:
+        candidates.append(share / 'config' / filename)
     module = sys.modules.get(package) or __import__(package)
     candidates.append(Path(module.__file__).resolve().parents[1] / 'config' / filename)
     candidates.append(Path(sys.prefix) / 'share' / package / 'config' / filename)
