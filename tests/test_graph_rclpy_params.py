@@ -1,7 +1,8 @@
-"""The rclpy host against a stand-in for the few rclpy pieces it touches (no ROS here): every schema
-parameter is declared typed, ranged and read-only without a default, a value missing from the param file is
-refused with its name, unknown param-file keys are refused as on the lockstep host, the same range checks
-apply, and the process spins one SingleThreadedExecutor and destroys its node even when close() raises."""
+"""The rclpy host against a stand-in for the few rclpy pieces it touches (the real rclpy and Fast DDS:
+tests/test_graph_dds_nodes.py): every schema parameter is declared typed, ranged and read-only without a
+default, a value missing from the param file is refused with its name, unknown param-file keys are refused as
+on the lockstep host, a value out of its descriptor's range (refused by rclpy at declaration) is the same clean
+ConfigError, and the process spins one SingleThreadedExecutor and destroys its node even when close() raises."""
 
 import sys
 import types
@@ -21,6 +22,10 @@ class ParameterUninitializedException(Exception):
 
 
 class InvalidParameterTypeException(Exception):
+    pass
+
+
+class InvalidParameterValueException(Exception):
     pass
 
 
@@ -45,6 +50,10 @@ class FakeNode:
         expected = {'BOOL': bool, 'INTEGER': int, 'DOUBLE': float, 'STRING': str}[kind.name]
         if value is not None and type(value) is not expected:
             raise InvalidParameterTypeException(f'{name}: {value!r}')
+        # like rclpy, the descriptor's range applies at declaration
+        for bounds in getattr(descriptor, 'floating_point_range', []) + getattr(descriptor, 'integer_range', []):
+            if value is not None and not bounds.from_value <= value <= bounds.to_value:
+                raise InvalidParameterValueException(f'{name} out of range: {value!r}')
         self.declared[name] = (kind, descriptor)
 
     def get_parameter(self, name):
@@ -72,6 +81,7 @@ def fake_rclpy(monkeypatch):
         'rclpy.exceptions': types.SimpleNamespace(
             ParameterUninitializedException=ParameterUninitializedException,
             InvalidParameterTypeException=InvalidParameterTypeException,
+            InvalidParameterValueException=InvalidParameterValueException,
         ),
         'rclpy.parameter': types.SimpleNamespace(Parameter=types.SimpleNamespace(Type=Type)),
         'rcl_interfaces': types.ModuleType('rcl_interfaces'),
@@ -132,7 +142,7 @@ def test_missing_wrongly_typed_and_out_of_range_values_are_refused_by_name(fake_
         declare_parameters(node, cls)
     node = FakeNode()
     node.overrides = {**values, 'rate_hz': 500.0}
-    with pytest.raises(ConfigError, match=r"'rate_hz' = 500\.0 is above its maximum"):
+    with pytest.raises(ConfigError, match=r"'rate_hz' is outside its range \[0\.5, 50\.0\] \(rclpy: rate_hz out"):
         declare_parameters(node, cls)
 
 

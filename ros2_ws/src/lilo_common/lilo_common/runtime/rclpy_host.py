@@ -9,7 +9,9 @@ through ``rclpy.serialization``. Both sides encode from the same ``.msg`` files,
 Parameters: each one in the node's schema is declared with its ``Parameter.Type``, its range
 (``FloatingPointRange``/``IntegerRange``, so ``ros2 param describe`` shows it) and no default (read
 only), so a value missing from ``--params-file`` raises ``ParameterUninitializedException``, reported
-with the parameter's name; types and ranges are then checked by the same
+with the parameter's name. rclpy applies the range inside ``declare_parameter`` and refuses an out-of-range
+value there (``InvalidParameterValueException``): that becomes the same ConfigError, naming the node, the
+parameter, its range and rclpy's reason. Types and ranges are then checked by the same
 :func:`~lilo_common.runtime.parameters.resolve_parameters` the lockstep host uses. rclpy ignores keys of a
 param file that no one declares; like the lockstep host, this host refuses them (a misspelt key would
 otherwise silently leave its parameter at the file's other value).
@@ -137,7 +139,11 @@ def refuse_unknown_parameters(node_cls: type[LiloNode], args: list[str] | None) 
 
 def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
     """Declare the node's schema on ``ros_node`` and read it back validated."""
-    from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
+    from rclpy.exceptions import (
+        InvalidParameterTypeException,
+        InvalidParameterValueException,
+        ParameterUninitializedException,
+    )
     from rclpy.parameter import Parameter
 
     types = {
@@ -156,6 +162,11 @@ def declare_parameters(ros_node, node_cls: type[LiloNode]) -> Parameters:
         except InvalidParameterTypeException as err:
             raise ConfigError(
                 f'{node_cls.NAME}: parameter {spec.name!r} must be of type {spec.type.__name__}: {err}'
+            ) from None
+        except InvalidParameterValueException as err:
+            raise ConfigError(
+                f'{node_cls.NAME}: parameter {spec.name!r} is outside its range '
+                f'[{spec.minimum}, {spec.maximum}] (rclpy: {err})'
             ) from None
     if missing:
         raise ConfigError(
@@ -291,3 +302,4 @@ def main_for(node_cls: type[LiloNode], argv: list[str] | None = None) -> int:
         print(f'{node_cls.NAME}: {ROS_UNAVAILABLE}', file=sys.stderr)
         return 2
     return run_node(node_cls, sys.argv if argv is None else argv)
+
