@@ -5,6 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from lilo_bringup.nodes import NODES, SIM_BRIDGE
+
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / 'ros2_ws' / 'src'
 ALLOWED_HOST = SRC / 'lilo_common' / 'lilo_common' / 'runtime' / 'rclpy_host.py'
@@ -53,7 +57,17 @@ def test_the_rule_detects_an_import(tmp_path):
 
 
 def test_node_mains_explain_the_lockstep_way_without_ros():
-    code = 'import sys; from lilo_planner.planner_node import main; sys.exit(main([]))'
+    # rclpy is in the venv now (the Jazzy wheels): hide it, as on a machine without ROS.
+    code = 'import sys; sys.modules["rclpy"] = None; from lilo_planner.planner_node import main; sys.exit(main([]))'
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert 'rclpy is not importable' in proc.stderr and 'bringup.sh --inprocess' in proc.stderr
+
+
+@pytest.mark.parametrize('module', [n.module for n in (SIM_BRIDGE, *NODES)])
+def test_python_dash_m_runs_every_node_main(module):
+    # `python -m <module>` runs the node's main (rclpy hidden: the main then explains the way out, exit 2)
+    code = f'import runpy, sys; sys.modules["rclpy"] = None; runpy.run_module({module!r}, run_name="__main__")'
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert 'rclpy is not importable' in proc.stderr

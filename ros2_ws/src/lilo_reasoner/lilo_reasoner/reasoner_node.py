@@ -209,3 +209,7 @@ def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
 
     return main_for(ReasonerNode, args)
+
+
+if __name__ == '__main__':  # python -m lilo_reasoner.reasoner_node --ros-args --params-file FILE
+    raise SystemExit(main())

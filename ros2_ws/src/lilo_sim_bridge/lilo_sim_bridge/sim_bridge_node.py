@@ -385,3 +385,7 @@ def main(args=None) -> int:
     from lilo_common.runtime.rclpy_host import main_for
 
     return main_for(SimBridgeNode, args)
+
+
+if __name__ == '__main__':  # python -m lilo_sim_bridge.sim_bridge_node --ros-args --params-file FILE
+    raise SystemExit(main())
