@@ -47,7 +47,6 @@ RUN source /opt/ros/jazzy/setup.bash \
 # compiles for about 6 s, a cached one loads in about 0.3 s. A machine with other CPU features recompiles
 # once (numba keys the cache by CPU), which the planner's own warm-up at node start still absorbs.
 RUN source /opt/ros/jazzy/setup.bash && source /lilodriver/install/setup.bash \
-    && export PATH=/lilodriver/install/lilo_common/lib/lilo_common:$PATH \
     && lilo data generate --split val14 --per-type 1 --workers 1 --out /tmp/warm \
     && scripts/bringup.sh --inprocess --data /tmp/warm --split val14 --per-type 1 --types stopping_with_lead \
         --max-iterations 3 --without encoder perception \

@@ -59,6 +59,11 @@ def test_colcon_build_installs_every_node_script(tmp_path):
         assert script.is_file() and os.access(script, os.X_OK), f'{script} missing'
         assert (install / pkg / 'share' / pkg / 'config' / f'{exe}.param.yaml').is_file()
         assert (install / pkg / 'share' / 'ament_index' / 'resource_index' / 'packages' / pkg).is_file()
+    # `source install/setup.bash` puts the `lilo` command line on PATH (colcon's hook for install/<pkg>/bin).
+    which = subprocess.run(
+        ['bash', '-c', f'source {install}/setup.bash && command -v lilo'], capture_output=True, text=True, timeout=60
+    )
+    assert which.stdout.strip() == str(install / 'lilo_common' / 'bin' / 'lilo'), which.stdout + which.stderr
     # The installed lilo_common carries the lilo_msgs interface files (no ROS, no source tree needed).
     copies = list((install / 'lilo_common').rglob('messages/interfaces/msg/EgoState.msg'))
     assert copies and copies[0].read_text() == (REPO / 'ros2_ws/src/lilo_msgs/msg/EgoState.msg').read_text()
