@@ -8,14 +8,15 @@
 # Without --memory the planner drives its configured behavior (PDM-Closed); with a memory (`lilo memory init`)
 # the memory and reasoner nodes join and the graph is LiloDriver.
 #
-# With ROS 2 Jazzy sourced (rclpy importable, `ros2` on PATH, the workspace built and sourced) every node runs
-# in its own process: `ros2 run <pkg> <exe> --ros-args --params-file <share>/<pkg>/config/<exe>.param.yaml`;
-# --record runs `ros2 bag record -a -s mcap --storage-preset-profile zstd_fast` (wall-clock receive times,
-# no --use-sim-time) and sim_bridge waits for its subscriptions. Otherwise (or with --inprocess) the same
-# graph runs in one process on the lockstep host. Each scenario's score is printed as it finishes. Ctrl-C
-# (or SIGTERM, or a hang-up) stops every node (SIGINT, then SIGTERM, then SIGKILL after a grace period); a node
-# that exits early is reported by name, and a run that fails (the graph never ready, results not acknowledged,
-# a dead node) exits non-zero.
+# Where rclpy is importable (the pip route's .venv, or ROS 2 Jazzy and the workspace sourced) every node runs
+# in its own process: its installed executable (install/<pkg>/lib/<pkg>/<exe> of a colcon install, found as
+# `ros2 run` finds it, or the venv's console script; `python -m <module>` where none is installed) with
+# `--ros-args --params-file <config>/<exe>.param.yaml`; --record starts the recorder node (every topic over
+# the middleware into an MCAP rosbag2 on the sim-time timeline) and sim_bridge waits for its subscriptions.
+# Otherwise (or with --inprocess) the same graph runs in one process on the lockstep host. Each scenario's
+# score is printed as it finishes. Ctrl-C (or SIGTERM, or a hang-up) stops every node (SIGINT, then SIGTERM,
+# then SIGKILL after a grace period); a node that exits early is reported by name, and a run that fails (the
+# graph never ready, results not acknowledged, a dead node) exits non-zero.
 set -uo pipefail
 # Started with SIGINT ignored (`nohup scripts/bringup.sh ... &` from a script, where background jobs ignore it),
 # bash can trap neither it nor restore it, and every node would inherit it: Ctrl-C and the SIGINT shutdown path
@@ -25,7 +26,7 @@ if [[ $(trap -p INT) == "trap -- '' SIGINT" && -z ${LILO_BRINGUP_SIGINT_RESTORED
 fi
 cd "$(dirname "$0")/.."
 
-usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 
 MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT= VIZ=0 TENSORS=0 MEMORY= REASONER= MODEL=
 GRACE_S=${LILO_STOP_GRACE_S:-10}
@@ -55,8 +56,9 @@ done
 
 PY=python3
 [[ -x .venv/bin/python ]] && PY=.venv/bin/python
+ros_ok() { "$PY" -c 'import rclpy, lilo_msgs.msg' >/dev/null 2>&1; }
 if [[ $MODE == auto ]]; then
-  if command -v ros2 >/dev/null 2>&1 && python3 -c 'import rclpy' >/dev/null 2>&1; then MODE=ros; else MODE=inprocess; fi
+  if ros_ok; then MODE=ros; else MODE=inprocess; fi
 fi
 
 if [[ $MODE == inprocess ]]; then
@@ -75,20 +77,21 @@ if [[ $MODE == inprocess ]]; then
 fi
 
 # --- ROS mode: one process per node --------------------------------------------------------------------
-command -v ros2 >/dev/null 2>&1 || { echo "bringup: --ros needs ROS 2 Jazzy sourced (ros2 not on PATH)" >&2; exit 2; }
+ros_ok || { echo "bringup: --ros needs rclpy and lilo_msgs importable by $PY (make venv, or ROS 2 Jazzy and install/setup.bash sourced)" >&2; exit 2; }
 skip() { local n; for n in "${WITHOUT[@]}"; do [[ $n == "$1" ]] && return 0; done; return 1; }
 
 # The node table (lilo_bringup/nodes.py): key executable package available frame_subscriber acknowledges optional
+# needs_memory command params
 TABLE=$("$PY" -m lilo_bringup.nodes) || { echo "bringup: cannot read the node table (lilo_bringup)" >&2; exit 2; }
-declare -A PKG=()
+declare -A CMD=() PARAMS=() MODULE=()
 ORDER=() WAIT=() MIN_SUBS=0
-while read -r key exe pkg available frame ack optional needs_memory; do
-  [[ $key == sim_bridge ]] && { PKG[$exe]=$pkg; continue; }
+while read -r key exe pkg available frame ack optional needs_memory command params; do
+  CMD[$exe]=$command PARAMS[$exe]=$params MODULE[$exe]=$pkg.$exe
+  [[ $key == sim_bridge || $key == recorder ]] && continue
   skip "$key" && continue
   [[ $optional == 1 && $VIZ == 0 ]] && continue
   [[ $needs_memory == 1 && -z $MEMORY ]] && continue
   if [[ $available == 0 ]]; then echo "bringup: $exe is not installed; running without it" >&2; continue; fi
-  PKG[$exe]=$pkg
   ORDER+=("$exe")
   [[ $ack == 1 ]] && WAIT+=("$exe")
   MIN_SUBS=$((MIN_SUBS + frame))
@@ -132,16 +135,19 @@ start() {
   PIDS[$name]=$!
 }
 
+# node_cmd EXE: the installed executable, or `python -m <module>` where none is installed.
+node_cmd() { if [[ ${CMD[$1]} != - ]]; then echo "${CMD[$1]}"; else echo "$PY -m ${MODULE[$1]}"; fi; }
 RECORDING=false
 if [[ -n $RECORD ]]; then
   RECORDING=true
-  rec=(ros2 bag record -a -s mcap --storage-preset-profile zstd_fast -o "$RECORD")
-  [[ $TENSORS == 0 ]] && rec+=(--exclude-topics /lilo/perception/scene_tensors)
-  start rosbag "${rec[@]}"
+  rec=(-p "bag:=$RECORD")
+  [[ $TENSORS == 1 ]] && rec+=(-p "exclude_topics:=''")
+  # shellcheck disable=SC2046  # node_cmd's words: an executable, or the interpreter, -m and the module
+  start recorder_node $(node_cmd recorder_node) --ros-args --params-file "${PARAMS[recorder_node]}" "${rec[@]}"
 fi
 for exe in "${ORDER[@]}"; do
-  pkg=${PKG[$exe]}
-  params="$(ros2 pkg prefix "$pkg")/share/$pkg/config/$exe.param.yaml"
+  params=${PARAMS[$exe]}
+  [[ $params != - ]] || { echo "bringup: no config/$exe.param.yaml installed for $exe" >&2; stop_all; exit 2; }
   extra=()
   case $exe in
     sim_bridge_node)
@@ -155,7 +161,8 @@ for exe in "${ORDER[@]}"; do
     reasoner_node) [[ -n $REASONER ]] && extra+=(-p "backend:=$REASONER")
                    [[ -n $MODEL ]] && extra+=(-p "model:=$MODEL") ;;
   esac
-  start "$exe" ros2 run "$pkg" "$exe" --ros-args --params-file "$params" "${extra[@]}"
+  # shellcheck disable=SC2046
+  start "$exe" $(node_cmd "$exe") --ros-args --params-file "$params" "${extra[@]}"
 done
 
 # sim_bridge finishing ends the run; any other process exiting first is a dead node.

@@ -1,7 +1,8 @@
-"""scripts/bringup.sh: the in-process path prints scores; the ROS path (exercised with a stand-in `ros2` on
-PATH) starts one `ros2 run ... --params-file` process per installed node of lilo_bringup/nodes.py, wires
-sim_bridge's handshake, records without --use-sim-time, reports a node that dies by name, stops every node
-cleanly on Ctrl-C and escalates to SIGTERM and SIGKILL when a node does not stop."""
+"""scripts/bringup.sh: the in-process path prints scores; the ROS path (exercised with stand-in executables in
+a colcon install's layout on AMENT_PREFIX_PATH) starts one installed executable with its ``--params-file`` per
+installed node of lilo_bringup/nodes.py, wires sim_bridge's handshake, records with the recorder node, reports
+a node that dies by name, stops every node cleanly on Ctrl-C and escalates to SIGTERM and SIGKILL when a node
+does not stop. The real nodes under real rclpy and Fast DDS: tests/test_graph_dds.py."""
 
 import os
 import signal
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from lilo_bringup.nodes import NODES as GRAPH_NODES
+from lilo_bringup.nodes import RECORDER, SIM_BRIDGE
 
 REPO = Path(__file__).resolve().parents[1]
 BRINGUP = REPO / 'scripts' / 'bringup.sh'
@@ -49,21 +51,23 @@ def fake_ros(tmp_path):
             print(f"{name} stopped cleanly", flush=True)
     """)
     )
-    bin_dir = tmp_path / 'bin'
-    bin_dir.mkdir()
-    ros2 = bin_dir / 'ros2'
-    ros2.write_text(
-        textwrap.dedent(f'''\
-        #!/usr/bin/env bash
-        case "$1" in
-          pkg) echo "{tmp_path}/prefix/$3" ;;
-          run) exe=$3; shift 3; exec "{sys.executable}" "{node}" "$exe" "$@" ;;
-          bag) shift; exec "{sys.executable}" "{node}" rosbag "$@" ;;
-        esac
-    ''')
-    )
-    ros2.chmod(0o755)
-    return {**os.environ, 'PATH': f'{bin_dir}:{os.environ["PATH"]}'}
+    # A colcon install's layout (install/<pkg>/lib/<pkg>/<exe>, share/<pkg>/config, the ament index marker)
+    # with stand-in executables: bringup finds each one through AMENT_PREFIX_PATH, as `ros2 run` would.
+    prefixes = []
+    for n in (SIM_BRIDGE, *GRAPH_NODES, RECORDER):
+        prefix = tmp_path / 'prefix' / n.package
+        exe = prefix / 'lib' / n.package / n.executable
+        exe.parent.mkdir(parents=True, exist_ok=True)
+        exe.write_text(f'#!/usr/bin/env bash\nexec "{sys.executable}" "{node}" {n.executable} "$@"\n')
+        exe.chmod(0o755)
+        config = prefix / 'share' / n.package / 'config' / f'{n.executable}.param.yaml'
+        config.parent.mkdir(parents=True, exist_ok=True)
+        config.write_text(f'{n.executable}:\n  ros__parameters: {{}}\n')
+        marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / n.package
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+        prefixes.append(str(prefix))
+    return {**os.environ, 'AMENT_PREFIX_PATH': os.pathsep.join(dict.fromkeys(prefixes))}
 
 
 def start(env, *extra, sigint_ignored=False):
@@ -97,12 +101,9 @@ def test_every_node_gets_its_own_process_and_param_file(fake_ros):
         assert f'[{exe}] {exe} up --ros-args --params-file ' in out
         assert f'/prefix/{pkg}/share/{pkg}/config/{exe}.param.yaml' in out
     assert 'data_dir:=/data' in out and 'per_type:=2' in out
-    # the recorder stamps receive time (no --use-sim-time), compresses chunks and skips the scene tensors
-    assert (
-        '[rosbag] rosbag up record -a -s mcap --storage-preset-profile zstd_fast -o /tmp/x '
-        '--exclude-topics /lilo/perception/scene_tensors'
-    ) in out
-    assert '--use-sim-time' not in out
+    # the recorder node subscribes every topic over the middleware (its param file leaves the tensors out)
+    assert '[recorder_node] recorder_node up --ros-args --params-file ' in out
+    assert '/prefix/lilo_bringup/share/lilo_bringup/config/recorder_node.param.yaml -p bag:=/tmp/x' in out
     # sim_bridge waits for the acknowledging nodes, the frame subscribers and the recorder
     acks = ','.join(n.executable for n in GRAPH_NODES if n.executable in NODES and n.acknowledges)
     subs = sum(n.frame_subscriber for n in GRAPH_NODES if n.available and not n.optional)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from lilo_bringup.nodes import NODES, SIM_BRIDGE
+from lilo_bringup.nodes import NODES, RECORDER, SIM_BRIDGE
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / 'ros2_ws' / 'src'
@@ -64,7 +64,7 @@ def test_node_mains_explain_the_lockstep_way_without_ros():
     assert 'rclpy is not importable' in proc.stderr and 'bringup.sh --inprocess' in proc.stderr
 
 
-@pytest.mark.parametrize('module', [n.module for n in (SIM_BRIDGE, *NODES)])
+@pytest.mark.parametrize('module', [n.module for n in (SIM_BRIDGE, *NODES, RECORDER)])
 def test_python_dash_m_runs_every_node_main(module):
     # `python -m <module>` runs the node's main (rclpy hidden: the main then explains the way out, exit 2)
     code = f'import runpy, sys; sys.modules["rclpy"] = None; runpy.run_module({module!r}, run_name="__main__")'

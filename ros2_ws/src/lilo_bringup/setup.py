@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'viz_node = lilo_bringup.viz_node:main',
+            'recorder_node = lilo_bringup.recorder_node:main',
         ],
         'lilo.graph': [
             'runner = lilo_bringup.graph_runner',

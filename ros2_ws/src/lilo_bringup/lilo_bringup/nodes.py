@@ -2,15 +2,19 @@
 read this table, so adding a node is one row here (plus its package's console script).
 
 ``python -m lilo_bringup.nodes`` prints one line per node for bringup.sh:
-``key executable package available frame_subscriber acknowledges optional needs_memory``.
+``key executable package available frame_subscriber acknowledges optional needs_memory command params``:
+``command`` is the installed executable bringup starts (``-`` when none is installed: then
+``python -m <module>``), ``params`` the package's ``config/<executable>.param.yaml`` (``-`` when missing).
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 from lilo_common.errors import ConfigError
 
@@ -34,6 +38,28 @@ class GraphNode:
             return importlib.util.find_spec(self.module) is not None
         except ModuleNotFoundError:
             return False
+
+    def installed_executable(self) -> Path | None:
+        """Where the node's executable is installed: ``<prefix>/lib/<pkg>/<exe>`` of a colcon install, found
+        through ``AMENT_PREFIX_PATH`` as ``ros2 run`` finds it; else the console script a pip install put beside
+        this interpreter (the pip route has no ament index for the lilo packages); else None."""
+        from lilo_common.ament import package_prefix
+
+        candidates = []
+        prefix = package_prefix(self.package)
+        if prefix is not None:
+            candidates.append(prefix / 'lib' / self.package / self.executable)
+        candidates.append(Path(sys.executable).parent / self.executable)
+        return next((c for c in candidates if c.is_file() and os.access(c, os.X_OK)), None)
+
+    def param_file(self) -> Path | None:
+        """The package's ``config/<executable>.param.yaml`` (share folder, installed share or source tree)."""
+        from lilo_common.runtime.parameters import package_config_file
+
+        try:
+            return package_config_file(self.package, f'{self.executable}.param.yaml')
+        except (ConfigError, ImportError):
+            return None
 
     def load(self) -> type:
         """The node class, imported on demand (the encoder pulls in torch, a planner-only graph does not)."""
@@ -77,6 +103,11 @@ NODES = (
     # viz: display only (not counted as a frame subscriber: missing its first frames costs nothing)
     GraphNode('viz', 'viz_node', 'lilo_bringup', 'lilo_bringup.viz_node', 'VizNode', False, False, optional=True),
 )
+#: The bag recorder of a multi-process graph (bringup --record): it subscribes every topic over the middleware.
+#: Not a graph node (it neither acts nor is waited for by name; sim_bridge waits for its subscriptions).
+RECORDER = GraphNode(
+    'recorder', 'recorder_node', 'lilo_bringup', 'lilo_bringup.recorder_node', 'RecorderNode', False, False, True
+)
 BY_KEY = {n.key: n for n in (SIM_BRIDGE, *NODES)}
 
 
@@ -98,9 +129,11 @@ def default_nodes(with_optional: bool = False, with_memory: bool = False) -> tup
 
 
 def main(argv: list[str] | None = None) -> int:
-    for n in (SIM_BRIDGE, *NODES):
+    for n in (SIM_BRIDGE, *NODES, RECORDER):
         flags = (n.available, n.frame_subscriber, n.acknowledges, n.optional, n.needs_memory)
-        print(n.key, n.executable, n.package, *(int(f) for f in flags))
+        command = (n.installed_executable() or '-') if n.available else '-'
+        params = (n.param_file() or '-') if n.available else '-'
+        print(n.key, n.executable, n.package, *(int(f) for f in flags), command, params)
     return 0
 
 

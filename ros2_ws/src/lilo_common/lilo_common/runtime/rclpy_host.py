@@ -303,3 +303,138 @@ def main_for(node_cls: type[LiloNode], argv: list[str] | None = None) -> int:
         return 2
     return run_node(node_cls, sys.argv if argv is None else argv)
 
+
+class GraphProbe:
+    """A plain rclpy node that looks at a running graph from outside: who has which endpoints with which QoS,
+    the nodes' parameters and descriptors (their parameter services), readiness announcements, and any
+    topic's messages. The real-DDS tests (tests/test_graph_dds_*.py) and ``lilo bench graph --rclpy`` use it;
+    it has its own rclpy context, so it never touches a node's. Use as a context manager."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self._snapshot = None
+        self._stable_since = 0.0
+        self._ready: dict[str, str] = {}
+        self._ready_sub = None
+
+    def __enter__(self) -> GraphProbe:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._context = rclpy.Context()
+        rclpy.init(args=[], context=self._context)
+        self.node = rclpy.create_node(self.name, context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._executor.shutdown()
+        self.node.destroy_node()
+        self._context.try_shutdown()
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self._executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def node_names(self) -> set[str]:
+        return set(self.node.get_node_names())
+
+    def endpoints(self, node: str) -> dict[str, set[str]]:
+        """What ``node`` publishes, subscribes to and serves, as discovered (``ros2 node info``)."""
+        ns = '/'
+        return {
+            'publishes': {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, ns)},
+            'subscribes': {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, ns)},
+            'services': self.services(node),
+        }
+
+    def services(self, node: str) -> set[str]:
+        return {s for s, _ in self.node.get_service_names_and_types_by_node(node, '/')}
+
+    def settled(self, nodes: set[str], quiet_s: float = 1.0) -> bool:
+        """Whether the endpoints of ``nodes`` stayed the same for ``quiet_s`` (discovery arrives piecewise)."""
+        snapshot = {n: self.endpoints(n) for n in sorted(nodes)}
+        now = time.monotonic()
+        if snapshot != self._snapshot:
+            self._snapshot, self._stable_since = snapshot, now
+            return False
+        return now - self._stable_since >= quiet_s
+
+    def publishers(self, topic: str) -> set[str]:
+        return {e.node_name for e in self.node.get_publishers_info_by_topic(topic)}
+
+    def qos(self, topic: str, node: str) -> list[tuple[bool, bool]]:
+        """(reliable, transient_local) of each of ``node``'s endpoints on ``topic`` (the policies discovery
+        carries; the history depth of a remote endpoint is not among them)."""
+        from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+        infos = [*self.node.get_publishers_info_by_topic(topic), *self.node.get_subscriptions_info_by_topic(topic)]
+        return [
+            (
+                e.qos_profile.reliability == ReliabilityPolicy.RELIABLE,
+                e.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+            )
+            for e in infos
+            if e.node_name == node
+        ]
+
+    def _call(self, srv_type, name: str, request, timeout_s: float = 60.0):
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise LiloError(f'service {name} is not available after {timeout_s:.0f} s')
+            future = client.call_async(request)
+            end = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > end:
+                    raise LiloError(f'service {name} did not answer in {timeout_s:.0f} s')
+                self._executor.spin_once(timeout_sec=0.05)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def parameters(self, node: str, names: list[str]) -> dict:
+        """The values of ``node``'s parameters ``names`` (its ``get_parameters`` service)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        response = self._call(GetParameters, f'/{node}/get_parameters', GetParameters.Request(names=names))
+        return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
+
+    def ranges(self, node: str, names: list[str]) -> list[tuple[bool, float | None, float | None]]:
+        """(read_only, range start, range end) of each parameter (its ``describe_parameters`` service)."""
+        from rcl_interfaces.srv import DescribeParameters
+
+        response = self._call(
+            DescribeParameters, f'/{node}/describe_parameters', DescribeParameters.Request(names=names)
+        )
+        out = []
+        for d in response.descriptors:
+            bounds = d.floating_point_range or d.integer_range
+            low, high = (bounds[0].from_value, bounds[0].to_value) if bounds else (None, None)
+            out.append((d.read_only, low, high))
+        return out
+
+    def subscribe(self, topic, callback) -> None:
+        """``callback(msg)`` with the typestore message of each sample of ``topic`` (a topics.Topic)."""
+        self.node.create_subscription(
+            ros_class(topic.msgtype),
+            topic.name,
+            lambda raw: callback(deserialize(raw, topic.msgtype)),
+            ros_qos(topic.qos),
+            raw=True,
+        )
+
+    def ready_nodes(self, wait_s: float) -> set[str]:
+        """The nodes that announced readiness on ``/lilo/graph/ready``, after ``wait_s`` for the latched samples.
+        Read with a deep history: every node is one writer of this keyless topic."""
+        from lilo_common.runtime import topics
+
+        if self._ready_sub is None:
+            deep = QoS(depth=100, reliable=True, transient_local=True)
+            self._ready_sub = topics.Topic(topics.READY.name, topics.READY.msgtype, deep)
+            self.subscribe(self._ready_sub, lambda msg: self._ready.__setitem__(msg.node, msg.scenario_token))
+        self.spin(wait_s)
+        return set(self._ready)
