@@ -1,6 +1,6 @@
 # LiloDriver on ROS 2 Jazzy: the rosdep dependencies of every package.xml, the pinned pip part, the
 # colcon-built workspace (lilo_msgs included), numba's compiled kernels cached in the image, and
-# scripts/bringup.sh as the entry point (one `ros2 run` process per node). Build from the repository root:
+# scripts/bringup.sh as the entry point (one process per node). Build from the repository root:
 #   docker build -f docker/Dockerfile -t lilodriver .
 FROM ros:jazzy
 
@@ -54,6 +54,8 @@ RUN source /opt/ros/jazzy/setup.bash && source /lilodriver/install/setup.bash \
 
 COPY docker/entrypoint.sh /usr/local/bin/lilo-entrypoint
 RUN chmod +x /usr/local/bin/lilo-entrypoint scripts/*.sh
+# Other containers and the host reach the graph over Fast DDS with `docker run --network host --ipc=host`
+# (shared memory across containers), or with FASTDDS_BUILTIN_TRANSPORTS=UDPv4 on both sides (docker/README.md).
 VOLUME ["/data"]
 ENTRYPOINT ["lilo-entrypoint"]
 CMD ["--data", "/data", "--split", "val14", "--per-type", "1"]
