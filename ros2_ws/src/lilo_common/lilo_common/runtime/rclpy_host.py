@@ -4,7 +4,8 @@ The only module besides the ``*_node.py`` mains that imports rclpy, and only ins
 importing it on a ROS-less machine is harmless. Nodes keep working with the typestore message classes:
 publications go out as CDR bytes (``Publisher.publish`` accepts serialized messages), subscriptions are
 created with ``raw=True`` and decoded by the typestore, and service requests/responses are converted
-through ``rclpy.serialization``. Both sides encode from the same ``.msg`` files, so the bytes agree.
+through ``rclpy.serialization``. Both sides encode from the same ``.msg`` files, so the values agree (the
+bytes need not: Fast-CDR leaves alignment padding as it finds it, the typestore writes zeros).
 
 Parameters: each one in the node's schema is declared with its ``Parameter.Type``, its range
 (``FloatingPointRange``/``IntegerRange``, so ``ros2 param describe`` shows it) and no default (read
