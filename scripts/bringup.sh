@@ -105,21 +105,30 @@ declare -A PIDS=()
 # of a non-interactive shell would ignore it), so Ctrl-C reaches this script and it stops each group.
 set -m
 
-# alive: whether any process of any node's group still runs (the group leader may be gone while the node lives)
-alive() { local name; for name in "${!PIDS[@]}"; do kill -0 -- "-${PIDS[$name]}" 2>/dev/null && return 0; done; return 1; }
+# alive NAME...: whether any process of those nodes' groups still runs (the group leader may be gone while the node lives)
+alive() { local name; for name in "$@"; do kill -0 -- "-${PIDS[$name]}" 2>/dev/null && return 0; done; return 1; }
 
-# stop_all: SIGINT to every node's process group (the Jazzy shutdown path: close, destroy_node), SIGTERM to
-# what is still running after GRACE_S seconds, SIGKILL after another GRACE_S.
-stop_all() {
+# stop NAME...: SIGINT to those nodes' process groups (the Jazzy shutdown path: close, destroy_node), SIGTERM
+# to what is still running after GRACE_S seconds, SIGKILL after another GRACE_S.
+stop() {
   local name sig waited
   for sig in INT TERM KILL; do
-    for name in "${!PIDS[@]}"; do kill "-$sig" -- "-${PIDS[$name]}" 2>/dev/null; done
+    for name in "$@"; do kill "-$sig" -- "-${PIDS[$name]}" 2>/dev/null; done
     [[ $sig == KILL ]] && break
     waited=0
-    while alive && (( waited < GRACE_S * 10 )); do sleep 0.1; waited=$((waited + 1)); done
-    alive || break
+    while alive "$@" && (( waited < GRACE_S * 10 )); do sleep 0.1; waited=$((waited + 1)); done
+    alive "$@" || break
     echo "bringup: still running after ${GRACE_S}s, sending SIG$( [[ $sig == INT ]] && echo TERM || echo KILL )" >&2
   done
+}
+
+# stop_all: every node, then the recorder: on SIGINT it stops taking messages, so what the nodes sent last
+# (received, maybe not yet written) must be in before it closes the bag.
+stop_all() {
+  local name nodes=()
+  for name in "${!PIDS[@]}"; do [[ $name != recorder_node ]] && nodes+=("$name"); done
+  [[ ${#nodes[@]} -gt 0 ]] && stop "${nodes[@]}"
+  [[ -n ${PIDS[recorder_node]:-} ]] && stop recorder_node
   for name in "${!PIDS[@]}"; do wait "${PIDS[$name]}" 2>/dev/null; done
 }
 # Ctrl-C, `kill`, and a hang-up (the terminal or the ssh session gone) stop every node; without the HUP trap an

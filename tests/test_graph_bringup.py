@@ -113,6 +113,10 @@ def test_every_node_gets_its_own_process_and_param_file(fake_ros):
             assert f'bringup: {n.executable} is not installed; running without it' in out
     assert 'sim_bridge finished every scenario' in out
     assert all(f'[{exe}] {exe} stopped cleanly' in out for exe in NODES if exe != 'sim_bridge_node')
+    # the recorder stops last, once every node is gone (what they sent last is in the bag)
+    assert out.rindex('stopped cleanly') == out.index('[recorder_node] recorder_node stopped cleanly') + len(
+        '[recorder_node] recorder_node '
+    )
 
 
 def test_a_dying_node_is_reported_by_name(fake_ros):
