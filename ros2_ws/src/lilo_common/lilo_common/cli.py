@@ -8,6 +8,7 @@ returns the process exit code.
 Expected failures (bad input files, unknown tokens) raise :class:`LiloError`; the CLI prints its message
 and exits with status 2, without a traceback. So does an ``OSError`` (an output folder below a regular file,
 a full disk, a permission): it names the path and the system's reason, which is all the user can act on.
+Ctrl-C and SIGTERM stop a command with ``interrupted`` and status 130 (:mod:`lilo_common.stopping`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import sys
 from importlib.metadata import entry_points
 
 from lilo_common.errors import LiloError
+from lilo_common.stopping import terminate_as_interrupt
 
 
 def describe_os_error(err: OSError) -> str:
@@ -43,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0 if args.command is None else 2
     try:
-        return int(args.func(args) or 0)
+        with terminate_as_interrupt():  # `kill` stops a long command as Ctrl-C does (lilo_common.stopping)
+            return int(args.func(args) or 0)
     except LiloError as err:
         print(f'lilo {args.command}: error: {err}', file=sys.stderr)
         return 2

@@ -10,11 +10,9 @@ candidates scored by PDM-Closed (:mod:`lilo_scenarios.selection`).
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import re
 import shutil
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +24,7 @@ from lilo_common.errors import ConfigError
 from lilo_common.maps.gpkg import write_maps_root
 from lilo_common.nuplan_db.log_data import LogData
 from lilo_common.nuplan_db.writer import write_log
+from lilo_common.stopping import worker_pool
 from lilo_scenarios.log_builder import build_log, ego_columns
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.quality import expert_problems
@@ -187,8 +186,7 @@ def _run_jobs(jobs: list[Job], workers: int, progress: bool, split: str) -> None
         else:
             for town in TOWNS:  # build once before forking, so workers inherit the networks
                 build_town(town)
-            ctx = multiprocessing.get_context('fork')
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with worker_pool(workers, 'fork') as pool:  # killed, not waited for, when interrupted
                 for _ in pool.map(run_job, jobs, chunksize=4):
                     if bar is not None:
                         bar.update()

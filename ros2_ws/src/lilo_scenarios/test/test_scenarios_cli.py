@@ -152,3 +152,51 @@ def test_an_interrupted_generate_leaves_a_split_info_calls_incomplete(tmp_path, 
     generate_split('val14', tmp_path, per_type=2, types=('low_magnitude_speed',))
     assert lilo_main(['data', 'info', str(tmp_path), '--json']) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {'val14': {'low_magnitude_speed': 2}}
+
+
+def _alive_in_group(pgid: int) -> list[int]:
+    """Processes of process group ``pgid`` that still run (zombies waiting for a reaper do not count)."""
+    alive = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        if int(fields[2]) == pgid and fields[0] != 'Z':
+            alive.append(int(stat.parent.name))
+    return alive
+
+
+@pytest.mark.skipif(not Path('/proc/self/stat').exists(), reason='reads process groups from /proc')
+def test_sigterm_stops_a_pooled_generate_with_its_workers_and_nothing_written_after(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from lilo_scenarios.generate import IN_PROGRESS
+
+    split = tmp_path / 'splits' / 'val14'
+    cmd = [sys.executable, '-m', 'lilo_common.cli', 'data', 'generate', '--split', 'val14', '--per-type', '6']
+    proc = subprocess.Popen(
+        [*cmd, '--workers', '2', '--out', str(tmp_path)], stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        give_up = time.monotonic() + 600  # generous: the first logs on a busy machine
+        while not list(split.glob('*.db')) and proc.poll() is None and time.monotonic() < give_up:
+            time.sleep(0.1)
+        assert proc.poll() is None, 'generate finished before it could be stopped'
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        written = sorted(p.name for p in split.glob('*.db'))
+        give_up = time.monotonic() + 30  # workers see their parent gone within PARENT_WATCH_S
+        while _alive_in_group(proc.pid) and time.monotonic() < give_up:
+            time.sleep(0.1)
+        assert not _alive_in_group(proc.pid), 'workers outlived the stopped generate'
+    finally:
+        if _alive_in_group(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and 'lilo data: interrupted' in err, err
+    assert sorted(p.name for p in split.glob('*.db')) == written and len(written) < 6 * len(SCENARIO_TYPES)
+    assert (split / IN_PROGRESS).exists()  # the split stays marked incomplete

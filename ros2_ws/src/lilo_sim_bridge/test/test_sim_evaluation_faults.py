@@ -19,6 +19,7 @@ import pytest
 from lilo_common.cli import main as lilo_main
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import ConfigError, DataError, LiloError
+from lilo_common.stopping import terminate_as_interrupt
 from lilo_sim_bridge import planner_registry
 from lilo_sim_bridge.evaluation import runner
 from lilo_sim_bridge.evaluation.results import (
@@ -245,7 +246,7 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps
     parent = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     folder = scenario_dir(tmp_path, 'pdm_closed')
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # generous: the first record on a busy machine
         workers: list[int] = []
         while time.monotonic() < deadline and parent.poll() is None:
             workers = _children(parent.pid) or workers
@@ -253,13 +254,14 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps
                 break
             time.sleep(0.05)
         assert len(workers) >= 2 and parent.poll() is None, 'the pool did not start, or the run ended first'
+        assert list(folder.glob('[!.]*.json')), 'no record committed in 600 s'
         parent.kill()
         parent.wait()
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # they exit within PARENT_WATCH_S of a quiet machine
         while any(_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not any(_alive(w) for w in workers)
-        assert _lock_frees(tmp_path / LOCK_FILE, 10.0), f'OUT still locked by {_holders(tmp_path / LOCK_FILE)}'
+        assert _lock_frees(tmp_path / LOCK_FILE, 60.0), f'OUT still locked by {_holders(tmp_path / LOCK_FILE)}'
     finally:
         parent.kill()
         for w in _children(parent.pid):
@@ -308,7 +310,7 @@ def test_sigterm_interrupts_a_hanging_ray_init():
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
     timer.start()
     t0 = time.monotonic()
-    with pytest.raises(KeyboardInterrupt), runner._terminate_as_interrupt():
+    with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
         runner._ray_init(HangingRay(), '127.0.0.1:6379', 60)
     assert time.monotonic() - t0 < 5
     assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler

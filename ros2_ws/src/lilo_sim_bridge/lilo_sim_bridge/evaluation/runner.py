@@ -8,7 +8,7 @@ sorted by token, so the summary is the same whatever the worker kind or the comp
 
 Nothing outlives or hangs the run: OUT is locked for the run (:class:`OutputLock`), pool workers watch their
 parent and exit when it dies (even by SIGKILL, which no handler sees), SIGTERM stops the run as Ctrl-C
-does, and ``--ray ADDRESS`` gives up after :data:`RAY_CONNECT_TIMEOUT_S` instead of retrying forever.
+does and an interrupted run kills its workers instead of waiting for them (:mod:`lilo_common.stopping`), and ``--ray ADDRESS`` gives up after :data:`RAY_CONNECT_TIMEOUT_S` instead of retrying forever.
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ import signal
 import socket
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from contextlib import contextmanager, nullcontext
+from concurrent.futures import FIRST_COMPLETED, wait
+from contextlib import nullcontext
 from importlib.metadata import entry_points
-from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 
 from tqdm import tqdm
@@ -31,6 +30,7 @@ from lilo_common.atomic import remove_stale_temps
 from lilo_common.cli import describe_os_error
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
+from lilo_common.stopping import terminate_as_interrupt, worker_pool
 from lilo_sim_bridge.evaluation.results import (
     SUMMARY,
     OutputLock,
@@ -48,8 +48,6 @@ from lilo_sim_bridge.evaluation.results import (
 RAY_CONNECT_TIMEOUT_S = 30.0
 #: Seconds a local Ray cluster (``--ray`` without an address) may take to start on a busy machine.
 RAY_START_TIMEOUT_S = 180.0
-#: How often a pool worker checks that its parent is alive.
-PARENT_WATCH_S = 0.5
 
 log = logging.getLogger(__name__)
 
@@ -137,37 +135,18 @@ def _run_task(task: dict) -> dict:
     return ok_record(task['planner'], scenario, history, metrics, timing=timing, planner_options=options, **extra)
 
 
-def _watch_parent() -> None:
-    """Pool-worker initializer: exit as soon as the parent is gone (SIGKILL leaves no chance to stop us)."""
-    parent = os.getppid()
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(PARENT_WATCH_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name='parent-watch', daemon=True).start()
-
-
 def run_local(tasks, workers, on_result, fn=run_task):
     """``fn`` over plain-dict tasks on a local process pool (in this process for one worker)."""
     if workers <= 1:
         for task in tasks:
             on_result(fn(task))
         return
-    # fork where there is one: the workers start in milliseconds with everything already imported.
-    method = 'fork' if 'fork' in get_all_start_methods() else 'spawn'
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method), initializer=_watch_parent) as pool:
+    with worker_pool(workers) as pool:
         pending = {pool.submit(fn, t) for t in tasks}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    on_result(fut.result())
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                on_result(fut.result())
 
 
 def run_on_ray(tasks, address, on_result, fn=run_task):
@@ -214,7 +193,7 @@ def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
 
     Ray's driver must start in the thread that later shuts it down: one started from a helper thread is
     terminated by Ray's core worker a minute after ``ray.shutdown()`` ("Failed to connect to GCS"). So the
-    bound is a timer signal, which (like SIGINT, and SIGTERM under :func:`_terminate_as_interrupt`) interrupts
+    bound is a timer signal, which (like SIGINT, and SIGTERM under :func:`~lilo_common.stopping.terminate_as_interrupt`) interrupts
     the wait in the main thread. Off the main thread there are no signals; :func:`_probe` still fails an
     unreachable address at once.
     """
@@ -237,20 +216,6 @@ def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
         if on_main:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
-
-
-@contextmanager
-def _terminate_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt in the main thread while the run lasts (a `kill` stops it cleanly:
-    the pool shut down, every finished result already on disk)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def evaluate(
@@ -341,7 +306,7 @@ def _evaluate(
 
     try:
         if tasks:
-            with _terminate_as_interrupt():
+            with terminate_as_interrupt():
                 if use_ray:
                     run_on_ray(tasks, ray_address, on_result)
                 else:

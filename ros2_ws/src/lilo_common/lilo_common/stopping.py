@@ -1,0 +1,68 @@
+"""Long commands stop within a second or two of Ctrl-C or ``kill``, and leave nothing half-written.
+
+One mechanism for every long command (``lilo data generate``, ``lilo memory add|evolve``, ``lilo eval``,
+``lilo experiment``, ``lilo bench``): SIGTERM raises ``KeyboardInterrupt`` in the main thread as SIGINT does
+(:func:`terminate_as_interrupt`, which the ``lilo`` CLI holds around every command), and the process pools
+of those commands (:func:`worker_pool`) kill their workers when the run is interrupted instead of waiting for
+the tasks they are running, which take seconds each. Workers also watch their parent and exit when it is
+gone, even by SIGKILL, which no handler sees. Every output goes through :mod:`lilo_common.atomic` (temp file +
+rename), so a killed worker leaves at most a temp file, which the next run removes.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from multiprocessing import get_all_start_methods, get_context
+
+#: How often a pool worker checks that its parent is alive.
+PARENT_WATCH_S = 0.5
+
+
+def watch_parent() -> None:
+    """Pool-worker initializer: exit as soon as the parent is gone (SIGKILL leaves no chance to stop us)."""
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_WATCH_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name='parent-watch', daemon=True).start()
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the main thread while the block lasts (a ``kill`` stops a run as
+    Ctrl-C does: the pool shut down, every finished result already on disk). Off the main thread a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def worker_pool(workers: int, method: str | None = None) -> Iterator[ProcessPoolExecutor]:
+    """A process pool of ``workers`` that watch their parent; when the block raises (Ctrl-C, SIGTERM, an
+    error), the workers are killed at once rather than waited for. ``method``: the start method (default:
+    fork where there is one, so workers start in milliseconds with everything already imported)."""
+    method = method or ('fork' if 'fork' in get_all_start_methods() else 'spawn')
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method), initializer=watch_parent)
+    try:
+        yield pool
+    except BaseException:
+        # the executor has no public way to stop running tasks; its worker processes are in _processes
+        for proc in list((getattr(pool, '_processes', None) or {}).values()):
+            proc.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
