@@ -295,8 +295,83 @@ def test_unreachable_ray_address_fails_fast_naming_it(sim_dataset):
 
 
 class HangingRay:
+    """A ``ray.init`` that never connects and, like Ray's own connect loop, retries after any Exception."""
+
     def init(self, **kwargs):
-        threading.Event().wait()
+        while True:
+            try:
+                threading.Event().wait(0.05)
+            except Exception:
+                pass
+
+    def shutdown(self):
+        pass
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def ray_head():
+    """A real Ray head on 127.0.0.1 at a free port (its own session and temp folder, never the machine's
+    default cluster), stopped with its whole process group afterwards."""
+    import shutil
+    import socket
+    import tempfile
+
+    pytest.importorskip('ray')
+    port, temp = _free_port(), tempfile.mkdtemp(prefix='ray', dir='/tmp')  # short: Ray's socket paths
+    cmd = [str(Path(sys.executable).with_name('ray')), 'start', '--head', '--block', f'--port={port}']
+    cmd += ['--node-ip-address=127.0.0.1', '--num-cpus=1', '--include-dashboard=false', f'--temp-dir={temp}']
+    env = {**os.environ, 'RAY_USAGE_STATS_ENABLED': '0'}
+    head = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    try:
+        give_up = time.monotonic() + runner.RAY_START_TIMEOUT_S  # generous: a busy machine
+        while head.poll() is None and time.monotonic() < give_up:
+            try:
+                socket.create_connection(('127.0.0.1', port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.5)
+        assert head.poll() is None, f'ray start exited with {head.returncode}'
+        yield f'127.0.0.1:{port}'
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_ray_address_of_a_real_head_runs_the_evaluation(sim_dataset, tmp_path, ray_head):
+    refs = load_split(sim_dataset, 'mini')[:1]
+    summary = evaluate(
+        'log_replay', refs, maps_root(sim_dataset), out=tmp_path, use_ray=True, ray_address=ray_head, progress=False
+    )
+    assert summary['num_scenarios'] == 1 and summary['num_failed'] == 0
+    assert load_finished(tmp_path, 'log_replay')[refs[0].token]['status'] == 'ok'
+
+
+def test_a_real_ray_init_on_an_address_that_is_no_cluster_gives_up(monkeypatch):
+    """TCP answers, Ray never does: ray.init retries inside; the bound (2 s here) still ends it."""
+    import socket
+
+    ray = pytest.importorskip('ray')
+    monkeypatch.setattr(runner, 'RAY_CONNECT_TIMEOUT_S', 2.0)
+    with socket.create_server(('127.0.0.1', 0)) as silent:
+        t0 = time.monotonic()
+        with pytest.raises(LiloError, match=r'no answer in 2 s'):
+            runner.run_on_ray([], f'127.0.0.1:{silent.getsockname()[1]}', lambda r: None)
+        # one of Ray's own GCS attempts (about 30 s in C++) may pass before the signal is seen
+        assert time.monotonic() - t0 < 150
+    assert not ray.is_initialized()
 
 
 def test_a_hanging_ray_init_gives_up_after_the_timeout():

@@ -161,10 +161,10 @@ def run_on_ray(tasks, address, on_result, fn=run_task):
     if started:
         kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
         if address in (None, 'local'):
-            _ray_init(ray, address, RAY_START_TIMEOUT_S, num_cpus=min(2, os.cpu_count() or 1), **kwargs)
+            _ray_init(ray, None, RAY_START_TIMEOUT_S, num_cpus=min(2, os.cpu_count() or 1), **kwargs)
         else:
             _probe(address)
-            _ray_init(ray, address, RAY_CONNECT_TIMEOUT_S, address=address, **kwargs)
+            _ray_init(ray, address, RAY_CONNECT_TIMEOUT_S, **kwargs)
     try:
         remote = ray.remote(num_cpus=1)(fn)
         pending = [remote.remote(t) for t in tasks]
@@ -188,28 +188,36 @@ def _probe(address: str) -> None:
         raise LiloError(f'cannot reach Ray at {address}: {err.strerror or err}') from None
 
 
-def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
-    """``ray.init`` bounded by ``timeout_s``, in the calling thread.
+class _RayTimeout(BaseException):
+    """The timer's signal inside ``ray.init``: a BaseException, because Ray's connect loop retries after any
+    ``Exception`` (a LiloError raised there was swallowed, and ``ray.init`` on an address that accepts TCP but
+    is no Ray cluster went on for minutes)."""
+
+
+def _ray_init(ray, address: str | None, timeout_s: float, **kwargs) -> None:
+    """``ray.init(address=address, **kwargs)`` bounded by ``timeout_s``, in the calling thread.
 
     Ray's driver must start in the thread that later shuts it down: one started from a helper thread is
     terminated by Ray's core worker a minute after ``ray.shutdown()`` ("Failed to connect to GCS"). So the
-    bound is a timer signal, which (like SIGINT, and SIGTERM under :func:`~lilo_common.stopping.terminate_as_interrupt`) interrupts
-    the wait in the main thread. Off the main thread there are no signals; :func:`_probe` still fails an
-    unreachable address at once.
+    bound is a timer signal, which (like SIGINT, and SIGTERM under
+    :func:`~lilo_common.stopping.terminate_as_interrupt`) interrupts the wait in the main thread the next time
+    Ray's connect loop is back in Python (each of its GCS attempts may block up to about 30 s in C++). Off the
+    main thread there are no signals; :func:`_probe` still fails an unreachable address at once.
     """
     where = f'cannot start or reach Ray ({address or "local"})'
 
     def expire(signum, frame):
-        raise LiloError(f'{where}: no answer in {timeout_s:g} s')
+        raise _RayTimeout
 
     on_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGALRM, expire) if on_main else None
     if on_main:
         signal.setitimer(signal.ITIMER_REAL, timeout_s)
     try:
-        ray.init(**kwargs)
-    except LiloError:
-        raise
+        ray.init(address=address, **kwargs)
+    except _RayTimeout:
+        ray.shutdown()  # whatever the cut-off init had started
+        raise LiloError(f'{where}: no answer in {timeout_s:g} s') from None
     except Exception as exc:
         raise LiloError(f'{where}: {exc}') from None
     finally:
