@@ -2,16 +2,22 @@
 
 The prompt goes to ``/v1/completions`` as text with temperature 0, the seed and the GBNF grammar in the
 ``grammar`` field (llama.cpp's servers honour it; others may not, which is why the reasoner parses every
-answer and falls back on garbage). The request's timeout is the decision's deadline.
+answer and falls back on garbage). The decision's deadline bounds the whole request, not each read: a
+server that trickles its answer a byte at a time has its connection shut down at the deadline (a per-read
+timeout let it hold ``lilo reasoner decide`` and ``lilo eval`` forever). Only ``http://`` and ``https://``
+URLs are taken.
 """
 
 from __future__ import annotations
 
+import http.client
 import json
+import socket
+import threading
 import time
-import urllib.error
-import urllib.request
+from urllib.parse import urlsplit
 
+from lilo_common.errors import ConfigError
 from lilo_reasoner.backends.base import Backend, BackendError, Completion, DeadlineError, OnChoice
 from lilo_reasoner.grammar import AnswerSpec
 from lilo_reasoner.prompt import Prompt, estimate_tokens
@@ -22,6 +28,11 @@ class OpenAIBackend(Backend):
 
     def __init__(self, url: str, model: str, *, seed: int, template: str):
         self.url = url.rstrip('/') + '/v1/completions'
+        parts = urlsplit(self.url)
+        if parts.scheme not in ('http', 'https') or not parts.hostname:
+            raise ConfigError(f'openai_url {url!r}: not an http:// or https:// server address')
+        self._conn_class = http.client.HTTPSConnection if parts.scheme == 'https' else http.client.HTTPConnection
+        self._netloc, self._path = parts.netloc, parts.path
         self.model = model or url
         self._model_field = model
         self.seed = seed
@@ -51,19 +62,17 @@ class OpenAIBackend(Backend):
         timeout = deadline - time.monotonic()
         if timeout <= 0:
             raise DeadlineError('no time left before the deadline')
-        req = urllib.request.Request(
-            self.url, json.dumps(request).encode(), {'Content-Type': 'application/json'}, method='POST'
-        )
         try:
-            with urllib.request.urlopen(req, timeout=timeout) as resp:
-                body = json.loads(resp.read())
+            status, reason, data = self._post(json.dumps(request).encode(), deadline, timeout)
         except TimeoutError:
             raise DeadlineError(f'{self.url} did not answer within {timeout:.2f} s') from None
-        except urllib.error.URLError as err:
-            if isinstance(err.reason, TimeoutError):
-                raise DeadlineError(f'{self.url} did not answer within {timeout:.2f} s') from None
-            raise BackendError(f'{self.url}: {err.reason}') from None
-        except (OSError, json.JSONDecodeError) as err:
+        except (OSError, http.client.HTTPException) as err:
+            raise BackendError(f'{self.url}: {err}') from None
+        if status != 200:
+            raise BackendError(f'{self.url}: HTTP Error {status}: {reason}')
+        try:
+            body = json.loads(data)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise BackendError(f'{self.url}: {err}') from None
         try:
             text = body['choices'][0]['text']
@@ -78,3 +87,35 @@ class OpenAIBackend(Backend):
             int(usage.get('completion_tokens', 0)),
             None,
         )
+
+    def _post(self, payload: bytes, deadline: float, timeout: float) -> tuple[int, str, bytes]:
+        """(status, reason, body) of one POST, all of it by ``deadline``: a timer shuts the socket down then,
+        which ends a read that is blocked or fed a byte at a time (TimeoutError)."""
+        conn = self._conn_class(self._netloc, timeout=timeout)
+        cut = threading.Event()
+
+        def shut() -> None:
+            cut.set()
+            if conn.sock is not None:
+                try:
+                    conn.sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass  # closed meanwhile
+
+        timer = threading.Timer(max(deadline - time.monotonic(), 0.0), shut)
+        timer.daemon = True
+        timer.start()
+        try:
+            conn.request('POST', self._path, payload, {'Content-Type': 'application/json'})
+            resp = conn.getresponse()
+            data = resp.read()
+        except (OSError, http.client.HTTPException):
+            if cut.is_set():
+                raise TimeoutError from None
+            raise
+        finally:
+            timer.cancel()
+            conn.close()
+        if cut.is_set():
+            raise TimeoutError
+        return resp.status, resp.reason, data
