@@ -24,6 +24,24 @@ SCENARIO_OFFSET_S = -3.0
 INTERVAL_S = 0.1
 INTERVAL_US = 100_000
 HISTORY_S = 2.0
+#: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order: what the generator
+#: writes and the only ``scenario_tag.type`` text a prompt shows as it is (lilo_reasoner.prompt).
+SCENARIO_TYPES = (
+    'starting_left_turn',
+    'starting_right_turn',
+    'starting_straight_traffic_light_intersection_traversal',
+    'stopping_with_lead',
+    'high_lateral_acceleration',
+    'high_magnitude_speed',
+    'low_magnitude_speed',
+    'traversing_pickup_dropoff',
+    'waiting_for_pedestrian_to_cross',
+    'behind_long_vehicle',
+    'stationary_in_traffic',
+    'near_multiple_vehicles',
+    'changing_lane',
+    'following_lane_with_lead',
+)
 
 
 @dataclass(slots=False)

@@ -16,6 +16,11 @@ order until it fits: (1) drop the farthest examples, down to one; (2) drop the e
 winner and gain stay); (3) cut the scene description to its first sentences, down to one; (4) drop the last
 example. If it still does not fit, :class:`PromptError`. Same input, same prompt (and the same
 ``prompt_hash``).
+
+Log text never reaches the prompt as it is: a neighbour's scenario type comes from its log's
+``scenario_tag.type``, so only the 14 known types (:data:`lilo_common.scenario.SCENARIO_TYPES`) are shown by
+name and any other text as :data:`OTHER_TYPE` (a crafted type with newlines and a forged ``Proven:`` line
+made the model choose another behavior). Everything else in the body is the project's own text or numbers.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from lilo_common.errors import ConfigError
+from lilo_common.scenario import SCENARIO_TYPES
 from lilo_memory.retrieval import Neighbour, Retrieval
 from lilo_perception.motion_description import terse_description
 from lilo_planner.behavior import BehaviorParameters
@@ -32,6 +38,8 @@ from lilo_reasoner.candidates import Candidate, neighbour_winner
 from lilo_reasoner.grammar import answer_opening
 
 _DEFAULT = BehaviorParameters()
+#: How a scenario type outside the 14 known ones appears in a prompt.
+OTHER_TYPE = 'other_type'
 
 SYSTEM = (
     'You choose the driving behavior of a self-driving car for the next 15 seconds. A rule-based planner '
@@ -151,10 +159,11 @@ def _similar(examples, candidates, margin, sentences) -> str:
     groups: list[tuple[str, list[str]]] = []
     for n in examples:
         text = _example(n, candidates, margin, sentences)
-        if groups and groups[-1][0] == n.scenario_type:
+        kind = n.scenario_type if n.scenario_type in SCENARIO_TYPES else OTHER_TYPE  # log text: never verbatim
+        if groups and groups[-1][0] == kind:
             groups[-1][1].append(text)
         else:
-            groups.append((n.scenario_type, [text]))
+            groups.append((kind, [text]))
     return '; '.join(f'{t} ' + ', '.join(items) for t, items in groups) or 'none'
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 
 from lilo_common.geometry import Polyline
+from lilo_common.scenario import SCENARIO_TYPES
 from lilo_common.vehicle import PACIFICA
 from lilo_scenarios.network import Network
 from lilo_scenarios.paths import (
@@ -32,24 +33,6 @@ from lilo_scenarios.paths import (
 from lilo_scenarios.towns import SHOULDER_W, TOWNS, build_town
 from lilo_scenarios.traffic import DT, Driver, Pedestrian, Rollout, StaticObject, Vehicle, simulate
 from lilo_scenarios.walkers import Walk, walk
-
-#: The 14 nuPlan challenge types (nuplan_challenge_scenarios.yaml), in the devkit's order.
-SCENARIO_TYPES = (
-    'starting_left_turn',
-    'starting_right_turn',
-    'starting_straight_traffic_light_intersection_traversal',
-    'stopping_with_lead',
-    'high_lateral_acceleration',
-    'high_magnitude_speed',
-    'low_magnitude_speed',
-    'traversing_pickup_dropoff',
-    'waiting_for_pedestrian_to_cross',
-    'behind_long_vehicle',
-    'stationary_in_traffic',
-    'near_multiple_vehicles',
-    'changing_lane',
-    'following_lane_with_lead',
-)
 
 NUM_FRAMES = 361  # 18 s at 20 Hz: 2 s history + 3 s before the anchor + 12 s after it, + margins
 ANCHOR_FRAME = 110  # 5.5 s: scenario iteration 0 is frame 50, history starts at frame 10
