@@ -38,6 +38,16 @@ def test_samples_decode_and_every_decoder_is_registered():
             lambda m: setattr(m.neighbors[1], 'behavior_parameters_json', '{"min_gap"'),
             r'MemoryRetrieval neighbour 1 .* parameters_json is not JSON',
         ),
+        (
+            codecs.MEMORY_RETRIEVAL,
+            lambda m: setattr(m.neighbors[0], 'behavior_parameters_json', '[' * 2000),
+            r'MemoryRetrieval neighbour 0 .* parameters_json is nested too deeply',
+        ),
+        (
+            codecs.BEHAVIOR_COMMAND,
+            lambda m: setattr(m, 'parameters_json', '[' * 2000 + ']' * 2000),
+            r"behavior command '.*': parameters_json is nested too deeply",
+        ),
         (codecs.MEMORY_RETRIEVAL, lambda m: setattr(m.neighbors[0], 'score', float('inf')), 'finite or NaN'),
         (codecs.MEMORY_RETRIEVAL, lambda m: setattr(m, 'cluster_id', -7), 'cluster_id must be >= -1'),
     ],

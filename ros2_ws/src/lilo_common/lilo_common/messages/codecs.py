@@ -460,6 +460,8 @@ def _parameters(text: str, what: str) -> dict:
         parameters = json.loads(text)
     except json.JSONDecodeError as err:
         raise DataError(f'{what}: parameters_json is not JSON ({err})') from None
+    except RecursionError:  # valid JSON nested past the parser's recursion limit ("[" * 2000)
+        raise DataError(f'{what}: parameters_json is nested too deeply') from None
     if not isinstance(parameters, dict):
         raise DataError(f'{what}: parameters_json must be a JSON object')
     return parameters
