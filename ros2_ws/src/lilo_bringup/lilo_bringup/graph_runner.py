@@ -18,7 +18,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lilo_bringup.nodes import NODES, SIM_BRIDGE, default_nodes, node
-from lilo_common.errors import ConfigError, LiloError
+from lilo_common.cli import describe_os_error
+from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
@@ -131,15 +132,25 @@ def lilodriver_overrides(
     lockstep: bool = False,
 ) -> dict[str, dict]:
     """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint (or
-    ``checkpoint``, a copy of it elsewhere: the memory node refuses embeddings of another file hash), the
-    reasoner deciding in its callback (``blocking``: the lockstep host then gives the direct run's timing);
-    ``lockstep``: the reasoner waits for the model (lilo_reasoner.config.LOCKSTEP) instead of its deadline."""
-    from lilo_bringup.lilodriver.factory import DEFAULT_REASONER, open_memory
+    ``checkpoint``, a copy of it elsewhere; another encoder is a DataError naming both, since the memory node
+    would refuse its every embedding), the reasoner deciding in its callback (``blocking``: the lockstep host
+    then gives the direct run's timing); ``lockstep``: the reasoner waits for the model
+    (lilo_reasoner.config.LOCKSTEP) instead of its deadline. A missing or corrupt memory is a LiloError."""
+    from lilo_bringup.lilodriver.factory import DEFAULT_REASONER
+    from lilo_encoder.encoder_node import file_hash
+    from lilo_memory.bank import MemoryBank
     from lilo_reasoner.config import LOCKSTEP
 
+    with MemoryBank.open(str(memory), readonly=True) as bank:  # not the factory's cached one: closed here
+        if checkpoint and file_hash(Path(checkpoint)) != bank.encoder_hash:
+            raise DataError(
+                f'--checkpoint {checkpoint} is not the encoder of memory {memory} (hash {file_hash(Path(checkpoint))}, '
+                f"memory {bank.encoder_hash}); leave --checkpoint out to use the memory's own"
+            )
+        encoder = str(checkpoint or bank.encoder_path)
     return {
         'perception_node': {'publish_description': True},
-        'encoder_node': {'checkpoint': str(checkpoint or open_memory(str(memory)).encoder_path), 'threads': 1},
+        'encoder_node': {'checkpoint': encoder, 'threads': 1},
         'memory_node': {'memory': str(memory)},
         'reasoner_node': {
             'backend': reasoner or DEFAULT_REASONER,
@@ -277,13 +288,13 @@ def main(argv: list[str] | None = None) -> int:
         'encoder_node': {'checkpoint': args.checkpoint} if args.checkpoint else {},
         'planner_node': {'behavior': args.behavior} if args.behavior else {},
     }
-    if args.memory:
-        overrides.update(lilodriver_overrides(args.memory, args.reasoner, args.model))
     nodes = [n for n in default_nodes(with_optional=args.viz, with_memory=bool(args.memory)) if n not in args.without]
     absent = [n.key for n in NODES if not n.available and not n.optional and (args.memory or not n.needs_memory)]
     if absent:
         print(f'graph_runner: not installed, running without: {", ".join(absent)}', file=sys.stderr)
     try:
+        if args.memory:  # the memory's encoder, or --checkpoint where it is the same file
+            overrides.update(lilodriver_overrides(args.memory, args.reasoner, args.model, args.checkpoint))
         graph = build_graph(
             args.data,
             args.split,
@@ -298,6 +309,9 @@ def main(argv: list[str] | None = None) -> int:
         results = run_graph(graph, args.record, on_result=print_result, record_tensors=args.record_tensors)
     except LiloError as err:
         print(f'graph_runner: error: {err}', file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f'graph_runner: error: {describe_os_error(err)}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print('graph_runner: interrupted; nodes stopped', file=sys.stderr)
