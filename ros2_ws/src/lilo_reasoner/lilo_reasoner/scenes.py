@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lilo_common.dataset import load_split, maps_root
-from lilo_common.errors import DataError
+from lilo_common.errors import ConfigError, DataError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
 from lilo_encoder.checkpoint import EncoderCheckpoint
 from lilo_encoder.inference import SceneEmbedder
@@ -40,18 +40,31 @@ class SceneSource:
         self.embedder = SceneEmbedder(checkpoint, threads=threads)
 
     def refs(self, per_type: int | None = None, tokens: list[str] | None = None) -> list[ScenarioRef]:
+        """The split's scenarios; with ``tokens``, exactly those (a split's unreadable logs come as entries of
+        their own whatever the filter: they are named when a token is not found, it may be in one of them)."""
         refs = load_split(self.data_dir, self.split, per_type=per_type, tokens=tokens)
         if tokens:
+            unreadable = [Path(r.db_path).name for r in refs if r.token not in tokens]
+            refs = [r for r in refs if r.token in tokens]
             missing = sorted(set(tokens) - {r.token for r in refs})
             if missing:
-                raise DataError(f'{self.data_dir} split {self.split}: no scenario with token {", ".join(missing)}')
+                also = f' (unreadable logs: {", ".join(unreadable)})' if unreadable else ''
+                raise DataError(
+                    f'{self.data_dir} split {self.split}: no scenario with token {", ".join(missing)}{also}'
+                )
         return refs
 
     def scenes(self, ref: ScenarioRef, iterations: tuple[int, ...] = (0,)) -> list[Scene]:
+        """The scene at each of ``iterations``; ConfigError for one outside the scenario."""
         scenario = load_scenario(ref, self.maps_root)
         cfg = self.embedder.perception
         out = []
         for it in iterations:
+            if not -scenario.history_len <= it < scenario.num_iterations:
+                raise ConfigError(
+                    f'scenario {ref.token}: iteration {it} outside [{-scenario.history_len}, '
+                    f'{scenario.num_iterations - 1}]'
+                )
             tensors = scenario_tensors(scenario, it, cfg)
             out.append(
                 Scene(ref.token, ref.scenario_type, it, describe_scene(tensors, cfg), self.embedder.embed(tensors))

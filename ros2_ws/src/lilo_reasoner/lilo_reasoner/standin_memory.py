@@ -134,12 +134,12 @@ class StandinMemory:
             data = json.loads(path.read_text())
         except OSError as err:
             raise DataError(f'{path}: cannot read the memory file ({err.strerror or err})') from None
-        except json.JSONDecodeError as err:
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:  # random bytes are not UTF-8 text either
             raise DataError(f'{path}: not a JSON stand-in memory ({err})') from None
         if not isinstance(data, dict) or data.get('format') != FORMAT:
             raise DataError(f'{path}: not a stand-in memory file (expected "format": "{FORMAT}")')
-        presets = tuple(data['presets'])
         try:
+            presets = tuple(data['presets'])
             experiences = [
                 Experience(
                     str(r['experience_id']),

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 
+import yaml
+
 from lilo_common.cli import main as lilo_main
 from lilo_common.dataset import load_split
+from lilo_reasoner.config import LOCKSTEP
 from lilo_reasoner.standin_memory import StandinMemory
 
 
@@ -19,8 +22,11 @@ def _decide(capsys, small_dataset, memory_file, *extra):
     return token, json.loads(out)
 
 
-def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_dataset, memory_file):
-    token, d = _decide(capsys, small_dataset, memory_file, '--deadline', '60')  # the path, not this machine's load
+def test_decide_prints_prompt_size_decision_rationale_and_latency(capsys, small_dataset, memory_file, tmp_path):
+    # the lockstep waits (choice and rationale): the test checks the path, not this machine's load
+    config = tmp_path / 'lockstep.yaml'
+    config.write_text(yaml.safe_dump(LOCKSTEP))
+    token, d = _decide(capsys, small_dataset, memory_file, '--config', str(config))
     assert d['scenario'] == token and d['scenario_type'] == 'waiting_for_pedestrian_to_cross'
     assert d['backend'] == 'llama_cpp' and d['fallback'] == '' and d['model'].endswith('.gguf')
     assert d['prompt_tokens'] > 300 and d['examples'] == 3 and d['rationale']
@@ -82,3 +88,32 @@ def test_standin_is_built_from_real_closed_loop_evaluations(small_dataset, tmp_p
     memory.save(tmp_path / 'm.json')
     again = StandinMemory.load(tmp_path / 'm.json')
     assert again.experiences[0].scores == e.scores and again.experiences[0].description == e.description
+
+
+def test_decide_refuses_bad_inputs_in_one_line(capsys, small_dataset, memory_file, tmp_path):
+    import shutil
+
+    token = load_split(small_dataset, 'val14')[0].token
+    base = ['reasoner', 'decide', '--split', 'val14', '--backend', 'memory_vote']
+    junk = tmp_path / 'random.bin'
+    junk.write_bytes(bytes(range(256)) * 16)
+    data = tmp_path / 'data'
+    shutil.copytree(small_dataset, data)
+    (data / 'splits' / 'val14' / 'lilo-val14-s0-junk-00000.db').write_bytes(bytes(range(256)) * 16)
+    for argv, why in (
+        (
+            ['--memory', str(memory_file), '--data', str(small_dataset), '--scenario', token, '--iteration', '100000'],
+            f'scenario {token}: iteration 100000 outside [-20, 150]',
+        ),
+        (['--memory', str(junk), '--data', str(small_dataset), '--scenario', token], f'{junk}: not a JSON stand-in'),
+        (
+            ['--memory', str(memory_file), '--data', str(data), '--scenario', 'ffffffffffffffff'],
+            'no scenario with token ffffffffffffffff (unreadable logs: lilo-val14-s0-junk-00000.db)',
+        ),
+    ):
+        assert lilo_main([*base, *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith('lilo reasoner: error: ') and why in err and 'Traceback' not in err, err
+    # a readable scenario of a split with an unreadable log still decides
+    assert lilo_main([*base, '--memory', str(memory_file), '--data', str(data), '--scenario', token, '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['scenario'] == token
