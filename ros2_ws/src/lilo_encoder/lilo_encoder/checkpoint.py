@@ -83,6 +83,7 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
     classes = list(blob.get('classes') or [])
     excluded = list(blob.get('excluded_types') or [])
     _check_classes(classes, excluded, config, path)
+    _check_finite(blob['state_dict'], path)
     model = SceneEncoder(config.model, len(classes))
     try:
         model.load_state_dict(blob['state_dict'], strict=True)
@@ -93,6 +94,16 @@ def load_checkpoint(path: Path | None = None) -> EncoderCheckpoint:
         ) from err
     model.eval()
     return EncoderCheckpoint(model, config, perception, classes, excluded, dict(blob.get('metrics') or {}))
+
+
+def _check_finite(state_dict, path: Path) -> None:
+    """Weights with NaN or infinity (the prototypes, any layer) would give NaN embeddings and distances for
+    every scene, which DBSCAN and retrieval take without a word; refused naming the tensor."""
+    if not isinstance(state_dict, dict):
+        raise DataError(f'encoder checkpoint {path}: state_dict is not a mapping of tensors')
+    for name, tensor in state_dict.items():
+        if isinstance(tensor, torch.Tensor) and tensor.is_floating_point() and not torch.isfinite(tensor).all():
+            raise DataError(f'encoder checkpoint {path}: {name} holds NaN or infinity')
 
 
 def _check_classes(classes: list, excluded: list, config: EncoderConfig, path: Path) -> None:

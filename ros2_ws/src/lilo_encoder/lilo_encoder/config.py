@@ -157,6 +157,10 @@ class EncoderConfig:
         if not isinstance(types, list) or not types or len(set(types)) != len(types):
             raise ConfigError(f'{source}: scenario_types must be a non-empty list of distinct names')
         lifelong = data.get('lifelong_types') or []
+        for key, names in (('scenario_types', types), ('lifelong_types', lifelong)):
+            bad = [t for t in names if not isinstance(t, str) or not t or t != t.strip()]  # .nan, 3, '', ' x'
+            if bad:
+                raise ConfigError(f'{source}: {key} must be names (non-empty strings), got {bad[0]!r}')
         stray = sorted(set(lifelong) - set(types))
         if stray:
             raise ConfigError(f'{source}: lifelong_types not in scenario_types: {", ".join(stray)}')

@@ -64,3 +64,18 @@ def test_a_checkpoint_with_reversed_class_names_is_refused(tmp_path):
     path = _tampered(tmp_path, lambda b: b.update(classes=b['classes'][::-1]))
     with pytest.raises(DataError, match='not in the order training gives them'):
         load_checkpoint(path)
+
+
+@pytest.mark.parametrize('name', [math.nan, '', 3])
+def test_encoder_config_refuses_a_scenario_type_that_is_not_a_name(name):
+    data = load_config().to_dict()
+    data['scenario_types'] = [*data['scenario_types'], name]
+    with pytest.raises(ConfigError, match='scenario_types must be names'):
+        EncoderConfig.from_dict(data)
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf])
+def test_a_checkpoint_with_non_finite_prototypes_is_refused_naming_them(tmp_path, value):
+    path = _tampered(tmp_path, lambda b: b['state_dict']['prototypes'][3].fill_(value))
+    with pytest.raises(DataError, match=r'tampered\.pt: prototypes holds NaN or infinity'):
+        load_checkpoint(path)
