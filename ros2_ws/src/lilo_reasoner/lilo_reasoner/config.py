@@ -18,10 +18,13 @@ BACKENDS = ('llama_cpp', 'openai', 'memory_vote')
 #: "reasoning_first": chain of thought first, then the id.
 ORDERS = ('choice_first', 'reasoning_first')
 TEMPLATES = ('auto', 'plain', 'chatml')
-#: The longest wait a config admits, for the answer and for its rationale.
-MAX_WAIT_S = 60.0
-#: Lockstep reasoning (evaluation): the simulation waits for the model up to MAX_WAIT_S, so that a decision
-#: does not depend on the machine's load; only a hung model still falls back.
+#: The longest wait a config admits, for the answer and for its rationale. Ten minutes: the inference thread
+#: runs niced, and beside two busy loops on two cores (load 18 from other work) one decision of the default
+#: model took 40-120 s here, so a bound of one minute made lockstep decisions fall back under load.
+MAX_WAIT_S = 600.0
+#: Lockstep reasoning (evaluation, and every test that compares decisions): the simulation waits for the model
+#: up to MAX_WAIT_S, so that a decision does not depend on the machine's load; only a hung model still falls
+#: back.
 LOCKSTEP = {'deadline_s': MAX_WAIT_S, 'rationale_s': MAX_WAIT_S}
 
 

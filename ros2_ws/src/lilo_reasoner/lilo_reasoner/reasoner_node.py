@@ -34,7 +34,7 @@ from lilo_common.runtime.parameters import ParamSpec
 from lilo_common.runtime.readiness import Readiness
 from lilo_memory.retrieval import Retrieval
 from lilo_memory.retrieval_msg import msg_to_retrieval
-from lilo_reasoner.config import BACKENDS, ORDERS, ReasonerConfig
+from lilo_reasoner.config import BACKENDS, MAX_WAIT_S, ORDERS, ReasonerConfig
 from lilo_reasoner.decision import Decision
 from lilo_reasoner.reasoner import Reasoner
 
@@ -49,8 +49,10 @@ class ReasonerNode(LiloNode):
         ParamSpec('model', str, 'packaged model name (smollm2, gemma3-270m) or a GGUF path'),
         ParamSpec('n_threads', int, 'llama.cpp threads', minimum=1, maximum=64),
         ParamSpec('order', str, 'choice_first or reasoning_first', choices=ORDERS),
-        ParamSpec('deadline_s', float, 'later answers fall back to the memory vote', minimum=0.01, maximum=60.0),
-        ParamSpec('rationale_s', float, 'seconds the rationale may take after the choice', minimum=0.0, maximum=60.0),
+        ParamSpec('deadline_s', float, 'later answers fall back to the memory vote', minimum=0.01, maximum=MAX_WAIT_S),
+        ParamSpec(
+            'rationale_s', float, 'seconds the rationale may take after the choice', minimum=0.0, maximum=MAX_WAIT_S
+        ),
         ParamSpec('period_s', float, 'sim seconds between decisions', minimum=0.5, maximum=600.0),
         ParamSpec('openai_url', str, 'OpenAI-compatible server for backend openai'),
         ParamSpec('blocking', bool, 'decide inside the callback (lockstep reproducibility) instead of a thread'),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from lilo_reasoner.candidates import build_candidates
-from lilo_reasoner.config import ReasonerConfig
+from lilo_reasoner.config import LOCKSTEP, MAX_WAIT_S, ReasonerConfig
 from lilo_reasoner.grammar import AnswerError, AnswerSpec, decision_grammar, parse_answer
 from lilo_reasoner.prompt import Prompt
 from lilo_reasoner.reasoner import Reasoner
@@ -44,16 +44,17 @@ def test_grammar_keeps_the_model_on_the_candidates_even_when_the_prompt_asks_oth
     if order == 'reasoning_first':
         body = body.replace('{"choice": "', '{"why": "')
     prompt = Prompt('You write answers.\n', body, 0, 0, ())
-    spec = AnswerSpec(('A', 'C'), order, 30, 60.0)
+    spec = AnswerSpec(('A', 'C'), order, 30, MAX_WAIT_S)
     import time
 
-    completion = llama_backend.complete(prompt, spec, 48, time.monotonic() + 60)
+    completion = llama_backend.complete(prompt, spec, 48, time.monotonic() + MAX_WAIT_S)
     cid, _, complete = parse_answer(completion.text, ('A', 'C'), order)
     assert cid in ('A', 'C') and complete
 
 
 def _reasoner(backend, **changes):
-    return Reasoner(ReasonerConfig(**{'deadline_s': 60.0, 'rationale_s': 60.0, **changes}), backend=backend)
+    """A reasoner that waits for the model as lockstep does: what a test compares must not depend on the load."""
+    return Reasoner(ReasonerConfig(**{**LOCKSTEP, **changes}), backend=backend)
 
 
 def test_decisions_are_valid_reproducible_and_pay_only_for_the_body(llama_backend, query):
@@ -89,7 +90,8 @@ def test_choice_first_gives_the_behavior_before_the_rationale(llama_backend, que
     (first,) = early
     assert d.fallback == '' and first.behavior == d.behavior and first.candidate_id == d.candidate_id
     assert first.rationale == '' and d.rationale and first.prompt_hash == d.prompt_hash
-    assert first.latency_ms == pytest.approx(d.latency_ms, abs=5.0) and d.latency_ms < d.total_ms
+    # the early decision is stamped when the callback runs, just after the backend knew the id
+    assert d.latency_ms <= first.latency_ms <= d.total_ms and d.latency_ms < d.total_ms
 
 
 def test_a_late_answer_falls_back_to_the_memory_vote(llama_backend, query):

@@ -8,7 +8,7 @@ from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_memory.retrieval_msg import msg_to_retrieval, retrieval_to_msg
-from lilo_reasoner.config import ReasonerConfig
+from lilo_reasoner.config import LOCKSTEP, MAX_WAIT_S, ReasonerConfig
 from lilo_reasoner.reasoner import Reasoner
 from lilo_reasoner.reasoner_node import ReasonerNode
 
@@ -42,7 +42,7 @@ def _records(graph):
 def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query):
     description, retrieval = query
     graph = LockstepGraph()
-    node = graph.add_node(ReasonerNode, {'blocking': True, 'deadline_s': 60.0, 'rationale_s': 60.0})
+    node = graph.add_node(ReasonerNode, {'blocking': True, **LOCKSTEP})
     records = _records(graph)
     commands, ready = [], []
     graph.tap(lambda name, _t, m, _s, _q: commands.append(m) if name == topics.BEHAVIOR_COMMAND.name else None)
@@ -56,7 +56,7 @@ def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query
     up, ack = ready
     assert (up.node, up.scenario_token, ack.scenario_token) == ('reasoner_node', '', TOKEN)
     assert up.warmup_s > 0 and 'warm' in up.detail
-    direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, deadline_s=60.0, rationale_s=60.0))
+    direct = Reasoner(ReasonerConfig(n_threads=node.cfg.n_threads, **LOCKSTEP))
     try:
         expected = direct.decide(description, retrieval)
     finally:
@@ -122,14 +122,14 @@ def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_
 
     description, retrieval = query
     graph = LockstepGraph()
-    graph.add_node(ReasonerNode, {'backend': 'llama_cpp', 'blocking': False, 'deadline_s': 60.0})
+    graph.add_node(ReasonerNode, {'backend': 'llama_cpp', 'blocking': False, **LOCKSTEP})
     out = []
     wanted = (topics.BEHAVIOR_COMMAND.name, topics.REASONER_DECISION.name)
     graph.tap(lambda name, _t, msg, _s, _q: out.append((name, msg)) if name in wanted else None)
     try:
         _drive(graph, description, retrieval, 0.0)
-        tick = 1
-        while topics.REASONER_DECISION.name not in [n for n, _ in out] and tick < 1200:
+        tick, give_up = 1, time.monotonic() + 2 * MAX_WAIT_S  # the reasoner's own bound comes first
+        while topics.REASONER_DECISION.name not in [n for n, _ in out] and time.monotonic() < give_up:
             time.sleep(0.02)
             graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(tick * 100_000), topics.CLOCK.qos)
             tick += 1
