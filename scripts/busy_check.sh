@@ -3,7 +3,7 @@
 #
 #   scripts/busy_check.sh               the reasoner, host and graph tests
 #   scripts/busy_check.sh all           the whole suite
-#   scripts/busy_check.sh PYTEST_ARGS   any pytest arguments (paths, -k, -x ...)
+#   scripts/busy_check.sh PYTEST_ARGS   any pytest arguments; without a path, the default tests with them
 #   PYTHON=/path/to/python ...          another interpreter than .venv/bin/python
 #
 # Run it before a change to the reasoner or the node hosts lands: a test that passes only on a quiet machine
@@ -28,12 +28,15 @@ while os.getppid() == parent:
   loops+=($!)
 done
 
-if [[ $# -eq 0 ]]; then
-  set -- ros2_ws/src/lilo_reasoner/test tests/test_graph_runtime.py tests/test_graph_rclpy_params.py \
-    tests/test_graph_rclpy_rule.py tests/test_graph_six_nodes.py tests/test_graph_faults.py \
-    tests/test_graph_handshake.py ros2_ws/src/lilo_bringup/test/test_lilodriver_graph.py
-elif [[ $1 == all ]]; then
-  shift
+DEFAULT=(ros2_ws/src/lilo_reasoner/test tests/test_graph_runtime.py tests/test_graph_rclpy_params.py
+  tests/test_graph_rclpy_rule.py tests/test_graph_six_nodes.py tests/test_graph_faults.py
+  tests/test_graph_handshake.py ros2_ws/src/lilo_bringup/test/test_lilodriver_graph.py)
+if [[ ${1:-} == all ]]; then
+  shift  # pytest.ini's testpaths: every test
+else
+  paths=0
+  for a in "$@"; do [[ $a != -* && -e ${a%%::*} ]] && paths=1; done
+  ((paths)) || set -- "${DEFAULT[@]}" "$@"
 fi
 start=$SECONDS
 "$PY" -m pytest "$@"
