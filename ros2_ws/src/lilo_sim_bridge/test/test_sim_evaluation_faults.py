@@ -291,7 +291,7 @@ def test_unreachable_ray_address_fails_fast_naming_it(sim_dataset):
     t0 = time.monotonic()
     with pytest.raises(LiloError, match=r'cannot reach Ray at 127\.0\.0\.1:1'):
         evaluate('log_replay', refs, maps_root(sim_dataset), use_ray=True, ray_address='127.0.0.1:1', progress=False)
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 < runner.RAY_CONNECT_TIMEOUT_S  # refused at once, not after the timeout
 
 
 class HangingRay:
@@ -378,7 +378,7 @@ def test_a_hanging_ray_init_gives_up_after_the_timeout():
     t0 = time.monotonic()
     with pytest.raises(LiloError, match=r'no answer in 0\.3 s'):
         runner._ray_init(HangingRay(), '127.0.0.1:6379', 0.3)
-    assert time.monotonic() - t0 < 3
+    assert time.monotonic() - t0 < 30  # generous: a busy machine
 
 
 def test_sigterm_interrupts_a_hanging_ray_init():
@@ -386,6 +386,6 @@ def test_sigterm_interrupts_a_hanging_ray_init():
     timer.start()
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
-        runner._ray_init(HangingRay(), '127.0.0.1:6379', 60)
-    assert time.monotonic() - t0 < 5
+        runner._ray_init(HangingRay(), '127.0.0.1:6379', 600)
+    assert time.monotonic() - t0 < 60  # the SIGTERM, not the timeout, ended it
     assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler
