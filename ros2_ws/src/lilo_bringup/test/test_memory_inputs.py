@@ -68,3 +68,19 @@ def test_graph_runner_refuses_a_checkpoint_that_is_not_the_memorys_encoder(small
     argv = ['--data', str(small_dataset), '--split', 'val14', '--memory', str(memory), '--checkpoint', str(other)]
     assert graph_runner.main(argv) == 2
     assert 'is not the encoder of memory' in capsys.readouterr().err
+
+
+def test_eval_with_a_memory_whose_encoder_is_gone_fails_before_any_scenario(small_dataset, tmp_path, capsys):
+    from lilo_encoder.checkpoint import default_checkpoint_path
+    from lilo_memory.operations import init_memory
+
+    encoder = tmp_path / 'encoder.pt'
+    shutil.copyfile(default_checkpoint_path(), encoder)
+    init_memory(tmp_path / 'memory.db', encoder).close()
+    encoder.unlink()
+    argv = ['eval', '--planner', 'lilodriver', '--memory', str(tmp_path / 'memory.db'), '--reasoner', 'memory_vote']
+    out = tmp_path / 'out'
+    rc = lilo_main([*argv, '--data', str(small_dataset), '--split', 'val14', '--out', str(out), '--workers', '1'])
+    err = capsys.readouterr().err
+    assert rc == 2 and f'encoder checkpoint {encoder} of memory' in err and 'does not exist' in err, err
+    assert not list(out.glob('scenarios/*/*.json'))

@@ -26,10 +26,9 @@ def init_memory(path, encoder: Path, config: MemoryConfig | None = None) -> Memo
     return MemoryBank.create(path, file_hash(encoder), ckpt.config.model.embed_dim, config, str(encoder))
 
 
-def embedder_for(bank: MemoryBank, threads: int = 1):
-    """The memory's own encoder (refused if the checkpoint file changed since the memory was made)."""
-    from lilo_encoder.inference import SceneEmbedder
-
+def check_encoder(bank: MemoryBank) -> Path:
+    """The memory's encoder checkpoint, or a DataError if it is missing or changed since the memory was made
+    (without loading it: a caller may fork workers afterwards)."""
     path = Path(bank.encoder_path)
     if not path.is_file():
         raise DataError(f'encoder checkpoint {path} of memory {bank.path} does not exist')
@@ -38,7 +37,14 @@ def embedder_for(bank: MemoryBank, threads: int = 1):
             f'encoder checkpoint {path} changed since memory {bank.path} was made (hash {file_hash(path)}, '
             f'memory {bank.encoder_hash}); its embeddings would not be comparable'
         )
-    return SceneEmbedder(path, threads=threads)
+    return path
+
+
+def embedder_for(bank: MemoryBank, threads: int = 1):
+    """The memory's own encoder (refused if the checkpoint file changed since the memory was made)."""
+    from lilo_encoder.inference import SceneEmbedder
+
+    return SceneEmbedder(check_encoder(bank), threads=threads)
 
 
 def add_from_dataset(

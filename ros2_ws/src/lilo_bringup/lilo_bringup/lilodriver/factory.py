@@ -58,14 +58,20 @@ def open_reasoner(backend: str, model: str | None, lockstep: bool = False):
 
 def planner_identity(options: dict) -> dict:
     """``options`` with ``memory_digest``, the content digest of the memory (lilo_sim_bridge's
-    ``planner_identity`` hook): results made with a memory that changed since are never reused."""
+    ``planner_identity`` hook): results made with a memory that changed since are never reused. Run before
+    any scenario, it also refuses (LiloError naming the file) a memory that is missing or corrupt or whose
+    encoder checkpoint is missing or changed, which would fail every scenario of a run that exits 0."""
+    from lilo_bringup.lilodriver.statistics import is_statistics_memory
     from lilo_memory.bank import MemoryBank
+    from lilo_memory.operations import check_encoder
 
     memory = options.get('memory')
     if not memory or memory == NO_MEMORY:
         return dict(options)
     # opened afresh, not through the cache: an SQLite connection must not be inherited by forked workers
     with MemoryBank.open(str(memory), readonly=True) as bank:
+        if not is_statistics_memory(bank):
+            check_encoder(bank)  # the file only, not loaded: the workers are forked after this
         return {**options, 'memory_digest': bank.digest()}
 
 
