@@ -154,4 +154,5 @@ def test_a_lockstep_reasoner_waits_for_the_model_where_the_vehicle_one_falls_bac
         ReasonerConfig().rationale_s,
     )
     assert lockstep.cfg.deadline_s == lockstep.cfg.rationale_s == MAX_WAIT_S
+    assert lockstep.cfg.nice == 0 < vehicle.cfg.nice  # the drive waits for it: not starved beside other work
     assert vehicle.cfg.deadline_s < 2.0 < MAX_WAIT_S

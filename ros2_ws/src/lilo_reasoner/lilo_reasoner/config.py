@@ -24,8 +24,9 @@ TEMPLATES = ('auto', 'plain', 'chatml')
 MAX_WAIT_S = 600.0
 #: Lockstep reasoning (evaluation, and every test that compares decisions): the simulation waits for the model
 #: up to MAX_WAIT_S, so that a decision does not depend on the machine's load; only a hung model still falls
-#: back.
-LOCKSTEP = {'deadline_s': MAX_WAIT_S, 'rationale_s': MAX_WAIT_S}
+#: back. Not niced: nothing of the drive runs while the simulation waits, and beside other work a niced thread
+#: got a small part of a core (a reasoner test took 24 min for 48 s of CPU beside two busy loops).
+LOCKSTEP = {'deadline_s': MAX_WAIT_S, 'rationale_s': MAX_WAIT_S, 'nice': 0}
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,9 @@ class ReasonerNode(LiloNode):
         ParamSpec(
             'rationale_s', float, 'seconds the rationale may take after the choice', minimum=0.0, maximum=MAX_WAIT_S
         ),
+        ParamSpec(
+            'nice', int, 'niceness of the inference thread (0 in lockstep: the drive waits)', minimum=0, maximum=19
+        ),
         ParamSpec('period_s', float, 'sim seconds between decisions', minimum=0.5, maximum=600.0),
         ParamSpec('openai_url', str, 'OpenAI-compatible server for backend openai'),
         ParamSpec('blocking', bool, 'decide inside the callback (lockstep reproducibility) instead of a thread'),
@@ -68,6 +71,7 @@ class ReasonerNode(LiloNode):
             order=p.order,
             deadline_s=p.deadline_s,
             rationale_s=p.rationale_s,
+            nice=p.nice,
             openai_url=p.openai_url,
         )
         self.reasoner = Reasoner(self.cfg)
