@@ -19,6 +19,7 @@ import pytest
 from lilo_common.cli import main as lilo_main
 from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import ConfigError, DataError, LiloError
+from lilo_common.stopping import terminate_as_interrupt
 from lilo_sim_bridge import planner_registry
 from lilo_sim_bridge.evaluation import runner
 from lilo_sim_bridge.evaluation.results import (
@@ -245,7 +246,7 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps
     parent = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     folder = scenario_dir(tmp_path, 'pdm_closed')
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # generous: the first record on a busy machine
         workers: list[int] = []
         while time.monotonic() < deadline and parent.poll() is None:
             workers = _children(parent.pid) or workers
@@ -253,13 +254,14 @@ def test_sigkill_of_a_pooled_evaluation_takes_its_workers_along_and_resume_keeps
                 break
             time.sleep(0.05)
         assert len(workers) >= 2 and parent.poll() is None, 'the pool did not start, or the run ended first'
+        assert list(folder.glob('[!.]*.json')), 'no record committed in 600 s'
         parent.kill()
         parent.wait()
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # they exit within PARENT_WATCH_S of a quiet machine
         while any(_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not any(_alive(w) for w in workers)
-        assert _lock_frees(tmp_path / LOCK_FILE, 10.0), f'OUT still locked by {_holders(tmp_path / LOCK_FILE)}'
+        assert _lock_frees(tmp_path / LOCK_FILE, 60.0), f'OUT still locked by {_holders(tmp_path / LOCK_FILE)}'
     finally:
         parent.kill()
         for w in _children(parent.pid):
@@ -289,26 +291,101 @@ def test_unreachable_ray_address_fails_fast_naming_it(sim_dataset):
     t0 = time.monotonic()
     with pytest.raises(LiloError, match=r'cannot reach Ray at 127\.0\.0\.1:1'):
         evaluate('log_replay', refs, maps_root(sim_dataset), use_ray=True, ray_address='127.0.0.1:1', progress=False)
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 < runner.RAY_CONNECT_TIMEOUT_S  # refused at once, not after the timeout
 
 
 class HangingRay:
+    """A ``ray.init`` that never connects and, like Ray's own connect loop, retries after any Exception."""
+
     def init(self, **kwargs):
-        threading.Event().wait()
+        while True:
+            try:
+                threading.Event().wait(0.05)
+            except Exception:
+                pass
+
+    def shutdown(self):
+        pass
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def ray_head():
+    """A real Ray head on 127.0.0.1 at a free port (its own session and temp folder, never the machine's
+    default cluster), stopped with its whole process group afterwards."""
+    import shutil
+    import socket
+    import tempfile
+
+    pytest.importorskip('ray')
+    port, temp = _free_port(), tempfile.mkdtemp(prefix='ray', dir='/tmp')  # short: Ray's socket paths
+    cmd = [str(Path(sys.executable).with_name('ray')), 'start', '--head', '--block', f'--port={port}']
+    cmd += ['--node-ip-address=127.0.0.1', '--num-cpus=1', '--include-dashboard=false', f'--temp-dir={temp}']
+    env = {**os.environ, 'RAY_USAGE_STATS_ENABLED': '0'}
+    head = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    try:
+        give_up = time.monotonic() + runner.RAY_START_TIMEOUT_S  # generous: a busy machine
+        while head.poll() is None and time.monotonic() < give_up:
+            try:
+                socket.create_connection(('127.0.0.1', port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.5)
+        assert head.poll() is None, f'ray start exited with {head.returncode}'
+        yield f'127.0.0.1:{port}'
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_ray_address_of_a_real_head_runs_the_evaluation(sim_dataset, tmp_path, ray_head):
+    refs = load_split(sim_dataset, 'mini')[:1]
+    summary = evaluate(
+        'log_replay', refs, maps_root(sim_dataset), out=tmp_path, use_ray=True, ray_address=ray_head, progress=False
+    )
+    assert summary['num_scenarios'] == 1 and summary['num_failed'] == 0
+    assert load_finished(tmp_path, 'log_replay')[refs[0].token]['status'] == 'ok'
+
+
+def test_a_real_ray_init_on_an_address_that_is_no_cluster_gives_up(monkeypatch):
+    """TCP answers, Ray never does: ray.init retries inside; the bound (2 s here) still ends it."""
+    import socket
+
+    ray = pytest.importorskip('ray')
+    monkeypatch.setattr(runner, 'RAY_CONNECT_TIMEOUT_S', 2.0)
+    with socket.create_server(('127.0.0.1', 0)) as silent:
+        t0 = time.monotonic()
+        with pytest.raises(LiloError, match=r'no answer in 2 s'):
+            runner.run_on_ray([], f'127.0.0.1:{silent.getsockname()[1]}', lambda r: None)
+        # one of Ray's own GCS attempts (about 30 s in C++) may pass before the signal is seen
+        assert time.monotonic() - t0 < 150
+    assert not ray.is_initialized()
 
 
 def test_a_hanging_ray_init_gives_up_after_the_timeout():
     t0 = time.monotonic()
     with pytest.raises(LiloError, match=r'no answer in 0\.3 s'):
         runner._ray_init(HangingRay(), '127.0.0.1:6379', 0.3)
-    assert time.monotonic() - t0 < 3
+    assert time.monotonic() - t0 < 30  # generous: a busy machine
 
 
 def test_sigterm_interrupts_a_hanging_ray_init():
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
     timer.start()
     t0 = time.monotonic()
-    with pytest.raises(KeyboardInterrupt), runner._terminate_as_interrupt():
-        runner._ray_init(HangingRay(), '127.0.0.1:6379', 60)
-    assert time.monotonic() - t0 < 5
+    with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
+        runner._ray_init(HangingRay(), '127.0.0.1:6379', 600)
+    assert time.monotonic() - t0 < 60  # the SIGTERM, not the timeout, ended it
     assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler

@@ -8,7 +8,7 @@ sorted by token, so the summary is the same whatever the worker kind or the comp
 
 Nothing outlives or hangs the run: OUT is locked for the run (:class:`OutputLock`), pool workers watch their
 parent and exit when it dies (even by SIGKILL, which no handler sees), SIGTERM stops the run as Ctrl-C
-does, and ``--ray ADDRESS`` gives up after :data:`RAY_CONNECT_TIMEOUT_S` instead of retrying forever.
+does and an interrupted run kills its workers instead of waiting for them (:mod:`lilo_common.stopping`), and ``--ray ADDRESS`` gives up after :data:`RAY_CONNECT_TIMEOUT_S` instead of retrying forever.
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ import signal
 import socket
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from contextlib import contextmanager, nullcontext
+from concurrent.futures import FIRST_COMPLETED, wait
+from contextlib import nullcontext
 from importlib.metadata import entry_points
-from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 
 from tqdm import tqdm
@@ -31,6 +30,7 @@ from lilo_common.atomic import remove_stale_temps
 from lilo_common.cli import describe_os_error
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
+from lilo_common.stopping import terminate_as_interrupt, worker_pool
 from lilo_sim_bridge.evaluation.results import (
     SUMMARY,
     OutputLock,
@@ -48,8 +48,6 @@ from lilo_sim_bridge.evaluation.results import (
 RAY_CONNECT_TIMEOUT_S = 30.0
 #: Seconds a local Ray cluster (``--ray`` without an address) may take to start on a busy machine.
 RAY_START_TIMEOUT_S = 180.0
-#: How often a pool worker checks that its parent is alive.
-PARENT_WATCH_S = 0.5
 
 log = logging.getLogger(__name__)
 
@@ -137,37 +135,18 @@ def _run_task(task: dict) -> dict:
     return ok_record(task['planner'], scenario, history, metrics, timing=timing, planner_options=options, **extra)
 
 
-def _watch_parent() -> None:
-    """Pool-worker initializer: exit as soon as the parent is gone (SIGKILL leaves no chance to stop us)."""
-    parent = os.getppid()
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(PARENT_WATCH_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name='parent-watch', daemon=True).start()
-
-
 def run_local(tasks, workers, on_result, fn=run_task):
     """``fn`` over plain-dict tasks on a local process pool (in this process for one worker)."""
     if workers <= 1:
         for task in tasks:
             on_result(fn(task))
         return
-    # fork where there is one: the workers start in milliseconds with everything already imported.
-    method = 'fork' if 'fork' in get_all_start_methods() else 'spawn'
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context(method), initializer=_watch_parent) as pool:
+    with worker_pool(workers) as pool:
         pending = {pool.submit(fn, t) for t in tasks}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    on_result(fut.result())
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                on_result(fut.result())
 
 
 def run_on_ray(tasks, address, on_result, fn=run_task):
@@ -182,10 +161,10 @@ def run_on_ray(tasks, address, on_result, fn=run_task):
     if started:
         kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, configure_logging=True)
         if address in (None, 'local'):
-            _ray_init(ray, address, RAY_START_TIMEOUT_S, num_cpus=min(2, os.cpu_count() or 1), **kwargs)
+            _ray_init(ray, None, RAY_START_TIMEOUT_S, num_cpus=min(2, os.cpu_count() or 1), **kwargs)
         else:
             _probe(address)
-            _ray_init(ray, address, RAY_CONNECT_TIMEOUT_S, address=address, **kwargs)
+            _ray_init(ray, address, RAY_CONNECT_TIMEOUT_S, **kwargs)
     try:
         remote = ray.remote(num_cpus=1)(fn)
         pending = [remote.remote(t) for t in tasks]
@@ -209,48 +188,42 @@ def _probe(address: str) -> None:
         raise LiloError(f'cannot reach Ray at {address}: {err.strerror or err}') from None
 
 
-def _ray_init(ray, address, timeout_s: float, **kwargs) -> None:
-    """``ray.init`` bounded by ``timeout_s``, in the calling thread.
+class _RayTimeout(BaseException):
+    """The timer's signal inside ``ray.init``: a BaseException, because Ray's connect loop retries after any
+    ``Exception`` (a LiloError raised there was swallowed, and ``ray.init`` on an address that accepts TCP but
+    is no Ray cluster went on for minutes)."""
+
+
+def _ray_init(ray, address: str | None, timeout_s: float, **kwargs) -> None:
+    """``ray.init(address=address, **kwargs)`` bounded by ``timeout_s``, in the calling thread.
 
     Ray's driver must start in the thread that later shuts it down: one started from a helper thread is
     terminated by Ray's core worker a minute after ``ray.shutdown()`` ("Failed to connect to GCS"). So the
-    bound is a timer signal, which (like SIGINT, and SIGTERM under :func:`_terminate_as_interrupt`) interrupts
-    the wait in the main thread. Off the main thread there are no signals; :func:`_probe` still fails an
-    unreachable address at once.
+    bound is a timer signal, which (like SIGINT, and SIGTERM under
+    :func:`~lilo_common.stopping.terminate_as_interrupt`) interrupts the wait in the main thread the next time
+    Ray's connect loop is back in Python (each of its GCS attempts may block up to about 30 s in C++). Off the
+    main thread there are no signals; :func:`_probe` still fails an unreachable address at once.
     """
     where = f'cannot start or reach Ray ({address or "local"})'
 
     def expire(signum, frame):
-        raise LiloError(f'{where}: no answer in {timeout_s:g} s')
+        raise _RayTimeout
 
     on_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGALRM, expire) if on_main else None
     if on_main:
         signal.setitimer(signal.ITIMER_REAL, timeout_s)
     try:
-        ray.init(**kwargs)
-    except LiloError:
-        raise
+        ray.init(address=address, **kwargs)
+    except _RayTimeout:
+        ray.shutdown()  # whatever the cut-off init had started
+        raise LiloError(f'{where}: no answer in {timeout_s:g} s') from None
     except Exception as exc:
         raise LiloError(f'{where}: {exc}') from None
     finally:
         if on_main:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
-
-
-@contextmanager
-def _terminate_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt in the main thread while the run lasts (a `kill` stops it cleanly:
-    the pool shut down, every finished result already on disk)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def evaluate(
@@ -341,7 +314,7 @@ def _evaluate(
 
     try:
         if tasks:
-            with _terminate_as_interrupt():
+            with terminate_as_interrupt():
                 if use_ray:
                     run_on_ray(tasks, ray_address, on_result)
                 else:
