@@ -167,6 +167,10 @@ def retrieval_fields(msg) -> dict:
             )
             for n in msg.neighbors
         ],
+        'evidence': [
+            (b.name, b.hash, float(g), int(n))
+            for b, g, n in zip(msg.evidence_behaviors, msg.evidence_gains, msg.evidence_support, strict=True)
+        ],
     }
 
 

@@ -10,6 +10,7 @@ to order one.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 #: Names of the columns of :func:`scene_statistics` (documented in docs/encoder.md).
@@ -87,3 +88,19 @@ def scene_statistics(batch: dict[str, torch.Tensor]) -> torch.Tensor:
         ],
         dim=1,
     )
+
+
+class StatisticsEmbedder:
+    """The ``SceneEmbedder`` interface (``perception``, ``embed_batch``) over :func:`scene_statistics`,
+    L2-normalised so that a memory's cosine distance applies unchanged: the "without scene encoder" ablation's
+    key and the memory cross-validation's ``statistics`` retrieval features."""
+
+    def __init__(self):
+        from lilo_perception.config import load_config
+
+        self.perception = load_config()
+
+    def embed_batch(self, batch) -> tuple[np.ndarray, None]:
+        s = scene_statistics(batch).numpy().astype(np.float32)
+        norm = np.linalg.norm(s, axis=1, keepdims=True)
+        return s / np.maximum(norm, 1e-9), None

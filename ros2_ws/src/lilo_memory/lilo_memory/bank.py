@@ -29,8 +29,9 @@ import numpy as np
 
 from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_memory.config import MemoryConfig
+from lilo_memory.evidence import EvidenceParams, estimate, memory_prior
 from lilo_memory.index import VectorIndex, unit
-from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_memory.retrieval import Estimate, Neighbour, Retrieval
 from lilo_planner.behavior import BehaviorParameters, get_preset
 
 FORMAT = 'lilo-memory'
@@ -606,13 +607,21 @@ class MemoryBank:
         """The best behavior tried on a record and its CLS-NR (the default and NaN when none was tried)."""
         return self._best.get(token, (get_preset('default'), math.nan))
 
-    def search(self, embedding: np.ndarray, k: int | None = None, encoder_hash: str | None = None) -> Retrieval:
-        """The ``k`` nearest records by cosine (nearest first) and the query's cluster: that of the nearest
-        core record within eps among the ``max(k, min_samples)`` nearest (DBSCAN's border rule)."""
+    def search(
+        self, embedding: np.ndarray, k: int | None = None, encoder_hash: str | None = None, exclude: str | None = None
+    ) -> Retrieval:
+        """The ``k`` nearest records by cosine (nearest first), the query's cluster: that of the nearest
+        core record within eps among the ``max(k, min_samples)`` nearest (DBSCAN's border rule), and the
+        evidence (:meth:`evidence`). ``exclude``: a record's token that the look-up ignores (leave-one-out
+        cross-validation: the memory as if it had never met that scenario, the cluster labels aside)."""
         k = check_k(self.config.k if k is None else k)
         q = self.check_embedding(embedding, encoder_hash, 'query')
-        want = max(k, self.min_samples or 0)
+        skip = self.row_of.get(exclude) if exclude is not None else None
+        want = max(k, self.min_samples or 0) + (skip is not None)
         rows, dists = self.index.search(q, want)
+        if skip is not None:
+            keep = rows != skip
+            rows, dists = rows[keep], dists[keep]
         neighbours = []
         for row, dist in zip(rows[:k], dists[:k], strict=True):
             token = self.tokens[row]
@@ -639,7 +648,59 @@ class MemoryBank:
         info = self.clusters.get(cluster_id)
         proven = info.proven if info else None
         gain = float(info.proven_gain) if proven else 0.0
-        return Retrieval(tuple(neighbours), cluster_id, proven, gain, float(self.config.margin))
+        evidence = self.evidence(q, skip)
+        return Retrieval(tuple(neighbours), cluster_id, proven, gain, float(self.config.margin), evidence)
+
+    def record_scores(self) -> tuple[dict[str, dict[str, float]], dict[str, BehaviorParameters]]:
+        """Every record's CLS-NR per behavior value hash, from the code version the memory reads the record
+        with (:func:`_scoring_versions`), and the behaviors by hash: the source of the outcome vectors
+        (:mod:`lilo_memory.outcomes`)."""
+        rows = self._conn.execute(
+            'SELECT token, behavior_hash, score, code_version, created_at FROM results WHERE status = ?', ('ok',)
+        ).fetchall()
+        version = _scoring_versions(rows, self.code_version)
+        scores: dict[str, dict[str, float]] = {}
+        for token, bhash, score, cv, _at in rows:
+            if token in self.row_of and cv == version[token]:
+                scores.setdefault(token, {})[bhash] = float(score)
+        hashes = {h for by in scores.values() for h in by}
+        behaviors = {}
+        for bhash, bjson in self._conn.execute(
+            'SELECT behavior_hash, MIN(behavior_json) FROM results GROUP BY behavior_hash'
+        ):
+            if bhash in hashes:
+                behaviors[bhash] = BehaviorParameters.from_dict(json.loads(bjson))
+        return scores, behaviors
+
+    def outcomes(self):
+        """The records' outcome vectors over the default library (:func:`lilo_memory.outcomes.outcome_matrix`),
+        cached until this connection writes or :meth:`refresh` reloads."""
+        from lilo_memory.outcomes import outcome_matrix
+
+        key = (self._version, self._conn.total_changes, len(self))
+        cached = getattr(self, '_outcomes', None)
+        if cached is None or cached[0] != key:
+            cached = self._outcomes = (key, outcome_matrix(self))
+        return cached[1]
+
+    def evidence(self, q: np.ndarray, skip: int | None = None) -> tuple[Estimate, ...]:
+        """Every scored behavior's estimated gain near the unit query vector ``q`` (:mod:`lilo_memory.evidence`,
+        with this memory's parameters), best first; empty when no record has an outcome vector. ``skip``: a
+        record row left out, from the neighbours and from the memory-wide prior."""
+        out = self.outcomes()
+        gains = out.gains if skip is None else np.delete(out.gains, skip, axis=0)
+        scored = np.isfinite(gains).any(axis=0)
+        if len(gains) == 0 or not scored[1:].any():
+            return ()
+        params = EvidenceParams.of(self.config)
+        rows, dists = self.index.search(q, min(params.k or len(self), len(self)))
+        if skip is not None:
+            keep = rows != skip
+            rows, dists = rows[keep], dists[keep]
+        prior = out.prior if skip is None else memory_prior(gains)
+        est, observed, support = estimate(out.gains[rows], dists, params, prior)
+        order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (-est[j], j))
+        return tuple(Estimate(out.behaviors[j], float(est[j]), float(observed[j]), int(support[j])) for j in order)
 
     def undriven(self) -> list[str]:
         """Records with a log but no default drive (any code version, ok or failed): ``lilo memory add``

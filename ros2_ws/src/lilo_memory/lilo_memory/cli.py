@@ -1,4 +1,4 @@
-"""`lilo memory init|add|evolve|search|info|measure|library|report`: the memory bank from the command line.
+"""`lilo memory init|add|evolve|outcomes|crossval|search|info|measure|library|report`: the memory bank from the command line.
 
 Heavy modules are imported inside the handlers so that ``lilo --help`` stays fast.
 """
@@ -72,6 +72,31 @@ def _evolve(args) -> int:
             cache_from=tuple(args.cache_from),
         )
     _print(out, args.json)
+    return 0
+
+
+def _outcomes(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.outcomes import fill_outcomes
+
+    top = None if args.top == 'all' else int(args.top)
+    with MemoryBank.open(args.memory) as bank:
+        out = fill_outcomes(bank, args.data, args.grid, top, args.workers or 1, tuple(args.cache_from))
+    _print(out, args.json)
+    return 0
+
+
+def _crossval(args) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_memory.crossval import crossval, format_table
+    from lilo_memory.library import behavior_library
+
+    with MemoryBank.open(args.memory, readonly=True) as bank:
+        out = crossval(bank, args.data, tuple(args.features), library=behavior_library(args.grid))
+    if args.json:
+        print(json.dumps(out, indent=1, sort_keys=True))
+    else:
+        print(format_table(out))
     return 0
 
 
@@ -182,7 +207,7 @@ def cache_from(q) -> None:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'memory',
-        help='the memory bank: init, add, evolve, search, info, report',
+        help='the memory bank: init, add, evolve, outcomes, crossval, search, info, report',
         description='Memory bank of experienced scenarios, their clusters and proven behaviors.',
     )
     sub = p.add_subparsers(dest='memory_command', metavar='ACTION', required=True)
@@ -220,6 +245,32 @@ def register(subparsers) -> None:
     q.add_argument('--ray-address', help='Ray cluster address (default: a local 2-CPU cluster)')
     cache_from(q)
     q.set_defaults(func=_evolve)
+
+    q = sub.add_parser('outcomes', help="fill the records' outcome vectors: their scores under the library")
+    common(q, data=True)
+    q.add_argument('--grid', default='default', help='grid whose library (grid + presets) is simulated')
+    q.add_argument(
+        '--top',
+        default='all',
+        help="'all': every library behavior on every record; N: the default and the N behaviors the record's "
+        "neighbours' evidence rates highest",
+    )
+    q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
+    cache_from(q)
+    q.set_defaults(func=_outcomes)
+
+    q = sub.add_parser('crossval', help='leave-one-scenario-out regret of the evidence rule on learning records')
+    common(q)
+    q.add_argument('--data', help='dataset folder: needed for the statistics features')
+    q.add_argument(
+        '--features',
+        nargs='+',
+        default=['embedding'],
+        choices=('embedding', 'statistics', 'both'),
+        help='retrieval features compared (default: embedding)',
+    )
+    q.add_argument('--grid', default='default', help='grid whose library (grid + presets) the regret is over')
+    q.set_defaults(func=_crossval)
 
     q = sub.add_parser('search', help='the k nearest records and the cluster of one dataset scenario')
     common(q, data=True)

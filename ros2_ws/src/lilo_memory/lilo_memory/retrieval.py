@@ -34,11 +34,24 @@ class Neighbour:
 
 
 @dataclass(frozen=True)
+class Estimate:
+    """One behavior's estimated CLS-NR gain over the default near the query, from the neighbours' outcome
+    vectors (lilo_memory.evidence): what the evidence rule ranks and the reasoner's prompt shows."""
+
+    behavior: BehaviorParameters
+    gain: float  # the estimate after shrinkage (points; the default's is 0)
+    observed: float  # the neighbours' weighted mean gain before shrinkage (NaN: no neighbour scored it)
+    support: int  # neighbours whose outcome vector holds both this behavior and the default
+
+
+@dataclass(frozen=True)
 class Retrieval:
-    """The k nearest experiences (nearest first) and the query's cluster with its proven behavior."""
+    """The k nearest experiences (nearest first), the query's cluster with its proven behavior, and the
+    evidence: every behavior's estimated gain from the nearest records' outcome vectors, best first."""
 
     neighbours: tuple[Neighbour, ...]
     cluster_id: int  # -1: the query falls in no cluster
     proven_behavior: BehaviorParameters | None  # the cluster's proven behavior; None: the default stands
     proven_gain: float  # its CLS-NR gain over the default on the cluster's validation members (points)
     margin: float = IMPROVEMENT_MARGIN  # the memory's acceptance margin: what makes a neighbour's best behavior a win
+    evidence: tuple[Estimate, ...] = ()  # best first, the default among them; empty: no outcome vectors

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from lilo_common.errors import ConfigError, DataError
 from lilo_common.messages import codecs
-from lilo_memory.retrieval import Neighbour, Retrieval
+from lilo_memory.retrieval import Estimate, Neighbour, Retrieval
 from lilo_planner.behavior import BehaviorParameters
 from lilo_planner.behavior_command import behavior_to_command, command_to_behavior
 
@@ -38,8 +38,13 @@ def retrieval_to_msg(r: Retrieval, scenario_token: str, time_us: int):
         for n in r.neighbours
     )
     proven = None if r.proven_behavior is None else behavior_to_command(r.proven_behavior, SOURCE, time_us=time_us)
+    evidence = tuple(
+        codecs.EvidenceData(behavior_to_command(e.behavior, SOURCE), e.gain, e.observed, e.support) for e in r.evidence
+    )
     return codecs.retrieval_data_to_msg(
-        codecs.RetrievalData(scenario_token, time_us, neighbours, r.cluster_id, proven, r.proven_gain, r.margin)
+        codecs.RetrievalData(
+            scenario_token, time_us, neighbours, r.cluster_id, proven, r.proven_gain, r.margin, evidence
+        )
     )
 
 
@@ -69,4 +74,8 @@ def msg_to_retrieval(msg) -> Retrieval:
         for i, n in enumerate(data.neighbours)
     )
     proven = None if data.proven is None else _behavior(data.proven, 'proven_behavior')
-    return Retrieval(neighbours, data.cluster_id, proven, data.proven_gain, data.margin)
+    evidence = tuple(
+        Estimate(_behavior(e.behavior, f'evidence {i}'), e.gain, e.observed, e.support)
+        for i, e in enumerate(data.evidence)
+    )
+    return Retrieval(neighbours, data.cluster_id, proven, data.proven_gain, data.margin, evidence)

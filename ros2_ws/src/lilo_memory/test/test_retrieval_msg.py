@@ -66,6 +66,8 @@ def test_a_bank_retrieval_survives_the_message_exactly(bank):
     assert r.proven_behavior == grown and r.cluster_id >= 0 and r.proven_gain == 4.25
     assert any(n.best_behavior == grown and n.best_score > n.default_score for n in r.neighbours)
     assert grown.name not in load_presets() and all(n.description for n in r.neighbours)
+    # the evidence: the grown behavior beat the default on the ten records that tried it
+    assert [e.behavior for e in r.evidence] == [grown, get_preset('default')] and r.evidence[0].support == 10
     msg = _wire(retrieval_to_msg(r, 'query', TIME_US))
     assert msg.scenario_token == 'query' and codecs.stamp_us(msg) == TIME_US
     assert msg_to_retrieval(msg) == r
@@ -112,6 +114,14 @@ def test_a_malformed_or_tampered_behavior_is_a_data_error_naming_the_message(ban
     msg = retrieval_to_msg(b.search(centres[0], 3), 'query', TIME_US)
     msg.proven_behavior.parameters_json = '[1, 2]'
     with pytest.raises(DataError, match=r'MemoryRetrieval proven_behavior: .*must be a JSON object'):
+        msg_to_retrieval(msg)
+    msg = retrieval_to_msg(b.search(centres[0], 3), 'query', TIME_US)
+    msg.evidence_support = msg.evidence_support[:1]
+    with pytest.raises(DataError, match=r'MemoryRetrieval: evidence_behaviors, .* differ in length \(2, 2, 2, 1\)'):
+        msg_to_retrieval(msg)
+    msg = retrieval_to_msg(b.search(centres[0], 3), 'query', TIME_US)
+    msg.evidence_gains[0] = math.inf
+    with pytest.raises(DataError, match=r'MemoryRetrieval: evidence gains must be finite'):
         msg_to_retrieval(msg)
     msg = retrieval_to_msg(b.search(centres[0], 3), 'query', TIME_US)
     msg.neighbors[2].distance = float('nan')

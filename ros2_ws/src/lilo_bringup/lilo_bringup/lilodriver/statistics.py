@@ -12,24 +12,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from lilo_encoder.scene_statistics import StatisticsEmbedder
 
 #: The encoder identity such a memory stores (no checkpoint file: nothing is learned).
 STATISTICS_HASH = 'scene-statistics-v1'
-
-
-class StatisticsEmbedder:
-    def __init__(self):
-        from lilo_perception.config import load_config
-
-        self.perception = load_config()
-
-    def embed_batch(self, batch) -> tuple[np.ndarray, None]:
-        from lilo_encoder.scene_statistics import scene_statistics
-
-        s = scene_statistics(batch).numpy().astype(np.float32)
-        norm = np.linalg.norm(s, axis=1, keepdims=True)
-        return s / np.maximum(norm, 1e-9), None
 
 
 def is_statistics_memory(bank) -> bool:

@@ -502,6 +502,17 @@ class RetrievalData:
     proven: BehaviorCommandData | None
     proven_gain: float
     margin: float  # the memory's improvement margin (CLS-NR points)
+    evidence: tuple[EvidenceData, ...] = ()  # best estimate first
+
+
+@dataclass(frozen=True)
+class EvidenceData:
+    """One behavior's estimated gain in a MemoryRetrieval (``behavior``: name, hash, parameters only)."""
+
+    behavior: BehaviorCommandData
+    gain: float
+    observed: float  # NaN: no neighbour measured it
+    support: int
 
 
 def retrieval_data_to_msg(data: RetrievalData):
@@ -532,6 +543,10 @@ def retrieval_data_to_msg(data: RetrievalData):
         proven_behavior=proven,
         proven_gain=float(data.proven_gain),
         improvement_margin=float(data.margin),
+        evidence_behaviors=[behavior_command_to_msg(e.behavior) for e in data.evidence],
+        evidence_gains=np.array([e.gain for e in data.evidence], dtype=np.float64),
+        evidence_observed=np.array([e.observed for e in data.evidence], dtype=np.float64),
+        evidence_support=np.array([e.support for e in data.evidence], dtype=np.int32),
     )
 
 
@@ -585,7 +600,30 @@ def msg_to_retrieval_data(msg) -> RetrievalData:
         proven,
         gain,
         margin,
+        _evidence(msg),
     )
+
+
+def _evidence(msg) -> tuple[EvidenceData, ...]:
+    behaviors, gains = list(msg.evidence_behaviors), np.asarray(msg.evidence_gains, dtype=float)
+    observed, support = np.asarray(msg.evidence_observed, dtype=float), np.asarray(msg.evidence_support)
+    if not len(behaviors) == len(gains) == len(observed) == len(support):
+        raise DataError(
+            f'{MEMORY_RETRIEVAL}: evidence_behaviors, evidence_gains, evidence_observed and evidence_support '
+            f'differ in length ({len(behaviors)}, {len(gains)}, {len(observed)}, {len(support)})'
+        )
+    if not np.isfinite(gains).all() or np.isinf(observed).any() or (support < 0).any():
+        raise DataError(
+            f'{MEMORY_RETRIEVAL}: evidence gains must be finite, observed gains finite or NaN, support >= 0'
+        )
+    out = []
+    for i, b in enumerate(behaviors):
+        try:
+            behavior = msg_to_behavior_command(b)
+        except DataError as err:
+            raise DataError(f'{MEMORY_RETRIEVAL} evidence {i}: {err}') from None
+        out.append(EvidenceData(behavior, float(gains[i]), float(observed[i]), int(support[i])))
+    return tuple(out)
 
 
 # --- scenario result ----------------------------------------------------------------------------------

@@ -54,7 +54,8 @@ def sample_messages() -> dict[str, object]:
         codecs.NeighbourData('e1', 'b1', 'changing_lane', 0.05, 2, command, 91.0, 84.5, 'ego at 8.0 m/s'),
         codecs.NeighbourData('e2', 'b2', 'changing_lane', 0.25, -1, command, float('nan'), float('nan'), ''),
     )
-    retrieval = codecs.RetrievalData('a1', t, neighbours, 2, command, 6.5, 1.0)
+    evidence = (codecs.EvidenceData(command, 4.5, 6.0, 7), codecs.EvidenceData(command, 0.0, float('nan'), 0))
+    retrieval = codecs.RetrievalData('a1', t, neighbours, 2, command, 6.5, 1.0, evidence)
     return {
         codecs.EGO_STATE: codecs.ego_state_to_msg(ego),
         codecs.TRACKED_OBJECTS: codecs.tracked_objects_to_msg(objects, t),

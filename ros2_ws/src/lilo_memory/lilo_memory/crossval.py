@@ -1,0 +1,235 @@
+"""Leave-one-scenario-out cross-validation of the evidence rule on the learning splits (`lilo memory crossval`).
+
+Held out means held out: only records of the learning splits (``train``, ``learn14-hard``) take part, as
+queries and as evidence; a memory holding anything else is refused, so no grid, threshold or feature choice
+can see a scored split. For each query record whose outcome vector is complete over the library, the rule
+decides from the other records only (their outcome vectors, their distances to the query, and the
+memory-wide prior without the query), and
+
+    regret = the query's best library score (its oracle) - the score of the behavior chosen for it.
+
+The table compares every parameter set of :data:`GRID` for each retrieval feature set (the encoder's
+embedding, the label-free scene statistics, or both, each cosine distance averaged) with the default
+behavior, the best fixed behavior (chosen on the other records by mean score: the rule with k = all) and the
+oracle, and the paper's rule: the record's cluster's proven behavior P_k*, in sample (the cluster was
+evolved with the record among its members, so it flatters that rule).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from lilo_common.errors import DataError
+from lilo_memory.evidence import EvidenceParams, choose, estimate
+from lilo_memory.outcomes import Outcomes, outcome_matrix
+
+LEARNING_SPLITS = ('train', 'learn14-hard')
+FEATURES = ('embedding', 'statistics', 'both')
+
+#: The parameter sets compared, simplest values first (ties go to the first).
+GRID = {
+    'k': (0, 1, 2, 4, 8, 16, 32),
+    'scale': (0.0, 0.01, 0.03, 0.1, 0.3),
+    'shrinkage': (0.0, 1.0, 2.0, 4.0, 8.0),
+    'prior': ('memory', 'default'),
+    'min_gain': (0.0, 1.0, 2.0),
+}
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One query's view of the memory without it: the other records nearest first."""
+
+    row: int
+    order: np.ndarray  # the other records' rows, nearest first
+    distances: np.ndarray  # their distances
+    prior: np.ndarray  # the memory-wide mean gains without the query
+
+
+def unit_rows(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, float)
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
+
+
+def combine(embedding: np.ndarray, statistics: np.ndarray | None, features: str) -> np.ndarray:
+    """Unit feature rows whose cosine distance is that of ``features``; ``both`` averages the two distances."""
+    if features == 'embedding':
+        return unit_rows(embedding)
+    if statistics is None:
+        raise DataError(f'retrieval features {features!r} need the scene statistics (give the dataset: --data)')
+    if features == 'statistics':
+        return unit_rows(statistics)
+    return np.hstack([unit_rows(embedding), unit_rows(statistics)]) / np.sqrt(2.0)
+
+
+def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray) -> list[Fold]:
+    """The leave-one-out view of every query row."""
+    distances = 1.0 - features @ features.T
+    valid = np.isfinite(gains)
+    total = np.where(valid, gains, 0.0).sum(axis=0)
+    count = valid.sum(axis=0)
+    out = []
+    for i in queries:
+        d = distances[i].copy()
+        d[i] = np.inf
+        order = np.argsort(d, kind='stable')[:-1]
+        own = np.where(valid[i], gains[i], 0.0)
+        rest = count - valid[i]
+        prior = np.divide(total - own, rest, out=np.zeros(gains.shape[1]), where=rest > 0)
+        out.append(Fold(int(i), order, np.maximum(d[order], 0.0), prior))
+    return out
+
+
+def loo_choices(gains: np.ndarray, fold_list: list[Fold], params: EvidenceParams) -> np.ndarray:
+    """The column the rule chooses for each fold's query, from the other records."""
+    return np.array([choose(estimate(gains[f.order], f.distances, params, f.prior)[0], params) for f in fold_list], int)
+
+
+def regrets(scores: np.ndarray, rows: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    return scores[rows].max(axis=1) - scores[rows, chosen]
+
+
+def learning_outcomes(bank, library=None) -> tuple[Outcomes, int]:
+    """The memory's outcome vectors and the library width; refuses a memory with non-learning records."""
+    foreign = sorted({s for s in bank.splits if s not in LEARNING_SPLITS})
+    if foreign:
+        raise DataError(
+            f'memory {bank.path} holds records of split(s) {", ".join(foreign)}: cross-validation runs on the '
+            f'learning splits only ({", ".join(LEARNING_SPLITS)}), so that no choice sees a scored split'
+        )
+    out = outcome_matrix(bank, library)
+    width = len(library) if library is not None else len(out.behaviors)
+    return out, width
+
+
+def record_statistics(bank, data_dir) -> np.ndarray:
+    """The scene statistics of every record at the memory's embed iteration (lilo_encoder.scene_statistics)."""
+    from lilo_encoder.scene_statistics import StatisticsEmbedder
+    from lilo_memory.experiences import embed_refs, resolve_ref
+
+    refs = [resolve_ref(bank, t, data_dir) for t in bank.tokens]
+    exps = embed_refs(refs, data_dir, StatisticsEmbedder(), bank.config.embed_iteration, '')
+    return np.stack([e.embedding for e in exps])
+
+
+def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = None, library=None) -> dict:
+    """The cross-validation table (module doc) as a dict: baselines, every parameter set's mean regret per
+    feature set, the best of each, what each knob gains, and the per-type regrets of the best."""
+    grid = grid or GRID
+    out, width = learning_outcomes(bank, library)
+    scores = out.scores[:, :width]
+    gains = out.gains[:, :width]
+    queries = np.flatnonzero(out.complete(width))
+    if len(queries) < 2:
+        raise DataError(
+            f'memory {bank.path}: {len(queries)} record(s) with a complete outcome vector over the {width} library '
+            'behaviors; fill them first (lilo memory outcomes)'
+        )
+    stats = record_statistics(bank, data_dir) if data_dir is not None and set(features) - {'embedding'} else None
+    types = np.array(bank.types)
+    oracle = scores[queries].max(axis=1)
+    fixed_params = EvidenceParams(k=0, prior='memory')
+    base_folds = folds(combine(bank.embeddings(), None, 'embedding'), gains, queries)
+    fixed = loo_choices(gains, base_folds, fixed_params)
+    baselines = {
+        'default': _summary(scores, queries, np.zeros(len(queries), int), oracle),
+        'best fixed (k = all)': _summary(scores, queries, fixed, oracle),
+        'oracle': _summary(scores, queries, scores[queries].argmax(axis=1), oracle),
+    }
+    proven = _proven_choices(bank, out, queries, width)
+    if proven is not None:
+        baselines['proven P_k* (in sample)'] = _summary(scores, queries, proven, oracle)
+    keys = list(grid)
+    table = []
+    for feature in features:
+        fold_list = folds(combine(bank.embeddings(), stats, feature), gains, queries)
+        for values in itertools.product(*(grid[k] for k in keys)):
+            params = EvidenceParams(**dict(zip(keys, values, strict=True)))
+            if params.scale > 0 and params.k == 1:
+                continue  # one neighbour: the weighting changes nothing
+            chosen = loo_choices(gains, fold_list, params)
+            table.append({'features': feature, **params.__dict__, **_summary(scores, queries, chosen, oracle)})
+    best = min(table, key=lambda r: r['regret'])
+    best_params = EvidenceParams(**{k: best[k] for k in keys})
+    best_chosen = loo_choices(
+        gains, folds(combine(bank.embeddings(), stats, best['features']), gains, queries), best_params
+    )
+    per_type = {}
+    for t in sorted(set(types[queries])):
+        sel = types[queries] == t
+        per_type[t] = {
+            'records': int(sel.sum()),
+            'default': float(regrets(scores, queries[sel], np.zeros(sel.sum(), int)).mean()),
+            'best fixed': float(regrets(scores, queries[sel], fixed[sel]).mean()),
+            'evidence': float(regrets(scores, queries[sel], best_chosen[sel]).mean()),
+        }
+    return {
+        'records': len(bank),
+        'queries': int(len(queries)),
+        'library': width,
+        'best_fixed_behavior': out.behaviors[choose(out.prior[:width], fixed_params)].identity,
+        'baselines': baselines,
+        'best': best,
+        'per_knob': {k: _per_value(table, k) for k in ('features', *keys)},
+        'per_type': per_type,
+        'chosen': {out.tokens[r]: out.behaviors[c].identity for r, c in zip(queries, best_chosen, strict=True)},
+        'table': table,
+    }
+
+
+def _summary(scores: np.ndarray, rows: np.ndarray, chosen: np.ndarray, oracle: np.ndarray) -> dict:
+    picked = scores[rows, chosen]
+    return {
+        'regret': float((oracle - picked).mean()),
+        'score': float(picked.mean()),
+        'default_share': float((chosen == 0).mean()),
+    }
+
+
+def _per_value(table: list[dict], key: str) -> dict:
+    """The best mean regret with ``key`` at each of its values (every other knob at its best)."""
+    best: dict = {}
+    for row in table:
+        value = row[key]
+        if value not in best or row['regret'] < best[value]:
+            best[value] = row['regret']
+    return {str(v): r for v, r in best.items()}
+
+
+def _proven_choices(bank, out: Outcomes, queries: np.ndarray, width: int) -> np.ndarray | None:
+    """The column of each query's own cluster's proven behavior (the default where none or not in the library)."""
+    if not any(c.proven is not None for c in bank.clusters.values()):
+        return None
+    chosen = []
+    for i in queries:
+        info = bank.clusters.get(int(bank.labels[i]))
+        col = out.column(info.proven) if info is not None and info.proven is not None else 0
+        chosen.append(col if col is not None and col < width else 0)
+    return np.array(chosen, int)
+
+
+def format_table(result: dict) -> str:
+    """The CV table as text (what `lilo memory crossval` prints)."""
+    lines = [
+        f'leave-one-scenario-out over {result["queries"]} learning records with complete outcome vectors '
+        f'({result["records"]} records, {result["library"]} behaviors); best fixed: {result["best_fixed_behavior"]}',
+        f'{"rule":58s} {"regret":>7s} {"score":>7s} {"default":>8s}',
+    ]
+    for name, row in result['baselines'].items():
+        lines.append(f'{name:58s} {row["regret"]:7.2f} {row["score"]:7.2f} {row["default_share"]:8.2f}')
+    best = result['best']
+    params = EvidenceParams(**{k: best[k] for k in GRID})
+    name = f'evidence ({best["features"]}; {params.label()})'
+    lines.append(f'{name:58s} {best["regret"]:7.2f} {best["score"]:7.2f} {best["default_share"]:8.2f}')
+    lines.append('best mean regret with each knob at each value (the other knobs at their best):')
+    for key, values in result['per_knob'].items():
+        lines.append(f'  {key:10s} ' + ', '.join(f'{v}: {r:.2f}' for v, r in values.items()))
+    lines.append(f'{"per type (mean regret)":40s} {"n":>3s} {"default":>8s} {"fixed":>8s} {"evidence":>8s}')
+    for t, row in result['per_type'].items():
+        lines.append(
+            f'  {t:38s} {row["records"]:3d} {row["default"]:8.2f} {row["best fixed"]:8.2f} {row["evidence"]:8.2f}'
+        )
+    return '\n'.join(lines)

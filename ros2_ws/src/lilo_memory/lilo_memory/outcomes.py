@@ -1,0 +1,144 @@
+"""Outcome vectors: every record's CLS-NR under each behavior of the shared library, and their targeted filling.
+
+The memory pays for many (scenario, behavior) simulations and caches every one in ``results``; an outcome
+vector is a record's row of that cache over the library (:func:`lilo_memory.library.behavior_library`, the
+grid then the presets), plus any other behavior the memory simulated (a grid file of an earlier evolve).
+Where a pair was never simulated the entry is NaN: the evidence estimator (:mod:`lilo_memory.evidence`)
+weighs what was measured and counts it as support.
+
+:func:`fill_outcomes` (``lilo memory outcomes``) simulates what is missing through the memory's
+:class:`~lilo_memory.evolve.CachedSimulator`, so it is resumable (every result is durable as it arrives) and
+never simulates a pair twice: ``top = None`` the whole library on every record, ``top = N`` the default and
+the N behaviors that the record's neighbours' evidence rates highest (the behaviors that can change its
+decision), which costs N + 1 simulations a record instead of the library's size.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+
+from lilo_memory.evidence import EvidenceParams, estimate
+from lilo_memory.evidence import memory_prior as _memory_prior
+from lilo_memory.library import behavior_library
+from lilo_planner.behavior import BehaviorParameters
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """Rows: the memory's records (its row order); columns: behaviors, the default first."""
+
+    tokens: tuple[str, ...]
+    behaviors: tuple[BehaviorParameters, ...]
+    scores: np.ndarray  # (records, behaviors) CLS-NR 0-100; NaN: not simulated
+
+    @cached_property
+    def gains(self) -> np.ndarray:
+        """Each score minus the record's default score (NaN where either is missing)."""
+        return self.scores - self.scores[:, :1]
+
+    @cached_property
+    def prior(self) -> np.ndarray:
+        """Each behavior's memory-wide mean gain (the ``memory`` prior; 0 where nobody scored it)."""
+        return _memory_prior(self.gains)
+
+    def complete(self, columns: int | None = None) -> np.ndarray:
+        """Rows whose vector holds every behavior (of the first ``columns``: the library's)."""
+        return np.isfinite(self.scores[:, :columns]).all(axis=1)
+
+    def column(self, behavior: BehaviorParameters) -> int | None:
+        return next((j for j, b in enumerate(self.behaviors) if b.value_hash == behavior.value_hash), None)
+
+
+@lru_cache(maxsize=4)
+def _library(grid: str | None) -> tuple[BehaviorParameters, ...]:
+    return behavior_library(grid)
+
+
+def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) -> Outcomes:
+    """The memory's outcome vectors over ``library`` (default: the default grid's library), then every other
+    behavior the memory scored (by identity)."""
+    scores, known = bank.record_scores()
+    library = tuple(library) if library is not None else _library(None)
+    seen = {b.value_hash for b in library}
+    extra = sorted((b for h, b in known.items() if h not in seen), key=lambda b: b.identity)
+    behaviors = (*library, *extra)
+    matrix = np.full((len(bank.tokens), len(behaviors)), np.nan)
+    col = {b.value_hash: j for j, b in enumerate(behaviors)}
+    for i, token in enumerate(bank.tokens):
+        for bhash, score in scores.get(token, {}).items():
+            matrix[i, col[bhash]] = score
+    return Outcomes(tuple(bank.tokens), behaviors, matrix)
+
+
+def targets(
+    outcomes: Outcomes, distances: np.ndarray, params: EvidenceParams, top: int | None, width: int
+) -> list[int]:
+    """The library columns (the first ``width``) to simulate for one record: all (``top`` None), else the default
+    and the ``top`` that its neighbours' evidence rates highest (``distances`` to every record, inf for itself)."""
+    if top is None:
+        return list(range(width))
+    others = np.flatnonzero(np.isfinite(distances))
+    order = others[np.argsort(distances[others], kind='stable')]
+    est, _, _ = estimate(outcomes.gains[order][:, :width], distances[order], params, outcomes.prior[:width])
+    ranked = sorted(range(1, width), key=lambda j: (-est[j], j))
+    return [0, *ranked[:top]]
+
+
+def fill_outcomes(
+    bank,
+    data_dir,
+    grid: str | None = None,
+    top: int | None = None,
+    workers: int = 1,
+    cache_from: tuple[str, ...] = (),
+    progress: bool = True,
+) -> dict:
+    """Simulate each record's missing library behaviors (module doc); returns counts and the cost per record."""
+    from lilo_memory.evolve import CachedSimulator
+
+    library = _library(grid)
+    sim = CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from))
+    rows = [i for i in range(len(bank)) if bank.refs[i][1]]  # records stored without a log cannot be driven
+    vectors = bank.embeddings()
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(rows), desc='outcomes', unit='record', file=sys.stderr)
+    params = EvidenceParams.of(bank.config)
+    touched = 0
+    for row in rows:
+        outcomes = outcome_matrix(bank, library)
+        distances = 1.0 - vectors @ vectors[row]
+        distances[row] = np.inf
+        columns = targets(outcomes, distances, params, top, len(library))
+        missing = [outcomes.behaviors[j] for j in columns if np.isnan(outcomes.scores[row, j])]
+        if missing:
+            sim.scores(missing, [bank.tokens[row]])
+            touched += 1
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    seconds = time.perf_counter() - t0
+    final = outcome_matrix(bank, library)
+    return {
+        'records': len(rows),
+        'library': len(library),
+        'top': top,
+        'records_simulated': touched,
+        'simulated': sim.stats.simulated,
+        'cache_hits': sim.stats.cache_hits,
+        'failed': sim.stats.failed,
+        'seconds': round(seconds, 1),
+        'simulations_per_record': round(sim.stats.simulated / touched, 2) if touched else 0.0,
+        'seconds_per_record': round(seconds / touched, 2) if touched else 0.0,
+        'complete_records': int(final.complete(len(library)).sum()),
+        'coverage': float(np.isfinite(final.scores[:, : len(library)]).mean()) if len(bank) else 0.0,
+    }

@@ -1,0 +1,159 @@
+"""Outcome vectors, the evidence estimator and its leave-one-out cross-validation, on real memory files.
+
+The scores are written into the memory's results cache directly (as evolve would after simulating), so the
+tests can lay out neighbourhoods whose best behavior is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lilo_common.errors import ConfigError, DataError
+from lilo_memory.bank import Experience, MemoryBank, SimResult
+from lilo_memory.config import MemoryConfig
+from lilo_memory.crossval import crossval, format_table
+from lilo_memory.evidence import EvidenceParams, choose, estimate, memory_prior
+from lilo_memory.outcomes import outcome_matrix, targets
+from lilo_planner.behavior import get_preset, load_presets
+
+DIM = 8
+ENC = 'enc-a'
+DEFAULT = get_preset('default')
+CAUTIOUS, WIDE, CRAWL = get_preset('cautious'), get_preset('wide_offsets'), get_preset('crawl')
+LIBRARY = (DEFAULT, CAUTIOUS, WIDE, CRAWL)
+
+
+def _unit(v):
+    v = np.asarray(v, np.float32)
+    return v / np.linalg.norm(v)
+
+
+def _memory(tmp_path, groups, split='learn14-hard', **cfg):
+    """A memory of ``groups``: (axis, count, {behavior: score}) -> count records near basis vector ``axis``."""
+    bank = MemoryBank.create(tmp_path / 'm.db', ENC, DIM, MemoryConfig(**cfg))
+    rng = np.random.default_rng(0)
+    i = 0
+    results = []
+    for axis, count, scores in groups:
+        for _ in range(count):
+            v = np.eye(DIM)[axis] + 0.05 * rng.standard_normal(DIM)
+            token = f'tok{i:04d}'
+            bank.add(Experience(token, 'log', f'l{i}.db', 'map', f'type{axis}', split, _unit(v), ''), ENC)
+            for b, s in scores.items():
+                results.append(SimResult(token, b, bank.code_version, 'ok', float(s), {}))
+            i += 1
+    bank.put_results(results)
+    return bank
+
+
+def test_with_every_record_equal_weights_the_rule_is_the_best_fixed_behavior_and_with_fewer_it_adapts():
+    # 4 records near the query prefer cautious (+10), 8 far ones prefer wide offsets (+8): the memory-wide
+    # best fixed behavior is wide offsets (mean +5.3 against +3.3)
+    gains = np.array([[0, 10, 0, 0]] * 4 + [[0, 0, 8, 0]] * 8, float)
+    distances = np.array([0.01] * 4 + [0.5] * 8)
+    prior = memory_prior(gains)
+    for p in (EvidenceParams(k=0, prior='memory'), EvidenceParams(k=0, shrinkage=4.0, prior='memory')):
+        est, _, support = estimate(gains, distances, p, prior)
+        assert np.allclose(est, prior) and support.tolist() == [12] * 4
+        assert choose(est, p) == 2
+    # towards the default: every estimate shrinks by the same factor, the ranking stays
+    p = EvidenceParams(k=0, shrinkage=4.0, prior='default')
+    est, _, _ = estimate(gains, distances, p)
+    assert np.allclose(est, prior * 12 / 16) and choose(est, p) == 2
+    # the 4 nearest, or every record weighted by distance, choose cautious
+    assert choose(estimate(gains, distances, EvidenceParams(k=4))[0], EvidenceParams(k=4)) == 1
+    p = EvidenceParams(k=0, scale=0.1)
+    assert choose(estimate(gains, distances, p)[0], p) == 1
+
+
+def test_shrinkage_keeps_a_behavior_one_neighbour_scored_from_winning_on_luck():
+    nan = np.nan
+    # crawl: +12 on the one neighbour that tried it; cautious +4 on all six
+    gains = np.array([[0, 4, nan, 12]] + [[0, 4, nan, nan]] * 5, float)
+    distances = np.full(6, 0.05)
+    raw = EvidenceParams(k=0)
+    est, observed, support = estimate(gains, distances, raw)
+    assert choose(est, raw) == 3 and support.tolist() == [6, 6, 0, 1]
+    assert np.isnan(observed[2]) and est[2] == 0.0  # nobody scored wide offsets: the prior
+    shrunk = EvidenceParams(k=0, shrinkage=4.0)
+    est, _, _ = estimate(gains, distances, shrunk)
+    assert est[3] == pytest.approx(12 / 5) and est[1] == pytest.approx(24 / 10)
+    assert choose(est, shrunk) == 1  # 2.4 (six neighbours) against 2.4 exactly: the earlier one
+
+
+def test_min_gain_keeps_the_default_and_a_bad_prior_is_refused():
+    gains = np.array([[0, 0.5, -3, 0]] * 3, float)
+    p = EvidenceParams(min_gain=1.0)
+    assert choose(estimate(gains, np.zeros(3), p)[0], p) == 0
+    assert choose(estimate(gains, np.zeros(3), EvidenceParams())[0], EvidenceParams()) == 1
+    with pytest.raises(ConfigError, match='prior'):
+        EvidenceParams(prior='oracle')
+    with pytest.raises(ConfigError, match='needs the memory-wide'):
+        estimate(gains, np.zeros(3), EvidenceParams(prior='memory'))
+
+
+def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retrieval(tmp_path):
+    groups = [
+        (0, 4, {DEFAULT: 60, CAUTIOUS: 90, WIDE: 60}),
+        (1, 6, {DEFAULT: 80, CAUTIOUS: 70, WIDE: 95, CRAWL: 75}),
+    ]
+    bank = _memory(tmp_path, groups, evidence_k=4)
+    out = outcome_matrix(bank, LIBRARY)
+    assert out.tokens == tuple(bank.tokens) and out.behaviors == LIBRARY
+    assert out.scores.shape == (10, 4) and np.isnan(out.scores[:4, 3]).all()
+    assert out.complete().tolist() == [False] * 4 + [True] * 6
+    assert out.gains[0].tolist()[:3] == [0.0, 30.0, 0.0]
+    r = bank.search(_unit(np.eye(DIM)[0]), 3)
+    first = r.evidence[0]
+    assert first.behavior.value_hash == CAUTIOUS.value_hash and first.gain == pytest.approx(30.0)
+    assert first.support == 4 and first.observed == pytest.approx(30.0)
+    assert any(e.behavior.value_hash == DEFAULT.value_hash and e.gain == 0.0 for e in r.evidence)
+    assert [e.gain for e in r.evidence] == sorted((e.gain for e in r.evidence), reverse=True)
+    far = bank.search(_unit(np.eye(DIM)[1]), 3)
+    assert far.evidence[0].behavior.value_hash == WIDE.value_hash
+    # a new result reaches the next look-up (the cache follows this connection's writes)
+    bank.put_results([SimResult('tok0000', CRAWL, bank.code_version, 'ok', 99.0, {})])
+    r = bank.search(_unit(np.eye(DIM)[0]), 3)
+    crawl = next(e for e in r.evidence if e.behavior.value_hash == CRAWL.value_hash)
+    assert crawl.support == 1 and crawl.observed == pytest.approx(39.0)
+
+
+def test_a_look_up_that_excludes_a_record_never_sees_it(tmp_path):
+    # one record alone near axis 2 won with crawl; the others near axis 0 with cautious
+    bank = _memory(tmp_path, [(0, 5, {DEFAULT: 50, CAUTIOUS: 80}), (2, 1, {DEFAULT: 50, CRAWL: 100})], evidence_k=1)
+    query = bank.embeddings()[5]
+    assert bank.search(query, 1).evidence[0].behavior.value_hash == CRAWL.value_hash
+    r = bank.search(query, 1, exclude='tok0005')
+    assert [n.scenario_token for n in r.neighbours] != ['tok0005'] and len(r.neighbours) == 1
+    assert all(e.behavior.value_hash != CRAWL.value_hash for e in r.evidence)  # nobody else scored crawl
+
+
+def test_targets_are_the_whole_library_or_the_default_and_the_best_rated_behaviors(tmp_path):
+    bank = _memory(tmp_path, [(0, 4, {DEFAULT: 60, CAUTIOUS: 62, WIDE: 90})])
+    out = outcome_matrix(bank, LIBRARY)
+    d = 1.0 - bank.embeddings() @ bank.embeddings()[0]
+    d[0] = np.inf
+    assert targets(out, d, EvidenceParams(), None, 4) == [0, 1, 2, 3]
+    assert targets(out, d, EvidenceParams(), 1, 4) == [0, 2]
+    assert targets(out, d, EvidenceParams(), 2, 4) == [0, 2, 1]
+
+
+def test_crossval_picks_a_local_rule_where_neighbourhoods_disagree_and_refuses_scored_splits(tmp_path):
+    presets = load_presets()
+    library = tuple(presets.values())
+    a = {DEFAULT: 60, CAUTIOUS: 90, WIDE: 60, CRAWL: 70, get_preset('assertive'): 50}
+    b = {DEFAULT: 80, CAUTIOUS: 70, WIDE: 100, CRAWL: 60, get_preset('assertive'): 80}
+    bank = _memory(tmp_path, [(0, 6, a), (3, 8, b)])
+    grid = {'k': (0, 3), 'scale': (0.0,), 'shrinkage': (0.0, 2.0), 'prior': ('memory',), 'min_gain': (0.0,)}
+    result = crossval(bank, features=('embedding',), grid=grid, library=library)
+    assert result['queries'] == 14
+    fixed = result['baselines']['best fixed (k = all)']
+    assert result['best_fixed_behavior'] == WIDE.identity
+    assert fixed['regret'] == pytest.approx(6 * 30 / 14)  # wide offsets everywhere loses 30 on each of group a
+    assert result['best']['k'] == 3 and result['best']['regret'] == pytest.approx(0.0)
+    assert result['baselines']['oracle']['regret'] == 0.0
+    assert result['per_type']['type0']['evidence'] == 0.0 and result['per_type']['type0']['best fixed'] == 30.0
+    assert 'best fixed' in format_table(result)
+    other = _memory(tmp_path / 'v', [(0, 3, a)], split='val14')
+    with pytest.raises(DataError, match='val14'):
+        crossval(other, grid=grid, library=library)
