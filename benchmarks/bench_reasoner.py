@@ -2,6 +2,7 @@
 
     lilo bench reasoner [--memory M] [--data DIR] [--split val14] [--iterations 0 30 60 90]
                         [--backend B] [--model NAME|PATH] [--order O] [--threads N] [--with-planner]
+                        [--vote evidence] [--llm-role always|ambiguous]
 
 Scenes: every scenario of the split at each ``--iterations`` frame (without ``--data``, a small val14 set,
 one scenario per type, is generated first: 14 x 4 = 56 scenes), each with its motion description and its
@@ -115,7 +116,7 @@ def main(argv=None) -> int:
 
     from lilo_common.cli import main as lilo_main
     from lilo_common.errors import LiloError
-    from lilo_reasoner.config import BACKENDS, ORDERS, ReasonerConfig
+    from lilo_reasoner.config import BACKENDS, LLM_ROLES, ORDERS, VOTES, ReasonerConfig
     from lilo_reasoner.reasoner import Reasoner
 
     p = argparse.ArgumentParser(prog='lilo bench reasoner', description=__doc__.splitlines()[0])
@@ -135,6 +136,8 @@ def main(argv=None) -> int:
     p.add_argument('--nice', type=int, default=None, help='niceness of the inference thread (default: the config)')
     p.add_argument('--with-planner', action='store_true', help='also time PDM-Closed steps while deciding')
     p.add_argument('--scores', default=None, help='standin file of the scenes split: score the decisions')
+    p.add_argument('--vote', choices=VOTES, default=None, help='decision rule (default: the config default)')
+    p.add_argument('--llm-role', choices=LLM_ROLES, default=None, help='vote evidence: always or ambiguous only')
     args = p.parse_args(argv)
     changes = {'backend': args.backend}
     for key, value in (
@@ -143,6 +146,8 @@ def main(argv=None) -> int:
         ('n_threads', args.threads),
         ('examples', args.examples),
         ('nice', args.nice),
+        ('vote', args.vote),
+        ('llm_role', args.llm_role),
     ):
         if value is not None:
             changes[key] = value

@@ -11,7 +11,7 @@ so the same retrieval always gives the same list, prompt and grammar.
 from __future__ import annotations
 
 import string
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from lilo_common.errors import ConfigError
 from lilo_memory.retrieval import Neighbour, Retrieval
@@ -29,6 +29,8 @@ class Candidate:
     preset: bool
     proven: str = ''
     gain: float | None = None  # proven CLS-NR gain over the default (points)
+    estimate: float | None = None  # the evidence's estimated gain over the default near the query (points)
+    support: int = 0  # neighbours that measured it (with the estimate)
 
 
 def preset_candidates(presets: dict[str, BehaviorParameters] | None = None) -> tuple[Candidate, ...]:
@@ -40,7 +42,10 @@ def preset_candidates(presets: dict[str, BehaviorParameters] | None = None) -> t
 
 
 def build_candidates(
-    retrieval: Retrieval, presets: dict[str, BehaviorParameters] | None = None, neighbours: int | None = None
+    retrieval: Retrieval,
+    presets: dict[str, BehaviorParameters] | None = None,
+    neighbours: int | None = None,
+    evidence: int = 0,
 ) -> tuple[Candidate, ...]:
     """The presets (the one the query's cluster proved marked), then behaviors with new values: the cluster's
     proven one, then the neighbours' winners (nearest first), so every few-shot example's winner has an id.
@@ -48,12 +53,21 @@ def build_candidates(
     ``neighbours``: the winners of the nearest ``neighbours`` only. The model's candidates are those its prompt
     gives evidence for (the proven behavior and the examples' winners): a farther neighbour's winner would
     cost the decision about 20 prompt tokens for a behavior the prompt says nothing about. The result is a
-    prefix of the full list (same ids), which the memory vote, counting every neighbour, uses."""
+    prefix of the full list (same ids), which the memory vote, counting every neighbour, uses.
+
+    ``evidence`` > 0 (the evidence rule, where the retrieval carries estimates): instead of the neighbours'
+    winners, the ``evidence`` best-estimated behaviors with a positive estimate, and every candidate carries
+    its estimate and support."""
     out = list(preset_candidates(presets))
     extra: list[tuple[BehaviorParameters, str, float | None]] = []
     if retrieval.proven_behavior is not None:
         extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
-    extra += [(n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved(retrieval.margin)]
+    if evidence and retrieval.evidence:
+        extra += [(e.behavior, '', None) for e in retrieval.evidence[:evidence] if e.gain > 0]
+    else:
+        extra += [
+            (n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved(retrieval.margin)
+        ]
     for behavior, proven, gain in extra:
         i = next((i for i, c in enumerate(out) if c.behavior.value_hash == behavior.value_hash), None)
         if i is None:
@@ -62,6 +76,14 @@ def build_candidates(
             out.append(Candidate(IDS[len(out)], behavior, False, proven, gain))
         elif proven and not out[i].proven:
             out[i] = Candidate(out[i].id, out[i].behavior, out[i].preset, proven, gain)
+    if evidence and retrieval.evidence:
+        by_hash = {e.behavior.value_hash: e for e in retrieval.evidence}
+        out = [
+            replace(c, estimate=by_hash[h].gain, support=by_hash[h].support)
+            if (h := c.behavior.value_hash) in by_hash
+            else c
+            for c in out
+        ]
     return tuple(out)
 
 

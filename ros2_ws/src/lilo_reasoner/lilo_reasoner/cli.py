@@ -1,4 +1,5 @@
-"""`lilo reasoner decide|standin`: one decision for a logged scene; build the stand-in memory.
+"""`lilo reasoner decide|crossval|standin`: one decision for a logged scene; the model against the evidence rule
+on cross-validated learning records; build the stand-in memory.
 
 Heavy modules (torch, llama.cpp, the simulator) are imported inside the handlers so that ``lilo --help``
 stays fast.
@@ -71,6 +72,18 @@ def _decide(args: argparse.Namespace) -> int:
     return 0
 
 
+def _crossval(args: argparse.Namespace) -> int:
+    from lilo_memory.bank import MemoryBank
+    from lilo_reasoner.crossval import reasoner_crossval
+
+    with MemoryBank.open(args.memory, readonly=True) as bank:
+        out = reasoner_crossval(bank, _config(args), args.grid, args.limit)
+    if not args.json:
+        out = {k: v for k, v in out.items() if k != 'records'}
+    print(json.dumps(out, indent=1, sort_keys=True))
+    return 0
+
+
 def _standin(args: argparse.Namespace) -> int:
     from lilo_reasoner.scenes import SceneSource
     from lilo_reasoner.standin_memory import build_standin
@@ -120,6 +133,16 @@ def register(subparsers) -> None:
     d.add_argument('--json', action='store_true', help='print one JSON object')
     _common(d)
     d.set_defaults(func=_decide)
+
+    c = sub.add_parser(
+        'crossval', help='leave-one-out on learning records: where the model departs from the evidence rule'
+    )
+    c.add_argument('--memory', required=True, help='a LiloDriver memory (.db) of learning records with outcomes')
+    c.add_argument('--grid', default='default', help='grid whose library (grid + presets) the regret is over')
+    c.add_argument('--limit', type=int, help='at most this many records')
+    c.add_argument('--json', action='store_true', help='print every record too')
+    _common(c)
+    c.set_defaults(func=_crossval)
 
     s = sub.add_parser('standin', help='build the stand-in memory from real closed-loop evaluations')
     s.add_argument('--data', required=True, help='dataset folder')

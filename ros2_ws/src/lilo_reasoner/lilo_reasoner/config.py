@@ -18,6 +18,11 @@ BACKENDS = ('llama_cpp', 'openai', 'memory_vote')
 #: "reasoning_first": chain of thought first, then the id.
 ORDERS = ('choice_first', 'reasoning_first')
 TEMPLATES = ('auto', 'plain', 'chatml')
+#: memory_vote rules; ``evidence`` is the memory's outcome-vector estimate, ``cluster_first`` the paper's P_k*.
+VOTES = ('cluster_first', 'neighbours', 'evidence')
+#: ``ambiguous``: under the evidence rule the model decides only where the two best estimates are within
+#: ``ambiguity_margin``; elsewhere the evidence rule decides (the reasoning role the paper gives the model).
+LLM_ROLES = ('always', 'ambiguous')
 #: The longest wait a config admits, for the answer and for its rationale. Ten minutes: the inference thread
 #: runs niced, and beside two busy loops on two cores (load 18 from other work) one decision of the default
 #: model took 40-120 s here, so a bound of one minute made lockstep decisions fall back under load.
@@ -57,7 +62,20 @@ class ReasonerConfig(Config):
     )
     openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
     openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')
-    vote: str = setting('cluster_first', choices=('cluster_first', 'neighbours'), doc='memory_vote rule')
+    vote: str = setting(
+        'cluster_first',
+        choices=VOTES,
+        doc="memory_vote rule: the evidence's best estimate, the cluster's proven behavior, or the neighbours' vote",
+    )
+    evidence_candidates: int = setting(
+        3, low=1, high=20, doc='vote evidence: best-estimated behaviors offered besides the presets'
+    )
+    llm_role: str = setting(
+        'always', choices=LLM_ROLES, doc='vote evidence: the model decides always, or only where the evidence is close'
+    )
+    ambiguity_margin: float = setting(
+        1.0, low=0.0, high=100.0, doc='llm_role ambiguous: the top two estimates within this many points'
+    )
 
     def validate(self) -> None:
         if self.prompt_tokens + self.max_tokens > self.n_ctx:

@@ -52,9 +52,12 @@ SYSTEM = (
     'You get the scene; "Similar:" the most similar past scenes from memory, nearest first, each as its '
     'scenario type (named once for a run of one type), the candidate that scored best there and its gain over '
     'the default in points; "Proven:" '
-    'behaviors that memory proved for this kind of scene. The candidates are the presets and any behavior '
+    'behaviors that memory proved for this kind of scene; "Evidence:" candidates with the gain over the '
+    'default that memory estimates from the similar scenes, in points, and how many scenes measured it. '
+    'The candidates are the presets and any behavior '
     'listed after the scene with its letter. Think: situation, risks, what the similar scenes taught, choice. '
-    'Prefer a behavior that won in similar scenes or that memory proved; keep A (default) when nothing beat '
+    'Prefer a behavior that won in similar scenes, that memory proved or with a large, well-measured '
+    'estimate; keep A (default) when nothing beat '
     'it. Answer with one JSON object: {"choice": "<letter>", "why": "<short reason>"}.\n'
     'Example 1. Scene: Ego 6.0 m/s, braking. No lead. Near: 2 pedestrians. 2 pedestrians at crosswalk, '
     'nearest 8 m ahead (walking). Similar: waiting_for_pedestrian_to_cross B +6.3, B +4.0. '
@@ -62,6 +65,9 @@ SYSTEM = (
     'Example 2. Scene: Ego 12.0 m/s, holding speed. Lead vehicle 40 m, closing -0.5 m/s. '
     'Similar: following_lane_with_lead A +0.0, A +0.0. '
     'Answer: {"choice": "A", "why": "nothing beat the default in similar scenes"}\n'
+    'Example 3. Scene: Ego 3.0 m/s, accelerating. Stopped vehicle 15 m ahead. '
+    'Similar: behind_long_vehicle, stopping_with_lead. Evidence: F +7.5 (12), D +2.0 (12), A +0.0. '
+    'Answer: {"choice": "F", "why": "F gains most over the default in many similar scenes"}\n'
 )
 
 
@@ -167,17 +173,34 @@ def _similar(examples, candidates, margin, sentences) -> str:
     return '; '.join(f'{t} ' + ', '.join(items) for t, items in groups) or 'none'
 
 
+def _evidence(candidates: tuple[Candidate, ...]) -> str:
+    """The estimated candidates, best first, each ``id +gain (support)``: those offered for their estimate
+    (non-presets) and the presets estimated above the default, then the default itself."""
+    shown = [c for c in candidates[1:] if c.estimate is not None and (not c.preset or c.estimate > 0)]
+    shown.sort(key=lambda c: (-c.estimate, candidates.index(c)))
+    return ', '.join([*(f'{c.id} {c.estimate:+.1f} ({c.support})' for c in shown), f'{candidates[0].id} +0.0'])
+
+
 def _body(scene, candidates, examples, margin, example_sentences, scene_sentences) -> str:
-    lines = [
-        f'Scene: {_first_sentences(scene, scene_sentences)}\n',
-        f'Similar: {_similar(examples, candidates, margin, example_sentences)}.\n',
-    ]
+    """The per-decision lines. With estimates (the evidence rule) the examples name their types only and an
+    ``Evidence:`` line replaces the winners and the grid behaviors' parameters: what the model weighs is then
+    every neighbour's outcome under each candidate, not one neighbour's search winner."""
+    evidence = any(c.estimate is not None for c in candidates)
+    if evidence:
+        types = list(dict.fromkeys(n.scenario_type for n in examples))
+        similar = ', '.join(types) or 'none'
+    else:
+        similar = _similar(examples, candidates, margin, example_sentences)
+    lines = [f'Scene: {_first_sentences(scene, scene_sentences)}\n', f'Similar: {similar}.\n']
+    if evidence:
+        lines.append(f'Evidence: {_evidence(candidates)}.\n')
     proven = [c for c in candidates if c.proven]
     if proven:
         lines.append('Proven: ' + '; '.join(f'{c.id} in {c.proven} {c.gain:+.1f}' for c in proven) + '.\n')
-    for c in candidates:
-        if not c.preset:
-            lines.append(f'{c.id}: {describe_behavior(c.behavior, units=False)}.\n')
+    if not evidence:
+        for c in candidates:
+            if not c.preset:
+                lines.append(f'{c.id}: {describe_behavior(c.behavior, units=False)}.\n')
     return ''.join(lines)
 
 

@@ -25,7 +25,7 @@ from lilo_common.errors import LiloError
 from lilo_memory.retrieval import Retrieval
 from lilo_planner.behavior import BehaviorParameters, load_presets
 from lilo_reasoner.backends.base import Backend, BackendError, Completion, DeadlineError
-from lilo_reasoner.backends.memory_vote import memory_vote
+from lilo_reasoner.backends.memory_vote import evidence_is_clear, memory_vote
 from lilo_reasoner.candidates import Candidate, build_candidates, by_id, preset_candidates
 from lilo_reasoner.config import ReasonerConfig
 from lilo_reasoner.decision import Decision
@@ -99,8 +99,20 @@ class Reasoner:
             prefix = prompt_prefix(preset_candidates(self.presets), self.backend.template)
             self._pool.submit(self.backend.prepare, Prompt(prefix, '', 0, 0, ())).result()
 
+    @property
+    def _evidence(self) -> int:
+        """How many best-estimated behaviors the candidates offer (0: the rule is not the evidence's)."""
+        return self.cfg.evidence_candidates if self.cfg.vote == 'evidence' else 0
+
+    def evidence_is_clear(self, retrieval: Retrieval) -> bool:
+        """Whether the evidence rule decides without the model (``llm_role`` ambiguous): the two best
+        estimates are more than ``ambiguity_margin`` apart (or only one behavior has an estimate)."""
+        if self.cfg.vote != 'evidence' or self.cfg.llm_role != 'ambiguous':
+            return False
+        return evidence_is_clear(retrieval, self.cfg.ambiguity_margin)
+
     def prompt(self, description: str, retrieval: Retrieval) -> tuple[tuple[Candidate, ...], Prompt]:
-        candidates = build_candidates(retrieval, self.presets, self.cfg.examples)
+        candidates = build_candidates(retrieval, self.presets, self.cfg.examples, self._evidence)
         template = self.backend.template if self.backend else 'plain'
         prompt = build_prompt(
             description,
@@ -144,6 +156,8 @@ class Reasoner:
         if self.backend is None:
             reason = ('model_missing', self.missing) if self.missing else ('', '')
             return self._vote(retrieval, prompt, t0, *reason)
+        if self.evidence_is_clear(retrieval):
+            return self._vote(retrieval, prompt, t0)
         if self._running is not None and not self._running.done():
             return self._vote(retrieval, prompt, t0, 'busy', 'the previous decision is still running')
         spec = AnswerSpec(
@@ -221,7 +235,8 @@ class Reasoner:
 
     def _vote(self, retrieval, prompt, t0, fallback='', detail='') -> Decision:
         """The memory vote over every neighbour's winner (the model's candidates are a prefix of those)."""
-        chosen, rationale = memory_vote(retrieval, build_candidates(retrieval, self.presets), self.cfg.vote)
+        full = build_candidates(retrieval, self.presets, None, self._evidence)
+        chosen, rationale = memory_vote(retrieval, full, self.cfg.vote)
         ms = (time.monotonic() - t0) * 1e3
         return Decision(
             chosen.id,

@@ -168,10 +168,7 @@ class BankMemory:
         self.checkpoint = embedder_for(self.bank).ckpt
 
     def retrieve(self, embedding: np.ndarray, k: int = 8, exclude_token: str | None = None) -> Retrieval:
-        extra = 1 if exclude_token is not None and exclude_token in self.bank.row_of else 0
-        r = self.bank.search(embedding, k + extra, self.bank.encoder_hash)
-        kept = tuple(n for n in r.neighbours if n.scenario_token != exclude_token)[:k]
-        return Retrieval(kept, r.cluster_id, r.proven_behavior, r.proven_gain, r.margin)
+        return self.bank.search(embedding, k, self.bank.encoder_hash, exclude=exclude_token)
 
 
 def load_memory(path: str | Path) -> StandinMemory | BankMemory:

@@ -1,7 +1,10 @@
-"""The decision without a language model: the cluster's proven behavior, or the neighbours' weighted vote.
+"""The decision without a language model: the evidence rule, the cluster's proven behavior, or the neighbours' vote.
 
-It is the fallback of every LLM backend and the "without LLM" ablation. ``cluster_first``: the query's
-cluster's proven behavior when there is one, else the vote; ``neighbours``: always the vote. Each neighbour votes
+It is the fallback of every LLM backend and the "without LLM" ablation. ``evidence``: the behavior with the
+best estimated gain over the default from the neighbours' outcome vectors (lilo_memory.evidence), the default
+where no estimate is positive; a retrieval without estimates (a memory without outcome vectors) falls to
+``cluster_first``: the query's cluster's proven behavior when there is one (the paper's rule), else the vote;
+``neighbours``: always the vote. Each neighbour votes
 with the weight ``1 - distance`` (cosine similarity, floored at a small positive value): for the behavior that
 scored best on it where that behavior beat the default there by the memory's margin
 (:meth:`Neighbour.improved`), else for the default. A neighbour the default drove as well as anything tried is
@@ -22,7 +25,17 @@ _MIN_WEIGHT = 1e-3
 
 def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: str) -> tuple[Candidate, str]:
     """(chosen candidate, rationale); ``candidates[0]`` is the default preset."""
-    if rule == 'cluster_first' and retrieval.proven_behavior is not None:
+    if rule == 'evidence' and retrieval.evidence:
+        top = retrieval.evidence[0]
+        chosen = candidate_for(candidates, top.behavior) if top.gain > 0 else candidates[0]
+        if chosen is candidates[0]:
+            return chosen, f'memory: nothing is estimated above the default in {top.support} similar scenes'
+        if chosen is not None:
+            return chosen, (
+                f'memory: {chosen.behavior.name} estimated {top.gain:+.1f} points over the default '
+                f'in {top.support} similar scenes'
+            )
+    if rule in ('cluster_first', 'evidence') and retrieval.proven_behavior is not None:
         proven = candidate_for(candidates, retrieval.proven_behavior)
         if proven is not None:
             return proven, (
@@ -42,3 +55,10 @@ def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: s
     if best is candidates[0]:
         return best, f'memory: {votes[best.id]} of {len(retrieval.neighbours)} similar scenes did best with the default'
     return best, f'memory: {votes[best.id]} of {len(retrieval.neighbours)} similar scenes won with {best.behavior.name}'
+
+
+def evidence_is_clear(retrieval: Retrieval, margin: float) -> bool:
+    """Whether the two best estimates are more than ``margin`` points apart (or only one behavior is estimated):
+    there the evidence rule decides without the model under ``llm_role: ambiguous``."""
+    e = retrieval.evidence
+    return bool(e) and (len(e) < 2 or e[0].gain - e[1].gain > margin)
