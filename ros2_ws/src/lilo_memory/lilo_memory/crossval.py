@@ -216,14 +216,16 @@ def format_table(result: dict) -> str:
     lines = [
         f'leave-one-scenario-out over {result["queries"]} learning records with complete outcome vectors '
         f'({result["records"]} records, {result["library"]} behaviors); best fixed: {result["best_fixed_behavior"]}',
-        f'{"rule":58s} {"regret":>7s} {"score":>7s} {"default":>8s}',
+        f'{"rule (mean over the left-out records)":58s} {"regret":>7s} {"score":>7s} {"default":>8s}',
     ]
     for name, row in result['baselines'].items():
         lines.append(f'{name:58s} {row["regret"]:7.2f} {row["score"]:7.2f} {row["default_share"]:8.2f}')
     best = result['best']
     params = EvidenceParams(**{k: best[k] for k in GRID})
-    name = f'evidence ({best["features"]}; {params.label()})'
-    lines.append(f'{name:58s} {best["regret"]:7.2f} {best["score"]:7.2f} {best["default_share"]:8.2f}')
+    lines.append(
+        f'{"evidence, best parameters (below)":58s} {best["regret"]:7.2f} {best["score"]:7.2f} {best["default_share"]:8.2f}'
+    )
+    lines.append(f'  features {best["features"]}; {params.label()}')
     lines.append('best mean regret with each knob at each value (the other knobs at their best):')
     for key, values in result['per_knob'].items():
         lines.append(f'  {key:10s} ' + ', '.join(f'{v}: {r:.2f}' for v, r in values.items()))

@@ -16,7 +16,14 @@ def _config(args: argparse.Namespace):
     from lilo_reasoner.config import ReasonerConfig
 
     cfg = ReasonerConfig.from_yaml(args.config) if args.config else ReasonerConfig()
-    changes = {k: v for k, v in (('backend', args.backend), ('model', args.model), ('order', args.order)) if v}
+    options = (
+        ('backend', args.backend),
+        ('model', args.model),
+        ('order', args.order),
+        ('vote', args.vote),
+        ('llm_role', args.llm_role),
+    )
+    changes = {k: v for k, v in options if v}
     if args.deadline is not None:
         changes['deadline_s'] = args.deadline
     if args.openai_url:
@@ -102,12 +109,16 @@ def _standin(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
+    from lilo_reasoner.config import LLM_ROLES, VOTES
+
     p.add_argument('--config', help='reasoner config YAML (ReasonerConfig keys); options below override it')
     p.add_argument('--backend', choices=('llama_cpp', 'openai', 'memory_vote'))
     p.add_argument('--model', help='packaged model name (smollm2, gemma3-270m) or a GGUF path')
     p.add_argument('--order', choices=('choice_first', 'reasoning_first'))
     p.add_argument('--deadline', type=float, help='seconds before the memory_vote fallback')
     p.add_argument('--openai-url', help='OpenAI-compatible server for --backend openai')
+    p.add_argument('--vote', choices=VOTES, help="decision rule: evidence, cluster_first (the paper's) or neighbours")
+    p.add_argument('--llm-role', choices=LLM_ROLES, help='vote evidence: the model decides always or only where close')
 
 
 def register(subparsers) -> None:

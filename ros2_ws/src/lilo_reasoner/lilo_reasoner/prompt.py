@@ -6,7 +6,9 @@ examples of the answer (made up, not drawn from any split). Body: the scene's mo
 terse form (:func:`lilo_perception.motion_description.terse_description`), the few-shot examples retrieved
 from memory on one line (nearest first: scenario type, named once for a run of one type, the candidate that
 won there, its gain over the default), the proven behaviors, the parameters of non-preset candidates (without
-units) and the opening of the JSON answer.
+units) and the opening of the JSON answer. Under the evidence rule (candidates with estimates) the examples
+name their types only, and an ``Evidence:`` line (each candidate's estimated gain over the default and its
+support, best first) replaces the winners and the parameters.
 
 Compact on purpose: every body token costs prompt-evaluation time on two cores (a 135M-270M model
 evaluates 90-280 tokens a second here), and the decision waits for all of them. ``scene_sentences`` keeps the
