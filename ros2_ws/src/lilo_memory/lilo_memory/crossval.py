@@ -143,7 +143,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     if proven is not None:
         baselines['proven P_k* (in sample)'] = _summary(scores, queries, proven, oracle)
     keys = list(grid)
-    table = []
+    table, per_query, choices = [], [], []
     for feature in features:
         fold_list = folds(combine(bank.embeddings(), stats, feature), gains, queries)
         for values in itertools.product(*(grid[k] for k in keys)):
@@ -152,6 +152,14 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
                 continue  # one neighbour: the weighting changes nothing
             chosen = loo_choices(gains, fold_list, params)
             table.append({'features': feature, **params.__dict__, **_summary(scores, queries, chosen, oracle)})
+            per_query.append(oracle - scores[queries, chosen])
+            choices.append(chosen)
+    # nested: for each record, the parameter set with the least regret on the other records decides it, so the
+    # figure does not flatter the rule by choosing its parameters on the record it is scored on
+    r = np.array(per_query)  # (parameter sets, queries)
+    others = r.sum(axis=1, keepdims=True) - r  # each set's total regret without each query
+    nested = np.array(choices)[np.argmin(others, axis=0), np.arange(len(queries))]  # ties: the first set
+    baselines['evidence, parameters chosen without the record'] = _summary(scores, queries, nested, oracle)
     best = min(table, key=lambda r: r['regret'])
     best_params = EvidenceParams(**{k: best[k] for k in keys})
     best_chosen = loo_choices(

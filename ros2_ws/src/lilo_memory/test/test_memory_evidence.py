@@ -152,6 +152,8 @@ def test_crossval_picks_a_local_rule_where_neighbourhoods_disagree_and_refuses_s
     assert fixed['regret'] == pytest.approx(6 * 30 / 14)  # wide offsets everywhere loses 30 on each of group a
     assert result['best']['k'] == 3 and result['best']['regret'] == pytest.approx(0.0)
     assert result['baselines']['oracle']['regret'] == 0.0
+    # parameters chosen on the other records only: every record's k = 3 wins there too
+    assert result['baselines']['evidence, parameters chosen without the record']['regret'] == pytest.approx(0.0)
     assert result['per_type']['type0']['evidence'] == 0.0 and result['per_type']['type0']['best fixed'] == 30.0
     assert 'best fixed' in format_table(result)
     other = _memory(tmp_path / 'v', [(0, 3, a)], split='val14')
