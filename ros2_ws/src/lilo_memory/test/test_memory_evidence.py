@@ -13,7 +13,8 @@ from lilo_memory.bank import Experience, MemoryBank, SimResult
 from lilo_memory.config import MemoryConfig
 from lilo_memory.crossval import crossval, format_table
 from lilo_memory.evidence import EvidenceParams, choose, estimate, memory_prior
-from lilo_memory.outcomes import outcome_matrix, targets
+from lilo_memory.library import behavior_library
+from lilo_memory.outcomes import fill_outcomes, outcome_matrix, targets
 from lilo_planner.behavior import get_preset, load_presets
 
 DIM = 8
@@ -159,3 +160,20 @@ def test_crossval_picks_a_local_rule_where_neighbourhoods_disagree_and_refuses_s
     other = _memory(tmp_path / 'v', [(0, 3, a)], split='val14')
     with pytest.raises(DataError, match='val14'):
         crossval(other, grid=grid, library=library)
+
+
+def test_fill_outcomes_simulates_the_targets_once_and_resumes_from_the_cache(small_dataset, tmp_path):
+    from lilo_encoder.checkpoint import default_checkpoint_path
+    from lilo_memory.operations import add_from_dataset, init_memory
+
+    types = ['stopping_with_lead', 'starting_left_turn']
+    with init_memory(tmp_path / 'm.db', default_checkpoint_path()) as bank:
+        add_from_dataset(bank, small_dataset, 'val14', types=types, per_type=1, simulate=False)
+        first = fill_outcomes(bank, small_dataset, grid='small', top=1, progress=False)
+        # per record the default and the one behavior its neighbour's evidence rates highest
+        assert (first['simulated'], first['simulations_per_record'], first['failed']) == (4, 2.0, 0)
+        out = outcome_matrix(bank, behavior_library('small'))
+        assert np.isfinite(out.scores[:, 0]).all() and (np.isfinite(out.scores).sum(axis=1) == 2).all()
+        assert np.isfinite(out.scores[0, 1])  # the first record had no evidence: the library's order
+        again = fill_outcomes(bank, small_dataset, grid='small', top=1, progress=False)
+        assert again['simulated'] == 0 and again['records_simulated'] == 0
