@@ -140,8 +140,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
         'oracle': _summary(scores, queries, scores[queries].argmax(axis=1), oracle),
     }
     proven = _proven_choices(bank, out, queries, width)
-    if proven is not None:
-        baselines['proven P_k* (in sample)'] = _summary(scores, queries, proven, oracle)
+    baselines['proven P_k*, else default (in sample)'] = _summary(scores, queries, proven, oracle)
     keys = list(grid)
     table, per_query, choices = [], [], []
     for feature in features:
@@ -207,10 +206,8 @@ def _per_value(table: list[dict], key: str) -> dict:
     return {str(v): r for v, r in best.items()}
 
 
-def _proven_choices(bank, out: Outcomes, queries: np.ndarray, width: int) -> np.ndarray | None:
+def _proven_choices(bank, out: Outcomes, queries: np.ndarray, width: int) -> np.ndarray:
     """The column of each query's own cluster's proven behavior (the default where none or not in the library)."""
-    if not any(c.proven is not None for c in bank.clusters.values()):
-        return None
     chosen = []
     for i in queries:
         info = bank.clusters.get(int(bank.labels[i]))

@@ -63,7 +63,7 @@ class ReasonerConfig(Config):
     openai_url: str = setting('http://127.0.0.1:8080', doc='OpenAI-compatible server (backend openai)')
     openai_model: str = setting('', doc='model name sent to the server (empty: the server default)')
     vote: str = setting(
-        'cluster_first',
+        'evidence',
         choices=VOTES,
         doc="memory_vote rule: the evidence's best estimate, the cluster's proven behavior, or the neighbours' vote",
     )

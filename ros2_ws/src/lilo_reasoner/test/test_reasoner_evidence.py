@@ -93,7 +93,7 @@ def test_the_model_decides_only_where_the_evidence_is_close_when_asked_to(query)
     assert ambiguous.evidence_is_clear(clear) and not ambiguous.evidence_is_clear(close)
     always = Reasoner(ReasonerConfig(backend='memory_vote', vote='evidence'))
     assert not always.evidence_is_clear(clear)
-    paper = Reasoner(ReasonerConfig(backend='memory_vote', llm_role='ambiguous'))
+    paper = Reasoner(ReasonerConfig(backend='memory_vote', vote='cluster_first', llm_role='ambiguous'))
     assert not paper.evidence_is_clear(clear)  # the role applies to the evidence rule only
 
 
