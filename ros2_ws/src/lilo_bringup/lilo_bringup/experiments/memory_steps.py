@@ -1,6 +1,6 @@
 """The memory operations an experiment runs, through lilo_memory's documented commands.
 
-``lilo memory init|add|evolve|info`` are the memory's public contract (issue 10); calling them in process
+``lilo memory init|add|evolve|outcomes|info`` are the memory's public contract (issue 10); calling them in process
 (``lilo_common.cli.main``) keeps the experiments on that contract and gives them the memory's own
 simulation cache, pool and Ray options. Every token added goes through the experiment's ledger first.
 """
@@ -109,7 +109,13 @@ def add(exp: Experiment, path: Path, split: str, types=None) -> int:
     return len(refs)
 
 
+#: Behaviors simulated per record after evolve's grid search (``lilo memory outcomes --top``): the default and
+#: the 3 that the record's neighbours' evidence rates highest, at most 3 simulations a record (docs/memory.md).
+OUTCOMES_TOP = 3
+
+
 def evolve(exp: Experiment, path: Path) -> None:
+    """Evolve (the grid search fills the tuning members' outcome vectors), then the targeted outcomes."""
     halving = ['--halving'] if exp.sizes.halving else []
     lilo(
         'memory',
@@ -122,6 +128,20 @@ def evolve(exp: Experiment, path: Path) -> None:
         exp.sizes.grid,
         *halving,
         *_parallel(exp),
+        *_cache_from(exp, path),
+    )
+    lilo(
+        'memory',
+        'outcomes',
+        '--memory',
+        path,
+        '--data',
+        exp.data,
+        '--grid',
+        exp.sizes.grid,
+        '--top',
+        OUTCOMES_TOP,
+        *_workers(exp),
         *_cache_from(exp, path),
     )
 
