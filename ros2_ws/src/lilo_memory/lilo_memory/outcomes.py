@@ -98,10 +98,17 @@ def fill_outcomes(
     cache_from: tuple[str, ...] = (),
     progress: bool = True,
 ) -> dict:
-    """Simulate each record's missing library behaviors (module doc); returns counts and the cost per record."""
+    """Simulate each record's missing library behaviors (module doc); returns counts and the cost per record.
+    The memory's writer lock is held throughout (:mod:`lilo_memory.lock`)."""
+    from lilo_memory.lock import writing
+
+    with writing(bank, f'lilo memory outcomes --top {"all" if top is None else top}'):
+        return _fill(bank, data_dir, _library(grid), top, workers, cache_from, progress)
+
+
+def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
     from lilo_memory.evolve import CachedSimulator
 
-    library = _library(grid)
     sim = CachedSimulator(bank, str(data_dir), workers, cache_from=tuple(cache_from))
     rows = [i for i in range(len(bank)) if bank.refs[i][1]]  # records stored without a log cannot be driven
     vectors = bank.embeddings()

@@ -121,7 +121,12 @@ def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retriev
 
 def test_a_look_up_that_excludes_a_record_never_sees_it(tmp_path):
     # one record alone near axis 2 won with crawl; the others near axis 0 with cautious
-    bank = _memory(tmp_path, [(0, 5, {DEFAULT: 50, CAUTIOUS: 80}), (2, 1, {DEFAULT: 50, CRAWL: 100})], evidence_k=1, evidence_shrinkage=0.0)
+    bank = _memory(
+        tmp_path,
+        [(0, 5, {DEFAULT: 50, CAUTIOUS: 80}), (2, 1, {DEFAULT: 50, CRAWL: 100})],
+        evidence_k=1,
+        evidence_shrinkage=0.0,
+    )
     query = bank.embeddings()[5]
     assert bank.search(query, 1).evidence[0].behavior.value_hash == CRAWL.value_hash
     r = bank.search(query, 1, exclude='tok0005')
