@@ -220,10 +220,11 @@ def test_the_reasoner_reproduces_its_recorded_behavior_commands(bag, memory, che
     assert len(want) > 0 and commands(out[topics.BEHAVIOR_COMMAND.name]) == want
 
 
-def test_the_bags_replay_a_proven_behavior_and_a_neighbour_vote():
-    # What makes the reasoner and memory checks above bite: one bag drives its cluster's proven behavior, the
-    # other, in no proving cluster, what its neighbours' vote decides against a winner among them (the memory
-    # vote reads them whole: each neighbour's winner and both scores).
+def test_the_bags_replay_the_evidence_rule_inside_and_outside_a_proving_cluster():
+    # What makes the reasoner and memory checks above bite: each bag drives what the evidence rule (the
+    # reasoner's default vote) decides from the estimates its retrieval carries, i.e. from its neighbours'
+    # outcome vectors; one bag lies in the cluster that proved a behavior, the other in no cluster, where only
+    # the evidence moves it off the default (the neighbours' own vote would keep the default there).
     from lilo_memory.retrieval_msg import msg_to_retrieval
     from lilo_reasoner.backends.memory_vote import memory_vote
     from lilo_reasoner.candidates import build_candidates
@@ -233,11 +234,12 @@ def test_the_bags_replay_a_proven_behavior_and_a_neighbour_vote():
         bag = read_bag(BAGS_DIR / bag_name(t))
         (retrieval, *_) = [msg_to_retrieval(m) for m in recorded(bag, topics.MEMORY_RETRIEVAL.name)]
         driven = {c.name for c in commands(recorded(bag, topics.BEHAVIOR_COMMAND.name))}
-        winners = {n.best_behavior.name for n in retrieval.neighbours if n.improved(retrieval.margin)}
+        rule = memory_vote(retrieval, build_candidates(retrieval, evidence=3), 'evidence')[0].behavior.name
         vote = memory_vote(retrieval, build_candidates(retrieval), 'neighbours')[0].behavior.name
-        seen[t] = (retrieval.proven_behavior is not None, driven, winners, vote)
-    assert any(proven and driven - {'default'} for proven, driven, _, _ in seen.values()), seen
-    assert any(not proven and winners and driven == {vote} for proven, driven, winners, vote in seen.values()), seen
+        seen[t] = (retrieval.proven_behavior is not None, driven, rule, vote, len(retrieval.evidence))
+    assert all(n > 1 and driven == {rule} for _, driven, rule, _, n in seen.values()), seen
+    assert any(proven and driven - {'default'} for proven, driven, *_ in seen.values()), seen
+    assert any(not proven and driven != {vote} for proven, driven, _, vote, _ in seen.values()), seen
 
 
 def test_a_truncated_bag_is_a_data_error_naming_it(tmp_path):

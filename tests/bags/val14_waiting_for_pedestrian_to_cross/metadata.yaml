@@ -340,7 +340,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lilo_msgs/msg/MemoryRetrieval
       type_description_hash: 
-        RIHS01_9b5148d3c44b40844eb52eaaadf4385d09aea28f4c3cb858acb270fb6f77e83c
+        RIHS01_85e1037d1c19bbb0f44490b94daa11d1a3b38180f4612bffa1c23084b0c7a1c8
   - message_count: 1
     topic_metadata:
       name: /lilo/behavior_command

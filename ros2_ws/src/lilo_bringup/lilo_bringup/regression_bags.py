@@ -16,10 +16,10 @@ grid and the default memory config. Right turns, because there the grid's ``smal
 acceleration, 1.15 x the speed limit) really beats the default: one cluster proves it on its validation
 members. With one train scenario per type the small grid proves nothing (the default wins every cluster's
 tuning members, or the winner loses on validation), and the bags would then only ever replay the default. The
-val14 right turn falls in the proving cluster, so its bag drives ``small-01`` and the replay catches a change of
-the memory or the reasoner; the pedestrian crossing falls in no cluster and drives what its neighbours' vote
-decides: the default, which most of its nearest right turns did best with, against the ones that won with
-``small-01``. Its bag catches a change of the neighbours' content (winners and both scores).
+val14 right turn falls in the proving cluster, and its neighbours' outcome vectors rate ``small-01`` best, so its
+bag drives ``small-01`` and the replay catches a change of the memory or the reasoner; the pedestrian crossing
+falls in no cluster and drives what the evidence of its nearest right turns decides (``small-01`` too, where
+their own vote would keep the default). Its bag catches a change of the neighbours' content and estimates.
 The replay serves the memory through :func:`serving_copy`, which keeps that content across code versions.
 
 The reasoner backend is ``memory_vote``: deterministic and the same on every machine. An LLM's greedy decode
