@@ -693,7 +693,8 @@ class MemoryBank:
         if len(gains) == 0 or not scored[1:].any():
             return ()
         params = EvidenceParams.of(self.config)
-        rows, dists = self.index.search(q, min(params.k or len(self), len(self)))
+        want = (params.k or len(self)) + (skip is not None)
+        rows, dists = self.index.search(q, min(want, len(self)))
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]

@@ -132,6 +132,8 @@ def test_a_look_up_that_excludes_a_record_never_sees_it(tmp_path):
     r = bank.search(query, 1, exclude='tok0005')
     assert [n.scenario_token for n in r.neighbours] != ['tok0005'] and len(r.neighbours) == 1
     assert all(e.behavior.value_hash != CRAWL.value_hash for e in r.evidence)  # nobody else scored crawl
+    # the evidence still weighs the memory's k = 1 nearest other record: a cautious one
+    assert r.evidence[0].behavior.value_hash == CAUTIOUS.value_hash and r.evidence[0].support == 1
 
 
 def test_targets_are_the_whole_library_or_the_default_and_the_best_rated_behaviors(tmp_path):
