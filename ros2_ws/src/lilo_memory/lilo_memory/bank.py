@@ -29,7 +29,7 @@ import numpy as np
 
 from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_memory.config import MemoryConfig
-from lilo_memory.evidence import EvidenceParams, estimate, memory_prior
+from lilo_memory.evidence import EvidenceParams, choose, estimate, memory_prior
 from lilo_memory.index import VectorIndex, unit
 from lilo_memory.retrieval import Estimate, Neighbour, Retrieval
 from lilo_planner.behavior import BehaviorParameters, get_preset
@@ -685,7 +685,8 @@ class MemoryBank:
 
     def evidence(self, q: np.ndarray, skip: int | None = None) -> tuple[Estimate, ...]:
         """Every scored behavior's estimated gain near the unit query vector ``q`` (:mod:`lilo_memory.evidence`,
-        with this memory's parameters), best first; empty when no record has an outcome vector. ``skip``: a
+        with this memory's parameters), the rule's choice first, then best first; empty when no record has an
+        outcome vector. ``skip``: a
         record row left out, from the neighbours and from the memory-wide prior."""
         out = self.outcomes()
         gains = out.gains if skip is None else np.delete(out.gains, skip, axis=0)
@@ -700,7 +701,8 @@ class MemoryBank:
             rows, dists = rows[keep], dists[keep]
         prior = out.prior if skip is None else memory_prior(gains)
         est, observed, support = estimate(out.gains[rows], dists, params, prior)
-        order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (-est[j], j))
+        chosen = choose(est, params)  # first: the default where no estimate clears evidence_min_gain
+        order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))
         return tuple(Estimate(out.behaviors[j], float(est[j]), float(observed[j]), int(support[j])) for j in order)
 
     def undriven(self) -> list[str]:

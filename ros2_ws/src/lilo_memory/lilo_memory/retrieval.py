@@ -54,4 +54,4 @@ class Retrieval:
     proven_behavior: BehaviorParameters | None  # the cluster's proven behavior; None: the default stands
     proven_gain: float  # its CLS-NR gain over the default on the cluster's validation members (points)
     margin: float = IMPROVEMENT_MARGIN  # the memory's acceptance margin: what makes a neighbour's best behavior a win
-    evidence: tuple[Estimate, ...] = ()  # best first, the default among them; empty: no outcome vectors
+    evidence: tuple[Estimate, ...] = ()  # the rule's choice first, then best first; empty: no outcome vectors

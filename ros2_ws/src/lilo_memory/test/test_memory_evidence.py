@@ -119,6 +119,12 @@ def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retriev
     assert crawl.support == 1 and crawl.observed == pytest.approx(39.0)
 
 
+def test_the_evidence_puts_the_default_first_where_no_estimate_clears_the_min_gain(tmp_path):
+    bank = _memory(tmp_path, [(0, 4, {DEFAULT: 80, CAUTIOUS: 81.5})], evidence_shrinkage=0.0, evidence_min_gain=2.0)
+    r = bank.search(bank.embeddings()[0], 2)
+    assert [e.behavior for e in r.evidence] == [DEFAULT, CAUTIOUS] and r.evidence[1].gain == pytest.approx(1.5)
+
+
 def test_a_look_up_that_excludes_a_record_never_sees_it(tmp_path):
     # one record alone near axis 2 won with crawl; the others near axis 0 with cautious
     bank = _memory(
