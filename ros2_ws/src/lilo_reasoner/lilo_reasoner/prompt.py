@@ -161,13 +161,18 @@ def _example(n: Neighbour, candidates: tuple[Candidate, ...], margin: float, sen
     return f'{desc}{won.id if won is not None else n.best_behavior.name} {gain:+.1f}'
 
 
+def _kind(n: Neighbour) -> str:
+    """A neighbour's scenario type as the prompt may show it: log text, so never verbatim (module doc)."""
+    return n.scenario_type if n.scenario_type in SCENARIO_TYPES else OTHER_TYPE
+
+
 def _similar(examples, candidates, margin, sentences) -> str:
     """The examples, nearest first; a run of examples of one type names the type once (its name is 5-20
     tokens): ``type A +0.0, F +12.5; other_type B +4.0``."""
     groups: list[tuple[str, list[str]]] = []
     for n in examples:
         text = _example(n, candidates, margin, sentences)
-        kind = n.scenario_type if n.scenario_type in SCENARIO_TYPES else OTHER_TYPE  # log text: never verbatim
+        kind = _kind(n)
         if groups and groups[-1][0] == kind:
             groups[-1][1].append(text)
         else:
@@ -189,7 +194,7 @@ def _body(scene, candidates, examples, margin, example_sentences, scene_sentence
     every neighbour's outcome under each candidate, not one neighbour's search winner."""
     evidence = any(c.estimate is not None for c in candidates)
     if evidence:
-        types = list(dict.fromkeys(n.scenario_type for n in examples))
+        types = list(dict.fromkeys(_kind(n) for n in examples))
         similar = ', '.join(types) or 'none'
     else:
         similar = _similar(examples, candidates, margin, example_sentences)
