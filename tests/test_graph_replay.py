@@ -42,14 +42,7 @@ EMBEDDING_ATOL = 1e-4
 DISTANCE_ATOL = 1e-6
 SCORE_ATOL = 1e-6
 
-FRAME_INPUTS = {
-    topics.CLOCK.name,
-    topics.ROUTE.name,
-    topics.MAP.name,
-    topics.EGO_STATE.name,
-    topics.TRACKED_OBJECTS.name,
-    topics.TRAFFIC_LIGHTS.name,
-}
+FRAME_INPUTS = set(topics.SIM_FRAME_TOPICS)
 BAGS = [BAGS_DIR / bag_name(t) for t in SCENARIO_TYPES]
 
 

@@ -19,6 +19,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): faiss-cpu -->
   <test_depend>python3-pytest</test_depend>
   <export>

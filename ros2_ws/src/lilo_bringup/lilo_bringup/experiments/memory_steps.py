@@ -130,6 +130,21 @@ def evolve(exp: Experiment, path: Path) -> None:
         *_parallel(exp),
         *_cache_from(exp, path),
     )
+    _outcomes_once(exp, path)
+
+
+def _outcomes_once(exp: Experiment, path: Path) -> None:
+    """``lilo memory outcomes --top N`` once for a memory's set of records. Its targets follow the evidence, which
+    its own results change, so a second pass would simulate more behaviors and change the memory that a resumed
+    experiment scores; a marker beside the memory (the grid, N and a hash of the records' tokens, written when
+    the pass completes) makes a rerun skip it, while new records or an interrupted pass fill again."""
+    from lilo_memory.bank import MemoryBank, members_hash
+
+    with MemoryBank.open(path, readonly=True) as bank:
+        key = f'grid {exp.sizes.grid} top {OUTCOMES_TOP} records {members_hash(bank.tokens)}\n'
+    marker = Path(path).with_name(Path(path).name + '.outcomes')
+    if marker.is_file() and marker.read_text() == key:
+        return
     lilo(
         'memory',
         'outcomes',
@@ -144,6 +159,8 @@ def evolve(exp: Experiment, path: Path) -> None:
         *_workers(exp),
         *_cache_from(exp, path),
     )
+    with atomic_path(marker) as tmp:
+        tmp.write_text(key)
 
 
 def info(path: Path) -> dict:

@@ -81,6 +81,8 @@ TOPICS = (
     REASONER_DECISION,
 )
 SERVICES = (NEXT_SCENARIO, ADD_EXPERIENCE, EVOLVE_MEMORY)
+#: What sim_bridge publishes for a tick and a scenario: the inputs a replayed bag feeds to the planner.
+SIM_FRAME_TOPICS = (CLOCK.name, ROUTE.name, MAP.name, EGO_STATE.name, TRACKED_OBJECTS.name, TRAFFIC_LIGHTS.name)
 #: Produced once memory and reasoner nodes exist; everything else is live in today's graph.
 SLOT_TOPICS = (MEMORY_RETRIEVAL.name, BEHAVIOR_COMMAND.name, REASONER_DECISION.name)
 SLOT_SERVICES = (ADD_EXPERIENCE.name, EVOLVE_MEMORY.name)
