@@ -174,10 +174,13 @@ for exe in "${ORDER[@]}"; do
   start "$exe" $(node_cmd "$exe") --ros-args --params-file "$params" "${extra[@]}"
 done
 
-# sim_bridge finishing ends the run; any other process exiting first is a dead node.
+# sim_bridge finishing ends the run; any other process exiting first is a dead node. A short sleep, not
+# `wait -n`: a signal that lands just before `wait -n` blocks stays pending until some node exits (seen once
+# in a whole-suite run: a SIGHUP never ran its trap), while after a sleep bash runs the trap at once; bash
+# reaps an exited node itself, so `kill -0` below sees it gone.
 status=0
 while true; do
-  wait -n "${PIDS[@]}"
+  sleep 0.2
   for name in "${!PIDS[@]}"; do
     if ! kill -0 "${PIDS[$name]}" 2>/dev/null; then
       wait "${PIDS[$name]}"; code=$?
