@@ -73,8 +73,24 @@ def fake_ros(tmp_path):
 def start(env, *extra, sigint_ignored=False):
     """``sigint_ignored``: start it as ``nohup ... &`` from a script does, with SIGINT ignored on entry."""
     ignore = ['bash', '-c', 'trap "" INT; exec "$@"', 'ignore-sigint'] if sigint_ignored else []
+    # SIGHUP at its default, as from a terminal or an ssh session: under a pytest run by nohup bash would inherit
+    # it ignored, and a non-interactive bash cannot trap a signal ignored on entry (nohup's wish is then kept)
     return subprocess.Popen(
-        [*ignore, 'bash', str(BRINGUP), '--ros', '--data', '/data', '--split', 'val14', '--per-type', '2', *extra],
+        [
+            'env',
+            '--default-signal=HUP',
+            *ignore,
+            'bash',
+            str(BRINGUP),
+            '--ros',
+            '--data',
+            '/data',
+            '--split',
+            'val14',
+            '--per-type',
+            '2',
+            *extra,
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
