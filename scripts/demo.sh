@@ -4,7 +4,9 @@
 #  1. generate a small long-tail benchmark in nuPlan's formats: `learn14-hard` (what the memory may learn
 #     from) and `test14-hard` (scored only), PER_TYPE scenarios of each of the 14 types, unless present;
 #  2. build a memory from learn14-hard with the packaged encoder (`lilo memory init/add`) and evolve it
-#     (`lilo memory evolve`: DBSCAN clusters, a closed-loop grid search proves a behavior per cluster);
+#     (`lilo memory evolve`: DBSCAN clusters, a closed-loop grid search proves a behavior per cluster), then
+#     fill every record's outcome vector over the library (`lilo memory outcomes --top all`): the evidence
+#     the decisions weigh;
 #  3. drive every test14-hard scenario with LiloDriver through the six nodes (sim_bridge -> perception ->
 #     encoder -> memory -> reasoner -> planner, lockstep host) with the default LLM (a missing model falls
 #     back to the memory vote, and the decisions say so); the simulation waits for the model (--lockstep), so
@@ -52,6 +54,9 @@ if [ ! -f "$MEMORY" ]; then
 fi
 $LILO memory add --memory "$MEMORY" --data "$DATA" --split learn14-hard --workers 2
 $LILO memory evolve --memory "$MEMORY" --data "$DATA" --grid "$GRID" --workers 2
+# every record's outcome vector over the whole library: the evidence rule anchors at the memory's best fixed
+# behavior, and step 5 reads these simulations from the memory's cache instead of running them again
+$LILO memory outcomes --memory "$MEMORY" --data "$DATA" --grid "$GRID" --top all --workers 2
 $LILO memory info --memory "$MEMORY"
 
 echo

@@ -29,7 +29,7 @@ import numpy as np
 
 from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_memory.config import MemoryConfig
-from lilo_memory.evidence import EvidenceParams, choose, estimate, memory_prior
+from lilo_memory.evidence import EvidenceParams, Reference, decide
 from lilo_memory.index import VectorIndex, unit
 from lilo_memory.retrieval import Estimate, Neighbour, Retrieval
 from lilo_planner.behavior import BehaviorParameters, get_preset
@@ -699,9 +699,9 @@ class MemoryBank:
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]
-        prior = out.prior if skip is None else memory_prior(gains)
-        est, observed, support = estimate(out.gains[rows], dists, params, prior)
-        chosen = choose(est, params)  # first: the default where no estimate clears evidence_min_gain
+        reference = out.reference if skip is None else Reference.of(gains, out.width)
+        # first: the anchor (best fixed or default) where no other behavior's lead clears evidence_min_gain
+        chosen, est, observed, support = decide(out.gains[rows], dists, params, reference)
         order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))
         return tuple(Estimate(out.behaviors[j], float(est[j]), float(observed[j]), int(support[j])) for j in order)
 

@@ -53,4 +53,9 @@ class MemoryConfig(Config):
     )
     evidence_shrinkage: float = setting(4.0, low=0.0, high=1000.0, doc='pseudo-records at the prior gain')
     evidence_prior: str = setting('memory', choices=('default', 'memory'), doc='gain an unscored behavior gets')
-    evidence_min_gain: float = setting(0.0, low=0.0, high=100.0, doc='estimate a behavior needs to replace the default')
+    evidence_min_gain: float = setting(
+        0.0, low=0.0, high=100.0, doc='lead over the anchor (best fixed, or the default) a behavior needs to replace it'
+    )
+    evidence_z: float = setting(
+        0.0, low=0.0, high=10.0, doc="standard errors the lead must stand clear by (the winner's-curse guard)"
+    )

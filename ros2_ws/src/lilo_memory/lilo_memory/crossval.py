@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lilo_common.errors import DataError
-from lilo_memory.evidence import EvidenceParams, choose, estimate
+from lilo_memory.evidence import EvidenceParams, Reference, decide
 from lilo_memory.outcomes import Outcomes, outcome_matrix
 
 LEARNING_SPLITS = ('train', 'learn14-hard')
@@ -35,7 +35,8 @@ GRID = {
     'scale': (0.0, 0.01, 0.03, 0.1, 0.3),
     'shrinkage': (0.0, 1.0, 2.0, 4.0, 8.0),
     'prior': ('memory', 'default'),
-    'min_gain': (0.0, 1.0, 2.0),
+    'min_gain': (0.0, 1.0, 2.0, 4.0),
+    'z': (0.0, 0.5, 1.0, 2.0),
 }
 
 
@@ -46,7 +47,7 @@ class Fold:
     row: int
     order: np.ndarray  # the other records' rows, nearest first
     distances: np.ndarray  # their distances
-    prior: np.ndarray  # the memory-wide mean gains without the query
+    reference: Reference  # the memory-wide prior, anchor and spreads without the query
 
 
 def unit_rows(x: np.ndarray) -> np.ndarray:
@@ -65,27 +66,23 @@ def combine(embedding: np.ndarray, statistics: np.ndarray | None, features: str)
     return np.hstack([unit_rows(embedding), unit_rows(statistics)]) / np.sqrt(2.0)
 
 
-def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray) -> list[Fold]:
-    """The leave-one-out view of every query row."""
+def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray, width: int | None = None) -> list[Fold]:
+    """The leave-one-out view of every query row (the memory-wide reference without it; anchor among the first
+    ``width`` columns)."""
     distances = 1.0 - features @ features.T
-    valid = np.isfinite(gains)
-    total = np.where(valid, gains, 0.0).sum(axis=0)
-    count = valid.sum(axis=0)
     out = []
     for i in queries:
         d = distances[i].copy()
         d[i] = np.inf
         order = np.argsort(d, kind='stable')[:-1]
-        own = np.where(valid[i], gains[i], 0.0)
-        rest = count - valid[i]
-        prior = np.divide(total - own, rest, out=np.zeros(gains.shape[1]), where=rest > 0)
-        out.append(Fold(int(i), order, np.maximum(d[order], 0.0), prior))
+        reference = Reference.of(np.delete(gains, i, axis=0), width)
+        out.append(Fold(int(i), order, np.maximum(d[order], 0.0), reference))
     return out
 
 
 def loo_choices(gains: np.ndarray, fold_list: list[Fold], params: EvidenceParams) -> np.ndarray:
     """The column the rule chooses for each fold's query, from the other records."""
-    return np.array([choose(estimate(gains[f.order], f.distances, params, f.prior)[0], params) for f in fold_list], int)
+    return np.array([decide(gains[f.order], f.distances, params, f.reference)[0] for f in fold_list], int)
 
 
 def regrets(scores: np.ndarray, rows: np.ndarray, chosen: np.ndarray) -> np.ndarray:
@@ -177,7 +174,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
         'records': len(bank),
         'queries': int(len(queries)),
         'library': width,
-        'best_fixed_behavior': out.behaviors[choose(out.prior[:width], fixed_params)].identity,
+        'best_fixed_behavior': out.behaviors[Reference.of(gains).anchor].identity,
         'baselines': baselines,
         'best': best,
         'per_knob': {k: _per_value(table, k) for k in ('features', *keys)},

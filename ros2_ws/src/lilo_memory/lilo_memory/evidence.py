@@ -11,14 +11,25 @@ For a query, the ``k`` nearest records (``k = 0``: all of them) give, per behavi
 
 where the sums run over the neighbours that scored both ``j`` and the default (``support`` counts them),
 and ``prior_j`` is 0 (``prior = 'default'``: an unproven behavior is the default) or the memory-wide mean
-gain of ``j`` (``prior = 'memory'``). The rule chooses the behavior with the largest estimate if it exceeds
-``min_gain``, else the default; ties go to the earlier behavior of the library (the default first).
+gain of ``j`` (``prior = 'memory'``).
 
-With ``k = 0``, equal weights and either prior, the estimate of every behavior is its memory-wide mean gain
-(shrunk by a common factor towards 0 under the default prior), so the rule chooses the best fixed behavior
-of the memory; with fewer neighbours it adapts to the query's neighbourhood, and the shrinkage keeps a
-behavior that only a few neighbours scored from winning on luck. The parameters are chosen by
-leave-one-scenario-out cross-validation on the learning splits (:mod:`lilo_memory.crossval`).
+The rule starts from an **anchor**: the memory's best fixed behavior (the best mean gain over the records
+whose outcome vector is complete over the library) under the memory prior, the default under the default
+prior. A behavior replaces the anchor only where its advantage is clear:
+
+    lower_j = (estimate_j - estimate_anchor) - z * sigma_j / sqrt(n_j + shrinkage)
+
+must exceed ``min_gain``, where ``sigma_j`` is the spread over the whole memory of ``j``'s score minus the
+anchor's (how much ``j``'s advantage depends on the scene) and ``n_j`` the neighbours' effective number
+(``W_j^2 / sum w^2``). The largest ``lower_j`` wins; ties go to the earlier behavior of the library (the
+default first). Why a lower bound: with a library of 28 behaviors and a handful of neighbours, the largest of
+28 noisy estimates is biased upwards (the winner's curse); requiring the lead to stand ``z`` standard errors
+clear of the anchor keeps a lucky behavior from replacing one that is good everywhere, and ``z = 0``,
+``min_gain = 0`` is the plain argmax.
+
+With ``k = 0`` and equal weights every estimate is its memory-wide mean gain, so the rule chooses the best
+fixed behavior of the memory; with fewer neighbours it adapts to the query's neighbourhood. The parameters
+are chosen by leave-one-scenario-out cross-validation on the learning splits (:mod:`lilo_memory.crossval`).
 """
 
 from __future__ import annotations
@@ -41,24 +52,31 @@ class EvidenceParams:
     shrinkage: float = 0.0
     prior: str = 'default'
     min_gain: float = 0.0
+    z: float = 0.0
 
     def __post_init__(self) -> None:
         if self.prior not in PRIORS:
             raise ConfigError(f'evidence prior must be one of {", ".join(PRIORS)}, got {self.prior!r}')
-        if self.k < 0 or self.scale < 0 or self.shrinkage < 0:
-            raise ConfigError(f'evidence k, scale and shrinkage must be >= 0, got {self}')
+        if self.k < 0 or self.scale < 0 or self.shrinkage < 0 or self.z < 0:
+            raise ConfigError(f'evidence k, scale, shrinkage and z must be >= 0, got {self}')
 
     @classmethod
     def of(cls, cfg) -> EvidenceParams:
         """The parameters of a :class:`~lilo_memory.config.MemoryConfig`."""
         return cls(
-            cfg.evidence_k, cfg.evidence_scale, cfg.evidence_shrinkage, cfg.evidence_prior, cfg.evidence_min_gain
+            cfg.evidence_k,
+            cfg.evidence_scale,
+            cfg.evidence_shrinkage,
+            cfg.evidence_prior,
+            cfg.evidence_min_gain,
+            cfg.evidence_z,
         )
 
     def label(self) -> str:
         k = 'all' if self.k == 0 else str(self.k)
         return (
-            f'k {k}, scale {self.scale:g}, shrinkage {self.shrinkage:g}, prior {self.prior}, min gain {self.min_gain:g}'
+            f'k {k}, scale {self.scale:g}, shrinkage {self.shrinkage:g}, prior {self.prior}, '
+            f'min gain {self.min_gain:g}, z {self.z:g}'
         )
 
 
@@ -70,12 +88,45 @@ def memory_prior(gains: np.ndarray) -> np.ndarray:
     return np.divide(total, count, out=np.zeros(gains.shape[1]), where=count > 0)
 
 
+@dataclass(frozen=True)
+class Reference:
+    """What the rule needs from the whole memory besides the neighbours: the prior gains, the anchor's column
+    and, per behavior, the spread of its score minus the anchor's over the records (``sigma_j``)."""
+
+    prior: np.ndarray
+    anchor: int
+    spread: np.ndarray
+
+    @classmethod
+    def of(cls, gains: np.ndarray, width: int | None = None) -> Reference:
+        """From the memory's gains (rows: records, NaN: not scored); the anchor is chosen among the first
+        ``width`` columns (the library) over the records complete there, the default where none is."""
+        gains = np.asarray(gains, float)
+        width = gains.shape[1] if width is None else width
+        complete = np.isfinite(gains[:, :width]).all(axis=1)
+        anchor = int(np.argmax(gains[complete, :width].mean(axis=0))) if complete.sum() else 0
+        relative = gains - gains[:, anchor : anchor + 1]
+        valid = np.isfinite(relative)
+        count = valid.sum(axis=0)
+        mean = np.divide(
+            np.where(valid, relative, 0.0).sum(axis=0), count, out=np.zeros(gains.shape[1]), where=count > 0
+        )
+        square = np.where(valid, (relative - mean) ** 2, 0.0).sum(axis=0)
+        spread = np.sqrt(np.divide(square, count - 1, out=np.zeros(gains.shape[1]), where=count > 1))
+        return cls(memory_prior(gains), anchor, spread)
+
+
 def estimate(
     gains: np.ndarray, distances: np.ndarray, params: EvidenceParams, prior: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(estimate, observed, support)`` per behavior from the neighbours' gains (rows: neighbours nearest
     first, columns: behaviors, NaN: not scored) and their cosine distances; only the first ``params.k`` rows
     count (0: all). ``prior``: the memory-wide mean gains (``params.prior == 'memory'``)."""
+    est, observed, support, _ = _weighed(gains, distances, params, prior)
+    return est, observed, support
+
+
+def _weighed(gains, distances, params, prior):
     gains = np.asarray(gains, float)
     distances = np.asarray(distances, float)
     if params.k:
@@ -96,11 +147,35 @@ def estimate(
     denominator = total_w + params.shrinkage
     est = np.divide(weighted + params.shrinkage * prior, denominator, out=prior.copy(), where=denominator > 0)
     est[0] = 0.0  # the default against itself
-    return est, observed, valid.sum(axis=0)
+    square_w = (w**2).sum(axis=0)
+    effective = np.divide(total_w**2, square_w, out=np.zeros(width), where=square_w > 0)
+    return est, observed, valid.sum(axis=0), effective
 
 
-def choose(est: np.ndarray, params: EvidenceParams) -> int:
-    """The chosen behavior's column: the largest estimate above ``min_gain``, else the default (column 0);
-    ties go to the earlier column."""
-    best = int(np.argmax(est))  # argmax returns the first of equal maxima
-    return best if best != 0 and est[best] > params.min_gain else 0
+def decide(
+    gains: np.ndarray, distances: np.ndarray, params: EvidenceParams, reference: Reference
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``(chosen column, estimate, observed, support)`` for one query (module doc): the anchor unless another
+    behavior's lower bound clears ``min_gain``. The anchor is the memory's best fixed behavior under the
+    memory prior, the default under the default prior."""
+    est, observed, support, effective = _weighed(gains, distances, params, reference.prior)
+    anchor = reference.anchor if params.prior == 'memory' else 0
+    return choose(est, params, anchor, reference.spread, effective), est, observed, support
+
+
+def choose(
+    est: np.ndarray,
+    params: EvidenceParams,
+    anchor: int = 0,
+    spread: np.ndarray | None = None,
+    effective: np.ndarray | None = None,
+) -> int:
+    """The chosen column: the behavior whose lower bound over the ``anchor`` is largest where it exceeds
+    ``min_gain``, else the anchor; ties go to the earlier column. Without ``spread`` (or ``z = 0``) the lower
+    bound is the estimate's lead itself."""
+    lead = est - est[anchor]
+    if params.z > 0 and spread is not None and effective is not None:
+        lead = lead - params.z * spread / np.sqrt(effective + params.shrinkage + 1e-12)
+    lead[anchor] = 0.0
+    best = int(np.argmax(lead))  # argmax returns the first of equal maxima
+    return best if best != anchor and lead[best] > params.min_gain else anchor

@@ -22,8 +22,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from lilo_memory.evidence import EvidenceParams, estimate
-from lilo_memory.evidence import memory_prior as _memory_prior
+from lilo_memory.evidence import EvidenceParams, Reference, estimate
 from lilo_memory.library import behavior_library
 from lilo_planner.behavior import BehaviorParameters
 
@@ -35,6 +34,7 @@ class Outcomes:
     tokens: tuple[str, ...]
     behaviors: tuple[BehaviorParameters, ...]
     scores: np.ndarray  # (records, behaviors) CLS-NR 0-100; NaN: not simulated
+    width: int  # the library's behaviors: the first columns (the rest: others the memory scored)
 
     @cached_property
     def gains(self) -> np.ndarray:
@@ -42,9 +42,15 @@ class Outcomes:
         return self.scores - self.scores[:, :1]
 
     @cached_property
+    def reference(self) -> Reference:
+        """The memory-wide prior gains, the anchor (the best fixed behavior over the records complete over the
+        library) and the spreads (:class:`lilo_memory.evidence.Reference`)."""
+        return Reference.of(self.gains, self.width)
+
+    @property
     def prior(self) -> np.ndarray:
         """Each behavior's memory-wide mean gain (the ``memory`` prior; 0 where nobody scored it)."""
-        return _memory_prior(self.gains)
+        return self.reference.prior
 
     def complete(self, columns: int | None = None) -> np.ndarray:
         """Rows whose vector holds every behavior (of the first ``columns``: the library's)."""
@@ -72,7 +78,7 @@ def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) 
     for i, token in enumerate(bank.tokens):
         for bhash, score in scores.get(token, {}).items():
             matrix[i, col[bhash]] = score
-    return Outcomes(tuple(bank.tokens), behaviors, matrix)
+    return Outcomes(tuple(bank.tokens), behaviors, matrix, len(library))
 
 
 def targets(
@@ -120,8 +126,10 @@ def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
         bar = tqdm(total=len(rows), desc='outcomes', unit='record', file=sys.stderr)
     params = EvidenceParams.of(bank.config)
     touched = 0
+    outcomes = outcome_matrix(bank, library)
     for row in rows:
-        outcomes = outcome_matrix(bank, library)
+        if top is not None:  # the targets follow the evidence, which the last record's results changed
+            outcomes = outcome_matrix(bank, library)
         distances = 1.0 - vectors @ vectors[row]
         distances[row] = np.inf
         columns = targets(outcomes, distances, params, top, len(library))

@@ -12,7 +12,7 @@ from lilo_common.errors import ConfigError, DataError
 from lilo_memory.bank import Experience, MemoryBank, SimResult
 from lilo_memory.config import MemoryConfig
 from lilo_memory.crossval import crossval, format_table
-from lilo_memory.evidence import EvidenceParams, choose, estimate, memory_prior
+from lilo_memory.evidence import EvidenceParams, Reference, choose, decide, estimate, memory_prior
 from lilo_memory.library import behavior_library
 from lilo_memory.outcomes import fill_outcomes, outcome_matrix, targets
 from lilo_planner.behavior import get_preset, load_presets
@@ -91,6 +91,35 @@ def test_min_gain_keeps_the_default_and_a_bad_prior_is_refused():
         EvidenceParams(prior='oracle')
     with pytest.raises(ConfigError, match='needs the memory-wide'):
         estimate(gains, np.zeros(3), EvidenceParams(prior='memory'))
+
+
+def test_the_memory_prior_anchors_at_the_best_fixed_behavior_and_a_challenger_needs_a_clear_lead():
+    # columns: default, a (good everywhere: +6 on every record), b (+20 on 2 records, -10 on the other 10)
+    gains = np.array([[0, 6, 20]] * 2 + [[0, 6, -10]] * 10, float)
+    ref = Reference.of(gains)
+    assert ref.anchor == 1 and ref.spread[1] == 0.0 and ref.spread[0] == 0.0 and ref.spread[2] > 10
+    near = np.array([0.01, 0.01] + [0.5] * 10)
+    # the two nearest records favour b by 14 over the anchor: the plain argmax takes it ...
+    plain = EvidenceParams(k=2, prior='memory')
+    assert decide(gains, near, plain, ref)[0] == 2
+    # ... a lead that must stand two standard errors clear (sigma_b 11.7, two neighbours: 16.5) does not
+    assert decide(gains, near, EvidenceParams(k=2, prior='memory', z=1.0), ref)[0] == 2  # 14 - 8.3 > 0
+    assert decide(gains, near, EvidenceParams(k=2, prior='memory', z=2.0), ref)[0] == 1
+    assert decide(gains, near, EvidenceParams(k=2, prior='memory', min_gain=15.0), ref)[0] == 1
+    # with every record the rule is the anchor; under the default prior the anchor is the default
+    assert decide(gains, near, EvidenceParams(k=0, prior='memory', z=2.0), ref)[0] == 1
+    assert decide(-np.abs(gains), near, EvidenceParams(k=2, prior='default'), ref)[0] == 0
+    # where the default clearly beats the anchor near the query (b and a lose there), the default wins
+    gains = np.array([[0, -8, -9]] * 4 + [[0, 9, 1]] * 12, float)
+    ref = Reference.of(gains)
+    assert ref.anchor == 1
+    assert decide(gains, np.array([0.0] * 4 + [0.5] * 12), EvidenceParams(k=4, prior='memory', z=1.0), ref)[0] == 0
+    # the anchor is chosen over the records complete over the library only (here the first two columns, or all)
+    partial = np.array([[0, 1, np.nan], [0, 1, np.nan], [0, 0, 30.0]], float)
+    assert Reference.of(partial, 2).anchor == 1 and Reference.of(partial).anchor == 2
+    assert Reference.of(np.full((2, 3), np.nan)).anchor == 0
+    with pytest.raises(ConfigError, match='z'):
+        EvidenceParams(z=-1.0)
 
 
 def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retrieval(tmp_path):

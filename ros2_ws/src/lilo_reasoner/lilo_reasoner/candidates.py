@@ -56,14 +56,15 @@ def build_candidates(
     prefix of the full list (same ids), which the memory vote, counting every neighbour, uses.
 
     ``evidence`` > 0 (the evidence rule, where the retrieval carries estimates): instead of the neighbours'
-    winners, the ``evidence`` best-estimated behaviors with a positive estimate, and every candidate carries
+    winners, the evidence rule's choice and the ``evidence`` best-estimated behaviors with a positive estimate, and every candidate carries
     its estimate and support."""
     out = list(preset_candidates(presets))
     extra: list[tuple[BehaviorParameters, str, float | None]] = []
     if retrieval.proven_behavior is not None:
         extra.append((retrieval.proven_behavior, f'cluster {retrieval.cluster_id}', retrieval.proven_gain))
     if evidence and retrieval.evidence:
-        extra += [(e.behavior, '', None) for e in retrieval.evidence[:evidence] if e.gain > 0]
+        # the rule's choice (first) whatever its estimate, then the best-estimated with a positive one
+        extra += [(e.behavior, '', None) for i, e in enumerate(retrieval.evidence[:evidence]) if i == 0 or e.gain > 0]
     else:
         extra += [
             (n.best_behavior, '', None) for n in retrieval.neighbours[:neighbours] if n.improved(retrieval.margin)

@@ -41,6 +41,12 @@ def test_the_evidence_rule_takes_the_best_estimate_and_the_default_where_none_is
     assert memory_vote(r, candidates, 'cluster_first')[0].behavior != GRID
     r = _with(retrieval, (DEFAULT, 0.0, 8), (CAUTIOUS, -1.0, 8))
     assert memory_vote(r, build_candidates(r, evidence=3), 'evidence')[0].behavior == DEFAULT
+    # the rule's choice comes first whatever its estimate: the memory's best fixed behavior (anchor) kept
+    # where nothing clearly beats it, even where the default is estimated higher near this query
+    r = _with(retrieval, (GRID, -0.5, 8), (DEFAULT, 0.0, 8), (CAUTIOUS, -1.0, 8))
+    candidates = build_candidates(r, evidence=3)
+    assert GRID in [c.behavior for c in candidates]
+    assert memory_vote(r, candidates, 'evidence')[0].behavior == GRID
     # no outcome vectors in the memory: the paper's rule (the cluster's proven behavior)
     r = _with(retrieval, proven=CRAWL)
     assert memory_vote(r, build_candidates(r, evidence=3), 'evidence')[0].behavior == CRAWL

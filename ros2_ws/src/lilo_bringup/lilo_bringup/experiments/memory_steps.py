@@ -109,13 +109,12 @@ def add(exp: Experiment, path: Path, split: str, types=None) -> int:
     return len(refs)
 
 
-#: Behaviors simulated per record after evolve's grid search (``lilo memory outcomes --top``): the default and
-#: the 3 that the record's neighbours' evidence rates highest, at most 3 simulations a record (docs/memory.md).
-OUTCOMES_TOP = 3
-
-
 def evolve(exp: Experiment, path: Path) -> None:
-    """Evolve (the grid search fills the tuning members' outcome vectors), then the targeted outcomes."""
+    """Evolve (the grid search fills the tuning members' outcome vectors), then every record's whole outcome
+    vector over the library (``lilo memory outcomes --top all``): the evidence rule anchors at the memory's best
+    fixed behavior, which only complete vectors name without bias, and the rivals' best fixed is chosen from the
+    same simulations (they read the memory's cache), so the full vectors cost the experiment nothing extra.
+    Filling is deterministic: a rerun finds every pair in the cache and simulates nothing."""
     halving = ['--halving'] if exp.sizes.halving else []
     lilo(
         'memory',
@@ -130,21 +129,6 @@ def evolve(exp: Experiment, path: Path) -> None:
         *_parallel(exp),
         *_cache_from(exp, path),
     )
-    _outcomes_once(exp, path)
-
-
-def _outcomes_once(exp: Experiment, path: Path) -> None:
-    """``lilo memory outcomes --top N`` once for a memory's set of records. Its targets follow the evidence, which
-    its own results change, so a second pass would simulate more behaviors and change the memory that a resumed
-    experiment scores; a marker beside the memory (the grid, N and a hash of the records' tokens, written when
-    the pass completes) makes a rerun skip it, while new records or an interrupted pass fill again."""
-    from lilo_memory.bank import MemoryBank, members_hash
-
-    with MemoryBank.open(path, readonly=True) as bank:
-        key = f'grid {exp.sizes.grid} top {OUTCOMES_TOP} records {members_hash(bank.tokens)}\n'
-    marker = Path(path).with_name(Path(path).name + '.outcomes')
-    if marker.is_file() and marker.read_text() == key:
-        return
     lilo(
         'memory',
         'outcomes',
@@ -155,12 +139,10 @@ def _outcomes_once(exp: Experiment, path: Path) -> None:
         '--grid',
         exp.sizes.grid,
         '--top',
-        OUTCOMES_TOP,
+        'all',
         *_workers(exp),
         *_cache_from(exp, path),
     )
-    with atomic_path(marker) as tmp:
-        tmp.write_text(key)
 
 
 def info(path: Path) -> dict:

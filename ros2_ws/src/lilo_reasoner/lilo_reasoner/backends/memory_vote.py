@@ -1,8 +1,8 @@
 """The decision without a language model: the evidence rule, the cluster's proven behavior, or the neighbours' vote.
 
-It is the fallback of every LLM backend and the "without LLM" ablation. ``evidence``: the behavior with the
-best estimated gain over the default from the neighbours' outcome vectors (lilo_memory.evidence), the default
-where no estimate is positive; a retrieval without estimates (a memory without outcome vectors) falls to
+It is the fallback of every LLM backend and the "without LLM" ablation. ``evidence``: the evidence rule's choice, which the memory puts first
+in the retrieval (lilo_memory.evidence: the memory's best fixed behavior unless another one's lead near the
+query is clear); a retrieval without estimates (a memory without outcome vectors) falls to
 ``cluster_first``: the query's cluster's proven behavior when there is one (the paper's rule), else the vote;
 ``neighbours``: always the vote. Each neighbour votes
 with the weight ``1 - distance`` (cosine similarity, floored at a small positive value): for the behavior that
@@ -26,10 +26,10 @@ _MIN_WEIGHT = 1e-3
 def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: str) -> tuple[Candidate, str]:
     """(chosen candidate, rationale); ``candidates[0]`` is the default preset."""
     if rule == 'evidence' and retrieval.evidence:
-        top = retrieval.evidence[0]
-        chosen = candidate_for(candidates, top.behavior) if top.gain > 0 else candidates[0]
+        top = retrieval.evidence[0]  # the memory's evidence rule put its choice first
+        chosen = candidate_for(candidates, top.behavior)
         if chosen is candidates[0]:
-            return chosen, f'memory: nothing is estimated above the default in {top.support} similar scenes'
+            return chosen, f'memory: nothing clearly beats the default in {top.support} similar scenes'
         if chosen is not None:
             return chosen, (
                 f'memory: {chosen.behavior.name} estimated {top.gain:+.1f} points over the default '
