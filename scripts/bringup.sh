@@ -3,10 +3,12 @@
 #
 #   scripts/bringup.sh --data DIR --split S --per-type N [--record BAGDIR [--record-tensors]] [--inprocess | --ros]
 #                      [--types T ...] [--max-iterations K] [--checkpoint PT] [--without NODE ...] [--viz]
-#                      [--memory M [--reasoner B] [--model GGUF]]
+#                      [--memory M [--reasoner B] [--model GGUF] [--lockstep]]
 #
 # Without --memory the planner drives its configured behavior (PDM-Closed); with a memory (`lilo memory init`)
-# the memory and reasoner nodes join and the graph is LiloDriver.
+# the memory and reasoner nodes join and the graph is LiloDriver. --lockstep: the simulation waits for the model
+# (the reasoner's answer, and the planner for each decision before the next frame), as `lilo eval --lockstep`
+# and the lockstep host do, so a DDS run gives the lockstep host's scores on a loaded machine too.
 #
 # Where rclpy is importable (the pip route's .venv, or ROS 2 Jazzy and the workspace sourced) every node runs
 # in its own process: its installed executable (install/<pkg>/lib/<pkg>/<exe> of a colcon install, found as
@@ -26,9 +28,10 @@ if [[ $(trap -p INT) == "trap -- '' SIGINT" && -z ${LILO_BRINGUP_SIGINT_RESTORED
 fi
 cd "$(dirname "$0")/.."
 
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 
 MODE=auto DATA= SPLIT=val14 PER_TYPE=1 RECORD= MAX_IT=0 CHECKPOINT= VIZ=0 TENSORS=0 MEMORY= REASONER= MODEL=
+LOCKSTEP=0
 GRACE_S=${LILO_STOP_GRACE_S:-10}
 TYPES=() WITHOUT=()
 while [[ $# -gt 0 ]]; do
@@ -44,6 +47,7 @@ while [[ $# -gt 0 ]]; do
     --memory) MEMORY=$2; shift 2 ;;
     --reasoner) REASONER=$2; shift 2 ;;
     --model) MODEL=$2; shift 2 ;;
+    --lockstep) LOCKSTEP=1; shift ;;
     --inprocess) MODE=inprocess; shift ;;
     --ros) MODE=ros; shift ;;
     --types) shift; while [[ $# -gt 0 && $1 != --* ]]; do TYPES+=("$1"); shift; done ;;
@@ -70,6 +74,7 @@ if [[ $MODE == inprocess ]]; then
   [[ -n $MEMORY ]] && args+=(--memory "$MEMORY")
   [[ -n $REASONER ]] && args+=(--reasoner "$REASONER")
   [[ -n $MODEL ]] && args+=(--model "$MODEL")
+  [[ $LOCKSTEP == 1 ]] && args+=(--lockstep)
   [[ ${#TYPES[@]} -gt 0 ]] && args+=(--types "${TYPES[@]}")
   [[ ${#WITHOUT[@]} -gt 0 ]] && args+=(--without "${WITHOUT[@]}")
   echo "bringup: lockstep host (one process)" >&2
@@ -98,6 +103,12 @@ while read -r key exe pkg available frame ack optional needs_memory command para
 done <<< "$TABLE"
 ORDER+=(sim_bridge_node)   # the clock source last: it waits for the others anyway
 WAIT_FOR=$(IFS=,; echo "${WAIT[*]}")
+# --lockstep: each node's lockstep parameters (lilo_bringup.nodes.lockstep_parameters), one `exe name:=value ...` line each
+declare -A LOCKSTEP_PARAMS=()
+if [[ $LOCKSTEP == 1 ]]; then
+  LOCKSTEP_TABLE=$("$PY" -m lilo_bringup.nodes --lockstep) || { echo "bringup: cannot read the lockstep parameters" >&2; exit 2; }
+  while read -r exe values; do LOCKSTEP_PARAMS[$exe]=$values; done <<< "$LOCKSTEP_TABLE"
+fi
 [[ -n $WAIT_FOR ]] || WAIT_FOR="''"   # rcl reads -p values as YAML: an empty value would not be a string
 
 declare -A PIDS=()
@@ -170,6 +181,7 @@ for exe in "${ORDER[@]}"; do
     reasoner_node) [[ -n $REASONER ]] && extra+=(-p "backend:=$REASONER")
                    [[ -n $MODEL ]] && extra+=(-p "model:=$MODEL") ;;
   esac
+  for value in ${LOCKSTEP_PARAMS[$exe]:-}; do extra+=(-p "$value"); done
   # shellcheck disable=SC2046
   start "$exe" $(node_cmd "$exe") --ros-args --params-file "$params" "${extra[@]}"
 done

@@ -1,20 +1,18 @@
 """The six-node LiloDriver graph under real rclpy and Fast DDS: sim_bridge, perception, encoder, memory, reasoner
-and planner as separate processes, started from their installed executables by ``scripts/bringup.sh --ros``
-(with the recorder node), on the regression bags' memory and seeded encoder (tests/bags/README.md) with the
-memory-vote reasoner, over three val14 scenarios whose ``/clock`` jumps forward and then back between
-scenarios. Every scenario is driven to its result with the lockstep run's iterations, the reasoner decides
-with the same backend and no fallback, and the behavior switches come in the lockstep run's order, never early.
+and planner as separate processes, started from their installed executables by ``scripts/bringup.sh --ros
+--lockstep`` (with the recorder node), on the regression bags' memory and seeded encoder (tests/bags/README.md)
+with the memory-vote reasoner, over three val14 scenarios whose ``/clock`` jumps forward and then back between
+scenarios. It gives the lockstep host's run exactly: the same results (scores, metrics, iterations, no
+braking tick), the same behavior at every planned tick, the same decisions, and a bag whose every trajectory
+the planner's rosbag-replay check reproduces.
 
-What does not hold under DDS, and is not asserted: the same scores. Nothing orders the reasoner's behavior
-command before the planner's next tick, and sim_bridge does not wait for the reasoner (the vehicle's path), so
-the behavior in effect switches when the decision is published: 0 or 1 ticks late in most runs, 52 ticks once
-on this 2-core machine with every node busy (a fresh-clone run, 2026-12-23); in other runs iteration 0 of a
-scenario went unplanned, and a decision saw another frame's retrieval. Exact scores need a lockstep wait for
-the decision over DDS, which is not built; the test prints both scores. The recorder node's bag, received over DDS, decodes with
-both independent readers (the mcap library, rosbags) and replays through the planner's rosbag-replay check:
-every trajectory is reproduced except at most one at each behavior command, where the recorder received the
-command on the other side of the planner's tick than the planner did (and, once in a fresh-clone run, two
-of 180 ticks missing, not explained yet).
+What makes it exact under DDS (``lilo_bringup.nodes.lockstep_parameters``; docs/deploy.md, "What keeps a ROS
+run equal to the lockstep run"): the reasoner stamps a decision with the frame it decided on; the planner
+applies it from the next frame whatever the order it arrives in, and plans that next frame only once it holds
+the decision (the reasoner's schedule, ``lilo_common.runtime.decisions``); sim_bridge waits for each
+trajectory up to a lockstep timeout (30 min) instead of the vehicle's 2 s; iteration 0 is planned whatever
+the planner's clock reads after a /clock jump. Without ``--lockstep`` (the vehicle's path) none of this
+waits, and a switch lands where the load puts it: 0, 1 or 52 ticks late on this 2-core machine.
 """
 
 from __future__ import annotations
@@ -42,7 +40,6 @@ REPO = Path(__file__).resolve().parents[1]
 TYPES = ('starting_right_turn', 'stopping_with_lead', 'waiting_for_pedestrian_to_cross')
 MAX_ITERATIONS = 60  # 6 s per scenario: the reasoner's decision at the start, then PDM-Closed at 10 Hz
 RUN_TIMEOUT_S = 900  # a bound against hangs only
-SWITCH_LAG_TICKS = 2  # a replayed trajectory may differ this many ticks after a behavior command
 
 
 @pytest.fixture(scope='module')
@@ -55,7 +52,7 @@ def lockstep(small_dataset, encoder, tmp_path_factory):
     """The lockstep host's run of the same graph: (results, decisions, bag messages)."""
     tmp = tmp_path_factory.mktemp('dds_graph_lockstep')
     memory = serving_copy(tmp / 'memory.db')
-    graph = bag_graph(small_dataset, memory, encoder, types=list(TYPES), max_iterations=MAX_ITERATIONS)
+    graph = bag_graph(small_dataset, memory, encoder, lockstep=True, types=list(TYPES), max_iterations=MAX_ITERATIONS)
     results = run_graph(graph, record=tmp / 'bag')
     messages = read_bag(tmp / 'bag')
     return results, decisions(messages), messages
@@ -88,6 +85,7 @@ def dds(ros_env, small_dataset, encoder, tmp_path_factory):
         REASONER,
         '--record',
         str(bag),
+        '--lockstep',
     ]
     proc = subprocess.run(
         cmd, env={**ros_env, 'LILO_STOP_GRACE_S': '30'}, capture_output=True, text=True, timeout=RUN_TIMEOUT_S
@@ -130,38 +128,35 @@ def switches(ticks: list[tuple[int, str]]) -> list[tuple[int, str]]:
     return [b for a, b in itertools.pairwise(ticks) if a[1] != b[1]]
 
 
-def test_the_dds_graph_drives_every_scenario_and_reports_how_it_differs_from_lockstep(dds, lockstep):
-    """What holds in every run: each scenario driven to its result with the lockstep run's iterations, bringup
-    printing it, and the same behavior switches in the same order, never early. Not asserted (module doc,
-    seen in fresh-clone runs on 2026-12-23): a tick's plan, a switch's tick and so the score; the figures are
-    printed for the record."""
+def test_the_dds_graph_gives_the_lockstep_scores(dds, lockstep):
     out, bag = dds
-    want, _, want_messages = lockstep
-    messages = read_bag(bag)
-    got = results_of(messages)
-    assert [r.scenario_token for r in got] == [r.scenario_token for r in want] and len(got) == len(TYPES)
-    assert [g.iterations for g in got] == [w.iterations for w in want], out[-4000:]
-    got_ticks, want_ticks = behaviors_per_tick(messages), behaviors_per_tick(want_messages)
-    got_sw, want_sw = switches(got_ticks), switches(want_ticks)
-    assert [b for _, b in got_sw] == [b for _, b in want_sw]
-    assert all(g >= w for (g, _), (w, _) in zip(got_sw, want_sw)), (got_sw, want_sw)
+    want, _, _ = lockstep
+    got = results_of(read_bag(bag))
     for g, w in zip(got, want):
-        print(f'{g.scenario_type}: DDS {g.score:.4f} ({g.fallback_ticks} fallback ticks), lockstep {w.score:.4f}')
+        print(f'{g.scenario_type}: DDS {g.score:.4f} ({g.fallback_ticks} braking ticks), lockstep {w.score:.4f}')
+    assert got == want, out[-4000:]
+    assert all(r.fallback_ticks == 0 for r in got)
     for r in want:  # bringup printed each score as sim_bridge logged it
-        assert r.scenario_token in out
+        assert f'{r.scenario_token} ({r.scenario_type}): score {r.score:.2f}' in out
 
 
-def test_the_dds_graph_decides_with_the_lockstep_memory_vote(dds, lockstep):
+def test_the_dds_graph_plans_every_tick_with_the_lockstep_behavior(dds, lockstep):
+    _, bag = dds
+    _, _, want_messages = lockstep
+    got, want = behaviors_per_tick(read_bag(bag)), behaviors_per_tick(want_messages)
+    assert len(want) == len(TYPES) * MAX_ITERATIONS
+    assert got == want, (switches(got), switches(want))
+    assert switches(want)  # the decisions change the behavior: the test would see a late switch
+
+
+def test_the_dds_graph_makes_the_lockstep_decisions(dds, lockstep):
     _, bag = dds
     _, want, _ = lockstep
     got = decisions(read_bag(bag))
-    # not one per scenario as in lockstep: a decision that lands after its scenario's route is read in the next
-    # (seen once: 2 of 3); each is the vote's, valid and without fallback
-    assert got and len(want) >= len(TYPES)
-    backend = {w.backend for w in want}
-    for g in got:
-        assert g.backend in backend and g.fallback_reason is None, g
-        assert g.behavior in g.candidates, (g.behavior, g.candidates)
+    assert len(want) == len(TYPES)  # one at each scenario's start (period 15 s, 6 s scenarios)
+    # the same in every field but the time they took
+    assert [replace(g, latency_ms={}) for g in got] == [replace(w, latency_ms={}) for w in want]
+    assert all(w.fallback_reason is None for w in want)
 
 
 def test_the_dds_bag_decodes_with_both_readers(dds):
@@ -196,13 +191,17 @@ def test_the_dds_bag_decodes_with_both_readers(dds):
 
 
 def test_the_dds_bag_replays_through_the_planner_regression_check(dds, small_dataset):
+    """Every trajectory of the bag, reproduced by the planner fed the bag's inputs in recorded order, with the
+    lockstep parameters the DDS planner ran with: a decision the recorder received after the next frame (the
+    DDS planner waited for it there) drives the replay's next frame too."""
+    from lilo_bringup.nodes import lockstep_parameters
     from lilo_planner.planner_node import PlannerNode
 
     _, bag = dds
     messages = read_bag(bag)
     inputs = {*topics.SIM_FRAME_TOPICS, topics.BEHAVIOR_COMMAND.name}
     graph = LockstepGraph()
-    graph.add_node(PlannerNode, None)
+    graph.add_node(PlannerNode, lockstep_parameters()['planner_node'])
     maps = str(small_dataset / 'maps')
     got = replay(
         graph,
@@ -212,23 +211,12 @@ def test_the_dds_bag_replays_through_the_planner_regression_check(dds, small_dat
         lambda m: replace(m.msg, map_root=maps) if m.topic == topics.MAP.name else m.msg,
     )[topics.TRAJECTORY.name]
     want = [m.msg for m in messages if m.topic == topics.TRAJECTORY.name]
-    commands = [codecs.stamp_us(m.msg) for m in messages if m.topic == topics.BEHAVIOR_COMMAND.name]
-    # every tick's trajectory, in the bag and in the replay, but for at most one a behavior command: a fresh-clone
-    # run on 2026-12-23 replayed 178 of the bag's 180 (not explained yet; every other run gave all 180)
-    iterations = sum(r.iterations for r in results_of(messages))
-    assert iterations - len(commands) <= min(len(got), len(want)) and max(len(got), len(want)) <= iterations
-    by_stamp = {codecs.stamp_us(g): g for g in got}
-    pairs = [(by_stamp[codecs.stamp_us(w)], w) for w in want if codecs.stamp_us(w) in by_stamp]
-    assert len(pairs) >= iterations - len(commands)
-    differ = []
-    for g, w in pairs:
+    assert len(want) == sum(r.iterations for r in results_of(messages)) == len(TYPES) * MAX_ITERATIONS
+    assert [codecs.stamp_us(g) for g in got] == [codecs.stamp_us(w) for w in want]
+    for g, w in zip(got, want):
         a, b = codecs.msg_to_trajectory(g), codecs.msg_to_trajectory(w)
         np.testing.assert_array_equal(a.time_us, b.time_us)
-        if not np.allclose(a.states, b.states, rtol=0, atol=1e-6):  # the replay tests' tolerance
-            differ.append(codecs.stamp_us(w))
-    # only where a behavior command met a tick, at most one trajectory per command
-    near = {c + k * 100_000 for c in commands for k in range(SWITCH_LAG_TICKS + 1)}
-    assert set(differ) <= near and len(differ) <= len(commands), (differ, commands)
+        np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-6, err_msg=str(codecs.stamp_us(w)))
 
 
 def test_bringup_refuses_ros_mode_without_rclpy(tmp_path):

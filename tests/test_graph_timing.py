@@ -110,3 +110,139 @@ def test_the_six_node_graph_decides_and_plans_iteration_0_after_every_clock_jump
     results = run_graph(graph)
     assert [r.fallback_ticks for r in results] == [0, 0, 0]
     assert decisions == starts and len(starts) == 3
+
+
+def ticks_planned(graph) -> list[tuple[int, str]]:
+    """(stamp, behavior name) of every trajectory the graph's planner publishes, as it publishes them."""
+    planned = []
+    graph.tap(
+        lambda topic, _type, msg, _s, _q: (
+            topic == topics.TRAJECTORY.name and planned.append((codecs.stamp_us(msg), msg.behavior_name))
+        )
+    )
+    return planned
+
+
+def ticks(small_dataset, count: int):
+    """The bag's frame stream cut into its first ``count`` ticks: (the tick's /clock, the rest of its burst),
+    tick 0 holding the route, map and history."""
+    out = []
+    for topic, msg in frame_stream(small_dataset):
+        if topic is topics.CLOCK:
+            if len(out) == count:
+                break
+            out.append([(topic, msg), []])
+        else:
+            out[-1][1].append((topic, msg))
+    return out
+
+
+def send(graph, items) -> None:
+    graph.publish_burst([(topic.name, topic.msgtype, msg, topic.qos) for topic, msg in items])
+
+
+def command(preset: str, stamp_us: int):
+    from lilo_planner.behavior import get_preset
+    from lilo_planner.behavior_command import behavior_to_command
+
+    data = behavior_to_command(get_preset(preset), 'reasoner', time_us=stamp_us)
+    return topics.BEHAVIOR_COMMAND, codecs.behavior_command_to_msg(data)
+
+
+def test_the_planner_plans_iteration_0_when_its_clock_still_reads_the_previous_scenario(small_dataset):
+    # After a /clock jump the scenario's first /clock (best effort, apart from the frames) may reach the
+    # planner after iteration 0's frame; until then its clock reads the previous scenario's time, and that
+    # frame is no stale one. When that /clock comes it jumps back, so no timer fires for iteration 0 after.
+    from lilo_planner.planner_node import PlannerNode
+
+    graph = LockstepGraph()
+    graph.add_node(PlannerNode)
+    planned = ticks_planned(graph)
+    stream = ticks(small_dataset, 5)
+    (clock0, rest0), *later = stream
+    previous = replace(clock0[1], clock=codecs.time_msg(codecs.time_us_of(clock0[1].clock) + 86_400 * 10**6))
+    send(graph, [(topics.CLOCK, previous)])  # the previous scenario's last tick, a day later in sim time
+    send(graph, rest0)
+    send(graph, [clock0])
+    for clock, rest in later:
+        send(graph, [clock, *rest])
+    graph.close()
+    assert [t for t, _ in planned] == [codecs.time_us_of(clock.clock) for (_, clock), _ in stream]
+
+
+def test_a_decision_that_comes_before_its_frame_is_planned_drives_the_next_frame(small_dataset):
+    # On the lockstep host the decision on frame k arrives after the planner planned k. Under DDS the command
+    # may be taken first (the planner's subscriptions run in creation order, the command's before the frame's):
+    # frame k must still be planned with the behavior before it.
+    from lilo_planner.planner_node import PlannerNode
+
+    graph = LockstepGraph()
+    graph.add_node(PlannerNode)
+    planned = ticks_planned(graph)
+    stream = ticks(small_dataset, 5)
+    for k, (clock, rest) in enumerate(stream):
+        early = [command('assertive', codecs.time_us_of(clock[1].clock))] if k == 2 else []
+        send(graph, [clock, *early, *rest])
+    graph.close()
+    assert [b for _, b in planned] == ['default'] * 3 + ['assertive'] * 2
+
+
+def test_in_lockstep_the_frame_after_a_decision_frame_waits_for_the_decision(small_dataset, caplog):
+    # decision_period_s (bringup --lockstep): iteration 1 is planned only with the decision on iteration 0, however
+    # late it comes; a decision that never comes costs one frame (sim_bridge's timeout), then the wait ends.
+    import logging
+
+    from lilo_bringup.nodes import lockstep_parameters
+    from lilo_planner.planner_node import PlannerNode
+
+    lockstep = lockstep_parameters()['planner_node']
+    assert lockstep['decision_period_s'] == 15.0
+    graph = LockstepGraph()
+    graph.add_node(PlannerNode, lockstep)
+    planned = ticks_planned(graph)
+    stream = ticks(small_dataset, 4)
+    (clock0, rest0), (clock1, rest1), *later = stream
+    t = [codecs.time_us_of(clock.clock) for (_, clock), _ in stream]
+    send(graph, [clock0, *rest0])
+    send(graph, [clock1, *rest1])
+    assert planned == [(t[0], 'default')]  # iteration 1 waits
+    send(graph, [command('assertive', t[0])])
+    assert planned == [(t[0], 'default'), (t[1], 'assertive')]
+    for clock, rest in later:
+        send(graph, [clock, *rest])
+    graph.close()
+    assert planned == [(t[0], 'default')] + [(s, 'assertive') for s in t[1:]]
+
+    graph = LockstepGraph()
+    graph.add_node(PlannerNode, lockstep)
+    planned = ticks_planned(graph)
+    with caplog.at_level(logging.ERROR, logger='lilo.planner_node'):
+        for clock, rest in ticks(small_dataset, 4):
+            send(graph, [clock, *rest])
+    graph.close()
+    assert [s for s, _ in planned] == [t[0], t[2], t[3]]
+    assert f'no decision for frame {t[0]} before sim_bridge went on' in caplog.text
+
+
+def test_a_decision_is_read_with_the_retrieval_of_its_own_frame():
+    # Under DDS the memory's retrieval of the next frame may reach the recorder before the decision on this one.
+    from lilo_bringup.graph_runner import DecisionTap
+
+    messages = read_bag(BAGS_DIR / bag_name(SCENARIO_TYPES[0]))
+    (decision,) = [m for m in messages if m.topic == topics.REASONER_DECISION.name]
+    stamp = codecs.stamp_us(decision.msg)
+    (own,) = [m for m in messages if m.topic == topics.MEMORY_RETRIEVAL.name and codecs.stamp_us(m.msg) == stamp]
+    later = replace(
+        own.msg,
+        header=replace(own.msg.header, stamp=codecs.time_msg(stamp + 100_000)),
+        cluster_id=own.msg.cluster_id + 1,
+    )
+    taps = []
+    for order in ((own.msg, decision.msg), (own.msg, later, decision.msg)):
+        tap = DecisionTap()
+        for msg in order:
+            tap(
+                topics.REASONER_DECISION.name if msg is decision.msg else topics.MEMORY_RETRIEVAL.name, '', msg, 0, None
+            )
+        taps.append(tap.records)
+    assert taps[0] == taps[1] and taps[0][0].cluster_id == own.msg.cluster_id

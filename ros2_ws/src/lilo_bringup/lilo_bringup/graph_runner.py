@@ -17,13 +17,21 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from lilo_bringup.nodes import NODES, SIM_BRIDGE, default_nodes, node
+from lilo_bringup.nodes import NODES, SIM_BRIDGE, default_nodes, lockstep_parameters, node
 from lilo_common.cli import describe_os_error
 from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_common.runtime.recorder import BagRecorder
+
+
+def merge_overrides(base: dict[str, dict], more: dict[str, dict]) -> dict[str, dict]:
+    """Per-node parameter overrides: ``more``'s values over ``base``'s, node by node (a node's other keys stay)."""
+    out = {name: dict(values) for name, values in base.items()}
+    for name, values in more.items():
+        out.setdefault(name, {}).update(values)
+    return out
 
 
 def bridge_wiring(keys) -> dict:
@@ -134,12 +142,12 @@ def lilodriver_overrides(
     """Parameters that make the five nodes LiloDriver on ``memory``: the memory's own encoder checkpoint (or
     ``checkpoint``, a copy of it elsewhere; another encoder is a DataError naming both, since the memory node
     would refuse its every embedding), the reasoner deciding in its callback (``blocking``: the lockstep host
-    then gives the direct run's timing); ``lockstep``: the reasoner waits for the model
-    (lilo_reasoner.config.LOCKSTEP) instead of its deadline. A missing or corrupt memory is a LiloError."""
+    then gives the direct run's timing); ``lockstep``: the graph waits for the model instead of its deadline
+    (:func:`lilo_bringup.nodes.lockstep_parameters`, the same as bringup's ``--lockstep`` under DDS). A missing
+    or corrupt memory is a LiloError."""
     from lilo_bringup.lilodriver.factory import DEFAULT_REASONER
     from lilo_encoder.encoder_node import file_hash
     from lilo_memory.bank import MemoryBank
-    from lilo_reasoner.config import LOCKSTEP
 
     with MemoryBank.open(str(memory), readonly=True) as bank:  # not the factory's cached one: closed here
         if checkpoint and file_hash(Path(checkpoint)) != bank.encoder_hash:
@@ -148,7 +156,7 @@ def lilodriver_overrides(
                 f"memory {bank.encoder_hash}); leave --checkpoint out to use the memory's own"
             )
         encoder = str(checkpoint or bank.encoder_path)
-    return {
+    overrides = {
         'perception_node': {'publish_description': True},
         'encoder_node': {'checkpoint': encoder, 'threads': 1},
         'memory_node': {'memory': str(memory)},
@@ -156,19 +164,20 @@ def lilodriver_overrides(
             'backend': reasoner or DEFAULT_REASONER,
             'blocking': True,
             **({'model': model} if model else {}),
-            **(LOCKSTEP if lockstep else {}),
         },
     }
+    return merge_overrides(overrides, lockstep_parameters()) if lockstep else overrides
 
 
 class DecisionTap:
     """The reasoner's decisions as :class:`~lilo_bringup.lilodriver.planner.DecisionRecord`, read off the graph's
-    topics (the last retrieval before each decision gives its cluster and neighbours; times count from the
-    first decision, which the reasoner makes at the scenario start)."""
+    topics (the retrieval of the frame decided on, the decision's stamp, gives its cluster and neighbours: under
+    DDS the next frame's may come first; times count from the first decision, which the reasoner makes at the
+    scenario start)."""
 
     def __init__(self):
         self.records = []
-        self._retrieval = None
+        self._retrievals = {}  # frame stamp -> retrieval, since the last decision
         self._start_us = None
 
     def __call__(self, topic, _type, msg, _t, _q) -> None:
@@ -177,10 +186,11 @@ class DecisionTap:
         from lilo_reasoner.candidates import build_candidates
 
         if topic == topics.MEMORY_RETRIEVAL.name:
-            self._retrieval = msg_to_retrieval(msg)
+            self._retrievals[codecs.stamp_us(msg)] = msg_to_retrieval(msg)
         elif topic == topics.REASONER_DECISION.name:
             cmd = codecs.msg_to_behavior_command(msg.command)
-            r = self._retrieval
+            r = self._retrievals.get(cmd.time_us)
+            self._retrievals = {t: v for t, v in self._retrievals.items() if t > cmd.time_us}
             if self._start_us is None:  # the first decision is at the scenario start
                 self._start_us = cmd.time_us
             t_us = cmd.time_us - self._start_us
@@ -236,7 +246,7 @@ def simulate_through_graph(
 
             current_memory(str(memory), memory_digest)
         nodes = LILODRIVER_NODES
-        overrides.update(lilodriver_overrides(memory, reasoner, model, lockstep=lockstep))
+        overrides = merge_overrides(overrides, lilodriver_overrides(memory, reasoner, model, lockstep=lockstep))
         tap = DecisionTap()
     graph = build_graph('', str(Path(db_path).parent), tokens=[token], nodes=nodes, overrides=overrides)
     if tap is not None:
@@ -275,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--reasoner', default=None, help='reasoner backend with --memory (default: llama_cpp)')
     parser.add_argument('--model', default=None, help='GGUF model (path or packaged name) with --memory')
+    parser.add_argument(
+        '--lockstep', action='store_true', help='with --memory: the reasoner waits for the model, not its deadline'
+    )
     parser.add_argument('-v', '--verbose', action='store_true', help='log every node message')
     args = parser.parse_args(argv)
     # Ctrl-C, `kill` and a hang-up stop the graph cleanly (bag closed, nodes closed), even when a script started
@@ -294,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'graph_runner: not installed, running without: {", ".join(absent)}', file=sys.stderr)
     try:
         if args.memory:  # the memory's encoder, or --checkpoint where it is the same file
-            overrides.update(lilodriver_overrides(args.memory, args.reasoner, args.model, args.checkpoint))
+            more = lilodriver_overrides(args.memory, args.reasoner, args.model, args.checkpoint, args.lockstep)
+            overrides = merge_overrides(overrides, more)
         graph = build_graph(
             args.data,
             args.split,

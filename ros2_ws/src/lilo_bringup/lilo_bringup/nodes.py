@@ -5,6 +5,8 @@ read this table, so adding a node is one row here (plus its package's console sc
 ``key executable package available frame_subscriber acknowledges optional needs_memory command params``:
 ``command`` is the installed executable bringup starts (``-`` when none is installed: then
 ``python -m <module>``), ``params`` the package's ``config/<executable>.param.yaml`` (``-`` when missing).
+``python -m lilo_bringup.nodes --lockstep`` prints, one line per node, ``executable name:=value ...``: the
+parameters of :func:`lockstep_parameters`, which bringup's ``--lockstep`` adds to each node's command line.
 """
 
 from __future__ import annotations
@@ -128,7 +130,40 @@ def default_nodes(with_optional: bool = False, with_memory: bool = False) -> tup
     )
 
 
+#: sim_bridge's wait for a tick's trajectory in lockstep: past the reasoner's own bound in lockstep (the answer
+#: and its rationale, MAX_WAIT_S each, then the memory vote), so only a dead or hung node makes a tick brake.
+LOCKSTEP_TRAJECTORY_TIMEOUT_S = 1800.0
+
+
+def lockstep_parameters() -> dict[str, dict]:
+    """Per node executable, the parameters that make a multi-process graph run as the lockstep host does: the
+    simulation waits for the model. The reasoner decides in its callback and waits for the model
+    (lilo_reasoner.config.LOCKSTEP); the planner plans the frame after each decision frame only with that
+    decision (its ``decision_period_s``, the reasoner's ``period_s`` from its param file); sim_bridge waits
+    :data:`LOCKSTEP_TRAJECTORY_TIMEOUT_S` for each trajectory instead of the vehicle's 2 s. Without an
+    installed reasoner only sim_bridge's part."""
+    params = {SIM_BRIDGE.executable: {'trajectory_timeout_s': LOCKSTEP_TRAJECTORY_TIMEOUT_S}}
+    reasoner = node('reasoner')
+    if reasoner.available:
+        from lilo_common.runtime.parameters import load_param_file
+        from lilo_reasoner.config import LOCKSTEP
+
+        period_s = float(load_param_file(reasoner.param_file(), reasoner.executable)['period_s'])
+        params[reasoner.executable] = {**LOCKSTEP, 'blocking': True}
+        params[node('planner').executable] = {'decision_period_s': period_s}
+    return params
+
+
+def ros_value(value) -> str:
+    """A parameter value as ``--ros-args -p name:=value`` takes it (YAML)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def main(argv: list[str] | None = None) -> int:
+    if argv == ['--lockstep']:
+        for exe, values in lockstep_parameters().items():
+            print(exe, *(f'{k}:={ros_value(v)}' for k, v in values.items()))
+        return 0
     for n in (SIM_BRIDGE, *NODES, RECORDER):
         flags = (n.available, n.frame_subscriber, n.acknowledges, n.optional, n.needs_memory)
         command = (n.installed_executable() or '-') if n.available else '-'

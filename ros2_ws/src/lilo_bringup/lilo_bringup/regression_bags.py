@@ -137,22 +137,23 @@ def serving_copy(target: str | Path, memory: str | Path = BAGS_DIR / MEMORY_FILE
     return target
 
 
-def lilodriver_parameters(memory: str | Path, checkpoint: str | Path) -> dict[str, dict]:
+def lilodriver_parameters(memory: str | Path, checkpoint: str | Path, lockstep: bool = False) -> dict[str, dict]:
     """Each LiloDriver node's parameters in the bags' graph (the seeded checkpoint, the memory-vote reasoner)."""
     from lilo_bringup.graph_runner import lilodriver_overrides
 
-    return lilodriver_overrides(str(memory), REASONER, checkpoint=str(checkpoint))
+    return lilodriver_overrides(str(memory), REASONER, checkpoint=str(checkpoint), lockstep=lockstep)
 
 
-def bag_graph(data_dir: str | Path, memory: str | Path, checkpoint: str | Path, **scenarios):
-    """The six-node graph the bags are recorded with; ``scenarios``: build_graph's per_type, types or tokens."""
+def bag_graph(data_dir: str | Path, memory: str | Path, checkpoint: str | Path, lockstep: bool = False, **scenarios):
+    """The six-node graph the bags are recorded with; ``scenarios``: build_graph's per_type, types or tokens;
+    ``lockstep``: with the lockstep parameters a DDS run takes (bringup --lockstep)."""
     from lilo_bringup.graph_runner import LILODRIVER_NODES, build_graph
 
     return build_graph(
         data_dir,
         SPLIT,
         nodes=LILODRIVER_NODES,
-        overrides=lilodriver_parameters(memory, checkpoint),
+        overrides=lilodriver_parameters(memory, checkpoint, lockstep),
         **scenarios,
     )
 

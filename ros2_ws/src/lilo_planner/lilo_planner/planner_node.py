@@ -9,13 +9,18 @@ frame older than the clock is one sim_bridge no longer waits for, so the tick wa
 instead (and plans it as soon as it is complete). A new route makes the planner due: iteration 0 is
 planned whatever the timer did at the scenario's first /clock — it may have fired before the route
 arrived, or, when /clock jumped back to an earlier log, not at all (rcl restarts a timer one period after
-a backward jump, and sim_bridge publishes that /clock once and waits for the trajectory). The
+a backward jump, and sim_bridge publishes that /clock once and waits for the trajectory) — and whatever the
+clock reads: after a jump it may still read the previous scenario's time (its /clock is best effort and
+travels apart from the frame), so the staleness test does not apply to iteration 0. The
 trajectory is stamped with the ego state it was planned from, which is how sim_bridge matches it to its tick.
 
 Behavior: the ``behavior`` parameter (a preset name or a parameters file) until a valid command arrives on
 the behavior-command topic; a command whose parameters do not hash to its ``hash`` is refused and logged.
-The behavior in use is republished (latched) on the active-behavior topic, stamped with the scenario time
-it took effect (the route's first iteration, or the command's arrival on the sim clock).
+A command decided on a frame not planned yet drives the frames after it, as on the lockstep host, and with
+``decision_period_s`` (lockstep over DDS) the frame after each decision frame waits for its decision
+(:class:`lilo_planner.command_timing.CommandTiming`). The behavior in use is republished (latched) on the
+active-behavior topic, stamped with the scenario time it took effect (the route's first iteration, the first
+frame planned with a held command, or a command's arrival on the sim clock).
 
 Readiness: once the route and the map reference of a scenario are in, the node initialises its planner for
 it and acknowledges the scenario on ``/lilo/graph/ready``; before the first acknowledgement it plans once
@@ -35,6 +40,7 @@ from lilo_common.runtime.parameters import ParamSpec
 from lilo_common.runtime.readiness import Readiness
 from lilo_planner.behavior import resolve_behavior
 from lilo_planner.behavior_command import behavior_to_command, command_to_behavior
+from lilo_planner.command_timing import CommandTiming
 from lilo_planner.pdm.planner import PDMClosedPlanner, PDMOptions
 from lilo_planner.variants import VARIANTS
 from lilo_planner.warmup import warm_up
@@ -54,6 +60,13 @@ class PlannerNode(LiloNode):
         ParamSpec('rate_hz', float, 'planning rate on sim time', minimum=0.5, maximum=50.0),
         ParamSpec('behavior', str, 'behavior until a command arrives: a preset name or a YAML/JSON file'),
         ParamSpec('publish_proposals', bool, 'publish a MarkerArray of the scored proposals'),
+        ParamSpec(
+            'decision_period_s',
+            float,
+            "the reasoner's period_s: the frame after each decision frame waits for it (lockstep); 0: never waits",
+            minimum=0.0,
+            maximum=600.0,
+        ),
     )
 
     def __init__(self, host):
@@ -67,6 +80,7 @@ class PlannerNode(LiloNode):
         self.warm = False
         self.planner: PDMClosedPlanner | None = None
         self.planned_us: int | None = None
+        self.timing = CommandTiming(self.params.decision_period_s)
         self.due = False
         pub = host.create_publisher
         self.trajectory_pub = pub(topics.TRAJECTORY.name, topics.TRAJECTORY.msgtype, topics.TRAJECTORY.qos)
@@ -91,6 +105,7 @@ class PlannerNode(LiloNode):
         self.frames.reset(codecs.msg_to_route(msg))
         self.planner = None
         self.planned_us = None
+        self.timing.reset(self.frames.route.time_us)
         self.due = True  # iteration 0, whatever the timer's phase after the scenario's /clock (module doc)
         self.publish_active(self.frames.route.time_us)
         self.acknowledge()
@@ -124,10 +139,16 @@ class PlannerNode(LiloNode):
         self.log.info(
             'behavior %s from %s%s', behavior.identity, data.source, f': {data.rationale}' if data.rationale else ''
         )
-        self.behavior, self.behavior_source = behavior, data.source or 'operator'
+        now = self.timing.command(data.time_us, (behavior, data.source or 'operator'))
+        if now is not None:
+            self.use_behavior(*now, self.host.now_us())
+        self.try_plan()  # the frame that waited for this decision
+
+    def use_behavior(self, behavior, source: str, time_us: int) -> None:
+        self.behavior, self.behavior_source = behavior, source
         if self.planner is not None:
             self.planner.set_behavior(behavior)
-        self.publish_active(self.host.now_us())
+        self.publish_active(time_us)
 
     def publish_active(self, time_us: int) -> None:
         self.active_pub.publish(
@@ -145,8 +166,20 @@ class PlannerNode(LiloNode):
         latest = self.frames.latest
         if not self.due or latest is None or latest.time_us == self.planned_us or self.frames.iteration < 0:
             return
-        if latest.time_us < self.host.now_us():
+        iteration = self.frames.iteration
+        if latest.time_us < self.host.now_us() and iteration > 0:
             return  # the previous tick's frame: sim_bridge has moved on, this tick's frame is still coming
+        if self.timing.blocked(iteration):
+            return  # the decision on the previous frame is not in yet (lockstep); its command plans this one
+        if self.timing.missed is not None:
+            self.log.error(
+                'no decision for frame %d before sim_bridge went on; not waiting for decisions in this scenario',
+                self.timing.missed,
+            )
+            self.timing.missed = None
+        held = self.timing.due_command(latest.time_us)
+        if held is not None:
+            self.use_behavior(*held, latest.time_us)
         planner_input = self.frames.planner_input()
         planner = self._ensure_planner()
         if planner is None:
@@ -154,6 +187,7 @@ class PlannerNode(LiloNode):
         trajectory = planner.compute_trajectory(planner_input)
         self.due = False
         self.planned_us = latest.time_us
+        self.timing.planned_frame(latest.time_us, iteration)
         self.trajectory_pub.publish(
             codecs.trajectory_to_msg(
                 trajectory, latest.time_us, planner.name, self.behavior.name, self.behavior.value_hash

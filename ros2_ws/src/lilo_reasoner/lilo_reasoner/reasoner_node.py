@@ -10,7 +10,10 @@ the callback thread (``blocking: false``), so callbacks keep flowing and the pla
 meanwhile. The behavior command goes out from the first timer tick after the
 behavior is known (with ``choice_first``, as soon as the candidate id is: the rationale is still being
 written), the decision record once the answer is complete. A decision past its deadline has already been
-replaced by the memory vote inside the reasoner.
+replaced by the memory vote inside the reasoner. Both are stamped with the frame decided on (the interfaces'
+rule: a stamp is the frame a message describes), not the node's clock, which under DDS may already read a
+later tick: the planner applies a decision from the frame after it, and in lockstep waits for it there
+(:class:`lilo_common.runtime.decisions.DecisionSchedule`, which both keep).
 
 Publishes the behavior command (source ``reasoner``, or ``memory`` for a memory-vote decision, with the
 rationale) for the planner, and the full record on the reasoner-decision topic.
@@ -29,6 +32,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from lilo_common.messages import codecs
 from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
+from lilo_common.runtime.decisions import DecisionSchedule
 from lilo_common.runtime.host import LiloNode
 from lilo_common.runtime.parameters import ParamSpec
 from lilo_common.runtime.readiness import Readiness
@@ -81,13 +85,13 @@ class ReasonerNode(LiloNode):
         self.reasoner.warm()
         warmup_s = time.perf_counter() - began
         self.pool = None if p.blocking else ThreadPoolExecutor(max_workers=1, thread_name_prefix='reasoner_node')
-        self.pending: tuple[str, Future] | None = None
+        self.pending: tuple[str, int, Future] | None = None  # (scenario, frame stamp, decision)
         self.early: Decision | None = None  # the pending decision's behavior, known before its rationale
         self.commanded = False  # the pending decision's command is out
         self.token = ''
         self.description: tuple[int, str] | None = None  # (frame stamp, text)
         self.retrieval: tuple[int, Retrieval] | None = None  # (frame stamp, retrieval)
-        self.next_due_us: int | None = None  # the frame stamp from which the next decision is due
+        self.schedule = DecisionSchedule(p.period_s)
         pub = host.create_publisher
         self.command_pub = pub(
             topics.BEHAVIOR_COMMAND.name, topics.BEHAVIOR_COMMAND.msgtype, topics.BEHAVIOR_COMMAND.qos
@@ -115,7 +119,8 @@ class ReasonerNode(LiloNode):
     def on_route(self, msg) -> None:
         token = codecs.msg_to_route(msg).scenario_token
         if token != self.token:
-            self.token, self.description, self.retrieval, self.next_due_us = token, None, None, None
+            self.token, self.description, self.retrieval = token, None, None
+            self.schedule.reset()
         self.readiness.scenario(token)
 
     def on_description(self, msg) -> None:
@@ -135,46 +140,46 @@ class ReasonerNode(LiloNode):
 
     def step(self) -> None:
         if self.pending is not None:
-            token, future = self.pending
+            token, frame_us, future = self.pending
             if token == self.token and not self.commanded and self.early is not None:
-                self.publish_command(self.early)
+                self.publish_command(self.early, frame_us)
                 self.commanded = True
             if not future.done():
                 return
             self.pending = None
             if token == self.token:
-                self.publish(future.result(), command=not self.commanded)
+                self.publish(future.result(), frame_us, command=not self.commanded)
         if self.description is None or self.retrieval is None:
             return
         (frame_us, description), (retrieval_us, retrieval) = self.description, self.retrieval
-        if frame_us != retrieval_us or (self.next_due_us is not None and frame_us < self.next_due_us):
+        if frame_us != retrieval_us or not self.schedule.due(frame_us):
             return  # not one frame's pair yet, or no decision due at this frame
-        self.next_due_us = frame_us + int(self.params.period_s * 1e6)
+        self.schedule.decided(frame_us)
         if self.pool is None:
-            self.publish(self.reasoner.decide(description, retrieval))
+            self.publish(self.reasoner.decide(description, retrieval), frame_us)
         else:
             self.early, self.commanded = None, False
             future = self.pool.submit(self.reasoner.decide, description, retrieval, None, self.on_choice)
-            self.pending = (self.token, future)
+            self.pending = (self.token, frame_us, future)
 
     def on_choice(self, d: Decision) -> None:
         """From the inference thread: the behavior is known; the next timer tick sends it."""
         self.early = d
 
-    def command_msg(self, d: Decision):
+    def command_msg(self, d: Decision, frame_us: int):
         source = 'memory' if d.backend == 'memory_vote' else 'reasoner'
         command = codecs.BehaviorCommandData(
-            d.behavior.name, d.behavior.value_hash, d.behavior.to_dict(), source, d.rationale, self.host.now_us()
+            d.behavior.name, d.behavior.value_hash, d.behavior.to_dict(), source, d.rationale, frame_us
         )
         return codecs.behavior_command_to_msg(command)
 
-    def publish_command(self, d: Decision) -> None:
-        self.command_pub.publish(self.command_msg(d))
+    def publish_command(self, d: Decision, frame_us: int) -> None:
+        self.command_pub.publish(self.command_msg(d, frame_us))
         self.log.info('behavior %s by %s after %.0f ms', d.behavior.identity, d.backend, d.latency_ms)
 
-    def publish(self, d: Decision, command: bool = True) -> None:
+    def publish(self, d: Decision, frame_us: int, command: bool = True) -> None:
         """The decision record (its command carries the rationale), and the command unless it is out already."""
-        msg = self.command_msg(d)
+        msg = self.command_msg(d, frame_us)
         if command:
             self.command_pub.publish(msg)
         self.record_pub.publish(

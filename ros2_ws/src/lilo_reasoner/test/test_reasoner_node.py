@@ -106,7 +106,7 @@ def test_threaded_node_publishes_from_a_later_tick_and_drops_other_scenarios(que
     try:
         _drive(graph, description, retrieval, 0.0)
         assert node.pending is not None and not records  # decided off the callback thread
-        node.pending[1].result(timeout=30)
+        node.pending[2].result(timeout=30)
         graph.publish(topics.CLOCK.name, topics.CLOCK.msgtype, codecs.clock_msg(100_000), topics.CLOCK.qos)
         other = retrieval_to_msg(retrieval, 'another-scenario', 0)
         graph.publish(topics.MEMORY_RETRIEVAL.name, topics.MEMORY_RETRIEVAL.msgtype, other, topics.MEMORY_RETRIEVAL.qos)
@@ -140,4 +140,25 @@ def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_
     assert record.backend == 'llama_cpp' and record.fallback == '' and record.latency_ms < record.total_ms
     assert command.source == 'reasoner' and command.rationale == '' and record.command.rationale
     assert (command.name, command.hash) == (record.command.name, record.command.hash)
-    assert codecs.stamp_us(command) < codecs.stamp_us(record.command)
+    # both stamped with the frame decided on (t = 0), not the later ticks they went out at
+    assert codecs.stamp_us(command) == codecs.stamp_us(record.command) == 0
+
+
+def test_a_decision_is_stamped_with_the_frame_it_decided_on_not_the_node_clock(query):
+    # Under DDS the /clock of the next tick may reach the reasoner before this frame's description and
+    # retrieval; the planner applies a decision from the frame after its stamp, so the stamp is the frame's.
+    description, retrieval = query
+    graph = LockstepGraph()
+    graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
+    records = _records(graph)
+    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    try:
+        _publish(graph, topics.CLOCK, codecs.clock_msg(0))
+        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
+        _publish(graph, topics.CLOCK, codecs.clock_msg(100_000))
+        _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, 0, description))
+        _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, 0))
+    finally:
+        graph.close()
+    (record,) = records
+    assert codecs.stamp_us(record) == codecs.stamp_us(record.command) == 0

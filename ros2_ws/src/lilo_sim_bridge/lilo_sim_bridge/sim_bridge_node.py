@@ -16,7 +16,10 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
   objects + traffic lights, all stamped with the iteration's log time;
 - a steady-time poll waits for the planner's trajectory stamped with that time. When it comes and is valid,
   the loop steps with it; when none comes within ``trajectory_timeout_s`` or it is invalid, the loop brakes
-  (holds the pose at zero speed through the same controller) and the reason is logged;
+  (holds the pose at zero speed through the same controller) and the reason is logged. In lockstep
+  (``bringup.sh --lockstep``: :func:`lilo_bringup.nodes.lockstep_parameters`) that timeout is long, and the
+  planner does not plan the frame after a decision frame before it holds the decision, so the simulation
+  waits for the model at each decision point as on the lockstep host;
 - at the end the scenario's metrics (:func:`lilo_sim_bridge.metrics.compute_metrics`) are published on the
   scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<planner>/<token>.json``
   (the evaluation's record schema and writer, :mod:`lilo_sim_bridge.evaluation.results`);
@@ -70,7 +73,11 @@ class SimBridgeNode(LiloNode):
         ParamSpec('max_iterations', int, 'stop each scenario after this many ticks; 0: the whole scenario', minimum=0),
         ParamSpec('poll_period_s', float, 'steady-time period of the trajectory poll', minimum=0.001, maximum=1.0),
         ParamSpec(
-            'trajectory_timeout_s', float, 'brake when no trajectory came within this time', minimum=0.001, maximum=60.0
+            'trajectory_timeout_s',
+            float,
+            'brake when no trajectory came within this time (lockstep: long, the simulation waits for the graph)',
+            minimum=0.001,
+            maximum=3600.0,
         ),
         ParamSpec('wait_for_nodes', str, 'comma-separated nodes that must be up and acknowledge each scenario'),
         ParamSpec('min_subscriptions', int, 'matched subscriptions each frame-stream topic needs first', minimum=0),
