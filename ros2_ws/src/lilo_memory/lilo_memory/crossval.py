@@ -128,12 +128,11 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     stats = record_statistics(bank, data_dir) if data_dir is not None and set(features) - {'embedding'} else None
     types = np.array(bank.types)
     oracle = scores[queries].max(axis=1)
-    fixed_params = EvidenceParams(k=0, prior='memory')
     base_folds = folds(combine(bank.embeddings(), None, 'embedding'), gains, queries)
-    fixed = loo_choices(gains, base_folds, fixed_params)
+    fixed = np.array([f.reference.anchor for f in base_folds], int)  # the anchor without the query
     baselines = {
         'default': _summary(scores, queries, np.zeros(len(queries), int), oracle),
-        'best fixed (k = all)': _summary(scores, queries, fixed, oracle),
+        'best fixed (the anchor; = the rule with k = all)': _summary(scores, queries, fixed, oracle),
         'oracle': _summary(scores, queries, scores[queries].argmax(axis=1), oracle),
     }
     proven = _proven_choices(bank, out, queries, width)

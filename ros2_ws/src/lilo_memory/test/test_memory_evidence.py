@@ -190,7 +190,7 @@ def test_crossval_picks_a_local_rule_where_neighbourhoods_disagree_and_refuses_s
     grid = {'k': (0, 3), 'scale': (0.0,), 'shrinkage': (0.0, 2.0), 'prior': ('memory',), 'min_gain': (0.0,)}
     result = crossval(bank, features=('embedding',), grid=grid, library=library)
     assert result['queries'] == 14
-    fixed = result['baselines']['best fixed (k = all)']
+    fixed = result['baselines']['best fixed (the anchor; = the rule with k = all)']
     assert result['best_fixed_behavior'] == WIDE.identity
     assert fixed['regret'] == pytest.approx(6 * 30 / 14)  # wide offsets everywhere loses 30 on each of group a
     assert result['best']['k'] == 3 and result['best']['regret'] == pytest.approx(0.0)
