@@ -20,6 +20,9 @@ from importlib.metadata import entry_points
 from lilo_common.errors import LiloError
 from lilo_common.stopping import terminate_as_interrupt
 
+#: The exit status of a command stopped by Ctrl-C or SIGTERM (128 + SIGINT, as a shell reports it).
+INTERRUPTED = 130
+
 
 def describe_os_error(err: OSError) -> str:
     """One line: the path(s) and the system's reason, e.g. ``cannot write out/x: Not a directory``."""
@@ -55,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f'lilo {args.command}: interrupted', file=sys.stderr)
-        return 130
+        return INTERRUPTED
 
 
 if __name__ == '__main__':

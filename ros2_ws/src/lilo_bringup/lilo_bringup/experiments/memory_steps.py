@@ -19,12 +19,18 @@ from lilo_common.errors import LiloError
 
 
 def lilo(*argv: str) -> str:
-    """Run one ``lilo`` command in this process; its stdout, or LiloError naming the command."""
-    from lilo_common.cli import main
+    """Run one ``lilo`` command in this process; its stdout, or LiloError naming the command.
+
+    A command stopped by Ctrl-C or SIGTERM raises KeyboardInterrupt again: the CLI turned it into exit 130
+    there, and the experiment around it must stop as interrupted (exit 130), not report a failed step (exit 2)
+    or go on."""
+    from lilo_common.cli import INTERRUPTED, main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         code = main([str(a) for a in argv])
+    if code == INTERRUPTED:
+        raise KeyboardInterrupt
     if code != 0:
         raise LiloError(f'`lilo {" ".join(map(str, argv))}` failed (exit {code})')
     return buf.getvalue()
