@@ -8,7 +8,8 @@ returns the process exit code.
 Expected failures (bad input files, unknown tokens) raise :class:`LiloError`; the CLI prints its message
 and exits with status 2, without a traceback. So does an ``OSError`` (an output folder below a regular file,
 a full disk, a permission): it names the path and the system's reason, which is all the user can act on.
-Ctrl-C and SIGTERM stop a command with ``interrupted`` and status 130 (:mod:`lilo_common.stopping`).
+Ctrl-C and SIGTERM stop a command with ``interrupted`` and status 130 (:mod:`lilo_common.stopping`); the
+program (``main()`` without ``argv``) then ends at once, without waiting for helper threads.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import sys
 from importlib.metadata import entry_points
 
 from lilo_common.errors import LiloError
-from lilo_common.stopping import terminate_as_interrupt
+from lilo_common.stopping import end_interrupted, terminate_as_interrupt
 
 #: The exit status of a command stopped by Ctrl-C or SIGTERM (128 + SIGINT, as a shell reports it).
 INTERRUPTED = 130
@@ -42,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status. Without ``argv`` this is the program (``lilo``, ``python -m
+    lilo_common.cli``), which an interrupt ends; with it, a call in process (tests, the experiments' memory
+    steps), which gets :data:`INTERRUPTED` back."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
@@ -58,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f'lilo {args.command}: interrupted', file=sys.stderr)
+        if argv is None:
+            end_interrupted(INTERRUPTED)
         return INTERRUPTED
 
 

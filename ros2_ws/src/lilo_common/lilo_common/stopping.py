@@ -6,19 +6,25 @@ One mechanism for every long command (``lilo data generate``, ``lilo memory add|
 of those commands (:func:`worker_pool`) kill their workers when the run is interrupted instead of waiting for
 the tasks they are running, which take seconds each. Workers also watch their parent and exit when it is
 gone, even by SIGKILL, which no handler sees. Every output goes through :mod:`lilo_common.atomic` (temp file +
-rename), so a killed worker leaves at most a temp file, which the next run removes.
+rename), so a killed worker leaves at most a temp file, which the next run removes. Once the interrupted
+command has unwound (every ``with`` and ``finally`` run), the program ends at once (:func:`end_interrupted`)
+instead of waiting for helper threads that nothing can interrupt, such as the reasoner's model evaluating a
+prompt in C.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from multiprocessing import get_all_start_methods, get_context
+from typing import NoReturn
 
 #: How often a pool worker checks that its parent is alive.
 PARENT_WATCH_S = 0.5
@@ -48,6 +54,24 @@ def terminate_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def end_interrupted(code: int) -> NoReturn:
+    """End the program with ``code`` now, without joining its remaining threads.
+
+    For a program's entry point, after the interrupted command has unwound. Python joins every non-daemon
+    thread at exit, and a thread pool's threads are non-daemon: a SIGTERM'd ``lilo experiment efficiency``
+    waited 2.5 s for the reasoner's thread to finish evaluating its prompt prefix, a call into llama.cpp that
+    no signal reaches. Nothing is lost by not waiting: outputs are committed atomically as they finish, and
+    what a helper thread was computing is abandoned anyway. Streams and log handlers are flushed first.
+    """
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass  # a closed or broken stream has nothing left to flush
+    os._exit(code)
 
 
 @contextmanager

@@ -200,3 +200,38 @@ def test_sigterm_stops_a_pooled_generate_with_its_workers_and_nothing_written_af
     assert proc.returncode == 130 and 'lilo data: interrupted' in err, err
     assert sorted(p.name for p in split.glob('*.db')) == written and len(written) < 6 * len(SCENARIO_TYPES)
     assert (split / IN_PROGRESS).exists()  # the split stays marked incomplete
+
+
+#: A long command whose program also runs a helper thread that is still busy when the signal comes, as the
+#: reasoner's thread is while llama.cpp evaluates a prompt (no signal reaches it).
+BUSY_HELPER = """
+import sys, time
+from concurrent.futures import ThreadPoolExecutor
+from lilo_common.cli import main
+ThreadPoolExecutor(max_workers=1).submit(time.sleep, 600)
+sys.argv = ['lilo', *sys.argv[1:]]
+sys.exit(main())
+"""
+
+
+def test_an_interrupted_lilo_ends_without_waiting_for_a_busy_helper_thread(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from lilo_scenarios.generate import IN_PROGRESS
+
+    split = tmp_path / 'splits' / 'val14'
+    argv = ['data', 'generate', '--split', 'val14', '--per-type', '6', '--workers', '1', '--out', str(tmp_path)]
+    proc = subprocess.Popen([sys.executable, '-c', BUSY_HELPER, *argv], stderr=subprocess.PIPE, text=True)
+    try:
+        give_up = time.monotonic() + 600  # generous: the imports on a busy machine
+        while not (split / IN_PROGRESS).exists() and proc.poll() is None and time.monotonic() < give_up:
+            time.sleep(0.1)
+        assert proc.poll() is None, 'generate finished before it could be stopped'
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)  # the helper would hold it for 600 s
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and 'lilo data: interrupted' in err, err
