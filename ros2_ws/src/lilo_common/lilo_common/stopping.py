@@ -85,8 +85,11 @@ def worker_pool(workers: int, method: str | None = None) -> Iterator[ProcessPool
         yield pool
     except BaseException:
         # the executor has no public way to stop running tasks; its worker processes are in _processes
-        for proc in list((getattr(pool, '_processes', None) or {}).values()):
+        procs = list((getattr(pool, '_processes', None) or {}).values())
+        for proc in procs:
             proc.kill()
+        for proc in procs:  # reaped here: the program may end at once (end_interrupted), leaving them to init
+            proc.join(timeout=1.0)
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)

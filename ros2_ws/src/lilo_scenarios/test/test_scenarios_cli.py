@@ -154,15 +154,15 @@ def test_an_interrupted_generate_leaves_a_split_info_calls_incomplete(tmp_path, 
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {'val14': {'low_magnitude_speed': 2}}
 
 
-def _alive_in_group(pgid: int) -> list[int]:
-    """Processes of process group ``pgid`` that still run (zombies waiting for a reaper do not count)."""
+def _alive_in_group(pgid: int, zombies: bool = False) -> list[int]:
+    """Processes of process group ``pgid`` that still run (zombies waiting for a reaper count if ``zombies``)."""
     alive = []
     for stat in Path('/proc').glob('[0-9]*/stat'):
         try:
             fields = stat.read_text().rsplit(')', 1)[1].split()
         except OSError:
             continue  # gone meanwhile
-        if int(fields[2]) == pgid and fields[0] != 'Z':
+        if int(fields[2]) == pgid and (zombies or fields[0] != 'Z'):
             alive.append(int(stat.parent.name))
     return alive
 
@@ -190,6 +190,7 @@ def test_sigterm_stops_a_pooled_generate_with_its_workers_and_nothing_written_af
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         written = sorted(p.name for p in split.glob('*.db'))
+        reaped = not _alive_in_group(proc.pid, zombies=True)  # the killed workers, by generate itself
         give_up = time.monotonic() + 30  # workers see their parent gone within PARENT_WATCH_S
         while _alive_in_group(proc.pid) and time.monotonic() < give_up:
             time.sleep(0.1)
@@ -198,6 +199,7 @@ def test_sigterm_stops_a_pooled_generate_with_its_workers_and_nothing_written_af
         if _alive_in_group(proc.pid):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130 and 'lilo data: interrupted' in err, err
+    assert reaped, 'the stopped generate left its workers as zombies for init to reap'
     assert sorted(p.name for p in split.glob('*.db')) == written and len(written) < 6 * len(SCENARIO_TYPES)
     assert (split / IN_PROGRESS).exists()  # the split stays marked incomplete
 
