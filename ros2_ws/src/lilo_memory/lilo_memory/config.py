@@ -46,16 +46,17 @@ class MemoryConfig(Config):
     )
     seed: int = setting(0, low=0, high=2**31 - 1, doc='tuning/validation split and halving order')
     # the evidence estimator (lilo_memory.evidence); defaults chosen by `lilo memory crossval` on learning splits
-    # (docs/memory.md: the encoder's embedding, the 8 nearest weighed equally, 4 pseudo-records at the memory-wide gain)
-    evidence_k: int = setting(8, low=0, high=100_000, doc='nearest records whose outcomes are weighed; 0: all')
+    # (docs/memory.md: the encoder's embedding, the 32 nearest weighed by exp(-d / 0.1), no shrinkage, anchored at the
+    # memory's best fixed behavior, a challenger's lead two standard errors clear)
+    evidence_k: int = setting(32, low=0, high=100_000, doc='nearest records whose outcomes are weighed; 0: all')
     evidence_scale: float = setting(
-        0.0, low=0.0, high=2.0, doc='distance scale of the weights exp(-d/scale); 0: equal weights'
+        0.1, low=0.0, high=2.0, doc='distance scale of the weights exp(-d/scale); 0: equal weights'
     )
-    evidence_shrinkage: float = setting(4.0, low=0.0, high=1000.0, doc='pseudo-records at the prior gain')
+    evidence_shrinkage: float = setting(0.0, low=0.0, high=1000.0, doc='pseudo-records at the prior gain')
     evidence_prior: str = setting('memory', choices=('default', 'memory'), doc='gain an unscored behavior gets')
     evidence_min_gain: float = setting(
         0.0, low=0.0, high=100.0, doc='lead over the anchor (best fixed, or the default) a behavior needs to replace it'
     )
     evidence_z: float = setting(
-        0.0, low=0.0, high=10.0, doc="standard errors the lead must stand clear by (the winner's-curse guard)"
+        2.0, low=0.0, high=10.0, doc="standard errors the lead must stand clear by (the winner's-curse guard)"
     )

@@ -129,7 +129,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     types = np.array(bank.types)
     oracle = scores[queries].max(axis=1)
     base_folds = folds(combine(bank.embeddings(), None, 'embedding'), gains, queries)
-    fixed = np.array([f.reference.anchor for f in base_folds], int)  # the anchor without the query
+    fixed = np.array([f.reference.best for f in base_folds], int)  # best fixed without the query
     baselines = {
         'default': _summary(scores, queries, np.zeros(len(queries), int), oracle),
         'best fixed (the anchor; = the rule with k = all)': _summary(scores, queries, fixed, oracle),
@@ -173,7 +173,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
         'records': len(bank),
         'queries': int(len(queries)),
         'library': width,
-        'best_fixed_behavior': out.behaviors[Reference.of(gains).anchor].identity,
+        'best_fixed_behavior': out.behaviors[Reference.of(gains).best].identity,
         'baselines': baselines,
         'best': best,
         'per_knob': {k: _per_value(table, k) for k in ('features', *keys)},

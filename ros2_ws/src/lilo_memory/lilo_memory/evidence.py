@@ -21,11 +21,17 @@ prior. A behavior replaces the anchor only where its advantage is clear:
 
 must exceed ``min_gain``, where ``sigma_j`` is the spread over the whole memory of ``j``'s score minus the
 anchor's (how much ``j``'s advantage depends on the scene) and ``n_j`` the neighbours' effective number
-(``W_j^2 / sum w^2``). The largest ``lower_j`` wins; ties go to the earlier behavior of the library (the
-default first). Why a lower bound: with a library of 28 behaviors and a handful of neighbours, the largest of
-28 noisy estimates is biased upwards (the winner's curse); requiring the lead to stand ``z`` standard errors
+(``W_j^2 / sum w^2``). The default is the second reference and is not discounted: its lower bound is its
+lead itself. The largest ``lower_j`` wins; ties go to the earlier behavior of the library (the default
+first). Why a lower bound: with a library of 28 behaviors and a handful of neighbours, the largest of 28
+noisy estimates is biased upwards (the winner's curse); requiring the lead to stand ``z`` standard errors
 clear of the anchor keeps a lucky behavior from replacing one that is good everywhere, and ``z = 0``,
-``min_gain = 0`` is the plain argmax.
+``min_gain = 0`` is the plain argmax. Why not the default: the default fails whole scenario types of the
+long tail, so its score minus the anchor's spreads widely over the memory, and a discount by that spread
+would never let it back where the neighbours show it best (half the learning scenes); those failures follow
+the scene type, which the neighbours share, so the neighbours' own estimate is the evidence that counts.
+Leave-one-scenario-out on 112 learning records: 4.64 regret with the default undiscounted, 5.21 with it
+discounted, 8.62 for the best fixed behavior (docs/memory.md).
 
 With ``k = 0`` and equal weights every estimate is its memory-wide mean gain, so the rule chooses the best
 fixed behavior of the memory; with fewer neighbours it adapts to the query's neighbourhood. The parameters
@@ -90,30 +96,41 @@ def memory_prior(gains: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Reference:
-    """What the rule needs from the whole memory besides the neighbours: the prior gains, the anchor's column
-    and, per behavior, the spread of its score minus the anchor's over the records (``sigma_j``)."""
+    """What the rule needs from the whole memory besides the neighbours: the prior gains, the best fixed
+    behavior's column and, per behavior, the spread over the records of its score minus the best fixed
+    behavior's and minus the default's (``sigma_j`` against either anchor)."""
 
     prior: np.ndarray
-    anchor: int
-    spread: np.ndarray
+    best: int
+    spread_best: np.ndarray
+    spread_default: np.ndarray
 
     @classmethod
     def of(cls, gains: np.ndarray, width: int | None = None) -> Reference:
-        """From the memory's gains (rows: records, NaN: not scored); the anchor is chosen among the first
-        ``width`` columns (the library) over the records complete there, the default where none is."""
+        """From the memory's gains (rows: records, NaN: not scored); the best fixed behavior is chosen among the
+        first ``width`` columns (the library) over the records complete there, the default where none is."""
         gains = np.asarray(gains, float)
         width = gains.shape[1] if width is None else width
         complete = np.isfinite(gains[:, :width]).all(axis=1)
-        anchor = int(np.argmax(gains[complete, :width].mean(axis=0))) if complete.sum() else 0
-        relative = gains - gains[:, anchor : anchor + 1]
-        valid = np.isfinite(relative)
-        count = valid.sum(axis=0)
-        mean = np.divide(
-            np.where(valid, relative, 0.0).sum(axis=0), count, out=np.zeros(gains.shape[1]), where=count > 0
-        )
-        square = np.where(valid, (relative - mean) ** 2, 0.0).sum(axis=0)
-        spread = np.sqrt(np.divide(square, count - 1, out=np.zeros(gains.shape[1]), where=count > 1))
-        return cls(memory_prior(gains), anchor, spread)
+        best = int(np.argmax(gains[complete, :width].mean(axis=0))) if complete.sum() else 0
+        return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains))
+
+    def anchor(self, params: EvidenceParams) -> int:
+        """The rule's anchor: the best fixed behavior under the memory prior, the default under the default."""
+        return self.best if params.prior == 'memory' else 0
+
+    def spread(self, params: EvidenceParams) -> np.ndarray:
+        return self.spread_best if params.prior == 'memory' else self.spread_default
+
+
+def _spread(relative: np.ndarray) -> np.ndarray:
+    """Each column's sample standard deviation over its finite entries (0 with fewer than two)."""
+    valid = np.isfinite(relative)
+    count = valid.sum(axis=0)
+    width = relative.shape[1]
+    mean = np.divide(np.where(valid, relative, 0.0).sum(axis=0), count, out=np.zeros(width), where=count > 0)
+    square = np.where(valid, (relative - mean) ** 2, 0.0).sum(axis=0)
+    return np.sqrt(np.divide(square, count - 1, out=np.zeros(width), where=count > 1))
 
 
 def estimate(
@@ -159,8 +176,8 @@ def decide(
     behavior's lower bound clears ``min_gain``. The anchor is the memory's best fixed behavior under the
     memory prior, the default under the default prior."""
     est, observed, support, effective = _weighed(gains, distances, params, reference.prior)
-    anchor = reference.anchor if params.prior == 'memory' else 0
-    return choose(est, params, anchor, reference.spread, effective), est, observed, support
+    chosen = choose(est, params, reference.anchor(params), reference.spread(params), effective)
+    return chosen, est, observed, support
 
 
 def choose(
@@ -176,6 +193,7 @@ def choose(
     lead = est - est[anchor]
     if params.z > 0 and spread is not None and effective is not None:
         lead = lead - params.z * spread / np.sqrt(effective + params.shrinkage + 1e-12)
+        lead[0] = est[0] - est[anchor]  # the default is the other reference: its lead is not discounted
     lead[anchor] = 0.0
     best = int(np.argmax(lead))  # argmax returns the first of equal maxima
     return best if best != anchor and lead[best] > params.min_gain else anchor

@@ -97,7 +97,8 @@ def test_the_memory_prior_anchors_at_the_best_fixed_behavior_and_a_challenger_ne
     # columns: default, a (good everywhere: +6 on every record), b (+20 on 2 records, -10 on the other 10)
     gains = np.array([[0, 6, 20]] * 2 + [[0, 6, -10]] * 10, float)
     ref = Reference.of(gains)
-    assert ref.anchor == 1 and ref.spread[1] == 0.0 and ref.spread[0] == 0.0 and ref.spread[2] > 10
+    assert ref.best == 1 and ref.spread_best[1] == 0.0 and ref.spread_best[0] == 0.0 and ref.spread_best[2] > 10
+    assert ref.spread_default[1] == 0.0 and ref.spread_default[2] == pytest.approx(ref.spread_best[2])
     near = np.array([0.01, 0.01] + [0.5] * 10)
     # the two nearest records favour b by 14 over the anchor: the plain argmax takes it ...
     plain = EvidenceParams(k=2, prior='memory')
@@ -112,12 +113,12 @@ def test_the_memory_prior_anchors_at_the_best_fixed_behavior_and_a_challenger_ne
     # where the default clearly beats the anchor near the query (b and a lose there), the default wins
     gains = np.array([[0, -8, -9]] * 4 + [[0, 9, 1]] * 12, float)
     ref = Reference.of(gains)
-    assert ref.anchor == 1
+    assert ref.best == 1
     assert decide(gains, np.array([0.0] * 4 + [0.5] * 12), EvidenceParams(k=4, prior='memory', z=1.0), ref)[0] == 0
     # the anchor is chosen over the records complete over the library only (here the first two columns, or all)
     partial = np.array([[0, 1, np.nan], [0, 1, np.nan], [0, 0, 30.0]], float)
-    assert Reference.of(partial, 2).anchor == 1 and Reference.of(partial).anchor == 2
-    assert Reference.of(np.full((2, 3), np.nan)).anchor == 0
+    assert Reference.of(partial, 2).best == 1 and Reference.of(partial).best == 2
+    assert Reference.of(np.full((2, 3), np.nan)).best == 0
     with pytest.raises(ConfigError, match='z'):
         EvidenceParams(z=-1.0)
 
