@@ -12,14 +12,15 @@ same file hash the memory names).
 The memory (:data:`MEMORY_FILE`, committed beside the bags) is built as any memory is, from data the bags never
 replay: the generated ``train`` split's right turns (:data:`MEMORY_TYPES`, :data:`MEMORY_PER_TYPE`, seed 0),
 embedded with the seeded encoder, each driven once with the default behavior, then evolved with the ``small``
-grid and the default memory config. Right turns, because there the grid's ``small-01`` (longer gap, gentler
-acceleration, 1.15 x the speed limit) really beats the default: one cluster proves it on its validation
-members. With one train scenario per type the small grid proves nothing (the default wins every cluster's
+grid and the default memory config, and every record's outcome vector filled over the small grid's library
+(``lilo memory outcomes --top all``), as the experiments and ``make demo`` fill theirs. Right turns, because
+there the grid's ``small-01`` (longer gap, gentler acceleration, 1.15 x the speed limit) really beats the
+default: one cluster proves it on its validation members. With one train scenario per type the small grid proves nothing (the default wins every cluster's
 tuning members, or the winner loses on validation), and the bags would then only ever replay the default. The
-val14 right turn falls in the proving cluster, and its neighbours' outcome vectors rate ``small-01`` best, so its
-bag drives ``small-01`` and the replay catches a change of the memory or the reasoner; the pedestrian crossing
-falls in no cluster and drives what the evidence of its nearest right turns decides (``small-01`` too, where
-their own vote would keep the default). Its bag catches a change of the neighbours' content and estimates.
+full outcome vectors make ``crawl`` the memory's best fixed behavior, the evidence rule's anchor: the val14 right
+turn falls in the proving cluster and the pedestrian crossing in none (its nearest are right turns), and both
+bags drive ``crawl`` (where the crossing's neighbours' own vote names another behavior); the replay catches a
+change of the memory's content, its estimates or the reasoner's rule.
 The replay serves the memory through :func:`serving_copy`, which keeps that content across code versions.
 
 The reasoner backend is ``memory_vote``: deterministic and the same on every machine. An LLM's greedy decode
@@ -88,11 +89,13 @@ def build_memory(data_dir: str | Path, checkpoint: str | Path, path: str | Path,
     proves a behavior."""
     from lilo_memory.evolve import evolve
     from lilo_memory.operations import add_from_dataset, init_memory
+    from lilo_memory.outcomes import fill_outcomes
 
     path = Path(path)
     with init_memory(path, checkpoint) as bank:
         add_from_dataset(bank, data_dir, MEMORY_SPLIT, types=MEMORY_TYPES, workers=workers)
         report = evolve(bank, data_dir, grid=MEMORY_GRID, workers=workers)
+        fill_outcomes(bank, data_dir, grid=MEMORY_GRID, workers=workers, progress=False)
         proven = [c.id for c in bank.clusters.values() if c.proven is not None]
     if not proven:
         raise DataError(f'memory {path}: no cluster proved a behavior; the bags would only replay the default')

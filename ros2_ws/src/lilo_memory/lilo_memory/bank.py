@@ -699,7 +699,7 @@ class MemoryBank:
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]
-        reference = out.reference if skip is None else Reference.of(gains, out.width)
+        reference = out.reference if skip is None else Reference.of(gains)
         # first: the anchor (best fixed or default) where no other behavior's lead clears evidence_min_gain
         chosen, est, observed, support = decide(out.gains[rows], dists, params, reference)
         order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))

@@ -66,16 +66,15 @@ def combine(embedding: np.ndarray, statistics: np.ndarray | None, features: str)
     return np.hstack([unit_rows(embedding), unit_rows(statistics)]) / np.sqrt(2.0)
 
 
-def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray, width: int | None = None) -> list[Fold]:
-    """The leave-one-out view of every query row (the memory-wide reference without it; anchor among the first
-    ``width`` columns)."""
+def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray) -> list[Fold]:
+    """The leave-one-out view of every query row (the memory-wide reference without it)."""
     distances = 1.0 - features @ features.T
     out = []
     for i in queries:
         d = distances[i].copy()
         d[i] = np.inf
         order = np.argsort(d, kind='stable')[:-1]
-        reference = Reference.of(np.delete(gains, i, axis=0), width)
+        reference = Reference.of(np.delete(gains, i, axis=0))
         out.append(Fold(int(i), order, np.maximum(d[order], 0.0), reference))
     return out
 

@@ -13,8 +13,8 @@ where the sums run over the neighbours that scored both ``j`` and the default (`
 and ``prior_j`` is 0 (``prior = 'default'``: an unproven behavior is the default) or the memory-wide mean
 gain of ``j`` (``prior = 'memory'``).
 
-The rule starts from an **anchor**: the memory's best fixed behavior (the best mean gain over the records
-whose outcome vector is complete over the library) under the memory prior, the default under the default
+The rule starts from an **anchor**: the memory's best fixed behavior (the best mean gain among the behaviors
+every record has scored) under the memory prior, the default under the default
 prior. A behavior replaces the anchor only where its advantage is clear:
 
     lower_j = (estimate_j - estimate_anchor) - z * sigma_j / sqrt(n_j + shrinkage)
@@ -106,13 +106,18 @@ class Reference:
     spread_default: np.ndarray
 
     @classmethod
-    def of(cls, gains: np.ndarray, width: int | None = None) -> Reference:
-        """From the memory's gains (rows: records, NaN: not scored); the best fixed behavior is chosen among the
-        first ``width`` columns (the library) over the records complete there, the default where none is."""
+    def of(cls, gains: np.ndarray) -> Reference:
+        """From the memory's gains (rows: records, NaN: not scored). The best fixed behavior is the best mean gain
+        among the behaviors that every record with a default drive has scored (whatever grid the memory was
+        filled with: ``lilo memory outcomes --top all --grid G`` completes G's library); the default where no
+        other behavior is complete."""
         gains = np.asarray(gains, float)
-        width = gains.shape[1] if width is None else width
-        complete = np.isfinite(gains[:, :width]).all(axis=1)
-        best = int(np.argmax(gains[complete, :width].mean(axis=0))) if complete.sum() else 0
+        driven = gains[np.isfinite(gains[:, 0])]
+        best = 0
+        if len(driven):
+            complete = np.isfinite(driven).all(axis=0)
+            means = np.where(complete, np.where(complete, driven, 0.0).mean(axis=0), -np.inf)
+            best = int(np.argmax(means))  # the first of equal means: the default before the others
         return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains))
 
     def anchor(self, params: EvidenceParams) -> int:

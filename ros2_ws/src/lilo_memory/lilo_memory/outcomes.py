@@ -34,7 +34,6 @@ class Outcomes:
     tokens: tuple[str, ...]
     behaviors: tuple[BehaviorParameters, ...]
     scores: np.ndarray  # (records, behaviors) CLS-NR 0-100; NaN: not simulated
-    width: int  # the library's behaviors: the first columns (the rest: others the memory scored)
 
     @cached_property
     def gains(self) -> np.ndarray:
@@ -43,9 +42,9 @@ class Outcomes:
 
     @cached_property
     def reference(self) -> Reference:
-        """The memory-wide prior gains, the anchor (the best fixed behavior over the records complete over the
-        library) and the spreads (:class:`lilo_memory.evidence.Reference`)."""
-        return Reference.of(self.gains, self.width)
+        """The memory-wide prior gains, the best fixed behavior (among those every record scored) and the
+        spreads (:class:`lilo_memory.evidence.Reference`)."""
+        return Reference.of(self.gains)
 
     @property
     def prior(self) -> np.ndarray:
@@ -78,7 +77,7 @@ def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) 
     for i, token in enumerate(bank.tokens):
         for bhash, score in scores.get(token, {}).items():
             matrix[i, col[bhash]] = score
-    return Outcomes(tuple(bank.tokens), behaviors, matrix, len(library))
+    return Outcomes(tuple(bank.tokens), behaviors, matrix)
 
 
 def targets(

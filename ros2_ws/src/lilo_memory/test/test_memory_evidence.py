@@ -115,9 +115,10 @@ def test_the_memory_prior_anchors_at_the_best_fixed_behavior_and_a_challenger_ne
     ref = Reference.of(gains)
     assert ref.best == 1
     assert decide(gains, np.array([0.0] * 4 + [0.5] * 12), EvidenceParams(k=4, prior='memory', z=1.0), ref)[0] == 0
-    # the anchor is chosen over the records complete over the library only (here the first two columns, or all)
-    partial = np.array([[0, 1, np.nan], [0, 1, np.nan], [0, 0, 30.0]], float)
-    assert Reference.of(partial, 2).best == 1 and Reference.of(partial).best == 2
+    # best fixed is chosen among the behaviors every driven record scored (a record without a default drive,
+    # e.g. one added through the node's service, does not count)
+    partial = np.array([[0, 1, np.nan], [0, 1, np.nan], [0, 0, 30.0], [np.nan, np.nan, np.nan]], float)
+    assert Reference.of(partial).best == 1 and Reference.of(partial[:, [0, 2]]).best == 0
     assert Reference.of(np.full((2, 3), np.nan)).best == 0
     with pytest.raises(ConfigError, match='z'):
         EvidenceParams(z=-1.0)
@@ -149,10 +150,17 @@ def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retriev
     assert crawl.support == 1 and crawl.observed == pytest.approx(39.0)
 
 
-def test_the_evidence_puts_the_default_first_where_no_estimate_clears_the_min_gain(tmp_path):
-    bank = _memory(tmp_path, [(0, 4, {DEFAULT: 80, CAUTIOUS: 81.5})], evidence_shrinkage=0.0, evidence_min_gain=2.0)
+def test_the_evidence_puts_the_anchor_first_where_no_lead_clears_the_min_gain(tmp_path):
+    # under the default prior the anchor is the default: cautious' +1.5 does not clear the 2-point min gain
+    groups = [(0, 4, {DEFAULT: 80, CAUTIOUS: 81.5})]
+    bank = _memory(tmp_path, groups, evidence_shrinkage=0.0, evidence_min_gain=2.0, evidence_prior='default')
     r = bank.search(bank.embeddings()[0], 2)
     assert [e.behavior for e in r.evidence] == [DEFAULT, CAUTIOUS] and r.evidence[1].gain == pytest.approx(1.5)
+    # under the memory prior the anchor is the memory's best fixed behavior (cautious, scored on every record),
+    # and the default's lead (-1.5) does not replace it
+    bank = _memory(tmp_path / 'm', groups, evidence_shrinkage=0.0, evidence_min_gain=2.0)
+    r = bank.search(bank.embeddings()[0], 2)
+    assert [e.behavior for e in r.evidence] == [CAUTIOUS, DEFAULT]
 
 
 def test_a_look_up_that_excludes_a_record_never_sees_it(tmp_path):
