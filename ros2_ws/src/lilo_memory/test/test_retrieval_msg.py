@@ -66,8 +66,9 @@ def test_a_bank_retrieval_survives_the_message_exactly(bank):
     assert r.proven_behavior == grown and r.cluster_id >= 0 and r.proven_gain == 4.25
     assert any(n.best_behavior == grown and n.best_score > n.default_score for n in r.neighbours)
     assert grown.name not in load_presets() and all(n.description for n in r.neighbours)
-    # the evidence: the grown behavior beat the default on the records that tried it (half of the memory's 8 nearest)
-    assert [e.behavior for e in r.evidence] == [grown, get_preset('default')] and r.evidence[0].support == 4
+    # the evidence: the grown behavior beat the default on the records that tried it (half of the memory's 20,
+    # all among the 32 nearest)
+    assert [e.behavior for e in r.evidence] == [grown, get_preset('default')] and r.evidence[0].support == 10
     msg = _wire(retrieval_to_msg(r, 'query', TIME_US))
     assert msg.scenario_token == 'query' and codecs.stamp_us(msg) == TIME_US
     assert msg_to_retrieval(msg) == r

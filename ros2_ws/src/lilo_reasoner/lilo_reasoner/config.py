@@ -71,7 +71,9 @@ class ReasonerConfig(Config):
         3, low=1, high=20, doc='vote evidence: best-estimated behaviors offered besides the presets'
     )
     llm_role: str = setting(
-        'always', choices=LLM_ROLES, doc='vote evidence: the model decides always, or only where the evidence is close'
+        'ambiguous',
+        choices=LLM_ROLES,
+        doc='vote evidence: the model decides only where the evidence is close (default), or always',
     )
     ambiguity_margin: float = setting(
         1.0, low=0.0, high=100.0, doc='llm_role ambiguous: the top two estimates within this many points'

@@ -101,7 +101,12 @@ def test_the_model_decides_only_where_the_evidence_is_close_when_asked_to(query)
     close = _with(retrieval, (GRID, 2.5, 12), (CAUTIOUS, 2.0, 12), (DEFAULT, 0.0, 12))
     ambiguous = Reasoner(ReasonerConfig(backend='memory_vote', vote='evidence', llm_role='ambiguous'))
     assert ambiguous.evidence_is_clear(clear) and not ambiguous.evidence_is_clear(close)
-    always = Reasoner(ReasonerConfig(backend='memory_vote', vote='evidence'))
+    # the rule kept its anchor (first) below a challenger whose lead did not stand clear of its spread: that
+    # is the rule's verdict, not a close call, unless the two are within the margin
+    kept = _with(retrieval, (CAUTIOUS, 2.0, 12), (GRID, 7.5, 3), (DEFAULT, 0.0, 12))
+    near = _with(retrieval, (CAUTIOUS, 2.0, 12), (GRID, 2.5, 3), (DEFAULT, 0.0, 12))
+    assert ambiguous.evidence_is_clear(kept) and not ambiguous.evidence_is_clear(near)
+    always = Reasoner(ReasonerConfig(backend='memory_vote', vote='evidence', llm_role='always'))
     assert not always.evidence_is_clear(clear)
     paper = Reasoner(ReasonerConfig(backend='memory_vote', vote='cluster_first', llm_role='ambiguous'))
     assert not paper.evidence_is_clear(clear)  # the role applies to the evidence rule only
@@ -122,8 +127,9 @@ def test_with_clear_evidence_the_model_is_not_asked_and_with_close_evidence_it_c
 
 def _bank(tmp_path):
     """A memory of 6 learning records in two neighbourhoods with complete outcome vectors over the small grid's
-    library: cautious wins near axis 0, wide offsets near axis 1, by 30 points; the evidence of the 2 nearest."""
-    bank = MemoryBank.create(tmp_path / 'm.db', 'enc', 4, MemoryConfig(evidence_k=2))
+    library: cautious wins near axis 0, wide offsets near axis 1, by 30 points; the evidence of the 2 nearest,
+    without the winner's-curse guard (two neighbours among six records would not clear it)."""
+    bank = MemoryBank.create(tmp_path / 'm.db', 'enc', 4, MemoryConfig(evidence_k=2, evidence_z=0.0))
     results = []
     for i in range(6):
         axis = i % 2

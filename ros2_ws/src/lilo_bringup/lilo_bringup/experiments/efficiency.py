@@ -57,7 +57,8 @@ def run(exp: Experiment, command: str) -> dict:
     path = memory_steps.init(exp, exp.out / 'memory_efficiency.db')
     memory_steps.add(exp, path, 'learn14-hard')
     memory_steps.evolve(exp, path)
-    options = exp.lilodriver_options(path, lockstep=False)  # timed as on the vehicle: its deadline holds
+    # timed as on the vehicle (its deadline holds), and the model asked at every decision: its cost is the point
+    options = exp.lilodriver_options(path, lockstep=False) | {'llm_role': 'always'}
     scored = exp.refs('test14-hard')
     exp.scored |= {r.token for r in scored}
     timings: dict[str, list[float]] = {k: [] for k in STAGES.values()}

@@ -42,13 +42,19 @@ def open_embedder(memory_path: str | None):
 
 
 @lru_cache(maxsize=8)
-def open_reasoner(backend: str, model: str | None, lockstep: bool = False):
+def open_reasoner(backend: str, model: str | None, lockstep: bool = False, llm_role: str | None = None):
     """The reasoner of ``backend`` (and ``model``); ``lockstep``: the drive waits for the model
-    (:data:`lilo_reasoner.config.LOCKSTEP`) instead of falling back after the wall-clock deadline."""
+    (:data:`lilo_reasoner.config.LOCKSTEP`) instead of falling back after the wall-clock deadline; ``llm_role``:
+    the config's (None: its default, the model deciding only where the evidence is close)."""
     from lilo_reasoner.config import LOCKSTEP, ReasonerConfig
     from lilo_reasoner.reasoner import Reasoner
 
-    cfg = {'backend': backend} | ({'model': model} if model else {}) | (LOCKSTEP if lockstep else {})
+    cfg = (
+        {'backend': backend}
+        | ({'model': model} if model else {})
+        | (LOCKSTEP if lockstep else {})
+        | ({'llm_role': llm_role} if llm_role else {})
+    )
     reasoner = Reasoner(ReasonerConfig.from_dict(cfg))
     # the static prompt prefix once per process, as the reasoner node does at start: otherwise each evaluation
     # worker's first decision pays it (about 2.4 s) and misses its deadline
@@ -96,10 +102,12 @@ def build(
     options=None,
     lockstep: bool = False,
     memory_digest: str | None = None,
+    llm_role: str | None = None,
 ) -> LiloDriverPlanner:
     """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``); ``lockstep``:
     see :func:`open_reasoner`; ``memory_digest`` (:func:`planner_identity`): the memory content the
-    evaluation started with, refused if the memory holds other content now."""
+    evaluation started with, refused if the memory holds other content now; ``llm_role``: see
+    :func:`open_reasoner`."""
     if not memory:
         raise ConfigError(
             f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
@@ -108,5 +116,5 @@ def build(
         bank, embedder = NoMemory(), open_embedder(None)
     else:
         bank, embedder = current_memory(str(memory), memory_digest), open_embedder(str(memory))
-    decider = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep))
+    decider = open_reasoner(reasoner or DEFAULT_REASONER, model, bool(lockstep), llm_role)
     return LiloDriverPlanner(bank, decider, embedder, options=options)

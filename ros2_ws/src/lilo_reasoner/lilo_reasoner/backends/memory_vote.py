@@ -58,7 +58,10 @@ def memory_vote(retrieval: Retrieval, candidates: tuple[Candidate, ...], rule: s
 
 
 def evidence_is_clear(retrieval: Retrieval, margin: float) -> bool:
-    """Whether the two best estimates are more than ``margin`` points apart (or only one behavior is estimated):
-    there the evidence rule decides without the model under ``llm_role: ambiguous``."""
+    """Whether the rule's choice (listed first) and the best other estimate are more than ``margin`` points
+    apart, either way (or only one behavior is estimated): there the evidence rule decides without the model
+    under ``llm_role: ambiguous``. Either way, because the rule can keep its anchor below a challenger's point
+    estimate when the challenger's lead does not stand clear of its spread: that is the rule's verdict on
+    noise, not a close call, and a model handed it would take the higher number (lilo reasoner crossval)."""
     e = retrieval.evidence
-    return bool(e) and (len(e) < 2 or e[0].gain - e[1].gain > margin)
+    return bool(e) and (len(e) < 2 or abs(e[0].gain - e[1].gain) > margin)
