@@ -75,8 +75,10 @@ class ReasonerConfig(Config):
         choices=LLM_ROLES,
         doc='vote evidence: the model decides only where the evidence is close (default), or always',
     )
+    # chosen by `lilo reasoner crossval` on learning records (docs/reasoner.md): the widest margin at which the
+    # default model costs no regret against the evidence rule
     ambiguity_margin: float = setting(
-        1.0, low=0.0, high=100.0, doc='llm_role ambiguous: the top two estimates within this many points'
+        0.1, low=0.0, high=100.0, doc="llm_role ambiguous: the rule's choice and the best other estimate this close"
     )
 
     def validate(self) -> None:

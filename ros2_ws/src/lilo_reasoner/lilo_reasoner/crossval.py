@@ -6,7 +6,8 @@ its neighbours, cluster and evidence as if it had never been met), and decided f
 description twice: by the evidence rule (``memory_vote`` with ``vote: evidence``) and by the model on the same
 prompt (``llm_role: always``, lockstep: no deadline). The record's own outcome vector then scores both:
 regret = its best library score - the chosen behavior's score. The ``ambiguous`` row is the model deciding only
-where the two best estimates are within ``ambiguity_margin``, the rule elsewhere.
+where the rule's choice and the best other estimate are within ``ambiguity_margin``, the rule elsewhere, and
+``regret_by_margin`` the same at each of :data:`MARGINS` (where the default margin is chosen).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ def reasoner_crossval(bank, cfg: ReasonerConfig, grid: str | None = None, limit:
             rule, _ = memory_vote(r, build_candidates(r, reasoner.presets, None, cfg.evidence_candidates), 'evidence')
             d = reasoner.decide(bank.descriptions[row], r)
             clear = evidence_is_clear(r, cfg.ambiguity_margin)
+            gap = abs(r.evidence[0].gain - r.evidence[1].gain) if len(r.evidence) > 1 else None
             scores = out.scores[row, :width]
             rule_col, model_col = out.column(rule.behavior), out.column(d.behavior)
             records.append(
@@ -51,6 +53,7 @@ def reasoner_crossval(bank, cfg: ReasonerConfig, grid: str | None = None, limit:
                     'rule_score': float(scores[rule_col]) if rule_col is not None and rule_col < width else None,
                     'model_score': float(scores[model_col]) if model_col is not None and model_col < width else None,
                     'clear': clear,
+                    'gap': gap,
                     'fallback': d.fallback,
                     'choice_ms': float(d.latency_ms),
                     'prompt_tokens': int(d.prompt_tokens),
@@ -83,6 +86,22 @@ def summary(records: list[dict]) -> dict:
         'ambiguous_decisions': int((~clear).sum()),
         'departures_where_ambiguous': int((departs & ~clear).sum()),
         'fallbacks': sum(1 for r in records if r['fallback']),
+        'regret_by_margin': by_margin(scored, oracle, rule, model),
         'choice_ms_median': float(np.median(ms)),
         'choice_ms_p95': float(np.percentile(ms, 95)),
     }
+
+
+#: The ``ambiguity_margin`` values whose regret the crossval reports (choose the margin on learning records).
+MARGINS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+
+
+def by_margin(scored: list[dict], oracle: np.ndarray, rule: np.ndarray, model: np.ndarray) -> dict[str, dict]:
+    """Per ``ambiguity_margin``: how many decisions the model would take (the rule's choice and the best other
+    estimate within the margin) and the mean regret of the model there and the rule elsewhere."""
+    gap = np.array([np.inf if r['gap'] is None else r['gap'] for r in scored])
+    out = {}
+    for m in MARGINS:
+        asked = gap <= m
+        out[f'{m:g}'] = {'asked': int(asked.sum()), 'regret': float((oracle - np.where(asked, model, rule)).mean())}
+    return out

@@ -105,8 +105,8 @@ class Reasoner:
         return self.cfg.evidence_candidates if self.cfg.vote == 'evidence' else 0
 
     def evidence_is_clear(self, retrieval: Retrieval) -> bool:
-        """Whether the evidence rule decides without the model (``llm_role`` ambiguous): the two best
-        estimates are more than ``ambiguity_margin`` apart (or only one behavior has an estimate)."""
+        """Whether the evidence rule decides without the model (``llm_role`` ambiguous): the rule's choice and
+        the best other estimate are more than ``ambiguity_margin`` apart (or only one behavior has an estimate)."""
         if self.cfg.vote != 'evidence' or self.cfg.llm_role != 'ambiguous':
             return False
         return evidence_is_clear(retrieval, self.cfg.ambiguity_margin)

@@ -99,7 +99,9 @@ def test_the_model_decides_only_where_the_evidence_is_close_when_asked_to(query)
     _, retrieval = query
     clear = _with(retrieval, (GRID, 7.5, 12), (CAUTIOUS, 2.0, 12), (DEFAULT, 0.0, 12))
     close = _with(retrieval, (GRID, 2.5, 12), (CAUTIOUS, 2.0, 12), (DEFAULT, 0.0, 12))
-    ambiguous = Reasoner(ReasonerConfig(backend='memory_vote', vote='evidence', llm_role='ambiguous'))
+    ambiguous = Reasoner(
+        ReasonerConfig(backend='memory_vote', vote='evidence', llm_role='ambiguous', ambiguity_margin=1.0)
+    )
     assert ambiguous.evidence_is_clear(clear) and not ambiguous.evidence_is_clear(close)
     # the rule kept its anchor (first) below a challenger whose lead did not stand clear of its spread: that
     # is the rule's verdict, not a close call, unless the two are within the margin
@@ -114,7 +116,7 @@ def test_the_model_decides_only_where_the_evidence_is_close_when_asked_to(query)
 
 def test_with_clear_evidence_the_model_is_not_asked_and_with_close_evidence_it_chooses(llama_backend, query):
     description, retrieval = query
-    cfg = ReasonerConfig(vote='evidence', llm_role='ambiguous', deadline_s=60.0, rationale_s=60.0)
+    cfg = ReasonerConfig(vote='evidence', llm_role='ambiguous', ambiguity_margin=1.0, deadline_s=60.0, rationale_s=60.0)
     reasoner = Reasoner(cfg, backend=llama_backend)
     clear = _with(retrieval, (GRID, 7.5, 12), (CAUTIOUS, 2.0, 12), (DEFAULT, 0.0, 12))
     d = reasoner.decide(description, clear)
