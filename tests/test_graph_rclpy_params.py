@@ -124,6 +124,7 @@ def test_declares_every_parameter_typed_and_read_only(fake_rclpy):
         'rate_hz': 'DOUBLE',
         'behavior': 'STRING',
         'publish_proposals': 'BOOL',
+        'decision_period_s': 'DOUBLE',
     }
     assert all(d.read_only and d.description for _, d in node.declared.values())
 
