@@ -132,10 +132,8 @@ def _spread(relative: np.ndarray) -> np.ndarray:
     """Each column's sample standard deviation over its finite entries (0 with fewer than two)."""
     valid = np.isfinite(relative)
     count = valid.sum(axis=0)
-    width = relative.shape[1]
-    mean = np.divide(np.where(valid, relative, 0.0).sum(axis=0), count, out=np.zeros(width), where=count > 0)
-    square = np.where(valid, (relative - mean) ** 2, 0.0).sum(axis=0)
-    return np.sqrt(np.divide(square, count - 1, out=np.zeros(width), where=count > 1))
+    square = np.where(valid, (relative - memory_prior(relative)) ** 2, 0.0).sum(axis=0)
+    return np.sqrt(np.divide(square, count - 1, out=np.zeros(relative.shape[1]), where=count > 1))
 
 
 def estimate(
