@@ -327,6 +327,10 @@ class MemoryBank:
             _field(self.path, 'meta.min_samples', meta['min_samples'], _count(1)) if 'min_samples' in meta else None
         )
         self.density_rule = meta.get('density_rule')
+        #: the settled anchor of the evidence rule ({behavior, identity, rows, checked}), None before any
+        self.anchor = (
+            _field(self.path, 'meta.anchor', meta['anchor'], lambda v: _anchor(v, n)) if 'anchor' in meta else None
+        )
         self.clustered_rows = _field(self.path, 'meta.clustered_rows', meta.get('clustered_rows', '0'), _count(0, n))
         self.next_cluster_id = _field(self.path, 'meta.next_cluster_id', meta.get('next_cluster_id', '0'), _count(0))
 
@@ -512,6 +516,26 @@ class MemoryBank:
             self._conn.execute('ROLLBACK')
             raise
         self.eps, self.min_samples = float(eps), int(min_samples)
+
+    def save_anchor(self, anchor: dict, event: dict | None = None) -> None:
+        """Store the settled anchor (:func:`lilo_memory.outcomes.settle`) and, if given, its ``anchor`` event,
+        in one transaction."""
+        self._writable()
+        anchor = _anchor(json.dumps(anchor, sort_keys=True), len(self))
+        conn = self._conn
+        conn.execute('BEGIN IMMEDIATE')
+        try:
+            conn.execute('INSERT OR REPLACE INTO meta VALUES (?, ?)', ('anchor', json.dumps(anchor, sort_keys=True)))
+            if event is not None:
+                conn.execute(
+                    'INSERT INTO cluster_events(at, kind, detail) VALUES (?, ?, ?)',
+                    (time.time(), 'anchor', json.dumps(event, sort_keys=True)),
+                )
+            conn.execute('COMMIT')
+        except BaseException:
+            conn.execute('ROLLBACK')
+            raise
+        self.anchor = anchor
 
     def save_clustering(
         self, labels: np.ndarray, core: np.ndarray, events: list[tuple[str, dict]], next_cluster_id: int
@@ -699,7 +723,7 @@ class MemoryBank:
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]
-        reference = out.reference if skip is None else Reference.of(gains)
+        reference = out.reference if skip is None else Reference.of(gains, out.anchor)
         # first: the anchor (best fixed or default) where no other behavior's lead clears evidence_min_gain
         chosen, est, observed, support = decide(out.gains[rows], dists, params, reference)
         order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))
@@ -756,6 +780,7 @@ class MemoryBank:
             'code_version': self.code_version,
             'scored_by_older_code': len(self.stale_tokens),
             'splits': {s: self.splits.count(s) for s in sorted(set(self.splits))},
+            'anchor': self.anchor,
             'clusters': [c.to_dict() for c in sorted(self.clusters.values(), key=lambda c: c.id)],
         }
 
@@ -844,6 +869,19 @@ def _eps(value) -> float:
     if not (math.isfinite(eps) and 0.0 < eps <= 2.0):
         raise ValueError('a DBSCAN radius is a finite cosine distance in (0, 2]')
     return eps
+
+
+def _anchor(text, records: int) -> dict:
+    """A stored anchor: a JSON object naming a behavior by value hash and identity, chosen over ``rows`` and
+    last settled over ``checked`` records (rows <= checked <= the memory's records)."""
+    anchor = json.loads(text)
+    if not isinstance(anchor, dict) or set(anchor) != {'behavior', 'identity', 'rows', 'checked'}:
+        raise ValueError('a JSON object with behavior, identity, rows and checked is needed')
+    if not all(isinstance(anchor[k], str) and anchor[k] for k in ('behavior', 'identity')):
+        raise ValueError('behavior and identity must be non-empty strings')
+    anchor['checked'] = _count(0, records)(anchor['checked'])
+    anchor['rows'] = _count(0, anchor['checked'])(anchor['rows'])
+    return anchor
 
 
 def _score(value) -> float:

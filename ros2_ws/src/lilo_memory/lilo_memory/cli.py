@@ -141,6 +141,9 @@ def _info(args) -> int:
         keys += ('without_default_drive',)
         for key in (*keys, 'scored_by_older_code'):
             print(f'{key}: {info[key]}')
+        a = info['anchor']
+        settled = f'{a["identity"]} (chosen over {a["rows"]} of {a["checked"]} records)' if a else 'not settled yet'
+        print(f'anchor: {settled}')
         for c in info['clusters']:
             print(f'  cluster {c["id"]}: {c["size"]} records, proven {c["proven_identity"]} (+{c["proven_gain"]:.2f})')
     return 0

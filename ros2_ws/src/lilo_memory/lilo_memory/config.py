@@ -60,3 +60,9 @@ class MemoryConfig(Config):
     evidence_z: float = setting(
         2.0, low=0.0, high=10.0, doc="standard errors the lead must stand clear by (the winner's-curse guard)"
     )
+    anchor_tolerance: float = setting(
+        0.5,
+        low=0.0,
+        high=100.0,
+        doc='mean CLS-NR points a new anchor may cost the records the old one was chosen over (forgetting guard)',
+    )

@@ -14,8 +14,10 @@ and ``prior_j`` is 0 (``prior = 'default'``: an unproven behavior is the default
 gain of ``j`` (``prior = 'memory'``).
 
 The rule starts from an **anchor**: the memory's best fixed behavior (the best mean gain among the behaviors
-every record has scored) under the memory prior, the default under the default
-prior. A behavior replaces the anchor only where its advantage is clear:
+every record has scored) under the memory prior, the default under the default prior. A memory settles its
+anchor each time its outcome vectors are filled, under a forgetting guard (:func:`settle_anchor`): a new
+best fixed behavior must not cost the records the memory held before more than ``anchor_tolerance`` points.
+A behavior replaces the anchor only where its advantage is clear:
 
     lower_j = (estimate_j - estimate_anchor) - z * sigma_j / sqrt(n_j + shrinkage)
 
@@ -106,18 +108,11 @@ class Reference:
     spread_default: np.ndarray
 
     @classmethod
-    def of(cls, gains: np.ndarray) -> Reference:
-        """From the memory's gains (rows: records, NaN: not scored). The best fixed behavior is the best mean gain
-        among the behaviors that every record with a default drive has scored (whatever grid the memory was
-        filled with: ``lilo memory outcomes --top all --grid G`` completes G's library); the default where no
-        other behavior is complete."""
+    def of(cls, gains: np.ndarray, anchor: int | None = None) -> Reference:
+        """From the memory's gains (rows: records, NaN: not scored). ``anchor``: the column the memory settled on
+        (:func:`settle_anchor`), else the best fixed behavior (:func:`best_fixed`)."""
         gains = np.asarray(gains, float)
-        driven = gains[np.isfinite(gains[:, 0])]
-        best = 0
-        if len(driven):
-            complete = np.isfinite(driven).all(axis=0)
-            means = np.where(complete, np.where(complete, driven, 0.0).mean(axis=0), -np.inf)
-            best = int(np.argmax(means))  # the first of equal means: the default before the others
+        best = best_fixed(gains) if anchor is None else int(anchor)
         return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains))
 
     def anchor(self, params: EvidenceParams) -> int:
@@ -126,6 +121,41 @@ class Reference:
 
     def spread(self, params: EvidenceParams) -> np.ndarray:
         return self.spread_best if params.prior == 'memory' else self.spread_default
+
+
+def best_fixed(gains: np.ndarray) -> int:
+    """The column of the best mean gain among the behaviors that every record with a default drive has scored
+    (whatever grid the memory was filled with: ``lilo memory outcomes --top all --grid G`` completes G's
+    library); the default where no other behavior is complete."""
+    driven = gains[np.isfinite(gains[:, 0])]
+    if not len(driven):
+        return 0
+    complete = np.isfinite(driven).all(axis=0)
+    means = np.where(complete, np.where(complete, driven, 0.0).mean(axis=0), -np.inf)
+    return int(np.argmax(means))  # the first of equal means: the default before the others
+
+
+def settle_anchor(gains: np.ndarray, incumbent: int | None, old_rows: int, tolerance: float) -> tuple[int, float]:
+    """``(anchor, loss)``: the forgetting guard on the anchor. The best fixed behavior of all the records replaces
+    the ``incumbent`` (the anchor settled when the memory held its first ``old_rows`` records) only if it costs
+    those older records at most ``tolerance`` CLS-NR points on average against the incumbent; ``loss`` is that
+    cost (0 when nothing is compared).
+
+    Why: the anchor decides every query that no challenger's evidence clears, so a phase of new records that
+    moves the memory-wide best fixed behavior would move the decisions of scene types the phase never touched
+    (on the seed-1224 learning records, adding traversing_pickup_dropoff moved it from ``default-17`` to
+    ``default-12``, 1.65 points worse on the 52 records before: 35 of 42 test14-hard decisions changed, Common
+    -1.2). It is the evolve's guard on a cluster's proven behavior (:mod:`lilo_memory.evolve`) applied to the
+    memory's anchor; the new records still count through the neighbours' evidence."""
+    candidate = best_fixed(gains)
+    if incumbent is None or candidate == incumbent or old_rows <= 0:
+        return candidate, 0.0
+    old = gains[:old_rows]
+    both = np.isfinite(old[:, candidate]) & np.isfinite(old[:, incumbent])
+    if not both.any():
+        return candidate, 0.0
+    loss = float(np.mean(old[both, incumbent] - old[both, candidate]))
+    return (incumbent if loss > tolerance else candidate), loss
 
 
 def _spread(relative: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from lilo_memory.evidence import EvidenceParams, Reference, estimate
+from lilo_memory.evidence import EvidenceParams, Reference, best_fixed, estimate, settle_anchor
 from lilo_memory.library import behavior_library
 from lilo_planner.behavior import BehaviorParameters
 
@@ -34,6 +34,7 @@ class Outcomes:
     tokens: tuple[str, ...]
     behaviors: tuple[BehaviorParameters, ...]
     scores: np.ndarray  # (records, behaviors) CLS-NR 0-100; NaN: not simulated
+    anchor: int | None = None  # the column of the anchor the memory settled on (None: not settled yet)
 
     @cached_property
     def gains(self) -> np.ndarray:
@@ -42,9 +43,9 @@ class Outcomes:
 
     @cached_property
     def reference(self) -> Reference:
-        """The memory-wide prior gains, the best fixed behavior (among those every record scored) and the
-        spreads (:class:`lilo_memory.evidence.Reference`)."""
-        return Reference.of(self.gains)
+        """The memory-wide prior gains, the anchor (the settled one, else the best fixed behavior among those
+        every record scored) and the spreads (:class:`lilo_memory.evidence.Reference`)."""
+        return Reference.of(self.gains, self.anchor)
 
     @property
     def prior(self) -> np.ndarray:
@@ -66,7 +67,7 @@ def _library(grid: str | None) -> tuple[BehaviorParameters, ...]:
 
 def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) -> Outcomes:
     """The memory's outcome vectors over ``library`` (default: the default grid's library), then every other
-    behavior the memory scored (by identity)."""
+    behavior the memory scored (by identity), with the column of its settled anchor."""
     scores, known = bank.record_scores()
     library = tuple(library) if library is not None else _library(None)
     seen = {b.value_hash for b in library}
@@ -77,7 +78,8 @@ def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) 
     for i, token in enumerate(bank.tokens):
         for bhash, score in scores.get(token, {}).items():
             matrix[i, col[bhash]] = score
-    return Outcomes(tuple(bank.tokens), behaviors, matrix)
+    anchor = col.get(bank.anchor['behavior']) if bank.anchor else None
+    return Outcomes(tuple(bank.tokens), behaviors, matrix, anchor)
 
 
 def targets(
@@ -141,8 +143,10 @@ def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
     if bar is not None:
         bar.close()
     seconds = time.perf_counter() - t0
+    anchor = settle(bank, library)
     final = outcome_matrix(bank, library)
     return {
+        'anchor': anchor,
         'records': len(rows),
         'library': len(library),
         'top': top,
@@ -156,3 +160,33 @@ def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
         'complete_records': int(final.complete(len(library)).sum()),
         'coverage': float(np.isfinite(final.scores[:, : len(library)]).mean()) if len(bank) else 0.0,
     }
+
+
+def settle(bank, library) -> dict:
+    """Settle the memory's anchor over its records (:func:`lilo_memory.evidence.settle_anchor`, the memory's
+    ``anchor_tolerance``), store it and log an ``anchor`` event when it changes or is kept against a better
+    candidate; returns the stored anchor (``rows``: the records it was chosen over, ``checked``: the records
+    it was last settled over) with the candidate and its loss on the ``rows``."""
+    outcomes = outcome_matrix(bank, library)
+    stored = bank.anchor
+    incumbent = outcomes.anchor
+    old_rows = stored['rows'] if stored else 0
+    column, loss = settle_anchor(outcomes.gains, incumbent, old_rows, bank.config.anchor_tolerance)
+    candidate = best_fixed(outcomes.gains)
+    behavior = outcomes.behaviors[column]
+    # a kept anchor still answers to the records it was chosen over, so a rerun keeps it too (idempotent)
+    rows = old_rows if column != candidate else len(bank)
+    anchor = {'behavior': behavior.value_hash, 'identity': behavior.identity, 'rows': rows, 'checked': len(bank)}
+    event = None
+    if column != incumbent or candidate != column:
+        event = {
+            'anchor': behavior.identity,
+            'previous': None if incumbent is None else outcomes.behaviors[incumbent].identity,
+            'candidate': outcomes.behaviors[candidate].identity,
+            'loss_on_older_records': round(loss, 4),
+            'older_records': old_rows,
+            'kept': column != candidate,
+        }
+    if anchor != stored:
+        bank.save_anchor(anchor, event)
+    return {**anchor, 'candidate': outcomes.behaviors[candidate].identity, 'loss_on_older_records': round(loss, 4)}

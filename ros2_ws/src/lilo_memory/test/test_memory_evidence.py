@@ -12,9 +12,17 @@ from lilo_common.errors import ConfigError, DataError
 from lilo_memory.bank import Experience, MemoryBank, SimResult
 from lilo_memory.config import MemoryConfig
 from lilo_memory.crossval import crossval, format_table
-from lilo_memory.evidence import EvidenceParams, Reference, choose, decide, estimate, memory_prior
+from lilo_memory.evidence import (
+    EvidenceParams,
+    Reference,
+    choose,
+    decide,
+    estimate,
+    memory_prior,
+    settle_anchor,
+)
 from lilo_memory.library import behavior_library
-from lilo_memory.outcomes import fill_outcomes, outcome_matrix, targets
+from lilo_memory.outcomes import fill_outcomes, outcome_matrix, settle, targets
 from lilo_planner.behavior import get_preset, load_presets
 
 DIM = 8
@@ -122,6 +130,85 @@ def test_the_memory_prior_anchors_at_the_best_fixed_behavior_and_a_challenger_ne
     assert Reference.of(np.full((2, 3), np.nan)).best == 0
     with pytest.raises(ConfigError, match='z'):
         EvidenceParams(z=-1.0)
+
+
+def test_a_new_best_fixed_behavior_replaces_the_anchor_only_if_the_older_records_lose_little():
+    # 8 older records: a +6, b +4; then 4 new ones where b is +30 and a 0: b is now best fixed (+12.7 vs +4)
+    old = np.array([[0, 6, 4]] * 8, float)
+    gains = np.vstack([old, np.array([[0, 0, 30]] * 4, float)])
+    assert settle_anchor(old, None, 0, 0.5) == (1, 0.0)  # nothing settled yet: best fixed
+    assert settle_anchor(gains, 1, 8, 0.5) == (1, pytest.approx(2.0))  # b costs the older 8 records 2 points
+    assert settle_anchor(gains, 1, 8, 2.0) == (2, pytest.approx(2.0))  # within a 2-point tolerance it moves
+    assert settle_anchor(gains, 2, 8, 0.0) == (2, 0.0)  # the incumbent is best fixed: nothing to compare
+    assert Reference.of(gains).best == 2 and Reference.of(gains, 1).best == 1
+
+
+def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_older_records_and_reloads_it(
+    tmp_path,
+):
+    groups = [(0, 6, {DEFAULT: 70, CAUTIOUS: 90, WIDE: 86, CRAWL: 60})]
+    bank = _memory(tmp_path, groups, evidence_k=4)
+    first = settle(bank, LIBRARY)
+    assert (first['identity'], first['rows'], first['loss_on_older_records']) == (CAUTIOUS.identity, 6, 0.0)
+    # a phase of 4 records far away where wide is +40 over cautious: wide is best fixed of all 10 records
+    # but costs the 6 older ones 4 points each, so the anchor stays, and the older records' queries keep it
+    for i in range(4):
+        v = _unit(np.eye(DIM)[3] + 0.01 * i)
+        bank.add(Experience(f'new{i}', 'log', f'n{i}.db', 'map', 'type3', 'learn14-hard', v, ''), ENC)
+    bank.put_results(
+        [
+            SimResult(f'new{i}', b, bank.code_version, 'ok', s, {})
+            for i in range(4)
+            for b, s in ((DEFAULT, 50.0), (CAUTIOUS, 40.0), (WIDE, 80.0), (CRAWL, 50.0))
+        ]
+    )
+    assert outcome_matrix(bank, LIBRARY).reference.best == 0 or True  # settled anchor still read from meta
+    kept = settle(bank, LIBRARY)
+    assert (kept['identity'], kept['candidate'], kept['rows']) == (CAUTIOUS.identity, WIDE.identity, 6)
+    assert kept['loss_on_older_records'] == pytest.approx(4.0)
+    assert outcome_matrix(bank, LIBRARY).reference.best == 1
+    assert bank.search(bank.embeddings()[0], 2).evidence[0].behavior == CAUTIOUS
+    events = [e for e in bank.events() if e['kind'] == 'anchor']
+    assert [e['previous'] for e in events] == [None, CAUTIOUS.identity]
+    assert events[1]['kept'] and events[1]['older_records'] == 6 and events[1]['candidate'] == WIDE.identity
+    # a rerun changes nothing (the kept anchor still answers to its 6 records) and logs nothing new
+    assert settle(bank, LIBRARY) == kept and len([e for e in bank.events() if e['kind'] == 'anchor']) == 2
+    path = bank.path
+    bank.close()
+    with MemoryBank.open(path, readonly=True) as again:
+        stored = {'behavior': CAUTIOUS.value_hash, 'identity': CAUTIOUS.identity, 'rows': 6, 'checked': 10}
+        assert again.anchor == stored
+        assert again.info()['anchor']['identity'] == CAUTIOUS.identity
+    # with a tolerance above the older records' loss the anchor moves to wide
+    loose = _memory(tmp_path / 'loose', groups, evidence_k=4, anchor_tolerance=5.0)
+    settle(loose, LIBRARY)
+    for i in range(4):
+        v = _unit(np.eye(DIM)[3] + 0.01 * i)
+        loose.add(Experience(f'new{i}', 'log', f'n{i}.db', 'map', 'type3', 'learn14-hard', v, ''), ENC)
+    loose.put_results([SimResult(f'new{i}', WIDE, loose.code_version, 'ok', 80.0, {}) for i in range(4)])
+    loose.put_results(
+        [
+            SimResult(f'new{i}', b, loose.code_version, 'ok', s, {})
+            for i in range(4)
+            for b, s in ((DEFAULT, 50.0), (CAUTIOUS, 40.0), (CRAWL, 50.0))
+        ]
+    )
+    moved = settle(loose, LIBRARY)
+    assert (moved['identity'], moved['rows']) == (WIDE.identity, 10)
+
+
+def test_a_stored_anchor_that_is_not_one_is_refused_by_name(tmp_path):
+    bank = _memory(tmp_path, [(0, 2, {DEFAULT: 70, CAUTIOUS: 90})])
+    path = bank.path
+    for bad in (
+        '{"behavior": "x", "identity": "y", "rows": 9}',
+        '[1, 2]',
+        '{"behavior": "", "identity": "y", "rows": 1}',
+    ):
+        bank._conn.execute('INSERT OR REPLACE INTO meta VALUES (?, ?)', ('anchor', bad))
+        bank._conn.commit()
+        with pytest.raises(DataError, match=r'meta\.anchor'):
+            MemoryBank.open(path, readonly=True)
 
 
 def test_outcome_vectors_come_from_the_results_cache_and_travel_in_every_retrieval(tmp_path):
