@@ -1,11 +1,15 @@
 """reasoner node: the behavior decision at scenario start and every ``period_s`` of sim time.
 
-A thin adapter around :class:`lilo_reasoner.reasoner.Reasoner`. It keeps the newest motion description and
-memory retrieval of the current scenario (the route starts a scenario); a decision is due at the scenario's
+A thin adapter around :class:`lilo_reasoner.reasoner.Reasoner`. It keeps the motion descriptions and memory
+retrievals of the current scenario by frame (the route starts a scenario); a decision is due at the scenario's
 first frame and then at the first frame ``period_s`` after the last decision's, as in the direct run, and is
-made once the description and the retrieval of that same frame are in (their stamps, not the node's clock,
-say which frame they describe: under rclpy a timer made ready by /clock may run before the tick's retrieval
-arrives, and a decision on the previous frame's scene would differ from the direct run's). It decides off
+made on the earliest due frame whose description and retrieval are both in (their stamps, not the node's
+clock, say which frame they describe: under rclpy a timer made ready by /clock may run before the tick's
+retrieval arrives, and a decision on the previous frame's scene would differ from the direct run's). Why by
+frame and not the newest of each: under DDS the two streams run apart. Perception describes frame 1 as soon
+as sim_bridge sends it, while the encoder and the memory may still be on frame 0; keeping only the newest
+description would move the start decision to frame 1, and a planner waiting in lockstep for frame 0's
+decision would wait for good. It decides off
 the callback thread (``blocking: false``), so callbacks keep flowing and the planner keeps the last behavior
 meanwhile. The behavior command goes out from the first timer tick after the
 behavior is known (with ``choice_first``, as soon as the candidate id is: the rationale is still being
@@ -33,7 +37,7 @@ from lilo_common.messages import codecs
 from lilo_common.messages.typestore import make
 from lilo_common.runtime import topics
 from lilo_common.runtime.decisions import DecisionSchedule
-from lilo_common.runtime.host import LiloNode
+from lilo_common.runtime.host import STREAM, LiloNode
 from lilo_common.runtime.parameters import ParamSpec
 from lilo_common.runtime.readiness import Readiness
 from lilo_memory.retrieval import Retrieval
@@ -43,6 +47,8 @@ from lilo_reasoner.decision import Decision
 from lilo_reasoner.reasoner import Reasoner
 
 TICK_S = 0.1
+#: frames each input stream keeps while its partner lags: as many as a stream's subscription queue holds
+PENDING_FRAMES = STREAM.depth
 
 
 class ReasonerNode(LiloNode):
@@ -89,8 +95,9 @@ class ReasonerNode(LiloNode):
         self.early: Decision | None = None  # the pending decision's behavior, known before its rationale
         self.commanded = False  # the pending decision's command is out
         self.token = ''
-        self.description: tuple[int, str] | None = None  # (frame stamp, text)
-        self.retrieval: tuple[int, Retrieval] | None = None  # (frame stamp, retrieval)
+        # by frame stamp, the frames a decision may still be due on (module doc: one stream may run ahead)
+        self.descriptions: dict[int, str] = {}
+        self.retrievals: dict[int, Retrieval] = {}
         self.schedule = DecisionSchedule(p.period_s)
         pub = host.create_publisher
         self.command_pub = pub(
@@ -119,18 +126,20 @@ class ReasonerNode(LiloNode):
     def on_route(self, msg) -> None:
         token = codecs.msg_to_route(msg).scenario_token
         if token != self.token:
-            self.token, self.description, self.retrieval = token, None, None
+            self.token = token
+            self.descriptions.clear()
+            self.retrievals.clear()
             self.schedule.reset()
         self.readiness.scenario(token)
 
     def on_description(self, msg) -> None:
         if msg.scenario_token == self.token:
-            self.description = (codecs.stamp_us(msg), msg.text)
+            self.descriptions[codecs.stamp_us(msg)] = msg.text
             self.step()
 
     def on_retrieval(self, msg) -> None:
         if msg.scenario_token == self.token:
-            self.retrieval = (codecs.stamp_us(msg), msg_to_retrieval(msg))
+            self.retrievals[codecs.stamp_us(msg)] = msg_to_retrieval(msg)
             self.step()
 
     def on_timer(self) -> None:
@@ -149,18 +158,30 @@ class ReasonerNode(LiloNode):
             self.pending = None
             if token == self.token:
                 self.publish(future.result(), frame_us, command=not self.commanded)
-        if self.description is None or self.retrieval is None:
-            return
-        (frame_us, description), (retrieval_us, retrieval) = self.description, self.retrieval
-        if frame_us != retrieval_us or not self.schedule.due(frame_us):
-            return  # not one frame's pair yet, or no decision due at this frame
+        frame_us = self.due_frame()
+        if frame_us is None:
+            return  # no frame with both its description and its retrieval that a decision is due on
+        description, retrieval = self.descriptions.pop(frame_us), self.retrievals.pop(frame_us)
         self.schedule.decided(frame_us)
+        self.due_frame()  # drops the frames before the next due one
         if self.pool is None:
             self.publish(self.reasoner.decide(description, retrieval), frame_us)
         else:
             self.early, self.commanded = None, False
             future = self.pool.submit(self.reasoner.decide, description, retrieval, None, self.on_choice)
             self.pending = (self.token, frame_us, future)
+
+    def due_frame(self) -> int | None:
+        """The earliest frame a decision is due on whose description and retrieval are both in. Frames no
+        decision is due on are dropped, and each side keeps at most its newest ``PENDING_FRAMES`` (a stream
+        whose partner stopped, e.g. a dead memory, must not grow without bound)."""
+        for frames in (self.descriptions, self.retrievals):
+            for stamp in sorted(frames)[: max(len(frames) - PENDING_FRAMES, 0)]:
+                del frames[stamp]
+            for stamp in [s for s in frames if not self.schedule.due(s)]:
+                del frames[stamp]
+        both = self.descriptions.keys() & self.retrievals.keys()
+        return min(both) if both else None
 
     def on_choice(self, d: Decision) -> None:
         """From the inference thread: the behavior is known; the next timer tick sends it."""

@@ -10,7 +10,7 @@ from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_memory.retrieval_msg import msg_to_retrieval, retrieval_to_msg
 from lilo_reasoner.config import LOCKSTEP, MAX_WAIT_S, ReasonerConfig
 from lilo_reasoner.reasoner import Reasoner
-from lilo_reasoner.reasoner_node import ReasonerNode
+from lilo_reasoner.reasoner_node import PENDING_FRAMES, ReasonerNode
 
 TOKEN = 'feedc0de00000001'
 
@@ -162,3 +162,51 @@ def test_a_decision_is_stamped_with_the_frame_it_decided_on_not_the_node_clock(q
         graph.close()
     (record,) = records
     assert codecs.stamp_us(record) == codecs.stamp_us(record.command) == 0
+
+
+def test_a_description_that_overtakes_the_frames_retrieval_does_not_move_the_decision_to_a_later_frame(query):
+    # Under DDS the planner plans frame 0 and sim_bridge sends frame 1 while the encoder and the memory still
+    # work on frame 0, so perception's description of frame 1 can reach the reasoner before the memory's
+    # retrieval of frame 0. The decision due at the start is still on frame 0, as on the lockstep host: a
+    # decision on frame 1 would never release the planner, which waits for frame 0's before planning frame 1.
+    description, retrieval = query
+    graph = LockstepGraph()
+    graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
+    records = _records(graph)
+    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    try:
+        _publish(graph, topics.CLOCK, codecs.clock_msg(0))
+        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
+        for t_us in (0, 100_000):
+            text = f'{description} (at {t_us} us)'
+            _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, t_us, text))
+        for t_us in (0, 100_000):
+            _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, t_us))
+    finally:
+        graph.close()
+    direct = Reasoner(ReasonerConfig(backend='memory_vote'))
+    try:
+        expected = direct.decide(f'{description} (at 0 us)', retrieval)
+    finally:
+        direct.close()
+    assert [(codecs.stamp_us(r), r.prompt_hash) for r in records] == [(0, expected.prompt_hash)]
+
+
+def test_descriptions_whose_retrievals_never_come_are_bounded_and_the_first_complete_frame_decides(query):
+    description, retrieval = query
+    graph = LockstepGraph()
+    node = graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
+    records = _records(graph)
+    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    try:
+        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
+        for tick in range(PENDING_FRAMES + 20):  # the memory is silent: nothing pairs
+            msg = codecs.motion_description_to_msg(TOKEN, tick * 100_000, description)
+            _publish(graph, topics.MOTION_DESCRIPTION, msg)
+        assert len(node.descriptions) == PENDING_FRAMES and min(node.descriptions) == 20 * 100_000
+        assert records == []
+        _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, 30 * 100_000))
+    finally:
+        graph.close()
+    assert [codecs.stamp_us(r) for r in records] == [30 * 100_000]
+    assert node.descriptions == {}  # the frames after it come before the next decision is due (18 s)
