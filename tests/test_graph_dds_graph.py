@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -39,14 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: sim_bridge drives them in this order (by type); their logs start at times that go forward, then back.
 TYPES = ('starting_right_turn', 'stopping_with_lead', 'waiting_for_pedestrian_to_cross')
 MAX_ITERATIONS = 60  # 6 s per scenario: the reasoner's decision at the start, then PDM-Closed at 10 Hz
-RUN_TIMEOUT_S = 600  # a bound against hangs only (a passing run takes about 70 s)
-
-#: An expected failure for now: in 1 of 2 whole-suite runs from a fresh clone (2026-12-24) the lockstep DDS run
-#: stalled (every node idle, sim_bridge waiting for a trajectory) until RUN_TIMEOUT_S; the cause is not found
-#: (docs/reliability.md). When it runs through, its scores, behaviors and decisions equal lockstep's (4 of 4).
-pytestmark = pytest.mark.xfail(
-    strict=False, raises=(subprocess.TimeoutExpired, AssertionError), reason='lockstep DDS run can stall'
-)
+RUN_TIMEOUT_S = 600  # a bound against hangs only (a passing run takes about 70 s; docs/reliability.md)
 
 
 @pytest.fixture(scope='module')
@@ -94,10 +88,26 @@ def dds(ros_env, small_dataset, encoder, tmp_path_factory):
         str(bag),
         '--lockstep',
     ]
-    proc = subprocess.run(
-        cmd, env={**ros_env, 'LILO_STOP_GRACE_S': '30'}, capture_output=True, text=True, timeout=RUN_TIMEOUT_S
+    # its own process group: a run past the bound is stopped with every node it started (a plain timeout kills
+    # bringup alone, and its nodes would go on in this ROS domain, talking to the next session's graph)
+    proc = subprocess.Popen(
+        cmd,
+        env={**ros_env, 'LILO_STOP_GRACE_S': '30'},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
     )
-    out = proc.stdout + proc.stderr
+    try:
+        out, _ = proc.communicate(timeout=RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGTERM)  # bringup stops its nodes on TERM
+        try:
+            out, _ = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, _ = proc.communicate()
+        pytest.fail(f'the DDS graph run did not end within {RUN_TIMEOUT_S} s:\n{out[-6000:]}')
     assert proc.returncode == 0, out[-6000:]
     return out, bag
 

@@ -11,7 +11,7 @@ from lilo_bringup.graph_runner import build_graph, run_graph
 from lilo_bringup.nodes import default_nodes
 from lilo_bringup.regression_bags import seeded_checkpoint
 from lilo_common.runtime import topics
-from lilo_common.runtime.host import CLOCK_QOS, LATCHED, STREAM
+from lilo_common.runtime.host import CLOCK_QOS, DERIVED, LATCHED, STREAM
 
 DOC = Path(__file__).resolve().parents[1] / 'docs' / 'interfaces.md'
 
@@ -34,7 +34,7 @@ def test_doc_lists_exactly_the_topics_and_services_in_code():
         assert rows[t.name][1] == t.msgtype, t.name
         assert (rows[t.name][7] == 'slot') == (t.name in topics.SLOT_TOPICS), t.name
         qos = rows[t.name][3]
-        expected = {LATCHED: 'latched', STREAM: 'stream', CLOCK_QOS: 'clock'}.get(t.qos)
+        expected = {LATCHED: 'latched', STREAM: 'stream', DERIVED: 'derived', CLOCK_QOS: 'clock'}.get(t.qos)
         assert qos == (expected or t.qos.describe()), t.name
     services = {r[0]: r for r in doc_rows('service')}
     assert set(services) == {s.name for s in topics.SERVICES}

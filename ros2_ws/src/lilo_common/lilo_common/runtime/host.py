@@ -45,6 +45,12 @@ class QoS:
 
 #: Per-tick data: every frame matters, so reliable with room for a burst (the history frames at start).
 STREAM = QoS(depth=50)
+#: Per-tick data one graph node derives for another (scene tensors, motion descriptions, embeddings, retrievals,
+#: trajectories): a stream whose writer also hands its recent samples to a reader it matches late. Why: DDS
+#: matches each new reader with each writer on its own time, after both nodes are up, and a volatile writer
+#: drops what it wrote before the match (sim_bridge checks its own writers' matches; these links have no such
+#: check). Frame 0's scene tensors lost that way left a lockstep run waiting for frame 0's decision for good.
+DERIVED = QoS(depth=STREAM.depth, transient_local=True)
 #: Scenario-level data (route, map, behavior command): the last value, delivered to late joiners.
 LATCHED = QoS(depth=1, transient_local=True)
 #: /clock as rclpy's TimeSource subscribes to it.

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lilo_common.messages import codecs as c
-from lilo_common.runtime.host import CLOCK_QOS, LATCHED, STREAM, QoS
+from lilo_common.runtime.host import CLOCK_QOS, DERIVED, LATCHED, STREAM, QoS
 
 
 @dataclass(frozen=True)
@@ -33,12 +33,12 @@ TRAFFIC_LIGHTS = Topic('/lilo/traffic_lights', c.TRAFFIC_LIGHTS, STREAM)
 ROUTE = Topic('/lilo/route', c.ROUTE, LATCHED)
 MAP = Topic('/lilo/map', c.MAP_REFERENCE, LATCHED)
 SCENARIO_RESULT = Topic('/lilo/scenario_result', c.SCENARIO_RESULT, QoS(depth=100, transient_local=True))
-SCENE_TENSORS = Topic('/lilo/perception/scene_tensors', c.SCENE_TENSORS, STREAM)
-MOTION_DESCRIPTION = Topic('/lilo/perception/motion_description', c.MOTION_DESCRIPTION, STREAM)
-SCENE_EMBEDDING = Topic('/lilo/encoder/embedding', c.SCENE_EMBEDDING, STREAM)
+SCENE_TENSORS = Topic('/lilo/perception/scene_tensors', c.SCENE_TENSORS, DERIVED)
+MOTION_DESCRIPTION = Topic('/lilo/perception/motion_description', c.MOTION_DESCRIPTION, DERIVED)
+SCENE_EMBEDDING = Topic('/lilo/encoder/embedding', c.SCENE_EMBEDDING, DERIVED)
 BEHAVIOR_COMMAND = Topic('/lilo/behavior_command', c.BEHAVIOR_COMMAND, LATCHED)
 ACTIVE_BEHAVIOR = Topic('/lilo/planner/active_behavior', c.BEHAVIOR_COMMAND, LATCHED)
-TRAJECTORY = Topic('/lilo/planner/trajectory', c.TRAJECTORY, STREAM)
+TRAJECTORY = Topic('/lilo/planner/trajectory', c.TRAJECTORY, DERIVED)
 PROPOSALS = Topic('/lilo/planner/proposals', c.MARKER_ARRAY, QoS(depth=1))
 #: Each node's readiness (latched per publisher, as DDS keeps transient-local samples per writer).
 READY = Topic('/lilo/graph/ready', 'lilo_msgs/msg/NodeReady', LATCHED)
@@ -50,7 +50,7 @@ TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', QoS(depth=100))
 SCENE_MARKERS = Topic('/lilo/viz/scene', c.MARKER_ARRAY, QoS(depth=1))
 MAP_MARKERS = Topic('/lilo/viz/map', c.MARKER_ARRAY, LATCHED)
 # Slots for the memory and reasoner nodes (not produced by the current graph).
-MEMORY_RETRIEVAL = Topic('/lilo/memory/retrieval', c.MEMORY_RETRIEVAL, STREAM)
+MEMORY_RETRIEVAL = Topic('/lilo/memory/retrieval', c.MEMORY_RETRIEVAL, DERIVED)
 REASONER_DECISION = Topic('/lilo/reasoner/decision', c.REASONER_DECISION, LATCHED)
 
 NEXT_SCENARIO = Service('/lilo/sim_bridge/next_scenario', c.TRIGGER)
