@@ -7,6 +7,9 @@ ring is counter-clockwise.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 import shapely
 
@@ -98,20 +101,10 @@ class Polyline:
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray]:
         """Arc length of the closest path point and signed lateral offset (left positive) of each point."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))[..., :2]
-        a, b = self.xy[:-1], self.xy[1:]
-        ab = b - a
-        denom = np.maximum(np.einsum('ij,ij->i', ab, ab), 1e-12)
-        ap = p[:, None, :] - a[None]
-        t = np.clip(np.einsum('nij,ij->ni', ap, ab) / denom, 0.0, 1.0)
-        closest = a[None] + t[..., None] * ab[None]
-        dist2 = np.sum((p[:, None, :] - closest) ** 2, axis=-1)
-        idx = np.argmin(dist2, axis=1)
-        rows = np.arange(len(p))
-        s = self.s[idx] + t[rows, idx] * np.sqrt(denom[idx])
-        cross = ab[idx, 0] * ap[rows, idx, 1] - ab[idx, 1] * ap[rows, idx, 0]
-        lateral = np.sign(cross) * np.sqrt(dist2[rows, idx])
-        return s, lateral
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=float))[..., :2])
+        if len(self.xy) < 2:
+            raise ValueError('a polyline of one point has no segment to project on')
+        return _project(p, self.xy, self.s)
 
     def offset(self, lateral: float) -> Polyline:
         """A parallel path shifted ``lateral`` metres to the left (negative: right), headings kept."""
@@ -120,3 +113,31 @@ class Polyline:
 
     def linestring(self) -> shapely.LineString:
         return shapely.LineString(self.xy)
+
+
+@numba.njit(cache=True)
+def _project(points, xy, s_cum):
+    """:meth:`Polyline.project`, compiled: one pass over the segments per point instead of a (points x
+    segments x 2) array (the planner projects ~30 points on a few hundred segments per step, the metrics
+    thousands). The arithmetic is the former numpy's, operation for operation (closest point a + t·ab with
+    t clipped, squared distance dx² + dy², the first segment of the smallest one), so results are the same
+    to the bit (every step of 24 closed-loop runs compared) and the pinned scores hold."""
+    n = points.shape[0]
+    s_out, lateral = np.empty(n), np.empty(n)
+    for k in range(n):
+        px, py = points[k, 0], points[k, 1]
+        best, bi, bt, bcross = np.inf, 0, 0.0, 0.0
+        for i in range(xy.shape[0] - 1):
+            ax, ay = xy[i, 0], xy[i, 1]
+            abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
+            denom = max(abx * abx + aby * aby, 1e-12)
+            apx, apy = px - ax, py - ay
+            t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
+            dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+            d2 = dx * dx + dy * dy
+            if d2 < best or i == 0:
+                best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+        abx, aby = xy[bi + 1, 0] - xy[bi, 0], xy[bi + 1, 1] - xy[bi, 1]
+        s_out[k] = s_cum[bi] + bt * math.sqrt(max(abx * abx + aby * aby, 1e-12))
+        lateral[k] = np.sign(bcross) * math.sqrt(best)
+    return s_out, lateral

@@ -1,0 +1,39 @@
+"""Polyline projection: arc length and signed lateral offset of the closest path point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from lilo_common.geometry import Polyline
+
+
+def test_projection_matches_shapely_on_random_paths():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        xy = np.cumsum(rng.normal(size=(rng.integers(2, 60), 2)) * 3.0, axis=0)
+        line = Polyline(xy)
+        ring = shapely.LineString(line.xy)
+        points = line.xy[rng.integers(0, len(line.xy), 12)] + rng.normal(size=(12, 2)) * 4.0
+        s, lateral = line.project(points)
+        for p, s_p, d_p in zip(points, s, lateral, strict=True):
+            closest = line.interpolate(s_p)[:2]
+            assert np.hypot(*(p - closest)) == pytest.approx(abs(d_p), abs=1e-9)
+            assert abs(d_p) == pytest.approx(ring.distance(shapely.Point(p)), abs=1e-9)
+
+
+def test_lateral_offset_is_positive_on_the_left():
+    line = Polyline(np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]))
+    s, lateral = line.project(np.array([[5.0, 2.0], [15.0, -3.0], [-4.0, 0.0], [25.0, 1.0]]))
+    np.testing.assert_allclose(s, [5.0, 15.0, 0.0, 20.0])
+    np.testing.assert_allclose(lateral, [2.0, -3.0, 0.0, 5.0990195135927845])
+
+
+def test_a_vertex_projects_on_itself_and_a_single_point_has_no_segment():
+    line = Polyline(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
+    s, lateral = line.project(np.array([[10.0, 0.0]]))
+    assert (s[0], lateral[0]) == (10.0, 0.0)
+    assert line.project(np.zeros((0, 2)))[0].shape == (0,)
+    with pytest.raises(ValueError):
+        Polyline(np.array([[1.0, 2.0]])).project(np.zeros((1, 2)))
