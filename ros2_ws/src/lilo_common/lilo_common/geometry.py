@@ -47,13 +47,24 @@ def box_corners(x, y, heading, length, width):
     x, y, heading, length, width = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (x, y, heading, length, width))
     )
-    # local corner offsets (FL, RL, RR, FR) scaled by the half sizes, rotated by the heading
-    sl = np.array([1.0, -1.0, -1.0, 1.0]) * (length / 2.0)[..., None]
-    sw = np.array([1.0, 1.0, -1.0, -1.0]) * (width / 2.0)[..., None]
-    c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
-    out = np.empty(x.shape + (4, 2))
-    out[..., 0] = x[..., None] + c * sl - s * sw
-    out[..., 1] = y[..., None] + s * sl + c * sw
+    flat = [np.ascontiguousarray(v).reshape(-1) for v in (x, y, np.cos(heading), np.sin(heading), length, width)]
+    return _box_corners(*flat).reshape(x.shape + (4, 2))
+
+
+@numba.njit(cache=True)
+def _box_corners(x, y, cos_h, sin_h, length, width):
+    """The corners of :func:`box_corners` in one pass (numpy's ~15 temporaries cost more than the arithmetic
+    on the planner's 600 boxes a step): the local offsets (FL, RL, RR, FR) are the half sizes with signs,
+    rotated and added as x + c·l − s·w, y + s·l + c·w (the cosines come from numpy, so the values do not
+    change)."""
+    out = np.empty((x.shape[0], 4, 2))
+    for b in range(x.shape[0]):
+        hl, hw, c, s = length[b] / 2.0, width[b] / 2.0, cos_h[b], sin_h[b]
+        for k in range(4):
+            sl = hl if k == 0 or k == 3 else -hl
+            sw = hw if k < 2 else -hw
+            out[b, k, 0] = x[b] + c * sl - s * sw
+            out[b, k, 1] = y[b] + s * sl + c * sw
     return out
 
 

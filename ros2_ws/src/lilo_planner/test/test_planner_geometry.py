@@ -53,13 +53,13 @@ def test_planner_first_hits_kernel():
     valid = np.ones((1, T), dtype=bool)
     active = np.ones(2, dtype=bool)
     ego_reach = float(np.hypot(2.0, 1.0))
-    hits = first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active)
+    hits = first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active)
     assert hits.tolist() == [[7, 17]]  # fronts touch at x + 2 = 9 and 19 (closed intervals)
     map_idx[:] = 1  # the second box has moved to x = 40
-    assert first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[7, -1]]
+    assert first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[7, -1]]
     valid[0, :9] = False  # steps that may not count are skipped, not ignored
     active[0] = False
-    assert first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[-1, -1]]
+    assert first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[-1, -1]]
 
 
 def test_planner_ego_area_flags(kit, straight_api):
@@ -108,7 +108,7 @@ def test_planner_ttc_kernel_finds_the_first_hits_of_the_projected_boxes_exactly(
     proj = (ego[:, :, None] + (vel[:, :, None, :] * times[None, None, :, None])[:, :, :, None, :]).reshape(
         P, T * K, 4, 2
     )
-    expected = first_hits(proj, proj.mean(-2), ego_reach, obj, obj_c, reach, map_idx, np.repeat(valid, K, 1), active)
+    expected = first_hits(proj, ego_reach, obj, obj_c, reach, map_idx, np.repeat(valid, K, 1), active)
     got = first_ttc_hits(ego, vel, times, ego_reach, obj, obj_c, reach, map_idx, valid, active)
     assert (expected >= 0).sum() > 20  # the traffic is dense enough to hit
     assert np.array_equal(got, expected)

@@ -227,16 +227,24 @@ def overlaps(a, b):
 
 
 @numba.njit(cache=True)
-def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active):
+def first_hits(ego_corners, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active):
     """First step index (P, N) at which ego box (p, t) touches object n of map ``map_idx[t]``; -1 if never.
 
-    ego_corners (P, T, 4, 2), ego_centers (P, T, 2), obj_corners (M, N, 4, 2), obj_centers (M, N, 2),
-    obj_reach (N,) half-diagonals; ``valid`` (P, T) masks ego boxes that may count, ``active`` (N,) objects.
+    ego_corners (P, T, 4, 2), obj_corners (M, N, 4, 2), obj_centers (M, N, 2), obj_reach (N,) half-diagonals;
+    ``valid`` (P, T) masks ego boxes that may count, ``active`` (N,) objects. The ego box's centre of the
+    broad phase is its corners' sum / 4, as numpy's ``mean`` computes it.
     """
-    P, T = ego_centers.shape[0], ego_centers.shape[1]
+    P, T = ego_corners.shape[0], ego_corners.shape[1]
     N = obj_centers.shape[1]
     out = np.full((P, N), -1, dtype=np.int64)
+    centers = np.empty((T, 2))
     for p in range(P):
+        for t in range(T):
+            cx, cy = 0.0, 0.0
+            for c in range(4):
+                cx += ego_corners[p, t, c, 0]
+                cy += ego_corners[p, t, c, 1]
+            centers[t, 0], centers[t, 1] = cx / 4.0, cy / 4.0
         for n in range(N):
             if not active[n]:
                 continue
@@ -246,8 +254,8 @@ def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, ob
                 if not valid[p, t]:
                     continue
                 m = map_idx[t]
-                dx = ego_centers[p, t, 0] - obj_centers[m, n, 0]
-                dy = ego_centers[p, t, 1] - obj_centers[m, n, 1]
+                dx = centers[t, 0] - obj_centers[m, n, 0]
+                dy = centers[t, 1] - obj_centers[m, n, 1]
                 if dx * dx + dy * dy > r2:
                     continue
                 if _overlap(ego_corners[p, t], obj_corners[m, n]):
@@ -301,6 +309,38 @@ def first_ttc_hits(
                     if _overlap(box, obj_corners[m, n]):
                         out[p, n] = q
                         left -= 1
+    return out
+
+
+@numba.njit(cache=True)
+def cell_sets(xy, cells, x0, y0, resolution):
+    """Polygon-set index (B,) of the raster cell under each point (B, 2); 0 (no polygon) outside the raster.
+    The cell is floor((p - origin) / resolution) per axis, numpy's arithmetic."""
+    rows, cols = cells.shape
+    out = np.zeros(xy.shape[0], dtype=np.int32)
+    for b in range(xy.shape[0]):
+        col = math.floor((xy[b, 0] - x0) / resolution)
+        row = math.floor((xy[b, 1] - y0) / resolution)
+        if 0 <= row < rows and 0 <= col < cols:
+            out[b] = cells[int(row), int(col)]
+    return out
+
+
+@numba.njit(cache=True)
+def worst_run_distance(centers, flags):
+    """(P,) the longest distance travelled in one run of consecutive flagged steps: centers (P, T, 2), flags
+    (P, T); step t adds |centers[t] − centers[t − 1]| to the run it belongs to (in time order)."""
+    P, T = flags.shape
+    out = np.zeros(P)
+    for p in range(P):
+        worst, run = 0.0, 0.0
+        for t in range(T):
+            if t > 0 and flags[p, t] != flags[p, t - 1]:
+                worst, run = max(worst, run), 0.0
+            if flags[p, t] and t > 0:
+                dx, dy = centers[p, t, 0] - centers[p, t - 1, 0], centers[p, t, 1] - centers[p, t - 1, 1]
+                run += math.sqrt(dx * dx + dy * dy)
+        out[p] = max(worst, run)
     return out
 
 

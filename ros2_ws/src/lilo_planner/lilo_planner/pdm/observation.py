@@ -7,7 +7,7 @@ Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manage
   50 static objects);
 * forecast: rigid translation at |v| along the box heading (flipped by π for a reversing agent), no
   rotation; static objects do not move; one map every ``sample_res`` × 0.1 s up to 8 s (41 maps at 0.2 s);
-  a 0.1 s step ``k`` reads map ``k // sample_res`` (:meth:`map_index`);
+  a 0.1 s step ``k`` reads map ``k // sample_res`` (:func:`map_index`);
 * a red traffic light on a route lane connector is a static obstacle. PDM adds the whole connector polygon;
   here it is the connector's first metre as a box across the lane (``RED_LIGHT_DEPTH``): the same stopping
   point for the IDM (the entry), and every obstacle stays a rectangle, so all tests are vectorised;
@@ -51,6 +51,11 @@ def braking_radius(speed: float, behavior: BehaviorParameters, vehicle: VehicleP
     v = max(float(speed), 0.0)
     reach = behavior.min_gap + behavior.headway_time * v + v * v / (2.0 * behavior.decel_max) + vehicle.length
     return max(MAP_RADIUS, reach)
+
+
+def map_index(step, sample_res: int, num_maps: int) -> np.ndarray:
+    """Forecast map (int64) of 0.1 s step(s) ``step``: PDM's ``step // sample_res``, clamped to the horizon."""
+    return np.minimum(np.asarray(step, dtype=np.int64) // sample_res, num_maps - 1)
 
 
 @dataclass
@@ -150,10 +155,6 @@ class PDMObservation:
 
     def __len__(self) -> int:
         return len(self.tokens)
-
-    def map_index(self, step):
-        """Forecast map of 0.1 s step(s) ``step`` (PDM: ``step // sample_res``), clamped to the horizon."""
-        return np.minimum(np.asarray(step) // self.sample_res, self.num_maps - 1)
 
     def update(
         self,

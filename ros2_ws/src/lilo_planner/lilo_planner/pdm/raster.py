@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
+from lilo_planner.pdm.kernels import cell_sets
+
 _NO_SET = 0  # set index of "no polygon"
 
 
@@ -64,12 +66,8 @@ class PolygonSetRaster:
     def set_index(self, xy) -> np.ndarray:
         """Polygon-set index per point (..., 2) -> (...); points outside the raster get the empty set."""
         xy = np.asarray(xy, dtype=float)
-        ij = np.floor((xy - self.origin) / self.resolution).astype(np.int64)
-        col, row = ij[..., 0], ij[..., 1]
-        inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
-        out = np.zeros(xy.shape[:-1], dtype=np.int32)
-        out[inside] = self.cells[row[inside], col[inside]]
-        return out
+        flat = np.ascontiguousarray(xy.reshape(-1, 2))
+        return cell_sets(flat, self.cells, self.origin[0], self.origin[1], self.resolution).reshape(xy.shape[:-1])
 
     def lookup(self, xy) -> np.ndarray:
         """Containing polygon indices per point: (..., K) int, -1 padded."""

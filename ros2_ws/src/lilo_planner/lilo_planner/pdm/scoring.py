@@ -27,8 +27,8 @@ from lilo_common.comfort import DEVKIT_BOUNDS, phase_unwrap, within_bounds
 from lilo_common.geometry import box_corners
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
-from lilo_planner.pdm.kernels import area_flags, first_hits, first_ttc_hits
-from lilo_planner.pdm.observation import PDMObservation
+from lilo_planner.pdm.kernels import area_flags, first_hits, first_ttc_hits, worst_run_distance
+from lilo_planner.pdm.observation import PDMObservation, map_index
 from lilo_planner.pdm.raster import PolygonSetRaster
 
 WEIGHTS = {'progress': 5.0, 'ttc': 5.0, 'comfort': 2.0}
@@ -87,16 +87,18 @@ class PDMScorer:
         P, T, _ = states.shape
         v = self.vehicle
         heading = states[..., S.HEADING]
-        cx = states[..., S.X] + v.rear_axle_to_center * np.cos(heading)
-        cy = states[..., S.Y] + v.rear_axle_to_center * np.sin(heading)
+        cos_h, sin_h = np.cos(heading), np.sin(heading)
+        cx = states[..., S.X] + v.rear_axle_to_center * cos_h
+        cy = states[..., S.Y] + v.rear_axle_to_center * sin_h
         corners = box_corners(cx, cy, heading, v.length, v.width)  # (P, T, 4, 2)
         centers = np.stack([cx, cy], -1)
         multiple, non_drivable, oncoming = self.area.ego_areas(corners, centers)
         lane_fault = multiple | non_drivable
         speeds = np.hypot(states[..., S.VELOCITY_X], states[..., S.VELOCITY_Y])
+        velocity = np.stack([cos_h, sin_h], -1) * speeds[..., None]  # (P, T, 2)
 
         no_collision, collision_t = self._collisions(states, corners, speeds, lane_fault, observation)
-        ttc, ttc_t = self._ttc(states, corners, speeds, lane_fault, observation)
+        ttc, ttc_t = self._ttc(states, corners, velocity, speeds, lane_fault, observation)
         drivable = np.where(non_drivable.any(1), 0.0, 1.0)
         direction = self._driving_direction(centers, oncoming)
         comfort = pdm_comfort(states, self.dt).astype(float)
@@ -129,12 +131,11 @@ class PDMScorer:
             return (np.zeros(0, dtype=np.int64),) * 3
         first = first_hits(
             np.ascontiguousarray(ego_corners),
-            np.ascontiguousarray(ego_corners.mean(-2)),
             self._ego_reach,
             obs.corners,
             obs.centers,
             obs.radius,
-            map_idx.astype(np.int64),
+            map_idx,
             np.ascontiguousarray(valid),
             active,
         )
@@ -145,7 +146,7 @@ class PDMScorer:
         P, T = states.shape[:2]
         score = np.ones(P)
         when = np.full(P, np.inf)
-        map_idx = obs.map_index(np.arange(T))
+        map_idx = _map_steps(T, (0,), obs.sample_res, obs.num_maps)
         p, t, n = self._first_hits(corners, map_idx, np.ones((P, T), dtype=bool), obs)
         if len(p) == 0:
             return score, when
@@ -165,21 +166,18 @@ class PDMScorer:
         np.minimum.at(when, p[fault], t[fault].astype(float))
         return score, when
 
-    def _ttc(self, states, corners, speeds, lane_fault, obs):
+    def _ttc(self, states, corners, velocity, speeds, lane_fault, obs):
         P, T = states.shape[:2]
         score = np.ones(P)
         when = np.full(P, np.inf)
-        heading = states[..., S.HEADING]
-        vel = np.stack([np.cos(heading), np.sin(heading)], -1) * speeds[..., None]  # (P, T, 2)
         K = len(TTC_STEPS)
-        step = (np.arange(T)[:, None] + TTC_STEPS[None, :]).ravel()  # (T*K,)
-        map_idx = obs.map_index(step).astype(np.int64)
+        map_idx = _map_steps(T, tuple(TTC_STEPS), obs.sample_res, obs.num_maps)
         active = obs.active_mask() & ~obs.is_red_light
         if not active.any():
             return score, when
         first = first_ttc_hits(
             corners,
-            vel,
+            velocity,
             TTC_STEPS * self.dt,
             self._ego_reach,
             obs.corners,
@@ -205,19 +203,19 @@ class PDMScorer:
 
     @staticmethod
     def _driving_direction(centers, oncoming) -> np.ndarray:
-        step = np.zeros(oncoming.shape)
-        step[:, 1:] = np.linalg.norm(np.diff(centers, axis=1), axis=-1)
-        step = np.where(oncoming, step, 0.0)
-        # sum per run of equal flags: cumulative sums reset at every flag change
-        P, T = oncoming.shape
-        change = np.zeros((P, T), dtype=bool)
-        change[:, 1:] = oncoming[:, 1:] != oncoming[:, :-1]
-        run_id = np.cumsum(change, axis=1) + (np.arange(P) * (T + 1))[:, None]
-        sums = np.bincount(run_id.ravel(), weights=step.ravel(), minlength=P * (T + 1))
-        worst = sums.reshape(P, T + 1).max(1)
+        worst = worst_run_distance(centers, oncoming)  # the longest stretch driven against the traffic
         return np.where(
             worst < DRIVING_DIRECTION_COMPLIANCE, 1.0, np.where(worst < DRIVING_DIRECTION_VIOLATION, 0.5, 0.0)
         )
+
+
+@lru_cache(maxsize=16)
+def _map_steps(T: int, ahead: tuple[int, ...], sample_res: int, num_maps: int) -> np.ndarray:
+    """Forecast map (T * K,) of candidate box t * K + k, step t projected ``ahead[k]`` steps on; the same
+    for every planning step, so built once (read-only)."""
+    out = map_index((np.arange(T)[:, None] + np.array(ahead)[None, :]).ravel(), sample_res, num_maps)
+    out.flags.writeable = False
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -227,22 +225,36 @@ def _savgol_operator(T: int, window: int, order: int, deriv: int, delta: float) 
     return savgol_filter(np.eye(T), window_length=window, polyorder=order, deriv=deriv, delta=delta, axis=0).T
 
 
+@lru_cache(maxsize=16)
+def _comfort_operators(T: int, dt: float) -> tuple[np.ndarray, ...]:
+    """pdm_comfort's filters: smoothing over the horizon, over 8 steps, the horizon's first derivative, and
+    the two yaw derivatives (window 5) side by side."""
+
+    def op(window, order=2, deriv=0):
+        return _savgol_operator(T, window, order, deriv, dt)
+
+    return op(T), op(8), op(T, deriv=1), np.concatenate([op(5, deriv=1), op(5, order=3, deriv=2)], 1)
+
+
 def pdm_comfort(states: np.ndarray, dt: float) -> np.ndarray:
-    """(P,) PDM's comfort check of simulated states (P, T, 11) (``pdm_comfort_metrics.ego_is_comfortable``)."""
-    T = states.shape[1]
+    """(P,) PDM's comfort check of simulated states (P, T, 11) (``pdm_comfort_metrics.ego_is_comfortable``).
 
-    def sg(y, window, order=2, deriv=0):
-        return np.round(y @ _savgol_operator(T, window, order, deriv, dt), 8)
-
+    Signals that share a filter go through one matrix product (row blocks of P, or column blocks of T for
+    the yaw pair): three products a step instead of six, each row's values those of its own product."""
+    P, T = states.shape[:2]
+    smooth_horizon, smooth_8, derive_horizon, derive_yaw = _comfort_operators(T, dt)
     ax, ay = states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]
     heading = phase_unwrap(states[..., S.HEADING])
+    accel = np.round(np.concatenate([ax, ay]) @ smooth_horizon, 8)
+    jerks = np.round(np.round(np.concatenate([np.hypot(ax, ay), ax]) @ smooth_8, 8) @ derive_horizon, 8)
+    yaw = np.round(heading @ derive_yaw, 8)
     signals = {
-        'lon_accel': sg(ax, T),
-        'lat_accel': sg(ay, T),
-        'jerk': sg(sg(np.hypot(ax, ay), 8), T, deriv=1),
-        'lon_jerk': sg(sg(ax, 8), T, deriv=1),
-        'yaw_rate': sg(heading, 5, deriv=1),
-        'yaw_accel': sg(heading, 5, order=3, deriv=2),
+        'lon_accel': accel[:P],
+        'lat_accel': accel[P:],
+        'jerk': jerks[:P],
+        'lon_jerk': jerks[P:],
+        'yaw_rate': yaw[:, :T],
+        'yaw_accel': yaw[:, T:],
     }
     ok = within_bounds(signals, DEVKIT_BOUNDS)
     return np.logical_and.reduce(list(ok.values()))
