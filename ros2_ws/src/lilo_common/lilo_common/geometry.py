@@ -87,20 +87,31 @@ class Polyline:
 
     Zero-length segments (duplicated joint points of concatenated baselines) are dropped on construction,
     which removes the NaN case that PDMPath guards against. Headings not given are computed from the points
-    *after* that, so a joint never gets the heading ``atan2(0, 0) = 0`` of its zero-length segment.
+    *after* that, so a joint never gets the heading ``atan2(0, 0) = 0`` of its zero-length segment. The
+    (unwrapped) headings are computed on first use: the planner builds two short windows of its centerline a
+    step only to project on them.
     """
 
-    __slots__ = ('heading', 'length', 's', 'xy')
+    __slots__ = ('_given_heading', '_heading', 'length', 's', 'xy')
 
     def __init__(self, xy, heading=None):
         xy = np.asarray(xy, dtype=float)[:, :2]
         seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
         keep = np.concatenate([[True], seg > 1e-9])
         self.xy = xy[keep]
-        heading = headings_from_xy(self.xy) if heading is None else np.asarray(heading, dtype=float)[keep]
-        self.heading = np.unwrap(heading)
+        self._given_heading = None if heading is None else np.asarray(heading, dtype=float)[keep]
+        self._heading = None
         self.s = np.concatenate([[0.0], np.cumsum(seg[keep[1:]])])
         self.length = float(self.s[-1])
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Unwrapped headings of the points: the given ones, else the tangents (:func:`headings_from_xy`)."""
+        if self._heading is None:
+            given = self._given_heading
+            self._heading = np.unwrap(headings_from_xy(self.xy) if given is None else given)
+            self._given_heading = None
+        return self._heading
 
     def interpolate(self, s) -> np.ndarray:
         """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""

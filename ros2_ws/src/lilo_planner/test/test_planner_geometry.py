@@ -165,3 +165,22 @@ def test_planner_frenet_kernel_equals_the_numpy_projection_to_the_bit():
     got = frenet_boxes(pts, s_grid, k, np.ascontiguousarray(centers), corners)
     for a, b in zip(got, _frenet_numpy(pts, s_grid, k, centers, corners), strict=True):
         assert np.array_equal(a, b)
+
+
+def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
+    """nearest_points skips the samples that cannot be nearer (the line's spacing bounds it); it must find
+    the nearest sample of a densely sampled curve all the same, near the line and far from it."""
+    from scipy.spatial import cKDTree
+
+    from lilo_common.geometry import Polyline
+    from lilo_planner.pdm.kernels import nearest_points
+
+    rng = np.random.default_rng(11)
+    theta = np.linspace(0.0, 5.0, 300)  # a spiral-like curve that comes back near itself
+    line = Polyline(np.column_stack([(40.0 + 5 * theta) * np.cos(theta), (40.0 + 5 * theta) * np.sin(theta)]))
+    pts = np.ascontiguousarray(line.interpolate(np.arange(0.0, line.length, 0.5))[:, :2])
+    queries = np.concatenate(
+        [pts[rng.integers(0, len(pts), 500)] + rng.normal(0, 3.0, (500, 2)), rng.uniform(-150, 150, (500, 2))]
+    )
+    _, expected = cKDTree(pts).query(queries)
+    assert np.array_equal(nearest_points(pts, queries), expected)

@@ -29,6 +29,25 @@ def _interp_row(s_row, v_row, n_valid, q):
 
 
 @numba.njit(cache=True)
+def interp_paths(rows, s, flat_s, flat_v, lengths, n, big):
+    """:class:`~lilo_planner.pdm.proposal.StackedPaths` interpolation of B (row, arc length) pairs: the
+    paths' arc lengths are one sorted array (row r offset by r · big), so the segment is one binary search
+    of s + r · big; s is clipped to [1e-5, length] first, and a zero-length segment gives its first value.
+    Returns (B, C) values of ``flat_v`` (rows · n, C)."""
+    out = np.empty((s.shape[0], flat_v.shape[1]))
+    for b in range(s.shape[0]):
+        r = rows[b]
+        q = min(max(s[b], 1e-5), lengths[r]) + big * r
+        i = np.searchsorted(flat_s, q, side='right') - 1
+        i = min(max(i, r * n), r * n + n - 2)
+        s0, s1 = flat_s[i], flat_s[i + 1]
+        w = (q - s0) / max(s1 - s0, 1e-12) if s1 > s0 else 0.0
+        for c in range(flat_v.shape[1]):
+            out[b, c] = flat_v[i, c] + w * (flat_v[i + 1, c] - flat_v[i, c])
+    return out
+
+
+@numba.njit(cache=True)
 def _seg_dist(px, py, ax, ay, bx, by):
     dx, dy = bx - ax, by - ay
     den = dx * dx + dy * dy
@@ -172,6 +191,33 @@ def unroll(
             x[r, t] = x[r, t - 1] + dt * vv
             v[r, t] = nv
             acc[r, t - 1] = a
+
+
+@numba.njit(cache=True)
+def nearest_points(pts, queries):
+    """Index (Q,) of the nearest of ``pts`` (G, 2) to each query (Q, 2), the first on a tie (squared distance
+    dx² + dy², as a KD-tree compares). ``pts`` is a densely sampled line (the 0.5 m centerline samples), so
+    consecutive points are at most ``step`` apart: a point at distance d rules out the next
+    ⌊(d − best − margin) / step⌋ points, which cannot come nearer than ``best``; they are skipped, not searched."""
+    G = pts.shape[0]
+    step = 1e-9
+    for g in range(G - 1):
+        dx, dy = pts[g + 1, 0] - pts[g, 0], pts[g + 1, 1] - pts[g, 1]
+        step = max(step, math.sqrt(dx * dx + dy * dy))
+    out = np.zeros(queries.shape[0], dtype=np.int64)
+    for q in range(queries.shape[0]):
+        qx, qy = queries[q, 0], queries[q, 1]
+        best2, best = np.inf, 0
+        g = 0
+        while g < G:
+            dx, dy = pts[g, 0] - qx, pts[g, 1] - qy
+            d2 = dx * dx + dy * dy
+            if d2 < best2:
+                best2, best = d2, g
+            skip = (math.sqrt(d2) - math.sqrt(best2) - 1e-6) / step
+            g += 1 + (int(skip) if skip > 1.0 else 0)
+        out[q] = best
+    return out
 
 
 @numba.njit(cache=True)

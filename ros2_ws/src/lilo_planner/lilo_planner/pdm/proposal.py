@@ -21,7 +21,7 @@ Quirk switches (:class:`UnrollQuirks`, all ``True`` reproduces upstream): the al
 the lead buffer shared across a path's proposals, speeds allowed to go negative, the free-road stop point.
 
 Geometry is done in the centerline's Frenet frame: objects are projected once per planning step (all forecast
-maps together) onto the centerline resampled at 0.5 m (a KD-tree finds the nearest sample, the adjacent
+maps together) onto the centerline resampled at 0.5 m (a compiled search finds the nearest sample, the adjacent
 segments refine it); a lateral path with offset ``o`` then covers ``|d − o| <= w/2``.
 """
 
@@ -30,12 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from lilo_common.geometry import Polyline, normalize_angle
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.kernels import frenet_boxes, unroll
+from lilo_planner.pdm.kernels import frenet_boxes, interp_paths, nearest_points, unroll
 from lilo_planner.pdm.observation import PDMObservation
 
 IDM_EXPONENT = 10.0
@@ -86,15 +85,9 @@ class StackedPaths:
         return len(self.offsets)
 
     def _interp(self, rows: np.ndarray, s: np.ndarray) -> np.ndarray:
-        rows = np.broadcast_to(rows, s.shape)
-        s = np.clip(s, 1e-5, self.lengths[rows])
-        q = s + _BIG * rows
-        idx = np.searchsorted(self._flat_s, q, side='right') - 1
-        lo = rows * self._n
-        idx = np.clip(idx, lo, lo + self._n - 2)
-        s0, s1 = self._flat_s[idx], self._flat_s[idx + 1]
-        w = np.where(s1 > s0, (q - s0) / np.maximum(s1 - s0, 1e-12), 0.0)
-        return self._flat_v[idx] + w[..., None] * (self._flat_v[idx + 1] - self._flat_v[idx])
+        flat_rows = np.broadcast_to(rows, s.shape).reshape(-1)
+        out = interp_paths(flat_rows, s.reshape(-1), self._flat_s, self._flat_v, self.lengths, self._n, _BIG)
+        return out.reshape(s.shape + (4,))
 
     def poses(self, rows, s) -> np.ndarray:
         """(..., 3) poses x, y, heading in [-π, π) of path ``rows`` at progress ``s`` (broadcast)."""
@@ -159,13 +152,10 @@ class FrenetObjects:
             self.s = np.zeros((M, N))
             self.d_lo = self.d_hi = self.s_min = self.s_max = np.zeros((M, N))
             return
-        tree = cKDTree(pts[:, :2])
-        _, k = tree.query(centers.reshape(-1, 2))
-        k = np.clip(k, 0, len(s_grid) - 2).astype(np.int64)
+        xy = np.ascontiguousarray(pts[:, :2])
+        k = np.minimum(nearest_points(xy, centers.reshape(-1, 2)), len(s_grid) - 2)
         # refine on the segment after and before the nearest sample (the closer projection), then the corners
-        self.s, self.d_lo, self.d_hi, self.s_min, self.s_max = frenet_boxes(
-            np.ascontiguousarray(pts[:, :2]), s_grid, k, centers, observation.corners
-        )
+        self.s, self.d_lo, self.d_hi, self.s_min, self.s_max = frenet_boxes(xy, s_grid, k, centers, observation.corners)
 
     def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray, half_width: float) -> np.ndarray:
         """(M, L, N): boxes of each map that touch each path's corridor (square caps)."""
