@@ -21,6 +21,35 @@ def normalize_angle(angle):
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def unwrap_angles(angles) -> np.ndarray:
+    """``np.unwrap`` along the last axis (period 2π, jumps of π or more corrected), compiled: the same
+    arithmetic (the difference brought into [-π, π) by the modulo, +π for a jump of exactly +π, corrections
+    summed in order), so the same values, without numpy's dozen temporaries (the controller unwraps its
+    reference twice every tick)."""
+    a = np.asarray(angles, dtype=float)
+    if a.ndim == 0 or a.shape[-1] == 0:
+        return a.copy()
+    return _unwrap(np.ascontiguousarray(a).reshape(-1, a.shape[-1])).reshape(a.shape)
+
+
+@numba.njit(cache=True)
+def _unwrap(p):
+    out = np.empty_like(p)
+    period, low = 2.0 * math.pi, -math.pi
+    for r in range(p.shape[0]):
+        out[r, 0] = p[r, 0]
+        correction = 0.0
+        for t in range(1, p.shape[1]):
+            dd = p[r, t] - p[r, t - 1]
+            ddmod = (dd - low) % period + low
+            if ddmod == low and dd > 0:
+                ddmod = math.pi
+            if not abs(dd) < math.pi:  # (a NaN propagates, as in numpy)
+                correction += ddmod - dd
+            out[r, t] = p[r, t] + correction
+    return out
+
+
 def to_local(points, origin):
     """Express global (..., 2) points in the frame of ``origin`` = (x, y, heading)."""
     ox, oy, oh = origin
@@ -44,27 +73,32 @@ def translate_along_heading(x, y, heading, distance):
 
 def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
-    x, y, heading, length, width = np.broadcast_arrays(
-        *(np.asarray(v, dtype=float) for v in (x, y, heading, length, width))
+    args = [np.asarray(v, dtype=float) for v in (x, y, heading, length, width)]
+    shape = np.broadcast_shapes(*(a.shape for a in args))
+    # a single value (the ego's length) is read in place by the kernel, other shapes are broadcast here
+    x, y, heading, length, width = (
+        a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args
     )
-    flat = [np.ascontiguousarray(v).reshape(-1) for v in (x, y, np.cos(heading), np.sin(heading), length, width)]
-    return _box_corners(*flat).reshape(x.shape + (4, 2))
+    n = math.prod(shape)
+    return _box_corners(n, x, y, np.cos(heading), np.sin(heading), length, width).reshape(shape + (4, 2))
 
 
 @numba.njit(cache=True)
-def _box_corners(x, y, cos_h, sin_h, length, width):
+def _box_corners(n, x, y, cos_h, sin_h, length, width):
     """The corners of :func:`box_corners` in one pass (numpy's ~15 temporaries cost more than the arithmetic
     on the planner's 600 boxes a step): the local offsets (FL, RL, RR, FR) are the half sizes with signs,
     rotated and added as x + c·l − s·w, y + s·l + c·w (the cosines come from numpy, so the values do not
-    change)."""
-    out = np.empty((x.shape[0], 4, 2))
-    for b in range(x.shape[0]):
-        hl, hw, c, s = length[b] / 2.0, width[b] / 2.0, cos_h[b], sin_h[b]
+    change). Inputs are flat, each of size ``n`` (the boxes) or 1 (one value for every box)."""
+    out = np.empty((n, 4, 2))
+    for b in range(n):
+        xb, yb = x[b if x.shape[0] > 1 else 0], y[b if y.shape[0] > 1 else 0]
+        c, s = cos_h[b if cos_h.shape[0] > 1 else 0], sin_h[b if sin_h.shape[0] > 1 else 0]
+        hl, hw = length[b if length.shape[0] > 1 else 0] / 2.0, width[b if width.shape[0] > 1 else 0] / 2.0
         for k in range(4):
             sl = hl if k == 0 or k == 3 else -hl
             sw = hw if k < 2 else -hw
-            out[b, k, 0] = x[b] + c * sl - s * sw
-            out[b, k, 1] = y[b] + s * sl + c * sw
+            out[b, k, 0] = xb + c * sl - s * sw
+            out[b, k, 1] = yb + s * sl + c * sw
     return out
 
 
@@ -116,10 +150,13 @@ class Polyline:
     def interpolate(self, s) -> np.ndarray:
         """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        x = np.interp(s, self.s, self.xy[:, 0])
-        y = np.interp(s, self.s, self.xy[:, 1])
         h = normalize_angle(np.interp(s, self.s, self.heading))
-        return np.stack([x, y, h], -1)
+        return np.concatenate([self.interpolate_xy(s), h[..., None]], -1)
+
+    def interpolate_xy(self, s) -> np.ndarray:
+        """(..., 2) points at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without headings."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return np.stack([np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])], -1)
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray]:
         """Arc length of the closest path point and signed lateral offset (left positive) of each point."""

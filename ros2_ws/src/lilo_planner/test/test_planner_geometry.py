@@ -168,8 +168,8 @@ def test_planner_frenet_kernel_equals_the_numpy_projection_to_the_bit():
 
 
 def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
-    """nearest_points skips the samples that cannot be nearer (the line's spacing bounds it); it must find
-    the nearest sample of a densely sampled curve all the same, near the line and far from it."""
+    """nearest_points replaced the KD-tree of the Frenet projection: the same samples, near the line and far
+    from it."""
     from scipy.spatial import cKDTree
 
     from lilo_common.geometry import Polyline

@@ -15,7 +15,7 @@ import numpy as np
 
 from lilo_common.control import simulate_tracking
 from lilo_common.errors import LiloError
-from lilo_common.geometry import normalize_angle
+from lilo_common.geometry import normalize_angle, unwrap_angles
 from lilo_common.planning import (
     MIN_TRAJECTORY_HORIZON_S,
     AbstractPlanner,
@@ -39,7 +39,7 @@ def reference_poses(trajectory: Trajectory, now_us: int, dt_s: float = INTERVAL_
     t = now_us + np.arange(int((end - now_us) // int(dt_s * 1e6)) + 1) * int(dt_s * 1e6)
     tt = trajectory.time_us.astype(float)
     s = trajectory.states
-    heading = np.unwrap(s[:, 2])
+    heading = unwrap_angles(s[:, 2])
     return np.stack(
         [np.interp(t, tt, s[:, 0]), np.interp(t, tt, s[:, 1]), normalize_angle(np.interp(t, tt, heading))], -1
     )

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from lilo_common.control.bicycle import STEER, VX, H, X, Y
+from lilo_common.geometry import unwrap_angles
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +73,15 @@ def _velocity_solver(n: int, dt: float, jerk_penalty: float) -> np.ndarray:
     return np.linalg.pinv(L.T @ L + jerk_penalty * R.T @ R) @ L.T
 
 
+@lru_cache(maxsize=32)
+def _curvature_penalty(n: int, rate_penalty: float, initial_penalty: float) -> np.ndarray:
+    """Q (n, n) of the curvature fit: the curvature-rate penalty on the diagonal, the initial curvature's first."""
+    Q = rate_penalty * np.eye(n)
+    Q[0, 0] = initial_penalty
+    Q.flags.writeable = False
+    return Q
+
+
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
     return np.cumsum(np.concatenate([initial[:, None], derivatives * dt], axis=1), axis=1)
 
@@ -84,15 +94,14 @@ def fit_reference_profiles(poses: np.ndarray, params: LQRParams = LQRParams()) -
     if n < 3:
         raise ValueError(f'a reference needs at least 4 poses, got {poses.shape[1]}')
     d_xy = np.diff(poses[:, :, :2], axis=1)
-    heading = np.unwrap(poses[:, :, 2], axis=1)
+    heading = unwrap_angles(poses[:, :, 2])
     h0 = heading[:, :-1]
     along = d_xy[..., 0] * np.cos(h0) + d_xy[..., 1] * np.sin(h0)
     x = along @ _velocity_solver(n, dt, params.jerk_penalty).T
     velocity = _profile(x[:, 0], x[:, 1:], dt)
 
     L = _integration_matrix(n, dt)
-    Q = params.curvature_rate_penalty * np.eye(n)
-    Q[0, 0] = params.initial_curvature_penalty
+    Q = _curvature_penalty(n, params.curvature_rate_penalty, params.initial_curvature_penalty)
     AtA = L.T @ ((velocity**2)[:, :, None] * L) + Q
     Aty = (velocity * np.diff(heading, axis=1)) @ L
     c = np.linalg.solve(AtA, Aty[..., None])[..., 0]

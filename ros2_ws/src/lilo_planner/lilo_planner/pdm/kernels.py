@@ -196,26 +196,17 @@ def unroll(
 @numba.njit(cache=True)
 def nearest_points(pts, queries):
     """Index (Q,) of the nearest of ``pts`` (G, 2) to each query (Q, 2), the first on a tie (squared distance
-    dx² + dy², as a KD-tree compares). ``pts`` is a densely sampled line (the 0.5 m centerline samples), so
-    consecutive points are at most ``step`` apart: a point at distance d rules out the next
-    ⌊(d − best − margin) / step⌋ points, which cannot come nearer than ``best``; they are skipped, not searched."""
-    G = pts.shape[0]
-    step = 1e-9
-    for g in range(G - 1):
-        dx, dy = pts[g + 1, 0] - pts[g, 0], pts[g + 1, 1] - pts[g, 1]
-        step = max(step, math.sqrt(dx * dx + dy * dy))
+    dx² + dy², as a KD-tree compares). A plain scan: for the planner's few hundred centerline samples and
+    few hundred forecast centres it is three times faster than building and querying a KD-tree."""
     out = np.zeros(queries.shape[0], dtype=np.int64)
     for q in range(queries.shape[0]):
         qx, qy = queries[q, 0], queries[q, 1]
         best2, best = np.inf, 0
-        g = 0
-        while g < G:
+        for g in range(pts.shape[0]):
             dx, dy = pts[g, 0] - qx, pts[g, 1] - qy
             d2 = dx * dx + dy * dy
             if d2 < best2:
                 best2, best = d2, g
-            skip = (math.sqrt(d2) - math.sqrt(best2) - 1e-6) / step
-            g += 1 + (int(skip) if skip > 1.0 else 0)
         out[q] = best
     return out
 

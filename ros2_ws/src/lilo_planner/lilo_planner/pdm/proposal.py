@@ -111,7 +111,7 @@ class CenterlineWindow:
         i1 = min(int(np.searchsorted(centerline.s, s_hi)) + 1, n)
         if i1 - i0 < 2:
             i0, i1 = max(0, n - 2), n
-        self.line = Polyline(centerline.xy[i0:i1], centerline.heading[i0:i1])
+        self.line = Polyline(centerline.xy[i0:i1])  # projections need no headings
         self.offset = float(centerline.s[i0])
         self.end = float(centerline.s[i1 - 1])
 
@@ -143,7 +143,7 @@ class FrenetObjects:
         cl = paths.centerline
         s_grid = np.arange(max(0.0, s_lo - 5.0), min(cl.length, s_hi + 5.0) + FRENET_SPACING, FRENET_SPACING)
         s_grid = np.clip(s_grid, 0.0, cl.length)
-        pts = cl.interpolate(s_grid)
+        pts = cl.interpolate_xy(s_grid)
         self.s_grid = s_grid
         centers = observation.centers  # (M, N, 2)
         M, N = centers.shape[:2]
@@ -152,10 +152,11 @@ class FrenetObjects:
             self.s = np.zeros((M, N))
             self.d_lo = self.d_hi = self.s_min = self.s_max = np.zeros((M, N))
             return
-        xy = np.ascontiguousarray(pts[:, :2])
-        k = np.minimum(nearest_points(xy, centers.reshape(-1, 2)), len(s_grid) - 2)
+        k = np.minimum(nearest_points(pts, centers.reshape(-1, 2)), len(s_grid) - 2)
         # refine on the segment after and before the nearest sample (the closer projection), then the corners
-        self.s, self.d_lo, self.d_hi, self.s_min, self.s_max = frenet_boxes(xy, s_grid, k, centers, observation.corners)
+        self.s, self.d_lo, self.d_hi, self.s_min, self.s_max = frenet_boxes(
+            pts, s_grid, k, centers, observation.corners
+        )
 
     def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray, half_width: float) -> np.ndarray:
         """(M, L, N): boxes of each map that touch each path's corridor (square caps)."""
