@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import shapely
 
-from lilo_common.geometry import Polyline
+from lilo_common.geometry import Polyline, unwrap_angles
 
 
 def test_projection_matches_shapely_on_random_paths():
@@ -37,3 +37,14 @@ def test_a_vertex_projects_on_itself_and_a_single_point_has_no_segment():
     assert line.project(np.zeros((0, 2)))[0].shape == (0,)
     with pytest.raises(ValueError):
         Polyline(np.array([[1.0, 2.0]])).project(np.zeros((1, 2)))
+
+
+def test_unwrap_angles_is_numpys_unwrap_along_the_last_axis():
+    rng = np.random.default_rng(8)
+    for shape in [(2,), (41,), (15, 41), (3, 4, 9)]:
+        for scale in (0.1, 2.0, 6.0):
+            a = np.cumsum(rng.normal(0.0, scale, shape), axis=-1)
+            assert np.array_equal(unwrap_angles(a), np.unwrap(a, axis=-1))
+    exact = np.array([0.0, np.pi, 0.0, -np.pi, 2 * np.pi, 4 * np.pi, np.nan, 1.0])  # jumps of exactly pi, a NaN
+    np.testing.assert_array_equal(unwrap_angles(exact), np.unwrap(exact))
+    assert unwrap_angles(np.zeros((3, 0))).shape == (3, 0)
