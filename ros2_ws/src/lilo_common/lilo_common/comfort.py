@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.signal import savgol_filter
 
@@ -76,11 +77,29 @@ DEVKIT_FILTER = FilterSettings()
 
 
 def phase_unwrap(headings: np.ndarray) -> np.ndarray:
-    """The devkit's unwrap along the last axis: successive differences brought into [-pi, pi] by rounding."""
+    """The devkit's unwrap along the last axis: successive differences brought into [-pi, pi] by rounding.
+
+    h − 2π·Σ round(Δh / 2π), compiled (PDM-Closed unwraps 15 proposals a step): the same operations in the
+    same order as the numpy it replaced (tested), so the same values."""
     headings = np.asarray(headings, dtype=float)
-    adjust = np.zeros_like(headings)
-    adjust[..., 1:] = np.cumsum(np.round(np.diff(headings, axis=-1) / (2.0 * np.pi)), axis=-1)
-    return headings - 2.0 * np.pi * adjust
+    if headings.ndim == 0 or headings.shape[-1] == 0:
+        return headings.copy()
+    flat = np.ascontiguousarray(headings).reshape(-1, headings.shape[-1])
+    return _phase_unwrap(flat).reshape(headings.shape)
+
+
+@numba.njit(cache=True)
+def _phase_unwrap(h):
+    out = np.empty_like(h)
+    two_pi = 2.0 * np.pi
+    for r in range(h.shape[0]):
+        out[r, 0] = h[r, 0] - two_pi * 0.0
+        adjust = 0.0
+        for t in range(1, h.shape[1]):
+            step = np.rint((h[r, t] - h[r, t - 1]) / two_pi)
+            adjust = step if t == 1 else adjust + step
+            out[r, t] = h[r, t] - two_pi * adjust
+    return out
 
 
 def _savgol(y: np.ndarray, window: int, order: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:

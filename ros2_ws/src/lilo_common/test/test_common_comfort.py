@@ -87,6 +87,15 @@ def test_heading_wrap_is_unwrapped():
     assert failing(states(heading=wrapped)) == []
 
 
+def test_phase_unwrap_is_the_devkits_rounding_unwrap_to_the_bit():
+    rng = np.random.default_rng(4)
+    for shape in [(1,), (41,), (15, 41), (2, 3, 7)]:
+        h = (np.cumsum(rng.normal(0.0, 2.0, shape), -1) + np.pi) % (2 * np.pi) - np.pi
+        adjust = np.zeros_like(h)
+        adjust[..., 1:] = np.cumsum(np.round(np.diff(h, axis=-1) / (2.0 * np.pi)), axis=-1)
+        assert np.array_equal(phase_unwrap(h), h - 2.0 * np.pi * adjust)
+
+
 def test_batched_and_custom_settings():
     batch = np.stack([states(), states(ax=3.0)])
     assert is_comfortable(batch, DT).tolist() == [True, False]

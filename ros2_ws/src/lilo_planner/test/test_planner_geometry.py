@@ -184,3 +184,37 @@ def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
     )
     _, expected = cKDTree(pts).query(queries)
     assert np.array_equal(nearest_points(pts, queries), expected)
+
+
+def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_signals():
+    """comfort_within rounds PDM's three filter products to 8 decimals and checks the six open intervals;
+    it must agree with lilo_common.comfort.within_bounds on the separately rounded signals, also for
+    values on a bound and one rounding step inside it."""
+    from lilo_common.comfort import DEVKIT_BOUNDS, SIGNALS, within_bounds
+    from lilo_planner.pdm.kernels import comfort_within
+
+    rng = np.random.default_rng(2)
+    P, T = 15, 41
+    bounds = np.array([DEVKIT_BOUNDS.interval(name) for name in SIGNALS])
+    for _ in range(200):
+        accel, jerks, yaw = (
+            rng.normal(0, 2.0, (2 * P, T)),
+            rng.normal(0, 3.0, (2 * P, T)),
+            rng.normal(0, 0.6, (P, 2 * T)),
+        )
+        for block, (k0, rows) in ((accel, (0, True)), (jerks, (2, True)), (yaw, (4, False))):
+            for _ in range(3):  # put some values exactly on a bound, or just inside it before rounding
+                i, j, side = rng.integers(block.shape[0]), rng.integers(block.shape[1]), rng.integers(2)
+                k = k0 + ((i >= P) if rows else (j >= T))
+                block[i, j] = bounds[k, side] + rng.choice([0.0, 4e-9, -4e-9, 6e-9, -6e-9])
+        signals = {
+            'lon_accel': accel[:P],
+            'lat_accel': accel[P:],
+            'jerk': jerks[:P],
+            'lon_jerk': jerks[P:],
+            'yaw_rate': yaw[:, :T],
+            'yaw_accel': yaw[:, T:],
+        }
+        ok = within_bounds({k: np.round(v, 8) for k, v in signals.items()}, DEVKIT_BOUNDS)
+        expected = np.logical_and.reduce([ok[name] for name in SIGNALS])
+        assert np.array_equal(comfort_within(accel, jerks, yaw, bounds), expected)

@@ -382,6 +382,33 @@ def worst_run_distance(centers, flags):
 
 
 @numba.njit(cache=True)
+def comfort_within(accel, jerks, yaw, bounds):
+    """(P,) whether each proposal's six comfort signals stay strictly inside their bounds at every step.
+
+    The signals are PDM's three filter products before their last rounding: ``accel`` (2P, T) longitudinal
+    then lateral rows, ``jerks`` (2P, T) jerk then longitudinal-jerk rows, ``yaw`` (P, 2T) rate then
+    acceleration columns. Each value is first rounded to 8 decimals as numpy's ``round`` does (rint(v · 1e8)
+    / 1e8). ``bounds`` (6, 2): the open (lo, hi) interval per signal in ``lilo_common.comfort.SIGNALS``
+    order: what ``within_bounds`` checks on the six rounded arrays, in one pass.
+    """
+    P, T = yaw.shape[0], accel.shape[1]
+    out = np.ones(P, dtype=np.bool_)
+    for p in range(P):
+        for t in range(T):
+            for k in range(6):
+                if k < 2:
+                    v = accel[p + k * P, t]
+                elif k < 4:
+                    v = jerks[p + (k - 2) * P, t]
+                else:
+                    v = yaw[p, t + (k - 4) * T]
+                v = np.rint(v * 1e8) / 1e8
+                if not (v > bounds[k, 0] and v < bounds[k, 1]):
+                    out[p] = False
+    return out
+
+
+@numba.njit(cache=True)
 def area_flags(corner_sets, center_sets, set_members, set_on_route):
     """PDM's ego-area flags from polygon-set indices: corner_sets (B, 4), center_sets (B,) -> 3 × (B,) bool.
 

@@ -67,6 +67,7 @@ class RedLightGeometry:
     center: np.ndarray  # (2,)
     heading: float
     polygon: shapely.Polygon
+    bounds: tuple[float, float, float, float]  # of the polygon: a box not inside them is not inside it
 
 
 def red_light_geometry(connector) -> RedLightGeometry:
@@ -77,7 +78,12 @@ def red_light_geometry(connector) -> RedLightGeometry:
     corners = box_corners(x, y, h, depth, width)
     shapely.prepare(connector.polygon)
     return RedLightGeometry(
-        RED_LIGHT_PREFIX + str(connector.id), corners, np.array([x, y]), float(h), connector.polygon
+        RED_LIGHT_PREFIX + str(connector.id),
+        corners,
+        np.array([x, y]),
+        float(h),
+        connector.polygon,
+        tuple(connector.polygon.bounds),
     )
 
 
@@ -229,9 +235,13 @@ class PDMObservation:
         hit = overlaps(np.broadcast_to(ego_corners, (n_obj, 4, 2)).copy(), self.corners[0, :n_obj].copy())
         for i in np.nonzero(hit)[0]:
             self.collided.add(self.tokens[i])
-        if reds:
+        (x0, y0), (x1, y1) = ego_corners.min(0), ego_corners.max(0)
+        inside = [
+            r for r in reds if r.bounds[0] <= x0 and r.bounds[1] <= y0 and x1 <= r.bounds[2] and y1 <= r.bounds[3]
+        ]
+        if inside:  # the polygon test only where the ego box lies within the connector's bounding box
             ego_poly = shapely.Polygon(ego_corners)
-            for r in reds:
+            for r in inside:
                 if r.polygon.contains(ego_poly):
                     self.collided.add(r.token)
 

@@ -23,11 +23,11 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from lilo_common.collision import classify_collisions, is_ahead, is_at_fault, is_behind
-from lilo_common.comfort import DEVKIT_BOUNDS, phase_unwrap, within_bounds
+from lilo_common.comfort import DEVKIT_BOUNDS, SIGNALS, phase_unwrap
 from lilo_common.geometry import box_corners
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
-from lilo_planner.pdm.kernels import area_flags, first_hits, first_ttc_hits, worst_run_distance
+from lilo_planner.pdm.kernels import area_flags, comfort_within, first_hits, first_ttc_hits, worst_run_distance
 from lilo_planner.pdm.observation import PDMObservation, map_index
 from lilo_planner.pdm.raster import PolygonSetRaster
 
@@ -38,6 +38,7 @@ PROGRESS_DISTANCE_THRESHOLD = 0.1
 DRIVING_DIRECTION_COMPLIANCE = 2.0
 DRIVING_DIRECTION_VIOLATION = 6.0
 STATIC_COLLISION_SCORE = 0.5
+_COMFORT_BOUNDS = np.array([DEVKIT_BOUNDS.interval(name) for name in SIGNALS])  # (6, 2) open intervals
 
 
 class DrivableAreaIndex:
@@ -240,21 +241,12 @@ def pdm_comfort(states: np.ndarray, dt: float) -> np.ndarray:
     """(P,) PDM's comfort check of simulated states (P, T, 11) (``pdm_comfort_metrics.ego_is_comfortable``).
 
     Signals that share a filter go through one matrix product (row blocks of P, or column blocks of T for
-    the yaw pair): three products a step instead of six, each row's values those of its own product."""
-    P, T = states.shape[:2]
+    the yaw pair): three products a step instead of six, each row's values those of its own product; the
+    last rounding and the bounds are one compiled pass (:func:`~lilo_planner.pdm.kernels.comfort_within`)."""
+    T = states.shape[1]
     smooth_horizon, smooth_8, derive_horizon, derive_yaw = _comfort_operators(T, dt)
     ax, ay = states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]
     heading = phase_unwrap(states[..., S.HEADING])
-    accel = np.round(np.concatenate([ax, ay]) @ smooth_horizon, 8)
-    jerks = np.round(np.round(np.concatenate([np.hypot(ax, ay), ax]) @ smooth_8, 8) @ derive_horizon, 8)
-    yaw = np.round(heading @ derive_yaw, 8)
-    signals = {
-        'lon_accel': accel[:P],
-        'lat_accel': accel[P:],
-        'jerk': jerks[:P],
-        'lon_jerk': jerks[P:],
-        'yaw_rate': yaw[:, :T],
-        'yaw_accel': yaw[:, T:],
-    }
-    ok = within_bounds(signals, DEVKIT_BOUNDS)
-    return np.logical_and.reduce(list(ok.values()))
+    accel = np.concatenate([ax, ay]) @ smooth_horizon
+    jerks = np.round(np.concatenate([np.hypot(ax, ay), ax]) @ smooth_8, 8) @ derive_horizon
+    return comfort_within(accel, jerks, heading @ derive_yaw, _COMFORT_BOUNDS)
