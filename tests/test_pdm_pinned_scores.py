@@ -6,10 +6,12 @@ no other fixture or split selection decides them: val14 seed 0, one per type (wh
 ``small_dataset`` holds), plus the hard variant of four rare types drawn directly from the learn14-hard
 stream (seed 0, index 0, no pool selection).
 
-Pinned: ``pdm_closed``, ``pdm_closed_faithful`` and ``pdm_closed:cautious``, each through the evaluation
-runner (one planner per scenario, nothing shared), and the default and cautious behaviors again through the
-multi-behavior task of the memory's grid search (:mod:`lilo_sim_bridge.evaluation.behaviors`), where the
-behavior-independent work is shared: cautious runs first, so the default reads what cautious built.
+Pinned: ``pdm_closed``, ``pdm_closed_faithful``, ``pdm_closed:cautious`` and ``pdm_closed:wide_offsets``
+(five lateral paths, 25 proposals; its pins were written from the code before issue 26's kernels, like the
+others), each through the evaluation runner (one planner per scenario, nothing shared), and the default and
+cautious behaviors again through the multi-behavior task of the memory's grid search
+(:mod:`lilo_sim_bridge.evaluation.behaviors`), where the behavior-independent work is shared: cautious runs
+first, so the default reads what cautious built.
 
 When the generator or a planner change is *meant* to move scores, re-pin with one command and commit the
 file with the change that moved them::
@@ -34,7 +36,7 @@ HARD_TYPES = (
     'starting_straight_traffic_light_intersection_traversal',
     'waiting_for_pedestrian_to_cross',
 )
-PLANNERS = ('pdm_closed', 'pdm_closed_faithful', 'pdm_closed:cautious')
+PLANNERS = ('pdm_closed', 'pdm_closed_faithful', 'pdm_closed:cautious', 'pdm_closed:wide_offsets')
 SHARED = ('cautious', 'default')  # behaviors of one multi-behavior task, in this order
 DECIMALS = 4
 
