@@ -126,7 +126,7 @@ class Polyline:
     step only to project on them.
     """
 
-    __slots__ = ('_given_heading', '_heading', 'length', 's', 'xy')
+    __slots__ = ('_given_heading', '_heading', '_segments', 'length', 's', 'xy')
 
     def __init__(self, xy, heading=None):
         xy = np.asarray(xy, dtype=float)[:, :2]
@@ -135,8 +135,23 @@ class Polyline:
         self.xy = xy[keep]
         self._given_heading = None if heading is None else np.asarray(heading, dtype=float)[keep]
         self._heading = None
+        self._segments = None
         self.s = np.concatenate([[0.0], np.cumsum(seg[keep[1:]])])
         self.length = float(self.s[-1])
+
+    def piece(self, i0: int, i1: int) -> Polyline:
+        """``Polyline(self.xy[i0:i1])``, built from this line's segment lengths (computed once) instead of
+        recomputing them: the planner cuts two windows of its centerline a step. Arc length starts at 0."""
+        if self._segments is None:
+            self._segments = np.linalg.norm(np.diff(self.xy, axis=0), axis=1)
+        seg = self._segments[i0 : i1 - 1]
+        if len(seg) and seg.min() <= 1e-9:  # a point the constructor drops
+            return Polyline(self.xy[i0:i1])
+        out = Polyline.__new__(Polyline)
+        out.xy, out._given_heading, out._heading, out._segments = self.xy[i0:i1], None, None, seg
+        out.s = np.concatenate([[0.0], np.cumsum(seg)])
+        out.length = float(out.s[-1])
+        return out
 
     @property
     def heading(self) -> np.ndarray:

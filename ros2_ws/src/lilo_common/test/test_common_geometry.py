@@ -48,3 +48,17 @@ def test_unwrap_angles_is_numpys_unwrap_along_the_last_axis():
     exact = np.array([0.0, np.pi, 0.0, -np.pi, 2 * np.pi, 4 * np.pi, np.nan, 1.0])  # jumps of exactly pi, a NaN
     np.testing.assert_array_equal(unwrap_angles(exact), np.unwrap(exact))
     assert unwrap_angles(np.zeros((3, 0))).shape == (3, 0)
+
+
+def test_a_piece_is_the_polyline_of_its_points():
+    rng = np.random.default_rng(9)
+    line = Polyline(np.cumsum(rng.normal(size=(80, 2)), axis=0))
+    for i0, i1 in ((0, 80), (10, 30), (78, 80), (5, 6)):
+        piece, direct = line.piece(i0, i1), Polyline(line.xy[i0:i1])
+        for attr in ('xy', 's', 'heading'):
+            assert np.array_equal(getattr(piece, attr), getattr(direct, attr))
+        assert piece.length == direct.length
+        points = rng.normal(size=(7, 2)) * 5 + line.xy[i0]
+        if i1 - i0 > 1:
+            for a, b in zip(piece.project(points), direct.project(points), strict=True):
+                assert np.array_equal(a, b)

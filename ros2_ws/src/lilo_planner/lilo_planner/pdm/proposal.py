@@ -111,7 +111,7 @@ class CenterlineWindow:
         i1 = min(int(np.searchsorted(centerline.s, s_hi)) + 1, n)
         if i1 - i0 < 2:
             i0, i1 = max(0, n - 2), n
-        self.line = Polyline(centerline.xy[i0:i1])  # projections need no headings
+        self.line = centerline.piece(i0, i1)
         self.offset = float(centerline.s[i0])
         self.end = float(centerline.s[i1 - 1])
 
