@@ -82,31 +82,71 @@ def _curvature_penalty(n: int, rate_penalty: float, initial_penalty: float) -> n
     return Q
 
 
-def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
-    return np.cumsum(np.concatenate([initial[:, None], derivatives * dt], axis=1), axis=1)
-
-
 def fit_reference_profiles(poses: np.ndarray, params: LQRParams = LQRParams()) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity and curvature profiles (B, T-1) of reference poses (B, T, 3) sampled every dt."""
+    """Velocity and curvature profiles (B, T-1) of reference poses (B, T, 3) sampled every dt.
+
+    The element-wise steps run compiled (:func:`_along_track`, :func:`_curvature_terms`, :func:`_profile`),
+    the matrix products and the solve in numpy: the fit runs once per planning step (15 references) and once
+    per simulator tick, and on these sizes numpy's per-call cost was most of it. The compiled steps do
+    numpy's operations in its order, so the profiles are the same to the bit."""
     dt = params.discretization_time
     poses = np.asarray(poses, dtype=float)
     n = poses.shape[1] - 1
     if n < 3:
         raise ValueError(f'a reference needs at least 4 poses, got {poses.shape[1]}')
-    d_xy = np.diff(poses[:, :, :2], axis=1)
     heading = unwrap_angles(poses[:, :, 2])
     h0 = heading[:, :-1]
-    along = d_xy[..., 0] * np.cos(h0) + d_xy[..., 1] * np.sin(h0)
+    along = _along_track(poses, np.cos(h0), np.sin(h0))
     x = along @ _velocity_solver(n, dt, params.jerk_penalty).T
-    velocity = _profile(x[:, 0], x[:, 1:], dt)
+    velocity = _profile(x, dt)
 
     L = _integration_matrix(n, dt)
-    Q = _curvature_penalty(n, params.curvature_rate_penalty, params.initial_curvature_penalty)
-    AtA = L.T @ ((velocity**2)[:, :, None] * L) + Q
-    Aty = (velocity * np.diff(heading, axis=1)) @ L
-    c = np.linalg.solve(AtA, Aty[..., None])[..., 0]
-    curvature = _profile(c[:, 0], c[:, 1:], dt)
-    return velocity, curvature
+    weighted, rhs = _curvature_terms(velocity, heading, L)
+    AtA = L.T @ weighted
+    AtA += _curvature_penalty(n, params.curvature_rate_penalty, params.initial_curvature_penalty)
+    c = np.linalg.solve(AtA, (rhs @ L)[..., None])[..., 0]
+    return velocity, _profile(c, dt)
+
+
+@numba.njit(cache=True)
+def _along_track(poses, cos_h, sin_h):
+    """(B, T-1) displacement of each reference step along the heading at its start: Δx·cos h + Δy·sin h."""
+    B, n = cos_h.shape
+    out = np.empty((B, n))
+    for b in range(B):
+        for k in range(n):
+            dx, dy = poses[b, k + 1, 0] - poses[b, k, 0], poses[b, k + 1, 1] - poses[b, k, 1]
+            out[b, k] = dx * cos_h[b, k] + dy * sin_h[b, k]
+    return out
+
+
+@numba.njit(cache=True)
+def _profile(solution, dt):
+    """The profile (B, n) from a solution [x0, x'_0 .. x'_{n-2}]: the running sum of x0 and the rates · dt."""
+    B, n = solution.shape
+    out = np.empty((B, n))
+    for b in range(B):
+        acc = solution[b, 0]
+        out[b, 0] = acc
+        for k in range(1, n):
+            acc = acc + solution[b, k] * dt
+            out[b, k] = acc
+    return out
+
+
+@numba.njit(cache=True)
+def _curvature_terms(velocity, heading, L):
+    """The curvature fit's A = diag(v)·L as AᵀA's inner factor v²·L (B, n, n), and v·Δheading (B, n)."""
+    B, n = velocity.shape
+    weighted = np.empty((B, n, n))
+    rhs = np.empty((B, n))
+    for b in range(B):
+        for i in range(n):
+            w = velocity[b, i] * velocity[b, i]
+            for j in range(n):
+                weighted[b, i, j] = w * L[i, j]
+            rhs[b, i] = velocity[b, i] * (heading[b, i + 1] - heading[b, i])
+    return weighted, rhs
 
 
 @numba.njit(cache=True)
