@@ -12,7 +12,7 @@ the seconds, the workers and the 1-minute load average (the figure depends on wh
 and beside it the workers' CPU time per simulation with ``sims_per_min_cpu_bound``: what the workers
 reach when each has a core to itself (workers x 60 / CPU seconds per simulation), the figure to compare
 across loads. Target (issue 26): >= 300 a minute on two workers with the default grid; measured with ``--split train
---scenarios 4``: 0.71 s of CPU per simulation, 170 a minute CPU-bound at load 7-9 (main: 1.03 s, 116). The CPU
+--scenarios 4``: 0.75 s of CPU per simulation, 159 a minute CPU-bound at load 5 (main: 1.18 s, 102). The CPU
 includes each worker's start (about 2.3 s), so a few scenarios understate the rate. Nothing is tuned or learned
 from the figure; the default split is ``train``.
 """
