@@ -7,6 +7,9 @@ ring is counter-clockwise.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 import shapely
 
@@ -16,6 +19,35 @@ FRONT_LEFT, REAR_LEFT, REAR_RIGHT, FRONT_RIGHT = range(4)
 def normalize_angle(angle):
     """Wrap angles to [-pi, pi)."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def unwrap_angles(angles) -> np.ndarray:
+    """``np.unwrap`` along the last axis (period 2π, jumps of π or more corrected), compiled: the same
+    arithmetic (the difference brought into [-π, π) by the modulo, +π for a jump of exactly +π, corrections
+    summed in order), so the same values, without numpy's dozen temporaries (the controller unwraps its
+    reference twice every tick)."""
+    a = np.asarray(angles, dtype=float)
+    if a.ndim == 0 or a.shape[-1] == 0:
+        return a.copy()
+    return _unwrap(np.ascontiguousarray(a).reshape(-1, a.shape[-1])).reshape(a.shape)
+
+
+@numba.njit(cache=True)
+def _unwrap(p):
+    out = np.empty_like(p)
+    period, low = 2.0 * math.pi, -math.pi
+    for r in range(p.shape[0]):
+        out[r, 0] = p[r, 0]
+        correction = 0.0
+        for t in range(1, p.shape[1]):
+            dd = p[r, t] - p[r, t - 1]
+            ddmod = (dd - low) % period + low
+            if ddmod == low and dd > 0:
+                ddmod = math.pi
+            if not abs(dd) < math.pi:  # (a NaN propagates, as in numpy)
+                correction += ddmod - dd
+            out[r, t] = p[r, t] + correction
+    return out
 
 
 def to_local(points, origin):
@@ -41,16 +73,32 @@ def translate_along_heading(x, y, heading, distance):
 
 def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
-    x, y, heading, length, width = np.broadcast_arrays(
-        *(np.asarray(v, dtype=float) for v in (x, y, heading, length, width))
+    args = [np.asarray(v, dtype=float) for v in (x, y, heading, length, width)]
+    shape = np.broadcast_shapes(*(a.shape for a in args))
+    # a single value (the ego's length) is read in place by the kernel, other shapes are broadcast here
+    x, y, heading, length, width = (
+        a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args
     )
-    # local corner offsets (FL, RL, RR, FR) scaled by the half sizes, rotated by the heading
-    sl = np.array([1.0, -1.0, -1.0, 1.0]) * (length / 2.0)[..., None]
-    sw = np.array([1.0, 1.0, -1.0, -1.0]) * (width / 2.0)[..., None]
-    c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
-    out = np.empty(x.shape + (4, 2))
-    out[..., 0] = x[..., None] + c * sl - s * sw
-    out[..., 1] = y[..., None] + s * sl + c * sw
+    n = math.prod(shape)
+    return _box_corners(n, x, y, np.cos(heading), np.sin(heading), length, width).reshape(shape + (4, 2))
+
+
+@numba.njit(cache=True)
+def _box_corners(n, x, y, cos_h, sin_h, length, width):
+    """The corners of :func:`box_corners` in one pass (numpy's ~15 temporaries cost more than the arithmetic
+    on the planner's 600 boxes a step): the local offsets (FL, RL, RR, FR) are the half sizes with signs,
+    rotated and added as x + c·l − s·w, y + s·l + c·w (the cosines come from numpy, so the values do not
+    change). Inputs are flat, each of size ``n`` (the boxes) or 1 (one value for every box)."""
+    out = np.empty((n, 4, 2))
+    for b in range(n):
+        xb, yb = x[b if x.shape[0] > 1 else 0], y[b if y.shape[0] > 1 else 0]
+        c, s = cos_h[b if cos_h.shape[0] > 1 else 0], sin_h[b if sin_h.shape[0] > 1 else 0]
+        hl, hw = length[b if length.shape[0] > 1 else 0] / 2.0, width[b if width.shape[0] > 1 else 0] / 2.0
+        for k in range(4):
+            sl = hl if k == 0 or k == 3 else -hl
+            sw = hw if k < 2 else -hw
+            out[b, k, 0] = xb + c * sl - s * sw
+            out[b, k, 1] = yb + s * sl + c * sw
     return out
 
 
@@ -73,45 +121,64 @@ class Polyline:
 
     Zero-length segments (duplicated joint points of concatenated baselines) are dropped on construction,
     which removes the NaN case that PDMPath guards against. Headings not given are computed from the points
-    *after* that, so a joint never gets the heading ``atan2(0, 0) = 0`` of its zero-length segment.
+    *after* that, so a joint never gets the heading ``atan2(0, 0) = 0`` of its zero-length segment. The
+    (unwrapped) headings are computed on first use: the planner builds two short windows of its centerline a
+    step only to project on them.
     """
 
-    __slots__ = ('heading', 'length', 's', 'xy')
+    __slots__ = ('_given_heading', '_heading', '_segments', 'length', 's', 'xy')
 
     def __init__(self, xy, heading=None):
         xy = np.asarray(xy, dtype=float)[:, :2]
         seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
         keep = np.concatenate([[True], seg > 1e-9])
         self.xy = xy[keep]
-        heading = headings_from_xy(self.xy) if heading is None else np.asarray(heading, dtype=float)[keep]
-        self.heading = np.unwrap(heading)
+        self._given_heading = None if heading is None else np.asarray(heading, dtype=float)[keep]
+        self._heading = None
+        self._segments = None
         self.s = np.concatenate([[0.0], np.cumsum(seg[keep[1:]])])
         self.length = float(self.s[-1])
+
+    def piece(self, i0: int, i1: int) -> Polyline:
+        """``Polyline(self.xy[i0:i1])``, built from this line's segment lengths (computed once) instead of
+        recomputing them: the planner cuts two windows of its centerline a step. Arc length starts at 0."""
+        if self._segments is None:
+            self._segments = np.linalg.norm(np.diff(self.xy, axis=0), axis=1)
+        seg = self._segments[i0 : i1 - 1]
+        if len(seg) and seg.min() <= 1e-9:  # a point the constructor drops
+            return Polyline(self.xy[i0:i1])
+        out = Polyline.__new__(Polyline)
+        out.xy, out._given_heading, out._heading, out._segments = self.xy[i0:i1], None, None, seg
+        out.s = np.concatenate([[0.0], np.cumsum(seg)])
+        out.length = float(out.s[-1])
+        return out
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Unwrapped headings of the points: the given ones, else the tangents (:func:`headings_from_xy`)."""
+        if self._heading is None:
+            given = self._given_heading
+            self._heading = np.unwrap(headings_from_xy(self.xy) if given is None else given)
+            self._given_heading = None
+        return self._heading
 
     def interpolate(self, s) -> np.ndarray:
         """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        x = np.interp(s, self.s, self.xy[:, 0])
-        y = np.interp(s, self.s, self.xy[:, 1])
         h = normalize_angle(np.interp(s, self.s, self.heading))
-        return np.stack([x, y, h], -1)
+        return np.concatenate([self.interpolate_xy(s), h[..., None]], -1)
+
+    def interpolate_xy(self, s) -> np.ndarray:
+        """(..., 2) points at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without headings."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return np.stack([np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])], -1)
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray]:
         """Arc length of the closest path point and signed lateral offset (left positive) of each point."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))[..., :2]
-        a, b = self.xy[:-1], self.xy[1:]
-        ab = b - a
-        denom = np.maximum(np.einsum('ij,ij->i', ab, ab), 1e-12)
-        ap = p[:, None, :] - a[None]
-        t = np.clip(np.einsum('nij,ij->ni', ap, ab) / denom, 0.0, 1.0)
-        closest = a[None] + t[..., None] * ab[None]
-        dist2 = np.sum((p[:, None, :] - closest) ** 2, axis=-1)
-        idx = np.argmin(dist2, axis=1)
-        rows = np.arange(len(p))
-        s = self.s[idx] + t[rows, idx] * np.sqrt(denom[idx])
-        cross = ab[idx, 0] * ap[rows, idx, 1] - ab[idx, 1] * ap[rows, idx, 0]
-        lateral = np.sign(cross) * np.sqrt(dist2[rows, idx])
-        return s, lateral
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=float))[..., :2])
+        if len(self.xy) < 2:
+            raise ValueError('a polyline of one point has no segment to project on')
+        return _project(p, self.xy, self.s)
 
     def offset(self, lateral: float) -> Polyline:
         """A parallel path shifted ``lateral`` metres to the left (negative: right), headings kept."""
@@ -120,3 +187,31 @@ class Polyline:
 
     def linestring(self) -> shapely.LineString:
         return shapely.LineString(self.xy)
+
+
+@numba.njit(cache=True)
+def _project(points, xy, s_cum):
+    """:meth:`Polyline.project`, compiled: one pass over the segments per point instead of a (points x
+    segments x 2) array (the planner projects ~30 points on a few hundred segments per step, the metrics
+    thousands). The arithmetic is the former numpy's, operation for operation (closest point a + t·ab with
+    t clipped, squared distance dx² + dy², the first segment of the smallest one), so results are the same
+    to the bit (every step of 24 closed-loop runs compared) and the pinned scores hold."""
+    n = points.shape[0]
+    s_out, lateral = np.empty(n), np.empty(n)
+    for k in range(n):
+        px, py = points[k, 0], points[k, 1]
+        best, bi, bt, bcross = np.inf, 0, 0.0, 0.0
+        for i in range(xy.shape[0] - 1):
+            ax, ay = xy[i, 0], xy[i, 1]
+            abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
+            denom = max(abx * abx + aby * aby, 1e-12)
+            apx, apy = px - ax, py - ay
+            t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
+            dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+            d2 = dx * dx + dy * dy
+            if d2 < best or i == 0:
+                best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+        abx, aby = xy[bi + 1, 0] - xy[bi, 0], xy[bi + 1, 1] - xy[bi, 1]
+        s_out[k] = s_cum[bi] + bt * math.sqrt(max(abx * abx + aby * aby, 1e-12))
+        lateral[k] = np.sign(bcross) * math.sqrt(best)
+    return s_out, lateral

@@ -53,13 +53,13 @@ def test_planner_first_hits_kernel():
     valid = np.ones((1, T), dtype=bool)
     active = np.ones(2, dtype=bool)
     ego_reach = float(np.hypot(2.0, 1.0))
-    hits = first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active)
+    hits = first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active)
     assert hits.tolist() == [[7, 17]]  # fronts touch at x + 2 = 9 and 19 (closed intervals)
     map_idx[:] = 1  # the second box has moved to x = 40
-    assert first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[7, -1]]
+    assert first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[7, -1]]
     valid[0, :9] = False  # steps that may not count are skipped, not ignored
     active[0] = False
-    assert first_hits(ego, ego.mean(-2), ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[-1, -1]]
+    assert first_hits(ego, ego_reach, obj, obj_c, reach, map_idx, valid, active).tolist() == [[-1, -1]]
 
 
 def test_planner_ego_area_flags(kit, straight_api):
@@ -108,7 +108,7 @@ def test_planner_ttc_kernel_finds_the_first_hits_of_the_projected_boxes_exactly(
     proj = (ego[:, :, None] + (vel[:, :, None, :] * times[None, None, :, None])[:, :, :, None, :]).reshape(
         P, T * K, 4, 2
     )
-    expected = first_hits(proj, proj.mean(-2), ego_reach, obj, obj_c, reach, map_idx, np.repeat(valid, K, 1), active)
+    expected = first_hits(proj, ego_reach, obj, obj_c, reach, map_idx, np.repeat(valid, K, 1), active)
     got = first_ttc_hits(ego, vel, times, ego_reach, obj, obj_c, reach, map_idx, valid, active)
     assert (expected >= 0).sum() > 20  # the traffic is dense enough to hit
     assert np.array_equal(got, expected)
@@ -165,3 +165,56 @@ def test_planner_frenet_kernel_equals_the_numpy_projection_to_the_bit():
     got = frenet_boxes(pts, s_grid, k, np.ascontiguousarray(centers), corners)
     for a, b in zip(got, _frenet_numpy(pts, s_grid, k, centers, corners), strict=True):
         assert np.array_equal(a, b)
+
+
+def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
+    """nearest_points replaced the KD-tree of the Frenet projection: the same samples, near the line and far
+    from it."""
+    from scipy.spatial import cKDTree
+
+    from lilo_common.geometry import Polyline
+    from lilo_planner.pdm.kernels import nearest_points
+
+    rng = np.random.default_rng(11)
+    theta = np.linspace(0.0, 5.0, 300)  # a spiral-like curve that comes back near itself
+    line = Polyline(np.column_stack([(40.0 + 5 * theta) * np.cos(theta), (40.0 + 5 * theta) * np.sin(theta)]))
+    pts = np.ascontiguousarray(line.interpolate(np.arange(0.0, line.length, 0.5))[:, :2])
+    queries = np.concatenate(
+        [pts[rng.integers(0, len(pts), 500)] + rng.normal(0, 3.0, (500, 2)), rng.uniform(-150, 150, (500, 2))]
+    )
+    _, expected = cKDTree(pts).query(queries)
+    assert np.array_equal(nearest_points(pts, queries), expected)
+
+
+def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_signals():
+    """comfort_within rounds PDM's three filter products to 8 decimals and checks the six open intervals;
+    it must agree with lilo_common.comfort.within_bounds on the separately rounded signals, also for
+    values on a bound and one rounding step inside it."""
+    from lilo_common.comfort import DEVKIT_BOUNDS, SIGNALS, within_bounds
+    from lilo_planner.pdm.kernels import comfort_within
+
+    rng = np.random.default_rng(2)
+    P, T = 15, 41
+    bounds = np.array([DEVKIT_BOUNDS.interval(name) for name in SIGNALS])
+    for _ in range(200):
+        accel, jerks, yaw = (
+            rng.normal(0, 2.0, (2 * P, T)),
+            rng.normal(0, 3.0, (2 * P, T)),
+            rng.normal(0, 0.6, (P, 2 * T)),
+        )
+        for block, (k0, rows) in ((accel, (0, True)), (jerks, (2, True)), (yaw, (4, False))):
+            for _ in range(3):  # put some values exactly on a bound, or just inside it before rounding
+                i, j, side = rng.integers(block.shape[0]), rng.integers(block.shape[1]), rng.integers(2)
+                k = k0 + ((i >= P) if rows else (j >= T))
+                block[i, j] = bounds[k, side] + rng.choice([0.0, 4e-9, -4e-9, 6e-9, -6e-9])
+        signals = {
+            'lon_accel': accel[:P],
+            'lat_accel': accel[P:],
+            'jerk': jerks[:P],
+            'lon_jerk': jerks[P:],
+            'yaw_rate': yaw[:, :T],
+            'yaw_accel': yaw[:, T:],
+        }
+        ok = within_bounds({k: np.round(v, 8) for k, v in signals.items()}, DEVKIT_BOUNDS)
+        expected = np.logical_and.reduce([ok[name] for name in SIGNALS])
+        assert np.array_equal(comfort_within(accel, jerks, yaw, bounds), expected)

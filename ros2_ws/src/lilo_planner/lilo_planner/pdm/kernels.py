@@ -29,6 +29,25 @@ def _interp_row(s_row, v_row, n_valid, q):
 
 
 @numba.njit(cache=True)
+def interp_paths(rows, s, flat_s, flat_v, lengths, n, big):
+    """:class:`~lilo_planner.pdm.proposal.StackedPaths` interpolation of B (row, arc length) pairs: the
+    paths' arc lengths are one sorted array (row r offset by r · big), so the segment is one binary search
+    of s + r · big; s is clipped to [1e-5, length] first, and a zero-length segment gives its first value.
+    Returns (B, C) values of ``flat_v`` (rows · n, C)."""
+    out = np.empty((s.shape[0], flat_v.shape[1]))
+    for b in range(s.shape[0]):
+        r = rows[b]
+        q = min(max(s[b], 1e-5), lengths[r]) + big * r
+        i = np.searchsorted(flat_s, q, side='right') - 1
+        i = min(max(i, r * n), r * n + n - 2)
+        s0, s1 = flat_s[i], flat_s[i + 1]
+        w = (q - s0) / max(s1 - s0, 1e-12) if s1 > s0 else 0.0
+        for c in range(flat_v.shape[1]):
+            out[b, c] = flat_v[i, c] + w * (flat_v[i + 1, c] - flat_v[i, c])
+    return out
+
+
+@numba.njit(cache=True)
 def _seg_dist(px, py, ax, ay, bx, by):
     dx, dy = bx - ax, by - ay
     den = dx * dx + dy * dy
@@ -175,6 +194,24 @@ def unroll(
 
 
 @numba.njit(cache=True)
+def nearest_points(pts, queries):
+    """Index (Q,) of the nearest of ``pts`` (G, 2) to each query (Q, 2), the first on a tie (squared distance
+    dx² + dy², as a KD-tree compares). A plain scan: for the planner's few hundred centerline samples and
+    few hundred forecast centres it is three times faster than building and querying a KD-tree."""
+    out = np.zeros(queries.shape[0], dtype=np.int64)
+    for q in range(queries.shape[0]):
+        qx, qy = queries[q, 0], queries[q, 1]
+        best2, best = np.inf, 0
+        for g in range(pts.shape[0]):
+            dx, dy = pts[g, 0] - qx, pts[g, 1] - qy
+            d2 = dx * dx + dy * dy
+            if d2 < best2:
+                best2, best = d2, g
+        out[q] = best
+    return out
+
+
+@numba.njit(cache=True)
 def frenet_boxes(pts, s_grid, nearest, centers, corners):
     """Frenet extents of forecast boxes on a centerline sampled at ``pts`` (G, 2) / ``s_grid`` (G,).
 
@@ -227,16 +264,24 @@ def overlaps(a, b):
 
 
 @numba.njit(cache=True)
-def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active):
+def first_hits(ego_corners, ego_reach, obj_corners, obj_centers, obj_reach, map_idx, valid, active):
     """First step index (P, N) at which ego box (p, t) touches object n of map ``map_idx[t]``; -1 if never.
 
-    ego_corners (P, T, 4, 2), ego_centers (P, T, 2), obj_corners (M, N, 4, 2), obj_centers (M, N, 2),
-    obj_reach (N,) half-diagonals; ``valid`` (P, T) masks ego boxes that may count, ``active`` (N,) objects.
+    ego_corners (P, T, 4, 2), obj_corners (M, N, 4, 2), obj_centers (M, N, 2), obj_reach (N,) half-diagonals;
+    ``valid`` (P, T) masks ego boxes that may count, ``active`` (N,) objects. The ego box's centre of the
+    broad phase is its corners' sum / 4, as numpy's ``mean`` computes it.
     """
-    P, T = ego_centers.shape[0], ego_centers.shape[1]
+    P, T = ego_corners.shape[0], ego_corners.shape[1]
     N = obj_centers.shape[1]
     out = np.full((P, N), -1, dtype=np.int64)
+    centers = np.empty((T, 2))
     for p in range(P):
+        for t in range(T):
+            cx, cy = 0.0, 0.0
+            for c in range(4):
+                cx += ego_corners[p, t, c, 0]
+                cy += ego_corners[p, t, c, 1]
+            centers[t, 0], centers[t, 1] = cx / 4.0, cy / 4.0
         for n in range(N):
             if not active[n]:
                 continue
@@ -246,8 +291,8 @@ def first_hits(ego_corners, ego_centers, ego_reach, obj_corners, obj_centers, ob
                 if not valid[p, t]:
                     continue
                 m = map_idx[t]
-                dx = ego_centers[p, t, 0] - obj_centers[m, n, 0]
-                dy = ego_centers[p, t, 1] - obj_centers[m, n, 1]
+                dx = centers[t, 0] - obj_centers[m, n, 0]
+                dy = centers[t, 1] - obj_centers[m, n, 1]
                 if dx * dx + dy * dy > r2:
                     continue
                 if _overlap(ego_corners[p, t], obj_corners[m, n]):
@@ -301,6 +346,65 @@ def first_ttc_hits(
                     if _overlap(box, obj_corners[m, n]):
                         out[p, n] = q
                         left -= 1
+    return out
+
+
+@numba.njit(cache=True)
+def cell_sets(xy, cells, x0, y0, resolution):
+    """Polygon-set index (B,) of the raster cell under each point (B, 2); 0 (no polygon) outside the raster.
+    The cell is floor((p - origin) / resolution) per axis, numpy's arithmetic."""
+    rows, cols = cells.shape
+    out = np.zeros(xy.shape[0], dtype=np.int32)
+    for b in range(xy.shape[0]):
+        col = math.floor((xy[b, 0] - x0) / resolution)
+        row = math.floor((xy[b, 1] - y0) / resolution)
+        if 0 <= row < rows and 0 <= col < cols:
+            out[b] = cells[int(row), int(col)]
+    return out
+
+
+@numba.njit(cache=True)
+def worst_run_distance(centers, flags):
+    """(P,) the longest distance travelled in one run of consecutive flagged steps: centers (P, T, 2), flags
+    (P, T); step t adds |centers[t] − centers[t − 1]| to the run it belongs to (in time order)."""
+    P, T = flags.shape
+    out = np.zeros(P)
+    for p in range(P):
+        worst, run = 0.0, 0.0
+        for t in range(T):
+            if t > 0 and flags[p, t] != flags[p, t - 1]:
+                worst, run = max(worst, run), 0.0
+            if flags[p, t] and t > 0:
+                dx, dy = centers[p, t, 0] - centers[p, t - 1, 0], centers[p, t, 1] - centers[p, t - 1, 1]
+                run += math.sqrt(dx * dx + dy * dy)
+        out[p] = max(worst, run)
+    return out
+
+
+@numba.njit(cache=True)
+def comfort_within(accel, jerks, yaw, bounds):
+    """(P,) whether each proposal's six comfort signals stay strictly inside their bounds at every step.
+
+    The signals are PDM's three filter products before their last rounding: ``accel`` (2P, T) longitudinal
+    then lateral rows, ``jerks`` (2P, T) jerk then longitudinal-jerk rows, ``yaw`` (P, 2T) rate then
+    acceleration columns. Each value is first rounded to 8 decimals as numpy's ``round`` does (rint(v · 1e8)
+    / 1e8). ``bounds`` (6, 2): the open (lo, hi) interval per signal in ``lilo_common.comfort.SIGNALS``
+    order: what ``within_bounds`` checks on the six rounded arrays, in one pass.
+    """
+    P, T = yaw.shape[0], accel.shape[1]
+    out = np.ones(P, dtype=np.bool_)
+    for p in range(P):
+        for t in range(T):
+            for k in range(6):
+                if k < 2:
+                    v = accel[p + k * P, t]
+                elif k < 4:
+                    v = jerks[p + (k - 2) * P, t]
+                else:
+                    v = yaw[p, t + (k - 4) * T]
+                v = np.rint(v * 1e8) / 1e8
+                if not (v > bounds[k, 0] and v < bounds[k, 1]):
+                    out[p] = False
     return out
 
 

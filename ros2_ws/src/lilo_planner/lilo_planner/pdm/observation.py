@@ -7,7 +7,7 @@ Follows tuplan_garage ``observation/pdm_observation.py`` and ``pdm_object_manage
   50 static objects);
 * forecast: rigid translation at |v| along the box heading (flipped by π for a reversing agent), no
   rotation; static objects do not move; one map every ``sample_res`` × 0.1 s up to 8 s (41 maps at 0.2 s);
-  a 0.1 s step ``k`` reads map ``k // sample_res`` (:meth:`map_index`);
+  a 0.1 s step ``k`` reads map ``k // sample_res`` (:func:`map_index`);
 * a red traffic light on a route lane connector is a static obstacle. PDM adds the whole connector polygon;
   here it is the connector's first metre as a box across the lane (``RED_LIGHT_DEPTH``): the same stopping
   point for the IDM (the entry), and every obstacle stays a rectangle, so all tests are vectorised;
@@ -53,6 +53,11 @@ def braking_radius(speed: float, behavior: BehaviorParameters, vehicle: VehicleP
     return max(MAP_RADIUS, reach)
 
 
+def map_index(step, sample_res: int, num_maps: int) -> np.ndarray:
+    """Forecast map (int64) of 0.1 s step(s) ``step``: PDM's ``step // sample_res``, clamped to the horizon."""
+    return np.minimum(np.asarray(step, dtype=np.int64) // sample_res, num_maps - 1)
+
+
 @dataclass
 class RedLightGeometry:
     """A route lane connector prepared once per scenario: its entry box and its polygon."""
@@ -62,6 +67,7 @@ class RedLightGeometry:
     center: np.ndarray  # (2,)
     heading: float
     polygon: shapely.Polygon
+    bounds: tuple[float, float, float, float]  # of the polygon: a box not inside them is not inside it
 
 
 def red_light_geometry(connector) -> RedLightGeometry:
@@ -72,7 +78,12 @@ def red_light_geometry(connector) -> RedLightGeometry:
     corners = box_corners(x, y, h, depth, width)
     shapely.prepare(connector.polygon)
     return RedLightGeometry(
-        RED_LIGHT_PREFIX + str(connector.id), corners, np.array([x, y]), float(h), connector.polygon
+        RED_LIGHT_PREFIX + str(connector.id),
+        corners,
+        np.array([x, y]),
+        float(h),
+        connector.polygon,
+        tuple(connector.polygon.bounds),
     )
 
 
@@ -151,10 +162,6 @@ class PDMObservation:
     def __len__(self) -> int:
         return len(self.tokens)
 
-    def map_index(self, step):
-        """Forecast map of 0.1 s step(s) ``step`` (PDM: ``step // sample_res``), clamped to the horizon."""
-        return np.minimum(np.asarray(step) // self.sample_res, self.num_maps - 1)
-
     def update(
         self,
         ego: EgoState,
@@ -228,9 +235,13 @@ class PDMObservation:
         hit = overlaps(np.broadcast_to(ego_corners, (n_obj, 4, 2)).copy(), self.corners[0, :n_obj].copy())
         for i in np.nonzero(hit)[0]:
             self.collided.add(self.tokens[i])
-        if reds:
+        (x0, y0), (x1, y1) = ego_corners.min(0), ego_corners.max(0)
+        inside = [
+            r for r in reds if r.bounds[0] <= x0 and r.bounds[1] <= y0 and x1 <= r.bounds[2] and y1 <= r.bounds[3]
+        ]
+        if inside:  # the polygon test only where the ego box lies within the connector's bounding box
             ego_poly = shapely.Polygon(ego_corners)
-            for r in reds:
+            for r in inside:
                 if r.polygon.contains(ego_poly):
                     self.collided.add(r.token)
 
