@@ -13,6 +13,7 @@ from lilo_reasoner.reasoner import Reasoner
 from lilo_reasoner.reasoner_node import PENDING_FRAMES, ReasonerNode
 
 TOKEN = 'feedc0de00000001'
+ROUTE = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
 
 
 def _publish(graph, topic, msg):
@@ -22,12 +23,11 @@ def _publish(graph, topic, msg):
 def _drive(graph, description, retrieval, seconds, describe=None):
     """A scenario on the graph's topics: /clock, then each tick's motion description and retrieval stamped with
     the tick, as perception and the memory publish them (``describe(t_us)``: a tick's own description)."""
-    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
     for tick in range(int(seconds * 10) + 1):
         t_us = tick * 100_000
         _publish(graph, topics.CLOCK, codecs.clock_msg(t_us))
         if tick == 0:
-            _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
+            _publish(graph, topics.ROUTE, codecs.route_to_msg(ROUTE))
         text = describe(t_us) if describe else description
         _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, t_us, text))
         _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, t_us))
@@ -37,6 +37,17 @@ def _records(graph):
     out = []
     graph.tap(lambda name, _t, msg, _s, _q: out.append(msg) if name == topics.REASONER_DECISION.name else None)
     return out
+
+
+def _vote_node():
+    """A blocking memory-vote reasoner node on a lockstep graph, in a scenario opened at /clock 0: (graph, node,
+    its decision records)."""
+    graph = LockstepGraph()
+    node = graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
+    records = _records(graph)
+    _publish(graph, topics.CLOCK, codecs.clock_msg(0))
+    _publish(graph, topics.ROUTE, codecs.route_to_msg(ROUTE))
+    return graph, node, records
 
 
 def test_lockstep_node_decides_at_start_and_every_period_like_a_direct_run(query):
@@ -148,13 +159,8 @@ def test_a_decision_is_stamped_with_the_frame_it_decided_on_not_the_node_clock(q
     # Under DDS the /clock of the next tick may reach the reasoner before this frame's description and
     # retrieval; the planner applies a decision from the frame after its stamp, so the stamp is the frame's.
     description, retrieval = query
-    graph = LockstepGraph()
-    graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
-    records = _records(graph)
-    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    graph, _node, records = _vote_node()
     try:
-        _publish(graph, topics.CLOCK, codecs.clock_msg(0))
-        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
         _publish(graph, topics.CLOCK, codecs.clock_msg(100_000))
         _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, 0, description))
         _publish(graph, topics.MEMORY_RETRIEVAL, retrieval_to_msg(retrieval, TOKEN, 0))
@@ -170,13 +176,8 @@ def test_a_description_that_overtakes_the_frames_retrieval_does_not_move_the_dec
     # retrieval of frame 0. The decision due at the start is still on frame 0, as on the lockstep host: a
     # decision on frame 1 would never release the planner, which waits for frame 0's before planning frame 1.
     description, retrieval = query
-    graph = LockstepGraph()
-    graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
-    records = _records(graph)
-    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    graph, _node, records = _vote_node()
     try:
-        _publish(graph, topics.CLOCK, codecs.clock_msg(0))
-        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
         for t_us in (0, 100_000):
             text = f'{description} (at {t_us} us)'
             _publish(graph, topics.MOTION_DESCRIPTION, codecs.motion_description_to_msg(TOKEN, t_us, text))
@@ -194,12 +195,8 @@ def test_a_description_that_overtakes_the_frames_retrieval_does_not_move_the_dec
 
 def test_descriptions_whose_retrievals_never_come_are_bounded_and_the_first_complete_frame_decides(query):
     description, retrieval = query
-    graph = LockstepGraph()
-    node = graph.add_node(ReasonerNode, {'backend': 'memory_vote', 'blocking': True})
-    records = _records(graph)
-    route = codecs.RouteInfo(TOKEN, 'stopping_with_lead', 'log', ['rb'], None, 150, 0)
+    graph, node, records = _vote_node()
     try:
-        _publish(graph, topics.ROUTE, codecs.route_to_msg(route))
         for tick in range(PENDING_FRAMES + 20):  # the memory is silent: nothing pairs
             msg = codecs.motion_description_to_msg(TOKEN, tick * 100_000, description)
             _publish(graph, topics.MOTION_DESCRIPTION, msg)
