@@ -64,5 +64,5 @@ class MemoryConfig(Config):
         0.5,
         low=0.0,
         high=100.0,
-        doc='mean CLS-NR points a new anchor may cost the records the old one was chosen over (forgetting guard)',
+        doc='mean CLS-NR points a new anchor may cost the older records of other types (forgetting guard)',
     )

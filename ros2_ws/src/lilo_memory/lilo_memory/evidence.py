@@ -135,22 +135,31 @@ def best_fixed(gains: np.ndarray) -> int:
     return int(np.argmax(means))  # the first of equal means: the default before the others
 
 
-def settle_anchor(gains: np.ndarray, incumbent: int | None, old_rows: int, tolerance: float) -> tuple[int, float]:
+def settle_anchor(
+    gains: np.ndarray, incumbent: int | None, old_rows: int, tolerance: float, types=None
+) -> tuple[int, float]:
     """``(anchor, loss)``: the forgetting guard on the anchor. The best fixed behavior of all the records replaces
     the ``incumbent`` (the anchor settled when the memory held its first ``old_rows`` records) only if it costs
-    those older records at most ``tolerance`` CLS-NR points on average against the incumbent; ``loss`` is that
-    cost (0 when nothing is compared).
+    the older records of the *other* types (``types``: each row's scenario type; types none of the newer rows
+    has) at most ``tolerance`` CLS-NR points on average against the incumbent; ``loss`` is that cost (0 when
+    nothing is compared: no other type, or no types given and no older record).
 
     Why: the anchor decides every query that no challenger's evidence clears, so a phase of new records that
     moves the memory-wide best fixed behavior would move the decisions of scene types the phase never touched
     (on the seed-1224 learning records, adding traversing_pickup_dropoff moved it from ``default-17`` to
     ``default-12``, 1.65 points worse on the 52 records before: 35 of 42 test14-hard decisions changed, Common
     -1.2). It is the evolve's guard on a cluster's proven behavior (:mod:`lilo_memory.evolve`) applied to the
-    memory's anchor; the new records still count through the neighbours' evidence."""
+    memory's anchor; the new records still count through the neighbours' evidence. Why only other types: the
+    guard keeps a phase from dragging the types it did not bring (issue 23); new records of the same types are
+    more of the same evidence, and a guard over them would refuse what the memory learns from harder scenes of
+    known types (`main`'s second step, train then learn14-hard: 14 types in both)."""
     candidate = best_fixed(gains)
     if incumbent is None or candidate == incumbent or old_rows <= 0:
         return candidate, 0.0
     old = gains[:old_rows]
+    if types is not None:
+        types = np.asarray(types, object)
+        old = old[~np.isin(types[:old_rows], types[old_rows:])]
     both = np.isfinite(old[:, candidate]) & np.isfinite(old[:, incumbent])
     if not both.any():
         return candidate, 0.0

@@ -171,7 +171,7 @@ def settle(bank, library) -> dict:
     stored = bank.anchor
     incumbent = outcomes.anchor
     old_rows = stored['rows'] if stored else 0
-    column, loss = settle_anchor(outcomes.gains, incumbent, old_rows, bank.config.anchor_tolerance)
+    column, loss = settle_anchor(outcomes.gains, incumbent, old_rows, bank.config.anchor_tolerance, bank.types)
     candidate = best_fixed(outcomes.gains)
     behavior = outcomes.behaviors[column]
     # a kept anchor still answers to the records it was chosen over, so a rerun keeps it too (idempotent)

@@ -140,6 +140,12 @@ def test_a_new_best_fixed_behavior_replaces_the_anchor_only_if_the_older_records
     assert settle_anchor(gains, 1, 8, 0.5) == (1, pytest.approx(2.0))  # b costs the older 8 records 2 points
     assert settle_anchor(gains, 1, 8, 2.0) == (2, pytest.approx(2.0))  # within a 2-point tolerance it moves
     assert settle_anchor(gains, 2, 8, 0.0) == (2, 0.0)  # the incumbent is best fixed: nothing to compare
+    # the guard protects the types the new records do not bring: new records of the old records' own type
+    # (harder scenes of a known type) move the anchor; of a new type they do not
+    assert settle_anchor(gains, 1, 8, 0.5, ['a'] * 12) == (2, 0.0)
+    assert settle_anchor(gains, 1, 8, 0.5, ['a'] * 8 + ['b'] * 4) == (1, pytest.approx(2.0))
+    mixed = np.vstack([np.array([[0, 6, 4]] * 4 + [[0, 6, 6]] * 4, float), gains[8:]])
+    assert settle_anchor(mixed, 1, 8, 0.5, ['a'] * 4 + ['b'] * 4 + ['b'] * 4) == (1, pytest.approx(2.0))
     assert Reference.of(gains).best == 2 and Reference.of(gains, 1).best == 1
 
 
