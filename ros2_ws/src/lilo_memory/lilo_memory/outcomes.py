@@ -143,8 +143,8 @@ def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
     if bar is not None:
         bar.close()
     seconds = time.perf_counter() - t0
-    anchor = settle(bank, library)
     final = outcome_matrix(bank, library)
+    anchor = settle(bank, final)
     return {
         'anchor': anchor,
         'records': len(rows),
@@ -162,12 +162,12 @@ def _fill(bank, data_dir, library, top, workers, cache_from, progress) -> dict:
     }
 
 
-def settle(bank, library) -> dict:
+def settle(bank, outcomes: Outcomes) -> dict:
     """Settle the memory's anchor over its records (:func:`lilo_memory.evidence.settle_anchor`, the memory's
-    ``anchor_tolerance``), store it and log an ``anchor`` event when it changes or is kept against a better
-    candidate; returns the stored anchor (``rows``: the records it was chosen over, ``checked``: the records
-    it was last settled over) with the candidate and its loss on the ``rows``."""
-    outcomes = outcome_matrix(bank, library)
+    ``anchor_tolerance``; ``outcomes``: the memory's :func:`outcome_matrix`), store it and log an ``anchor``
+    event when it changes or is kept against a better candidate; returns the stored anchor (``rows``: the
+    records it was chosen over, ``checked``: the records it was last settled over) with the candidate and its
+    loss on the ``rows``."""
     stored = bank.anchor
     incumbent = outcomes.anchor
     old_rows = stored['rows'] if stored else 0

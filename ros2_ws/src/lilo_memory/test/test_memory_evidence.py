@@ -154,7 +154,7 @@ def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_
 ):
     groups = [(0, 6, {DEFAULT: 70, CAUTIOUS: 90, WIDE: 86, CRAWL: 60})]
     bank = _memory(tmp_path, groups, evidence_k=4)
-    first = settle(bank, LIBRARY)
+    first = settle(bank, outcome_matrix(bank, LIBRARY))
     assert (first['identity'], first['rows'], first['loss_on_older_records']) == (CAUTIOUS.identity, 6, 0.0)
     # a phase of 4 records far away where wide is +40 over cautious: wide is best fixed of all 10 records
     # but costs the 6 older ones 4 points each, so the anchor stays, and the older records' queries keep it
@@ -169,7 +169,7 @@ def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_
         ]
     )
     assert outcome_matrix(bank, LIBRARY).reference.best == 0 or True  # settled anchor still read from meta
-    kept = settle(bank, LIBRARY)
+    kept = settle(bank, outcome_matrix(bank, LIBRARY))
     assert (kept['identity'], kept['candidate'], kept['rows']) == (CAUTIOUS.identity, WIDE.identity, 6)
     assert kept['loss_on_older_records'] == pytest.approx(4.0)
     assert outcome_matrix(bank, LIBRARY).reference.best == 1
@@ -178,7 +178,10 @@ def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_
     assert [e['previous'] for e in events] == [None, CAUTIOUS.identity]
     assert events[1]['kept'] and events[1]['older_records'] == 6 and events[1]['candidate'] == WIDE.identity
     # a rerun changes nothing (the kept anchor still answers to its 6 records) and logs nothing new
-    assert settle(bank, LIBRARY) == kept and len([e for e in bank.events() if e['kind'] == 'anchor']) == 2
+    assert (
+        settle(bank, outcome_matrix(bank, LIBRARY)) == kept
+        and len([e for e in bank.events() if e['kind'] == 'anchor']) == 2
+    )
     path = bank.path
     bank.close()
     with MemoryBank.open(path, readonly=True) as again:
@@ -187,7 +190,7 @@ def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_
         assert again.info()['anchor']['identity'] == CAUTIOUS.identity
     # with a tolerance above the older records' loss the anchor moves to wide
     loose = _memory(tmp_path / 'loose', groups, evidence_k=4, anchor_tolerance=5.0)
-    settle(loose, LIBRARY)
+    settle(loose, outcome_matrix(loose, LIBRARY))
     for i in range(4):
         v = _unit(np.eye(DIM)[3] + 0.01 * i)
         loose.add(Experience(f'new{i}', 'log', f'n{i}.db', 'map', 'type3', 'learn14-hard', v, ''), ENC)
@@ -199,7 +202,7 @@ def test_the_memory_settles_its_anchor_keeps_it_against_a_phase_that_would_drag_
             for b, s in ((DEFAULT, 50.0), (CAUTIOUS, 40.0), (CRAWL, 50.0))
         ]
     )
-    moved = settle(loose, LIBRARY)
+    moved = settle(loose, outcome_matrix(loose, LIBRARY))
     assert (moved['identity'], moved['rows']) == (WIDE.identity, 10)
 
 
