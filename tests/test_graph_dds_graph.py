@@ -163,7 +163,11 @@ def test_the_dds_graph_plans_every_tick_with_the_lockstep_behavior(dds, lockstep
     got, want = behaviors_per_tick(read_bag(bag)), behaviors_per_tick(want_messages)
     assert len(want) == len(TYPES) * MAX_ITERATIONS
     assert got == want, (switches(got), switches(want))
-    assert switches(want)  # the decisions change the behavior: the test would see a late switch
+    # each scenario's decision drives it from its first tick, and not every one is the planner's starting
+    # behavior: a decision applied late would show here as ticks planned with the default
+    per_scenario = [{b for _, b in want[k : k + MAX_ITERATIONS]} for k in range(0, len(want), MAX_ITERATIONS)]
+    assert all(len(behaviors) == 1 for behaviors in per_scenario), per_scenario
+    assert set.union(*per_scenario) - {'default'}
 
 
 def test_the_dds_graph_makes_the_lockstep_decisions(dds, lockstep):

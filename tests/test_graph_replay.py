@@ -95,11 +95,13 @@ def assert_trajectories_match(replayed, expected):
 
 
 def test_planner_reproduces_its_recorded_trajectories(bag, small_dataset):
+    # recorded with the planner waiting for each decision on its own frame, as LiloDriver's graph runs it
+    from lilo_bringup.nodes import planner_waits_for_decisions
     from lilo_planner.planner_node import PlannerNode
 
-    out = run_node(
-        PlannerNode, bag, FRAME_INPUTS | {topics.BEHAVIOR_COMMAND.name}, {topics.TRAJECTORY.name}, small_dataset
-    )
+    inputs = FRAME_INPUTS | {topics.BEHAVIOR_COMMAND.name}
+    overrides = planner_waits_for_decisions()[PlannerNode.NAME]
+    out = run_node(PlannerNode, bag, inputs, {topics.TRAJECTORY.name}, small_dataset, overrides)
     assert_trajectories_match(out[topics.TRAJECTORY.name], recorded(bag, topics.TRAJECTORY.name))
 
 

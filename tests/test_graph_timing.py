@@ -170,10 +170,9 @@ def test_the_planner_plans_iteration_0_when_its_clock_still_reads_the_previous_s
     assert [t for t, _ in planned] == [codecs.time_us_of(clock.clock) for (_, clock), _ in stream]
 
 
-def test_a_decision_that_comes_before_its_frame_is_planned_drives_the_next_frame(small_dataset):
-    # On the lockstep host the decision on frame k arrives after the planner planned k. Under DDS the command
-    # may be taken first (the planner's subscriptions run in creation order, the command's before the frame's):
-    # frame k must still be planned with the behavior before it.
+def test_a_decision_that_comes_before_its_frame_is_planned_drives_that_frame(small_dataset):
+    # Under DDS the command may be taken before its frame (the planner's subscriptions run in creation order, the
+    # command's before the frame's): frame k is planned with it, as in the direct run, and frame k - 1 without.
     from lilo_planner.planner_node import PlannerNode
 
     graph = LockstepGraph()
@@ -184,12 +183,13 @@ def test_a_decision_that_comes_before_its_frame_is_planned_drives_the_next_frame
         early = [command('assertive', codecs.time_us_of(clock[1].clock))] if k == 2 else []
         send(graph, [clock, *early, *rest])
     graph.close()
-    assert [b for _, b in planned] == ['default'] * 3 + ['assertive'] * 2
+    assert [b for _, b in planned] == ['default'] * 2 + ['assertive'] * 3
 
 
-def test_in_lockstep_the_frame_after_a_decision_frame_waits_for_the_decision(small_dataset, caplog):
-    # decision_period_s (bringup --lockstep): iteration 1 is planned only with the decision on iteration 0, however
-    # late it comes; a decision that never comes costs one frame (sim_bridge's timeout), then the wait ends.
+def test_in_lockstep_a_decision_frame_waits_for_its_decision(small_dataset, caplog):
+    # decision_period_s (the lockstep host, bringup --lockstep): iteration 0 is planned only with the decision on
+    # it, however late it comes; a decision that never comes costs one frame (sim_bridge's timeout), then the wait
+    # ends.
     import logging
 
     from lilo_bringup.nodes import lockstep_parameters
@@ -201,17 +201,16 @@ def test_in_lockstep_the_frame_after_a_decision_frame_waits_for_the_decision(sma
     graph.add_node(PlannerNode, lockstep)
     planned = ticks_planned(graph)
     stream = ticks(small_dataset, 4)
-    (clock0, rest0), (clock1, rest1), *later = stream
+    (clock0, rest0), *later = stream
     t = [codecs.time_us_of(clock.clock) for (_, clock), _ in stream]
     send(graph, [clock0, *rest0])
-    send(graph, [clock1, *rest1])
-    assert planned == [(t[0], 'default')]  # iteration 1 waits
+    assert planned == []  # iteration 0 waits
     send(graph, [command('assertive', t[0])])
-    assert planned == [(t[0], 'default'), (t[1], 'assertive')]
+    assert planned == [(t[0], 'assertive')]
     for clock, rest in later:
         send(graph, [clock, *rest])
     graph.close()
-    assert planned == [(t[0], 'default')] + [(s, 'assertive') for s in t[1:]]
+    assert planned == [(s, 'assertive') for s in t]
 
     graph = LockstepGraph()
     graph.add_node(PlannerNode, lockstep)
@@ -220,7 +219,7 @@ def test_in_lockstep_the_frame_after_a_decision_frame_waits_for_the_decision(sma
         for clock, rest in ticks(small_dataset, 4):
             send(graph, [clock, *rest])
     graph.close()
-    assert [s for s, _ in planned] == [t[0], t[2], t[3]]
+    assert [s for s, _ in planned] == t[1:]
     assert f'no decision for frame {t[0]} before sim_bridge went on' in caplog.text
 
 

@@ -235,7 +235,7 @@ rosbag2_bagfile_information:
           nsec: 0
           sec: 0
         depth: 50
-        durability: volatile
+        durability: transient_local
         history: keep_last
         lifespan:
           nsec: 0
@@ -251,52 +251,6 @@ rosbag2_bagfile_information:
         RIHS01_33b2a3ed3d01274e932fff95eca378dbddaa84cc60c539dd05e15aeabaac36b1
   - message_count: 150
     topic_metadata:
-      name: /lilo/planner/trajectory
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 50
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: lilo_msgs/msg/Trajectory
-      type_description_hash: 
-        RIHS01_976b18ae49584344bf0b7998d631e1faac3981d9bb8b19fe9bcfbe4ffe44a120
-  - message_count: 150
-    topic_metadata:
-      name: /lilo/planner/proposals
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 1
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: visualization_msgs/msg/MarkerArray
-      type_description_hash: 
-        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
-  - message_count: 150
-    topic_metadata:
       name: /lilo/encoder/embedding
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
@@ -304,7 +258,7 @@ rosbag2_bagfile_information:
           nsec: 0
           sec: 0
         depth: 50
-        durability: volatile
+        durability: transient_local
         history: keep_last
         lifespan:
           nsec: 0
@@ -327,7 +281,7 @@ rosbag2_bagfile_information:
           nsec: 0
           sec: 0
         depth: 50
-        durability: volatile
+        durability: transient_local
         history: keep_last
         lifespan:
           nsec: 0
@@ -387,6 +341,52 @@ rosbag2_bagfile_information:
       type: lilo_msgs/msg/ReasonerDecision
       type_description_hash: 
         RIHS01_bbf85cd0abfa88250c4d4cbfdbbc9b9bf98aab7cbfa76dc0fe97b446f482f386
+  - message_count: 150
+    topic_metadata:
+      name: /lilo/planner/trajectory
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 50
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: lilo_msgs/msg/Trajectory
+      type_description_hash: 
+        RIHS01_976b18ae49584344bf0b7998d631e1faac3981d9bb8b19fe9bcfbe4ffe44a120
+  - message_count: 150
+    topic_metadata:
+      name: /lilo/planner/proposals
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
   - message_count: 1
     topic_metadata:
       name: /lilo/scenario_result

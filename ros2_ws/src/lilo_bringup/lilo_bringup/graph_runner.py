@@ -17,7 +17,14 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from lilo_bringup.nodes import NODES, SIM_BRIDGE, default_nodes, lockstep_parameters, node
+from lilo_bringup.nodes import (
+    NODES,
+    SIM_BRIDGE,
+    default_nodes,
+    lockstep_parameters,
+    node,
+    planner_waits_for_decisions,
+)
 from lilo_common.cli import describe_os_error
 from lilo_common.errors import ConfigError, DataError, LiloError
 from lilo_common.messages import codecs
@@ -157,6 +164,7 @@ def lilodriver_overrides(
             )
         encoder = str(checkpoint or bank.encoder_path)
     overrides = {
+        **planner_waits_for_decisions(),  # the lockstep host, as the direct run: decisions drive their own frame
         'perception_node': {'publish_description': True},
         'encoder_node': {'checkpoint': encoder, 'threads': 1},
         'memory_node': {'memory': str(memory)},

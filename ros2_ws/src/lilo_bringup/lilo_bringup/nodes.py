@@ -135,22 +135,31 @@ def default_nodes(with_optional: bool = False, with_memory: bool = False) -> tup
 LOCKSTEP_TRAJECTORY_TIMEOUT_S = 1800.0
 
 
+def planner_waits_for_decisions() -> dict[str, dict]:
+    """The planner's parameters that make it plan each decision frame only with that frame's decision (its
+    ``decision_period_s``, the reasoner's ``period_s`` from its param file), as the direct run does; empty
+    without an installed reasoner."""
+    reasoner = node('reasoner')
+    if not reasoner.available:
+        return {}
+    from lilo_common.runtime.parameters import load_param_file
+
+    period_s = float(load_param_file(reasoner.param_file(), reasoner.executable)['period_s'])
+    return {node('planner').executable: {'decision_period_s': period_s}}
+
+
 def lockstep_parameters() -> dict[str, dict]:
     """Per node executable, the parameters that make a multi-process graph run as the lockstep host does: the
     simulation waits for the model. The reasoner decides in its callback and waits for the model
-    (lilo_reasoner.config.LOCKSTEP); the planner plans the frame after each decision frame only with that
-    decision (its ``decision_period_s``, the reasoner's ``period_s`` from its param file); sim_bridge waits
-    :data:`LOCKSTEP_TRAJECTORY_TIMEOUT_S` for each trajectory instead of the vehicle's 2 s. Without an
-    installed reasoner only sim_bridge's part."""
+    (lilo_reasoner.config.LOCKSTEP); the planner waits for each decision (:func:`planner_waits_for_decisions`);
+    sim_bridge waits :data:`LOCKSTEP_TRAJECTORY_TIMEOUT_S` for each trajectory instead of the vehicle's 2 s.
+    Without an installed reasoner only sim_bridge's part."""
     params = {SIM_BRIDGE.executable: {'trajectory_timeout_s': LOCKSTEP_TRAJECTORY_TIMEOUT_S}}
-    reasoner = node('reasoner')
-    if reasoner.available:
-        from lilo_common.runtime.parameters import load_param_file
+    if node('reasoner').available:
         from lilo_reasoner.config import LOCKSTEP
 
-        period_s = float(load_param_file(reasoner.param_file(), reasoner.executable)['period_s'])
-        params[reasoner.executable] = {**LOCKSTEP, 'blocking': True}
-        params[node('planner').executable] = {'decision_period_s': period_s}
+        params[node('reasoner').executable] = {**LOCKSTEP, 'blocking': True}
+        params.update(planner_waits_for_decisions())
     return params
 
 

@@ -5,8 +5,9 @@ whole closed loop must match. ``test_graph_decides_on_whole_neighbours``: train 
 the small grid's generated behaviors (real simulations), so the val14 right turn's neighbours won with
 ``small-01`` — no preset — by a gain over the default, and its cluster proved nothing yet: the memory vote is
 decided by the neighbours' winners, which the graph's reasoner sees only because MemoryRetrieval carries them
-whole (run in lockstep, so the reasoner node gets the lockstep deadline too). In both a decision on a tick's scene drives from the next tick on (the graph's planner answers a frame
-before the reasoner's command from that frame arrives), so the drives match tick for tick.
+whole (run in lockstep, so the reasoner node gets the lockstep deadline too). In both a decision on a tick's scene
+drives that tick on (the graph's planner waits on a decision frame for the reasoner's command from it), so the
+drives match tick for tick.
 """
 
 from __future__ import annotations

@@ -6,4 +6,4 @@ planner_node:
     rate_hz: 10.0                # the simulator's 0.1 s tick
     behavior: "default"          # preset name (lilo_planner/presets.yaml) or a YAML/JSON parameters file
     publish_proposals: true
-    decision_period_s: 0.0       # > 0 (lockstep: the reasoner's period_s): the frame after a decision frame waits for it
+    decision_period_s: 0.0       # > 0 (lockstep: the reasoner's period_s): each decision frame waits for its decision

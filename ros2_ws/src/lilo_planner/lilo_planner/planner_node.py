@@ -16,9 +16,9 @@ trajectory is stamped with the ego state it was planned from, which is how sim_b
 
 Behavior: the ``behavior`` parameter (a preset name or a parameters file) until a valid command arrives on
 the behavior-command topic; a command whose parameters do not hash to its ``hash`` is refused and logged.
-A command decided on a frame not planned yet drives the frames after it, as on the lockstep host, and with
-``decision_period_s`` (lockstep over DDS) the frame after each decision frame waits for its decision
-(:class:`lilo_planner.command_timing.CommandTiming`). The behavior in use is republished (latched) on the
+A command decided on a frame not planned yet drives that frame and the frames after it, as in the direct run,
+and with ``decision_period_s`` (the lockstep host, lockstep over DDS) each decision frame waits for its
+decision (:class:`lilo_planner.command_timing.CommandTiming`). The behavior in use is republished (latched) on the
 active-behavior topic, stamped with the scenario time it took effect (the route's first iteration, the first
 frame planned with a held command, or a command's arrival on the sim clock).
 
@@ -63,7 +63,7 @@ class PlannerNode(LiloNode):
         ParamSpec(
             'decision_period_s',
             float,
-            "the reasoner's period_s: the frame after each decision frame waits for it (lockstep); 0: never waits",
+            "the reasoner's period_s: each decision frame waits for its decision (lockstep); 0: never waits",
             minimum=0.0,
             maximum=600.0,
         ),
@@ -169,8 +169,8 @@ class PlannerNode(LiloNode):
         iteration = self.frames.iteration
         if latest.time_us < self.host.now_us() and iteration > 0:
             return  # the previous tick's frame: sim_bridge has moved on, this tick's frame is still coming
-        if self.timing.blocked(iteration):
-            return  # the decision on the previous frame is not in yet (lockstep); its command plans this one
+        if self.timing.blocked(latest.time_us, iteration):
+            return  # the decision on this frame is not in yet (lockstep); its command plans it
         if self.timing.missed is not None:
             self.log.error(
                 'no decision for frame %d before sim_bridge went on; not waiting for decisions in this scenario',

@@ -16,7 +16,7 @@ behavior is known (with ``choice_first``, as soon as the candidate id is: the ra
 written), the decision record once the answer is complete. A decision past its deadline has already been
 replaced by the memory vote inside the reasoner. Both are stamped with the frame decided on (the interfaces'
 rule: a stamp is the frame a message describes), not the node's clock, which under DDS may already read a
-later tick: the planner applies a decision from the frame after it, and in lockstep waits for it there
+later tick: the planner applies a decision from that frame on, and in lockstep waits for it there
 (:class:`lilo_common.runtime.decisions.DecisionSchedule`, which both keep).
 
 Publishes the behavior command (source ``reasoner``, or ``memory`` for a memory-vote decision, with the

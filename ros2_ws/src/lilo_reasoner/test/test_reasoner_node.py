@@ -157,7 +157,7 @@ def test_threaded_node_sends_the_behavior_as_soon_as_it_is_known_and_the_record_
 
 def test_a_decision_is_stamped_with_the_frame_it_decided_on_not_the_node_clock(query):
     # Under DDS the /clock of the next tick may reach the reasoner before this frame's description and
-    # retrieval; the planner applies a decision from the frame after its stamp, so the stamp is the frame's.
+    # retrieval; the planner applies a decision from the frame of its stamp, so the stamp is the frame's.
     description, retrieval = query
     graph, _node, records = _vote_node()
     try:

@@ -18,7 +18,7 @@ A thin adapter around :class:`lilo_sim_bridge.simulation.ClosedLoop` (the loop `
   the loop steps with it; when none comes within ``trajectory_timeout_s`` or it is invalid, the loop brakes
   (holds the pose at zero speed through the same controller) and the reason is logged. In lockstep
   (``bringup.sh --lockstep``: :func:`lilo_bringup.nodes.lockstep_parameters`) that timeout is long, and the
-  planner does not plan the frame after a decision frame before it holds the decision, so the simulation
+  planner does not plan a decision frame before it holds its decision, so the simulation
   waits for the model at each decision point as on the lockstep host;
 - at the end the scenario's metrics (:func:`lilo_sim_bridge.metrics.compute_metrics`) are published on the
   scenario-result topic and, with ``output_dir``, written to ``<output_dir>/scenarios/<planner>/<token>.json``

@@ -158,14 +158,14 @@ class LiloDriverPlanner(AbstractPlanner):
         now = planner_input.time_us
         if self._start_us is None:
             self._start_us = now
-        t0 = time.perf_counter()
-        trajectory = self.pdm.compute_trajectory(planner_input)
-        self.timings['planner_step'].append(time.perf_counter() - t0)
-        # A decision on this tick's scene drives from the next tick on, as in the node graph, where the
-        # planner answers a frame before the reasoner's command from that same frame arrives.
+        # A decision on this tick's scene drives this tick on, as in the node graph, where the planner waits
+        # for the reasoner's command on a decision frame before planning it.
         if self._last_decision_us is None or now - self._last_decision_us >= self.decision_period_us:
             self._last_decision_us = now
             self.decide(planner_input)
+        t0 = time.perf_counter()
+        trajectory = self.pdm.compute_trajectory(planner_input)
+        self.timings['planner_step'].append(time.perf_counter() - t0)
         return trajectory
 
     def decide(self, planner_input: PlannerInput) -> DecisionRecord:

@@ -2,9 +2,9 @@
 
 The reasoner decides on a scenario's first frame that has its motion description and its retrieval, then on
 the first frame ``period_s`` of sim time after the last decision's frame. A planner that waits for each
-decision before planning the next frame (lockstep over DDS: ``lilo_planner.planner_node``) has to know those
-frames without being told, so it keeps the same schedule from the same inputs: the scenario start and the
-stamps of the decisions it receives.
+decision before planning the frame decided on (the lockstep host and lockstep over DDS:
+``lilo_planner.planner_node``) has to know those frames without being told, so it keeps the same schedule from
+the same inputs: the scenario start and the stamps of the decisions it receives.
 """
 
 from __future__ import annotations
