@@ -73,8 +73,9 @@ def fake_ros(tmp_path):
 def start(env, *extra, sigint_ignored=False):
     """``sigint_ignored``: start it as ``nohup ... &`` from a script does, with SIGINT ignored on entry."""
     ignore = ['bash', '-c', 'trap "" INT; exec "$@"', 'ignore-sigint'] if sigint_ignored else []
-    # SIGHUP at its default, as from a terminal or an ssh session: under a pytest run by nohup bash would inherit
-    # it ignored, and a non-interactive bash cannot trap a signal ignored on entry (nohup's wish is then kept)
+    # SIGHUP at its default (and unblocked: env --default-signal does both), as from a terminal or an ssh session:
+    # under a pytest run by nohup bash would inherit it ignored, and a non-interactive bash cannot trap a signal
+    # ignored on entry (nohup's wish is then kept): the hang-up test would time out (test_a_hang_up_stops_every_node)
     return subprocess.Popen(
         [
             'env',
@@ -156,15 +157,25 @@ def test_ctrl_c_stops_every_node(fake_ros):
     assert 'encoder_node up' not in out
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason='open: passes alone and with its file (10 of 10 runs), but in 2 of 2 whole-suite runs (2026-12-23) bringup '
-    'never ran its HUP trap and the test timed out; cause not found yet (SIGHUP is neither ignored nor blocked in '
-    'the pytest process)',
-)
-def test_a_hang_up_stops_every_node(fake_ros):
-    # an ssh drop sends SIGHUP: the nodes run in their own process groups and would outlive the script
-    proc = start(fake_ros)
+@pytest.mark.parametrize('runner', ['hup_default', 'hup_ignored_and_blocked'])
+def test_a_hang_up_stops_every_node(fake_ros, runner):
+    # an ssh drop sends SIGHUP: the nodes run in their own process groups and would outlive the script.
+    # 'hup_ignored_and_blocked': the test runner started under nohup (SIGHUP ignored; blocked too, to be safe). A
+    # non-interactive bash cannot trap a signal ignored on entry: the HUP trap is a no-op and bringup never stops,
+    # the timeout seen here in 2 of 2 whole-suite runs on 2026-12-23 (before start() reset SIGHUP; reproduced
+    # with that code only so, not by load nor by the tests before it). start() resets SIGHUP for bringup.
+    restore = None
+    if runner == 'hup_ignored_and_blocked':
+        restore = (
+            signal.signal(signal.SIGHUP, signal.SIG_IGN),
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGHUP}),
+        )
+    try:
+        proc = start(fake_ros)
+    finally:
+        if restore:
+            signal.signal(signal.SIGHUP, restore[0])
+            signal.pthread_sigmask(signal.SIG_SETMASK, restore[1])
     wait_for_nodes(proc, len(NODES))
     time.sleep(0.3)
     proc.send_signal(signal.SIGHUP)
