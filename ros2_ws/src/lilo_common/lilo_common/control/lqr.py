@@ -4,8 +4,9 @@ Reference profiles: velocity and curvature are fitted to the reference *poses* b
 (jerk penalty 1e-4, curvature-rate penalty 1e-2, initial-curvature regularisation 1e-10), as nuPlan's
 ``get_velocity_curvature_profiles_with_derivatives_from_poses`` does. Two observations make the fit cheap:
 for the velocity problem AᵀA = LᵀL does not depend on the headings (cos² + sin² = 1), so its regularised
-inverse is one cached matrix per trajectory length; for the curvature problem A = diag(v)·L with the same
-lower-triangular L, so one batched solve remains.
+inverse is one cached matrix per trajectory length; the curvature problem, written in the curvatures
+themselves instead of nuPlan's [κ0, κ'_0 ..] (the same minimiser), has a tridiagonal normal matrix, solved in
+O(n) (:func:`_curvature_profile`) instead of a dense (n, n) LU per reference.
 
 Control (:func:`lqr_commands`, compiled): a one-step longitudinal LQR holding the acceleration over the 1 s
 horizon; a one-step lateral LQR on the error state [lateral error, heading error, steering angle] rolled
@@ -73,22 +74,15 @@ def _velocity_solver(n: int, dt: float, jerk_penalty: float) -> np.ndarray:
     return np.linalg.pinv(L.T @ L + jerk_penalty * R.T @ R) @ L.T
 
 
-@lru_cache(maxsize=32)
-def _curvature_penalty(n: int, rate_penalty: float, initial_penalty: float) -> np.ndarray:
-    """Q (n, n) of the curvature fit: the curvature-rate penalty on the diagonal, the initial curvature's first."""
-    Q = rate_penalty * np.eye(n)
-    Q[0, 0] = initial_penalty
-    Q.flags.writeable = False
-    return Q
-
-
 def fit_reference_profiles(poses: np.ndarray, params: LQRParams = LQRParams()) -> tuple[np.ndarray, np.ndarray]:
     """Velocity and curvature profiles (B, T-1) of reference poses (B, T, 3) sampled every dt.
 
-    The element-wise steps run compiled (:func:`_along_track`, :func:`_curvature_terms`, :func:`_profile`),
-    the matrix products and the solve in numpy: the fit runs once per planning step (15 references) and once
-    per simulator tick, and on these sizes numpy's per-call cost was most of it. The compiled steps do
-    numpy's operations in its order, so the profiles are the same to the bit."""
+    The velocity fit is a product with a cached solver matrix (numpy), the rest runs compiled
+    (:func:`_along_track`, :func:`_profile`, :func:`_curvature_profile`): the fit runs once per planning
+    step (15 references) and once per simulator tick, and on these sizes numpy's per-call cost and the dense
+    solve were most of it. The velocities are nuPlan's formulation to the bit; the curvatures solve the same
+    least-squares problem by another elimination, so they agree to rounding: about 1e-14 on smooth
+    references, up to 1e-9 on noisy ones at standstill, where nuPlan's dense matrix is ill-conditioned."""
     dt = params.discretization_time
     poses = np.asarray(poses, dtype=float)
     n = poses.shape[1] - 1
@@ -99,13 +93,10 @@ def fit_reference_profiles(poses: np.ndarray, params: LQRParams = LQRParams()) -
     along = _along_track(poses, np.cos(h0), np.sin(h0))
     x = along @ _velocity_solver(n, dt, params.jerk_penalty).T
     velocity = _profile(x, dt)
-
-    L = _integration_matrix(n, dt)
-    weighted, rhs = _curvature_terms(velocity, heading, L)
-    AtA = L.T @ weighted
-    AtA += _curvature_penalty(n, params.curvature_rate_penalty, params.initial_curvature_penalty)
-    c = np.linalg.solve(AtA, (rhs @ L)[..., None])[..., 0]
-    return velocity, _profile(c, dt)
+    curvature = _curvature_profile(
+        velocity, heading, dt, params.curvature_rate_penalty, params.initial_curvature_penalty
+    )
+    return velocity, curvature
 
 
 @numba.njit(cache=True)
@@ -135,18 +126,32 @@ def _profile(solution, dt):
 
 
 @numba.njit(cache=True)
-def _curvature_terms(velocity, heading, L):
-    """The curvature fit's A = diag(v)·L as AᵀA's inner factor v²·L (B, n, n), and v·Δheading (B, n)."""
+def _curvature_profile(velocity, heading, dt, rate_penalty, initial_penalty):
+    """Curvatures κ (B, n) minimising Σ (dt·v_k·κ_k − Δh_k)² + λ0·κ_0² + λ·Σ ((κ_k − κ_{k−1}) / dt)².
+
+    nuPlan solves this over [κ0, κ'_0 .. κ'_{n-2}] through the dense (LᵀWL + Q); in κ = L·c / dt the
+    normal matrix is tridiagonal (diagonal dt²·v_k² plus the rate penalty of the one or two differences that
+    touch k, off-diagonal −λ/dt²), symmetric positive definite, so Thomas elimination is stable."""
     B, n = velocity.shape
-    weighted = np.empty((B, n, n))
-    rhs = np.empty((B, n))
+    p = rate_penalty / (dt * dt)
+    out = np.empty((B, n))
+    upper = np.empty(n)
     for b in range(B):
-        for i in range(n):
-            w = velocity[b, i] * velocity[b, i]
-            for j in range(n):
-                weighted[b, i, j] = w * L[i, j]
-            rhs[b, i] = velocity[b, i] * (heading[b, i + 1] - heading[b, i])
-    return weighted, rhs
+        # forward sweep on rows k: −p·κ_{k−1} + d_k·κ_k − p·κ_{k+1} = dt·v_k·Δh_k
+        for k in range(n):
+            v = velocity[b, k]
+            d = dt * dt * v * v + (p if k == 0 or k == n - 1 else 2.0 * p)
+            if k == 0:
+                d += initial_penalty
+            r = dt * v * (heading[b, k + 1] - heading[b, k])
+            if k > 0:
+                d -= p * upper[k - 1]
+                r += p * out[b, k - 1]
+            upper[k] = p / d
+            out[b, k] = r / d
+        for k in range(n - 2, -1, -1):
+            out[b, k] += upper[k] * out[b, k + 1]
+    return out
 
 
 @numba.njit(cache=True)
