@@ -186,6 +186,29 @@ def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
     assert np.array_equal(nearest_points(pts, queries), expected)
 
 
+def test_planner_nearest_sample_search_skips_only_what_cannot_win():
+    """The block-pruned search returns the plain scan's index (first on a tie): queries near and far, on the
+    samples, halfway between two of them, and lines shorter than one block."""
+    from lilo_planner.pdm.kernels import nearest_points
+
+    rng = np.random.default_rng(12)
+    for trial in range(40):
+        theta = np.linspace(0.0, rng.uniform(0.5, 8.0), 200)
+        radius = rng.uniform(5.0, 60.0)
+        pts = np.column_stack([(radius + 3 * theta) * np.cos(theta), (radius + 3 * theta) * np.sin(theta)])
+        pts = pts[: rng.integers(1, 6)] if trial % 8 == 0 else pts
+        queries = np.concatenate(
+            [
+                pts[rng.integers(0, len(pts), 200)] + rng.normal(0, rng.uniform(0.01, 10.0), (200, 2)),
+                rng.uniform(-150, 150, (100, 2)),
+                pts,
+                0.5 * (pts[:-1] + pts[1:]),
+            ]
+        )
+        dx, dy = pts[None, :, 0] - queries[:, None, 0], pts[None, :, 1] - queries[:, None, 1]
+        assert np.array_equal(nearest_points(np.ascontiguousarray(pts), queries), np.argmin(dx * dx + dy * dy, 1))
+
+
 def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_signals():
     """comfort_within rounds PDM's three filter products to 8 decimals and checks the six open intervals;
     it must agree with lilo_common.comfort.within_bounds on the separately rounded signals, also for
