@@ -17,15 +17,18 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def _interp_row(s_row, v_row, n_valid, q):
-    """Linear interpolation of columns of ``v_row`` (N, C) at arc length q on a row of s (PDM clip)."""
+def _interp_row(s_row, v_row, n_valid, q, out):
+    """Linear interpolation of columns of ``v_row`` (N, C) at arc length q on a row of s (PDM clip), into
+    ``out`` (C,): column by column, as the array expression did, without its three temporaries (the unroll
+    interpolates 300 times a step, and their allocations were most of its time)."""
     length = s_row[n_valid - 1]
     q = min(max(q, 1e-5), length)
     i = np.searchsorted(s_row[:n_valid], q, side='right') - 1
     i = min(max(i, 0), n_valid - 2)
     ds = s_row[i + 1] - s_row[i]
     w = (q - s_row[i]) / ds if ds > 1e-12 else 0.0
-    return v_row[i] + w * (v_row[i + 1] - v_row[i])
+    for c in range(out.shape[0]):
+        out[c] = v_row[i, c] + w * (v_row[i + 1, c] - v_row[i, c])
 
 
 @numba.njit(cache=True)
@@ -129,6 +132,7 @@ def unroll(
     end_always = flags[4] != 0
     n_maps, n_obj = obj_s.shape[0], obj_s.shape[1]
     ego = np.empty((4, 2))
+    pv = np.empty(path_v.shape[2])
     sqrt_ab = 2.0 * math.sqrt(am * bm)
     for t in range(t_first, t_last + 1):
         update = (t % rate == 0) or (t == 1 and not zero_first)
@@ -140,10 +144,10 @@ def unroll(
                 if l != prev_path:
                     prev_path, carry_v, carry_l = l, 0.0, 0.0
                 n_valid = path_n[l]
-                pv = _interp_row(path_s[l], path_v[l], n_valid, x[r, t - 1])
+                _interp_row(path_s[l], path_v[l], n_valid, x[r, t - 1], pv)
                 ego_cs, hx = pv[3], pv[2]
-                cx, cy = pv[0] + r2c * math.cos(hx), pv[1] + r2c * math.sin(hx)
                 c, s_ = math.cos(hx), math.sin(hx)
+                cx, cy = pv[0] + r2c * c, pv[1] + r2c * s_
                 hl, hw = 0.5 * length, 0.5 * width
                 for k in range(4):
                     lx = hl if k == 0 or k == 3 else -hl  # FL, RL, RR, FR
@@ -289,6 +293,43 @@ def frenet_boxes(pts, s_grid, nearest, centers, corners):
                 lo_s, hi_s = min(lo_s, sc), max(hi_s, sc)
             d_lo[m, n], d_hi[m, n], s_min[m, n], s_max[m, n] = lo_d, hi_d, lo_s, hi_s
     return s_out, d_lo, d_hi, s_min, s_max
+
+
+@numba.njit(cache=True)
+def forecast_boxes(corners0, xy0, times, speed, cos_d, sin_d):
+    """Constant-velocity forecast maps: corners (M, N, 4, 2) and centres (M, N, 2) of boxes (N, 4, 2) at
+    ``xy0`` (N, 2) moved by (times[m] · speed[n]) · (cos, sin) of their direction, in one pass instead of
+    the broadcast products and sums (numpy's operations in numpy's order, so the same values)."""
+    M, N = times.shape[0], corners0.shape[0]
+    corners = np.empty((M, N, 4, 2))
+    centers = np.empty((M, N, 2))
+    for m in range(M):
+        for n in range(N):
+            step = times[m] * speed[n]
+            sx, sy = step * cos_d[n], step * sin_d[n]
+            centers[m, n, 0], centers[m, n, 1] = xy0[n, 0] + sx, xy0[n, 1] + sy
+            for c in range(4):
+                corners[m, n, c, 0] = corners0[n, c, 0] + sx
+                corners[m, n, c, 1] = corners0[n, c, 1] + sy
+    return corners, centers
+
+
+@numba.njit(cache=True)
+def corridor_boxes(d_lo, d_hi, s_min, s_max, offsets, s_start, s_end, half_width):
+    """(M, L, N) whether the Frenet extents (M, N) of each box touch the corridor of each path l: lateral
+    offset ``offsets[l]`` ± ``half_width``, arc length ``s_start[l]`` to ``s_end[l]`` with square caps (the
+    comparisons of the broadcast it replaces, one pass and no temporaries)."""
+    M, N, L = d_lo.shape[0], d_lo.shape[1], offsets.shape[0]
+    out = np.empty((M, L, N), dtype=np.bool_)
+    for m in range(M):
+        for l in range(L):
+            lat_lo, lat_hi = offsets[l] - half_width, offsets[l] + half_width
+            lon_lo, lon_hi = s_start[l] - half_width, s_end[l] + half_width
+            for n in range(N):
+                out[m, l, n] = (
+                    d_hi[m, n] >= lat_lo and d_lo[m, n] <= lat_hi and s_max[m, n] >= lon_lo and s_min[m, n] <= lon_hi
+                )
+    return out
 
 
 @numba.njit(cache=True)

@@ -28,7 +28,7 @@ from lilo_common.geometry import box_corners, normalize_angle
 from lilo_common.state import AgentType, EgoState, TrackedObjects, TrafficLights, TrafficLightStatus
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.kernels import overlaps
+from lilo_planner.pdm.kernels import forecast_boxes, overlaps
 
 MAP_RADIUS = 50.0
 TYPE_CAPS = {AgentType.VEHICLE: 50, AgentType.PEDESTRIAN: 25, AgentType.BICYCLE: 10}
@@ -117,12 +117,17 @@ def forecast_scene(objects: TrackedObjects, num_maps: int, sample_res: int) -> S
     step_speed = np.where(agent, speeds, 0.0)
     times = np.arange(num_maps) * 0.1 * sample_res
     corners0 = box_corners(objects.pose[:, 0], objects.pose[:, 1], headings, objects.size[:, 0], objects.size[:, 1])
-    shift = (
-        times[:, None, None] * step_speed[None, :, None] * np.stack([np.cos(direction), np.sin(direction)], -1)[None]
-    )  # (M, N, 2)
+    corners, centers = forecast_boxes(
+        corners0,
+        np.ascontiguousarray(objects.pose[:, :2], dtype=float),
+        times,
+        step_speed,
+        np.cos(direction),
+        np.sin(direction),
+    )
     return SceneForecast(
-        corners0[None] + shift[:, :, None, :],
-        objects.pose[None, :, :2] + shift,
+        corners,
+        centers,
         headings,
         step_speed,
         agent,

@@ -34,7 +34,7 @@ import numpy as np
 from lilo_common.geometry import Polyline, normalize_angle
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.kernels import frenet_boxes, interp_paths, nearest_points, unroll
+from lilo_planner.pdm.kernels import corridor_boxes, frenet_boxes, interp_paths, nearest_points, unroll
 from lilo_planner.pdm.observation import PDMObservation
 
 IDM_EXPONENT = 10.0
@@ -160,10 +160,7 @@ class FrenetObjects:
 
     def in_corridor(self, offsets: np.ndarray, s_start: np.ndarray, s_end: np.ndarray, half_width: float) -> np.ndarray:
         """(M, L, N): boxes of each map that touch each path's corridor (square caps)."""
-        o, lo, hi = offsets[None, :, None], s_start[None, :, None], s_end[None, :, None]
-        lat = (self.d_hi[:, None] >= o - half_width) & (self.d_lo[:, None] <= o + half_width)
-        lon = (self.s_max[:, None] >= lo - half_width) & (self.s_min[:, None] <= hi + half_width)
-        return np.ascontiguousarray(lat & lon)
+        return corridor_boxes(self.d_lo, self.d_hi, self.s_min, self.s_max, offsets, s_start, s_end, half_width)
 
 
 class ProposalUnroll:
