@@ -17,8 +17,21 @@ FRONT_LEFT, REAR_LEFT, REAR_RIGHT, FRONT_RIGHT = range(4)
 
 
 def normalize_angle(angle):
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles to [-pi, pi): (a + π) mod 2π − π. Float64 arrays go through one compiled pass (numba's
+    float modulo is numpy's: fmod, then the divisor added when the signs differ), the same values without
+    numpy's three ufunc calls and two temporaries (the planner wraps 600 proposal headings a step)."""
+    a = np.asarray(angle)
+    if a.ndim and a.dtype == np.float64:
+        return _normalize(a.reshape(-1)).reshape(a.shape)
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@numba.njit(cache=True)
+def _normalize(a):
+    out = np.empty_like(a)
+    for i in range(a.shape[0]):
+        out[i] = (a[i] + math.pi) % (2.0 * math.pi) - math.pi
+    return out
 
 
 def unwrap_angles(angles) -> np.ndarray:

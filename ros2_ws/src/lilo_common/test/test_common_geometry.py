@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import shapely
 
-from lilo_common.geometry import Polyline, unwrap_angles
+from lilo_common.geometry import Polyline, normalize_angle, unwrap_angles
 
 
 def test_projection_matches_shapely_on_random_paths():
@@ -48,6 +48,20 @@ def test_unwrap_angles_is_numpys_unwrap_along_the_last_axis():
     exact = np.array([0.0, np.pi, 0.0, -np.pi, 2 * np.pi, 4 * np.pi, np.nan, 1.0])  # jumps of exactly pi, a NaN
     np.testing.assert_array_equal(unwrap_angles(exact), np.unwrap(exact))
     assert unwrap_angles(np.zeros((3, 0))).shape == (3, 0)
+
+
+def test_normalize_angle_is_numpys_modulo_to_the_bit():
+    """The compiled wrap of float64 arrays gives numpy's (a + π) % 2π − π, ±π, ±0, multiples of 2π, the
+    neighbours of each, infinities and NaN included; other inputs take numpy's path."""
+    rng = np.random.default_rng(3)
+    special = np.array([np.pi, -np.pi, 0.0, -0.0, 2 * np.pi, -3 * np.pi, 1e300, -1e-300, np.inf, -np.inf, np.nan])
+    a = np.concatenate([rng.uniform(-50, 50, 5000), special])
+    a = np.concatenate([a, np.nextafter(a, np.inf), np.nextafter(a, -np.inf)]).reshape(3, -1)[:, ::2]
+    with np.errstate(invalid='ignore'):
+        expected = (a + np.pi) % (2.0 * np.pi) - np.pi
+    got = normalize_angle(a)
+    assert got.shape == a.shape and np.array_equal(got.view(np.int64), expected.view(np.int64))
+    assert normalize_angle(3 * np.pi) == pytest.approx(-np.pi) and normalize_angle([7, 1]).dtype == np.float64
 
 
 def test_a_piece_is_the_polyline_of_its_points():
