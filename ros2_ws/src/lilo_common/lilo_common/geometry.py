@@ -202,28 +202,66 @@ class Polyline:
         return shapely.LineString(self.xy)
 
 
+PROJECT_BLOCK = 16  # segments per bounding circle of _project
+
+
 @numba.njit(cache=True)
 def _project(points, xy, s_cum):
-    """:meth:`Polyline.project`, compiled: one pass over the segments per point instead of a (points x
-    segments x 2) array (the planner projects ~30 points on a few hundred segments per step, the metrics
-    thousands). The arithmetic is the former numpy's, operation for operation (closest point a + t·ab with
-    t clipped, squared distance dx² + dy², the first segment of the smallest one), so results are the same
-    to the bit (every step of 24 closed-loop runs compared) and the pinned scores hold."""
-    n = points.shape[0]
+    """:meth:`Polyline.project`, compiled: per point, the closest point a + t·ab (t clipped) of the segment
+    with the smallest squared distance dx² + dy², the first of equal ones; the former numpy's arithmetic,
+    operation for operation, so the same values to the bit (the planner projects ~30 points on a few hundred
+    segments per step, the metrics thousands).
+
+    Segments are cut into blocks of consecutive ones, each bounded by a circle around its vertices: a point
+    scans the block whose centre is nearest first, then, in index order, only the blocks whose circle comes
+    within the best distance so far (plus 1e-6 m for the rounding), ties going to the lower index, so the
+    segment is the full scan's (a point with a NaN coordinate scans every segment, as the full scan did)."""
+    n, m, B = points.shape[0], xy.shape[0] - 1, PROJECT_BLOCK
+    nb = (m + B - 1) // B
+    bx, by, br = np.empty(nb), np.empty(nb), np.empty(nb)
+    for k in range(nb):
+        v0, v1 = k * B, min(k * B + B, m) + 1  # the vertices of segments k·B .. (k + 1)·B − 1
+        cx, cy = 0.0, 0.0
+        for v in range(v0, v1):
+            cx += xy[v, 0]
+            cy += xy[v, 1]
+        cx, cy = cx / (v1 - v0), cy / (v1 - v0)
+        r = 0.0
+        for v in range(v0, v1):
+            r = max(r, math.hypot(xy[v, 0] - cx, xy[v, 1] - cy))
+        bx[k], by[k], br[k] = cx, cy, r
+    d2c = np.empty(nb)
     s_out, lateral = np.empty(n), np.empty(n)
     for k in range(n):
         px, py = points[k, 0], points[k, 1]
-        best, bi, bt, bcross = np.inf, 0, 0.0, 0.0
-        for i in range(xy.shape[0] - 1):
-            ax, ay = xy[i, 0], xy[i, 1]
-            abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
-            denom = max(abx * abx + aby * aby, 1e-12)
-            apx, apy = px - ax, py - ay
-            t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
-            dx, dy = px - (ax + t * abx), py - (ay + t * aby)
-            d2 = dx * dx + dy * dy
-            if d2 < best or i == 0:
-                best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+        first = 0
+        for j in range(nb):
+            dx, dy = bx[j] - px, by[j] - py
+            d2c[j] = dx * dx + dy * dy
+            if d2c[j] < d2c[first]:
+                first = j
+        full = math.isnan(px) or math.isnan(py)
+        best, bi, bt, bcross, best_d = np.inf, -1, 0.0, 0.0, np.inf
+        for j in range(-1, nb):
+            if j == first and not full:
+                continue
+            jj = j if full else (first if j < 0 else j)
+            if jj < 0:
+                continue
+            reach = best_d + br[jj] + 1e-6
+            if not full and j >= 0 and d2c[jj] > reach * reach:
+                continue
+            for i in range(jj * B, min(jj * B + B, m)):
+                ax, ay = xy[i, 0], xy[i, 1]
+                abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
+                denom = max(abx * abx + aby * aby, 1e-12)
+                apx, apy = px - ax, py - ay
+                t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
+                dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+                d2 = dx * dx + dy * dy
+                if bi < 0 or d2 < best or (d2 == best and i < bi):
+                    best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+                    best_d = math.sqrt(best)
         abx, aby = xy[bi + 1, 0] - xy[bi, 0], xy[bi + 1, 1] - xy[bi, 1]
         s_out[k] = s_cum[bi] + bt * math.sqrt(max(abx * abx + aby * aby, 1e-12))
         lateral[k] = np.sign(bcross) * math.sqrt(best)

@@ -50,6 +50,42 @@ def test_unwrap_angles_is_numpys_unwrap_along_the_last_axis():
     assert unwrap_angles(np.zeros((3, 0))).shape == (3, 0)
 
 
+def _project_full_scan(points, xy, s_cum):
+    """Polyline.project as the (points × segments) numpy it was: every segment, the first smallest one."""
+    a, ab = xy[:-1], np.diff(xy, axis=0)
+    denom = np.maximum((ab * ab).sum(-1), 1e-12)
+    ap = points[:, None] - a[None]
+    t = np.clip((ap[..., 0] * ab[:, 0] + ap[..., 1] * ab[:, 1]) / denom, 0.0, 1.0)
+    dx = points[:, None, 0] - (a[:, 0] + t * ab[:, 0])
+    dy = points[:, None, 1] - (a[:, 1] + t * ab[:, 1])
+    d2 = dx * dx + dy * dy
+    bi = np.argmin(d2, 1)
+    k = np.arange(len(points))
+    cross = ab[bi, 0] * ap[k, bi, 1] - ab[bi, 1] * ap[k, bi, 0]
+    return s_cum[bi] + t[k, bi] * np.sqrt(denom[bi]), np.sign(cross) * np.sqrt(d2[k, bi])
+
+
+def test_projection_skips_only_segments_that_cannot_be_nearest():
+    """The block-pruned projection finds the full scan's segment (the first of equal distances): curves
+    that come back near themselves, integer vertices (exact ties), a zero-length segment, points on the
+    vertices, halfway along the segments and far away."""
+    from lilo_common.geometry import _project
+
+    rng = np.random.default_rng(4)
+    for trial in range(60):
+        n = int(rng.choice([2, 5, 17, 40, 300]))
+        theta = np.linspace(0.0, rng.uniform(0.1, 9.0), n)
+        xy = np.column_stack([(10 + 4 * theta) * np.cos(theta), (10 + 4 * theta) * np.sin(theta)])
+        xy = np.round(xy) if trial % 3 == 0 else xy
+        if trial % 4 == 0 and n > 2:
+            xy[n // 2] = xy[n // 2 - 1]
+        near = xy[rng.integers(0, n, 40)] + rng.normal(0, rng.uniform(0.01, 20.0), (40, 2))
+        points = np.concatenate([near, rng.uniform(-100, 100, (20, 2)), xy, 0.5 * (xy[1:] + xy[:-1])])
+        s_cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        for got, expected in zip(_project(points, xy, s_cum), _project_full_scan(points, xy, s_cum), strict=True):
+            assert np.array_equal(got, expected)
+
+
 def test_normalize_angle_is_numpys_modulo_to_the_bit():
     """The compiled wrap of float64 arrays gives numpy's (a + π) % 2π − π, ±π, ±0, multiples of 2π, the
     neighbours of each, infinities and NaN included; other inputs take numpy's path."""
