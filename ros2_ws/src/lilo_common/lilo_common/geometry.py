@@ -86,14 +86,20 @@ def translate_along_heading(x, y, heading, distance):
 
 def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
-    args = [np.asarray(v, dtype=float) for v in (x, y, heading, length, width)]
+    heading = np.asarray(heading, dtype=float)
+    return rotated_box_corners(x, y, np.cos(heading), np.sin(heading), length, width)
+
+
+def rotated_box_corners(x, y, cos_h, sin_h, length, width):
+    """:func:`box_corners` from the cosines and sines of the headings, for a caller that has them already
+    (the scorer: numpy's cosine of 600 headings costs as much as the corners)."""
+    args = [np.asarray(v, dtype=float) for v in (x, y, cos_h, sin_h, length, width)]
     shape = np.broadcast_shapes(*(a.shape for a in args))
     # a single value (the ego's length) is read in place by the kernel, other shapes are broadcast here
-    x, y, heading, length, width = (
+    x, y, cos_h, sin_h, length, width = (
         a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args
     )
-    n = math.prod(shape)
-    return _box_corners(n, x, y, np.cos(heading), np.sin(heading), length, width).reshape(shape + (4, 2))
+    return _box_corners(math.prod(shape), x, y, cos_h, sin_h, length, width).reshape(shape + (4, 2))
 
 
 @numba.njit(cache=True)
@@ -178,8 +184,13 @@ class Polyline:
     def interpolate(self, s) -> np.ndarray:
         """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        h = normalize_angle(np.interp(s, self.s, self.heading))
-        return np.concatenate([self.interpolate_xy(s), h[..., None]], -1)
+        return np.concatenate([self.interpolate_xy(s), self.heading_at(s)[..., None]], -1)
+
+    def heading_at(self, s):
+        """Headings in [-pi, pi) at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without the
+        points (the planner's starting-lane test needs only the heading, a third of the cost)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return normalize_angle(np.interp(s, self.s, self.heading))
 
     def interpolate_xy(self, s) -> np.ndarray:
         """(..., 2) points at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without headings."""

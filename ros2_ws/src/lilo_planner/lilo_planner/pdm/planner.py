@@ -270,7 +270,7 @@ class PDMClosedPlanner(AbstractPlanner):
             for lane_id in on_route:
                 base = self.map_api.edge(lane_id).baseline
                 s, _ = base.project(rear[None])
-                errors.append(abs(float(normalize_angle(ego.heading - base.interpolate(s[0])[2]))))
+                errors.append(abs(float(normalize_angle(ego.heading - base.heading_at(s[0])))))
             return on_route[int(np.argmin(errors))]
         cx, cy, _ = ego.center(PACIFICA)
         ids = area.raster.lookup(np.array([cx, cy]))

@@ -85,7 +85,9 @@ class StackedPaths:
         return len(self.offsets)
 
     def _interp(self, rows: np.ndarray, s: np.ndarray) -> np.ndarray:
-        flat_rows = np.broadcast_to(rows, s.shape).reshape(-1)
+        flat_rows = np.empty(s.shape, dtype=np.int64)
+        flat_rows[...] = rows  # broadcast (np.broadcast_to costs more than the copy here)
+        flat_rows = flat_rows.reshape(-1)
         out = interp_paths(flat_rows, s.reshape(-1), self._flat_s, self._flat_v, self.lengths, self._n, _BIG)
         return out.reshape(s.shape + (4,))
 

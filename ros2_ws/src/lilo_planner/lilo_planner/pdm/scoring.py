@@ -24,7 +24,7 @@ from scipy.signal import savgol_filter
 
 from lilo_common.collision import classify_collisions, is_ahead, is_at_fault, is_behind
 from lilo_common.comfort import DEVKIT_BOUNDS, SIGNALS, phase_unwrap
-from lilo_common.geometry import box_corners
+from lilo_common.geometry import rotated_box_corners
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.pdm.kernels import area_flags, comfort_within, first_hits, first_ttc_hits, worst_run_distance
@@ -91,7 +91,7 @@ class PDMScorer:
         cos_h, sin_h = np.cos(heading), np.sin(heading)
         cx = states[..., S.X] + v.rear_axle_to_center * cos_h
         cy = states[..., S.Y] + v.rear_axle_to_center * sin_h
-        corners = box_corners(cx, cy, heading, v.length, v.width)  # (P, T, 4, 2)
+        corners = rotated_box_corners(cx, cy, cos_h, sin_h, v.length, v.width)  # (P, T, 4, 2)
         centers = np.stack([cx, cy], -1)
         multiple, non_drivable, oncoming = self.area.ego_areas(corners, centers)
         lane_fault = multiple | non_drivable
