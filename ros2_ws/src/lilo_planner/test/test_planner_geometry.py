@@ -241,3 +241,25 @@ def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_
         ok = within_bounds({k: np.round(v, 8) for k, v in signals.items()}, DEVKIT_BOUNDS)
         expected = np.logical_and.reduce([ok[name] for name in SIGNALS])
         assert np.array_equal(comfort_within(accel, jerks, yaw, bounds), expected)
+
+
+def test_planner_object_selection_kernel_picks_what_the_numpy_selection_picked():
+    """select_capped against the stable sorts, per-class caps and concatenation it replaced: many objects
+    per class (caps reached), distances with exact ties across classes, objects outside the radius."""
+    from lilo_planner.pdm.kernels import select_capped
+
+    def numpy_selection(dist, ok, types, caps):
+        idx = np.nonzero(ok)[0]
+        idx = idx[np.argsort(dist[idx], kind='stable')]
+        t = types[idx]
+        chosen = [idx[t == c][: caps[c]] for c in range(3)] + [idx[t > 2][: caps[3]]]
+        out = np.concatenate(chosen)
+        return out[np.argsort(dist[out], kind='stable')]
+
+    rng = np.random.default_rng(5)
+    caps = np.array([50, 25, 10, 50])
+    for n in (0, 1, 7, 60, 300):
+        types = rng.integers(0, 8, n).astype(np.int8)
+        dist = np.round(rng.uniform(0.0, 70.0, n), 0 if n > 50 else 3)  # integer distances tie often
+        ok = (dist <= 50.0) & (rng.uniform(size=n) > 0.1)
+        assert np.array_equal(select_capped(dist, ok, types, caps), numpy_selection(dist, ok, types, caps))

@@ -333,6 +333,28 @@ def corridor_boxes(d_lo, d_hi, s_min, s_max, offsets, s_start, s_end, half_width
 
 
 @numba.njit(cache=True)
+def select_capped(dist, ok, types, caps):
+    """PDM's object selection: of the objects with ``ok``, nearest first (``dist``), at most ``caps[c]`` of
+    each class c (vehicles, pedestrians, bicycles: types 0, 1, 2; static objects: types above 2), returned
+    nearest first, objects at equal distance in class order, then in that order (the stable sorts and
+    concatenation of the numpy it replaces, so the same indices; that cost ~15 array calls a step)."""
+    idx = np.nonzero(ok)[0]
+    order = idx[np.argsort(dist[idx], kind='mergesort')]
+    chosen = np.empty(order.shape[0], dtype=np.int64)
+    k = 0
+    for cls in range(4):
+        count = 0
+        for i in order:
+            t = types[i]
+            if (t == cls if cls < 3 else t > 2) and count < caps[cls]:
+                chosen[k] = i
+                k += 1
+                count += 1
+    out = chosen[:k]
+    return out[np.argsort(dist[out], kind='mergesort')]
+
+
+@numba.njit(cache=True)
 def overlaps(a, b):
     """(N,) bool: whether boxes a[i] and b[i] (N, 4, 2) intersect."""
     out = np.zeros(a.shape[0], dtype=np.bool_)

@@ -28,11 +28,14 @@ from lilo_common.geometry import box_corners, normalize_angle
 from lilo_common.state import AgentType, EgoState, TrackedObjects, TrafficLights, TrafficLightStatus
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 from lilo_planner.behavior import BehaviorParameters
-from lilo_planner.pdm.kernels import forecast_boxes, overlaps
+from lilo_planner.pdm.kernels import forecast_boxes, overlaps, select_capped
 
 MAP_RADIUS = 50.0
 TYPE_CAPS = {AgentType.VEHICLE: 50, AgentType.PEDESTRIAN: 25, AgentType.BICYCLE: 10}
 STATIC_CAP = 50
+_CAPS = np.array(
+    [TYPE_CAPS[AgentType.VEHICLE], TYPE_CAPS[AgentType.PEDESTRIAN], TYPE_CAPS[AgentType.BICYCLE], STATIC_CAP]
+)
 RED_LIGHT_DEPTH = 1.0
 RED_LIGHT_PREFIX = 'red_light_'
 #: nuPlan red-light "type": a static object that the scorers skip.
@@ -222,15 +225,7 @@ class PDMObservation:
         ok = dist <= self.map_radius
         if self.collided:
             ok &= np.array([t not in self.collided for t in objects.track_tokens])
-        idx = np.nonzero(ok)[0]
-        idx = idx[np.argsort(dist[idx], kind='stable')]
-        types = objects.types[idx]
-        chosen = []
-        for t, cap in TYPE_CAPS.items():
-            chosen.append(idx[types == t][:cap])
-        chosen.append(idx[types > AgentType.BICYCLE][:STATIC_CAP])
-        out = np.concatenate(chosen)
-        return out[np.argsort(dist[out], kind='stable')]
+        return select_capped(dist, ok, objects.types, _CAPS)
 
     def _mark_collided(self, ego: EgoState, reds: list[RedLightGeometry]) -> None:
         if not len(self.tokens):
