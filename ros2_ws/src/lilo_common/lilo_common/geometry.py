@@ -30,8 +30,28 @@ def normalize_angle(angle):
 def _normalize(a):
     out = np.empty_like(a)
     for i in range(a.shape[0]):
-        out[i] = (a[i] + math.pi) % (2.0 * math.pi) - math.pi
+        out[i] = wrap_angle(a[i])
     return out
+
+
+@numba.njit(cache=True)
+def wrap_angle(a):
+    """(a + π) mod 2π − π of one float in compiled code, to the bit what numpy's and Python's modulo give
+    (fmod, then the divisor added when the signs differ), without the fmod call (a slow exact loop in libm,
+    a quarter of the controller's rollout) where x = a + π lies in (−2π, 4π), as nearly every angle does:
+    there the remainder is x, x − 2π (exact by Sterbenz's lemma, as fmod's) or x + 2π (fmod's x plus the
+    divisor). The tracker, the bicycle model and the unwraps all wrap through it."""
+    period = 2.0 * math.pi
+    x = a + math.pi
+    if 0.0 <= x < period:
+        m = x
+    elif period <= x < 2.0 * period:
+        m = x - period
+    elif -period < x < 0.0:
+        m = x + period
+    else:
+        m = x % period
+    return m - math.pi
 
 
 def unwrap_angles(angles) -> np.ndarray:
@@ -48,13 +68,13 @@ def unwrap_angles(angles) -> np.ndarray:
 @numba.njit(cache=True)
 def _unwrap(p):
     out = np.empty_like(p)
-    period, low = 2.0 * math.pi, -math.pi
+    low = -math.pi
     for r in range(p.shape[0]):
         out[r, 0] = p[r, 0]
         correction = 0.0
         for t in range(1, p.shape[1]):
             dd = p[r, t] - p[r, t - 1]
-            ddmod = (dd - low) % period + low
+            ddmod = wrap_angle(dd)  # (dd − low) % 2π + low
             if ddmod == low and dd > 0:
                 ddmod = math.pi
             if not abs(dd) < math.pi:  # (a NaN propagates, as in numpy)

@@ -100,6 +100,35 @@ def test_normalize_angle_is_numpys_modulo_to_the_bit():
     assert normalize_angle(3 * np.pi) == pytest.approx(-np.pi) and normalize_angle([7, 1]).dtype == np.float64
 
 
+def test_wrap_angle_is_the_modulo_to_the_bit_around_every_branch():
+    """wrap_angle skips fmod where a + π lies in (−2π, 4π): around the branch limits (a + π at 0, 2π, 4π,
+    −2π, up to 100 ulps either side), multiples of π, tiny, huge, infinite and NaN angles it gives the
+    modulo's bits."""
+    import numba
+
+    from lilo_common.geometry import wrap_angle
+
+    @numba.njit
+    def wrapped(a):
+        out = np.empty_like(a)
+        for i in range(a.shape[0]):
+            out[i] = wrap_angle(a[i])
+        return out
+
+    limits = np.array([0.0, 2 * np.pi, 4 * np.pi, -2 * np.pi]) - np.pi
+    special = np.array([k * np.pi for k in range(-7, 8)] + [0.0, -0.0, 1e-300, 1e300, -1e300, np.inf, np.nan])
+    values = [np.random.default_rng(6).uniform(-20.0, 20.0, 20000)]
+    for start in (limits, special):
+        up, down = start.copy(), start.copy()
+        for _ in range(100):
+            up, down = np.nextafter(up, np.inf), np.nextafter(down, -np.inf)
+            values += [up, down]
+    a = np.concatenate(values + [limits, special])
+    with np.errstate(invalid='ignore'):
+        expected = (a + np.pi) % (2.0 * np.pi) - np.pi
+    assert np.array_equal(wrapped(a).view(np.int64), expected.view(np.int64))
+
+
 def test_a_piece_is_the_polyline_of_its_points():
     rng = np.random.default_rng(9)
     line = Polyline(np.cumsum(rng.normal(size=(80, 2)), axis=0))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lilo_common.geometry import wrap_angle
 from lilo_common.state import StateIndex as S
 from lilo_common.vehicle import PACIFICA, VehicleParameters
 
@@ -50,7 +51,7 @@ def propagate_state(state, accel_cmd, steering_rate_cmd, dt, params, out):
     out[X] = state[X] + dt * v * math.cos(heading)
     out[Y] = state[Y] + dt * v * math.sin(heading)
     h = heading + dt * v * math.tan(steer) / wheel_base
-    out[H] = (h + math.pi) % (2.0 * math.pi) - math.pi
+    out[H] = wrap_angle(h)
     out[VX] = v + dt * accel_new
     out[VY] = 0.0
     out[AX] = accel_new

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from lilo_common.control.bicycle import STEER, VX, H, X, Y
-from lilo_common.geometry import unwrap_angles
+from lilo_common.geometry import unwrap_angles, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,11 +155,6 @@ def _curvature_profile(velocity, heading, dt, rate_penalty, initial_penalty):
 
 
 @numba.njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@numba.njit(cache=True)
 def lqr_commands(state, ref_pose, v_ref, kappa, params, wheel_base):
     """(acceleration, steering rate) for one state (11,) tracking ``ref_pose`` (3,) now, the fitted speed
     ``v_ref`` one horizon ahead and the fitted curvatures ``kappa`` (horizon,) over it."""
@@ -173,7 +168,7 @@ def lqr_commands(state, ref_pose, v_ref, kappa, params, wheel_base):
 
     dx, dy, href = state[X] - ref_pose[0], state[Y] - ref_pose[1], ref_pose[2]
     z_e = -dx * math.sin(href) + dy * math.cos(href)
-    z_psi = _wrap(state[H] - href)
+    z_psi = wrap_angle(state[H] - href)
     z_d = state[STEER]
     # z_N = A·z_0 + B·u + g, accumulated step by step: A_k = [[1, v dt, 0], [0, 1, v dt / L], [0, 0, 1]]
     a00, a01, a02, a11, a12 = 1.0, 0.0, 0.0, 1.0, 0.0
@@ -188,8 +183,8 @@ def lqr_commands(state, ref_pose, v_ref, kappa, params, wheel_base):
         b2 = b2 + dt
         g0, g1 = g0 + e_gain * g1, g1 - v * kappa[k] * dt
     err_e = a00 * z_e + a01 * z_psi + a02 * z_d + g0
-    err_psi = _wrap(a11 * z_psi + a12 * z_d + g1)
-    err_d = _wrap(z_d)
+    err_psi = wrap_angle(a11 * z_psi + a12 * z_d + g1)
+    err_d = wrap_angle(z_d)
     steering_rate = -(q0 * b0 * err_e + q1 * b1 * err_psi + q2 * b2 * err_d) / (
         q0 * b0 * b0 + q1 * b1 * b1 + q2 * b2 * b2 + r_lat
     )
