@@ -114,12 +114,12 @@ def rotated_box_corners(x, y, cos_h, sin_h, length, width):
     """:func:`box_corners` from the cosines and sines of the headings, for a caller that has them already
     (the scorer: numpy's cosine of 600 headings costs as much as the corners)."""
     args = [np.asarray(v, dtype=float) for v in (x, y, cos_h, sin_h, length, width)]
-    shape = np.broadcast_shapes(*(a.shape for a in args))
+    shape = max((a.shape for a in args), key=len)
+    if not all(a.shape == shape or (a.size == 1 and a.ndim <= len(shape)) for a in args):
+        shape = np.broadcast_shapes(*(a.shape for a in args))  # (the usual call, one shape and single values, skips it)
     # a single value (the ego's length) is read in place by the kernel, other shapes are broadcast here
-    x, y, cos_h, sin_h, length, width = (
-        a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args
-    )
-    return _box_corners(math.prod(shape), x, y, cos_h, sin_h, length, width).reshape(shape + (4, 2))
+    flat = [a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args]
+    return _box_corners(math.prod(shape), *flat).reshape(shape + (4, 2))
 
 
 @numba.njit(cache=True)
