@@ -43,6 +43,14 @@ class BicycleParams:
 @numba.njit(cache=True)
 def propagate_state(state, accel_cmd, steering_rate_cmd, dt, params, out):
     """Write into ``out`` (11,) the state (11,) advanced by ``dt`` under the tracker's ideal commands."""
+    propagate_with_tan(state, accel_cmd, steering_rate_cmd, dt, params, out, math.tan(state[STEER]))
+
+
+@numba.njit(cache=True)
+def propagate_with_tan(state, accel_cmd, steering_rate_cmd, dt, params, out, tan_steer):
+    """:func:`propagate_state` given tan of the state's steering angle; returns tan of the new one, which
+    the state's yaw rate needs anyway: a rollout passes it on to the next step instead of computing it
+    again (one of the step's five transcendental calls; the same value, so the same states)."""
     wheel_base, max_steer, tau_a, tau_d = params[0], params[1], params[2], params[3]
     accel, steer, v, heading = state[AX], state[STEER], state[VX], state[H]
     accel_new = accel + dt / (dt + tau_a) * (accel_cmd - accel)
@@ -50,7 +58,7 @@ def propagate_state(state, accel_cmd, steering_rate_cmd, dt, params, out):
     steer_rate = (steer_filtered - steer) / dt
     out[X] = state[X] + dt * v * math.cos(heading)
     out[Y] = state[Y] + dt * v * math.sin(heading)
-    h = heading + dt * v * math.tan(steer) / wheel_base
+    h = heading + dt * v * tan_steer / wheel_base
     out[H] = wrap_angle(h)
     out[VX] = v + dt * accel_new
     out[VY] = 0.0
@@ -58,6 +66,8 @@ def propagate_state(state, accel_cmd, steering_rate_cmd, dt, params, out):
     out[AY] = 0.0
     out[STEER] = min(max(steer + dt * steer_rate, -max_steer), max_steer)
     out[STEER_RATE] = steer_rate
-    yaw_rate = out[VX] * math.tan(out[STEER]) / wheel_base
+    tan_new = math.tan(out[STEER])
+    yaw_rate = out[VX] * tan_new / wheel_base
     out[YAW_RATE] = yaw_rate
     out[YAW_ACCEL] = (yaw_rate - state[YAW_RATE]) / dt
+    return tan_new

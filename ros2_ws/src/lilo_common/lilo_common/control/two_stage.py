@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
-from lilo_common.control.bicycle import BicycleParams, propagate_state
+from lilo_common.control.bicycle import STEER, BicycleParams, propagate_with_tan
 from lilo_common.control.lqr import LQRParams, fit_reference_profiles, lqr_commands
 
 
@@ -16,13 +18,14 @@ def _rollout(states, poses, velocity, curvature, num_steps, lqr, bicycle, out):
     kappa = np.empty(horizon)
     for b in range(batch):
         out[b, 0] = states[b]
+        tan_steer = math.tan(states[b, STEER])
         for k in range(num_steps):
             for j in range(horizon):
                 kappa[j] = curvature[b, min(k + j, last)]
             accel, rate = lqr_commands(
                 out[b, k], poses[b, min(k, last_pose)], velocity[b, min(k + horizon, last)], kappa, lqr, bicycle[0]
             )
-            propagate_state(out[b, k], accel, rate, dt, bicycle, out[b, k + 1])
+            tan_steer = propagate_with_tan(out[b, k], accel, rate, dt, bicycle, out[b, k + 1], tan_steer)
 
 
 def simulate_tracking(
