@@ -17,8 +17,41 @@ FRONT_LEFT, REAR_LEFT, REAR_RIGHT, FRONT_RIGHT = range(4)
 
 
 def normalize_angle(angle):
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles to [-pi, pi): (a + π) mod 2π − π. Float64 arrays go through one compiled pass (numba's
+    float modulo is numpy's: fmod, then the divisor added when the signs differ), the same values without
+    numpy's three ufunc calls and two temporaries (the planner wraps 600 proposal headings a step)."""
+    a = np.asarray(angle)
+    if a.ndim and a.dtype == np.float64:
+        return _normalize(a.reshape(-1)).reshape(a.shape)
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@numba.njit(cache=True)
+def _normalize(a):
+    out = np.empty_like(a)
+    for i in range(a.shape[0]):
+        out[i] = wrap_angle(a[i])
+    return out
+
+
+@numba.njit(cache=True)
+def wrap_angle(a):
+    """(a + π) mod 2π − π of one float in compiled code, to the bit what numpy's and Python's modulo give
+    (fmod, then the divisor added when the signs differ), without the fmod call (a slow exact loop in libm,
+    a quarter of the controller's rollout) where x = a + π lies in (−2π, 4π), as nearly every angle does:
+    there the remainder is x, x − 2π (exact by Sterbenz's lemma, as fmod's) or x + 2π (fmod's x plus the
+    divisor). The tracker, the bicycle model and the unwraps all wrap through it."""
+    period = 2.0 * math.pi
+    x = a + math.pi
+    if 0.0 <= x < period:
+        m = x
+    elif period <= x < 2.0 * period:
+        m = x - period
+    elif -period < x < 0.0:
+        m = x + period
+    else:
+        m = x % period
+    return m - math.pi
 
 
 def unwrap_angles(angles) -> np.ndarray:
@@ -35,13 +68,13 @@ def unwrap_angles(angles) -> np.ndarray:
 @numba.njit(cache=True)
 def _unwrap(p):
     out = np.empty_like(p)
-    period, low = 2.0 * math.pi, -math.pi
+    low = -math.pi
     for r in range(p.shape[0]):
         out[r, 0] = p[r, 0]
         correction = 0.0
         for t in range(1, p.shape[1]):
             dd = p[r, t] - p[r, t - 1]
-            ddmod = (dd - low) % period + low
+            ddmod = wrap_angle(dd)  # (dd − low) % 2π + low
             if ddmod == low and dd > 0:
                 ddmod = math.pi
             if not abs(dd) < math.pi:  # (a NaN propagates, as in numpy)
@@ -73,14 +106,20 @@ def translate_along_heading(x, y, heading, distance):
 
 def box_corners(x, y, heading, length, width):
     """Corners (..., 4, 2) of oriented boxes given by their centre, heading and size."""
-    args = [np.asarray(v, dtype=float) for v in (x, y, heading, length, width)]
-    shape = np.broadcast_shapes(*(a.shape for a in args))
+    heading = np.asarray(heading, dtype=float)
+    return rotated_box_corners(x, y, np.cos(heading), np.sin(heading), length, width)
+
+
+def rotated_box_corners(x, y, cos_h, sin_h, length, width):
+    """:func:`box_corners` from the cosines and sines of the headings, for a caller that has them already
+    (the scorer: numpy's cosine of 600 headings costs as much as the corners)."""
+    args = [np.asarray(v, dtype=float) for v in (x, y, cos_h, sin_h, length, width)]
+    shape = max((a.shape for a in args), key=len)
+    if not all(a.shape == shape or (a.size == 1 and a.ndim <= len(shape)) for a in args):
+        shape = np.broadcast_shapes(*(a.shape for a in args))  # (the usual call, one shape and single values, skips it)
     # a single value (the ego's length) is read in place by the kernel, other shapes are broadcast here
-    x, y, heading, length, width = (
-        a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args
-    )
-    n = math.prod(shape)
-    return _box_corners(n, x, y, np.cos(heading), np.sin(heading), length, width).reshape(shape + (4, 2))
+    flat = [a.reshape(-1) if a.size == 1 or a.shape == shape else np.broadcast_to(a, shape).reshape(-1) for a in args]
+    return _box_corners(math.prod(shape), *flat).reshape(shape + (4, 2))
 
 
 @numba.njit(cache=True)
@@ -165,8 +204,13 @@ class Polyline:
     def interpolate(self, s) -> np.ndarray:
         """(..., 3) states (x, y, heading in [-pi, pi)) at arc lengths ``s`` (clipped to the path)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        h = normalize_angle(np.interp(s, self.s, self.heading))
-        return np.concatenate([self.interpolate_xy(s), h[..., None]], -1)
+        return np.concatenate([self.interpolate_xy(s), self.heading_at(s)[..., None]], -1)
+
+    def heading_at(self, s):
+        """Headings in [-pi, pi) at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without the
+        points (the planner's starting-lane test needs only the heading, a third of the cost)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return normalize_angle(np.interp(s, self.s, self.heading))
 
     def interpolate_xy(self, s) -> np.ndarray:
         """(..., 2) points at arc lengths ``s`` (clipped to the path): :meth:`interpolate` without headings."""
@@ -189,28 +233,66 @@ class Polyline:
         return shapely.LineString(self.xy)
 
 
+PROJECT_BLOCK = 16  # segments per bounding circle of _project
+
+
 @numba.njit(cache=True)
 def _project(points, xy, s_cum):
-    """:meth:`Polyline.project`, compiled: one pass over the segments per point instead of a (points x
-    segments x 2) array (the planner projects ~30 points on a few hundred segments per step, the metrics
-    thousands). The arithmetic is the former numpy's, operation for operation (closest point a + t·ab with
-    t clipped, squared distance dx² + dy², the first segment of the smallest one), so results are the same
-    to the bit (every step of 24 closed-loop runs compared) and the pinned scores hold."""
-    n = points.shape[0]
+    """:meth:`Polyline.project`, compiled: per point, the closest point a + t·ab (t clipped) of the segment
+    with the smallest squared distance dx² + dy², the first of equal ones; the former numpy's arithmetic,
+    operation for operation, so the same values to the bit (the planner projects ~30 points on a few hundred
+    segments per step, the metrics thousands).
+
+    Segments are cut into blocks of consecutive ones, each bounded by a circle around its vertices: a point
+    scans the block whose centre is nearest first, then, in index order, only the blocks whose circle comes
+    within the best distance so far (plus 1e-6 m for the rounding), ties going to the lower index, so the
+    segment is the full scan's (a point with a NaN coordinate scans every segment, as the full scan did)."""
+    n, m, B = points.shape[0], xy.shape[0] - 1, PROJECT_BLOCK
+    nb = (m + B - 1) // B
+    bx, by, br = np.empty(nb), np.empty(nb), np.empty(nb)
+    for k in range(nb):
+        v0, v1 = k * B, min(k * B + B, m) + 1  # the vertices of segments k·B .. (k + 1)·B − 1
+        cx, cy = 0.0, 0.0
+        for v in range(v0, v1):
+            cx += xy[v, 0]
+            cy += xy[v, 1]
+        cx, cy = cx / (v1 - v0), cy / (v1 - v0)
+        r = 0.0
+        for v in range(v0, v1):
+            r = max(r, math.hypot(xy[v, 0] - cx, xy[v, 1] - cy))
+        bx[k], by[k], br[k] = cx, cy, r
+    d2c = np.empty(nb)
     s_out, lateral = np.empty(n), np.empty(n)
     for k in range(n):
         px, py = points[k, 0], points[k, 1]
-        best, bi, bt, bcross = np.inf, 0, 0.0, 0.0
-        for i in range(xy.shape[0] - 1):
-            ax, ay = xy[i, 0], xy[i, 1]
-            abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
-            denom = max(abx * abx + aby * aby, 1e-12)
-            apx, apy = px - ax, py - ay
-            t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
-            dx, dy = px - (ax + t * abx), py - (ay + t * aby)
-            d2 = dx * dx + dy * dy
-            if d2 < best or i == 0:
-                best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+        first = 0
+        for j in range(nb):
+            dx, dy = bx[j] - px, by[j] - py
+            d2c[j] = dx * dx + dy * dy
+            if d2c[j] < d2c[first]:
+                first = j
+        full = math.isnan(px) or math.isnan(py)
+        best, bi, bt, bcross, best_d = np.inf, -1, 0.0, 0.0, np.inf
+        for j in range(-1, nb):
+            if j == first and not full:
+                continue
+            jj = j if full else (first if j < 0 else j)
+            if jj < 0:
+                continue
+            reach = best_d + br[jj] + 1e-6
+            if not full and j >= 0 and d2c[jj] > reach * reach:
+                continue
+            for i in range(jj * B, min(jj * B + B, m)):
+                ax, ay = xy[i, 0], xy[i, 1]
+                abx, aby = xy[i + 1, 0] - ax, xy[i + 1, 1] - ay
+                denom = max(abx * abx + aby * aby, 1e-12)
+                apx, apy = px - ax, py - ay
+                t = min(max((apx * abx + apy * aby) / denom, 0.0), 1.0)
+                dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+                d2 = dx * dx + dy * dy
+                if bi < 0 or d2 < best or (d2 == best and i < bi):
+                    best, bi, bt, bcross = d2, i, t, abx * apy - aby * apx
+                    best_d = math.sqrt(best)
         abx, aby = xy[bi + 1, 0] - xy[bi, 0], xy[bi + 1, 1] - xy[bi, 1]
         s_out[k] = s_cum[bi] + bt * math.sqrt(max(abx * abx + aby * aby, 1e-12))
         lateral[k] = np.sign(bcross) * math.sqrt(best)

@@ -186,6 +186,29 @@ def test_planner_nearest_sample_search_finds_what_a_kd_tree_finds():
     assert np.array_equal(nearest_points(pts, queries), expected)
 
 
+def test_planner_nearest_sample_search_skips_only_what_cannot_win():
+    """The block-pruned search returns the plain scan's index (first on a tie): queries near and far, on the
+    samples, halfway between two of them, and lines shorter than one block."""
+    from lilo_planner.pdm.kernels import nearest_points
+
+    rng = np.random.default_rng(12)
+    for trial in range(40):
+        theta = np.linspace(0.0, rng.uniform(0.5, 8.0), 200)
+        radius = rng.uniform(5.0, 60.0)
+        pts = np.column_stack([(radius + 3 * theta) * np.cos(theta), (radius + 3 * theta) * np.sin(theta)])
+        pts = pts[: rng.integers(1, 6)] if trial % 8 == 0 else pts
+        queries = np.concatenate(
+            [
+                pts[rng.integers(0, len(pts), 200)] + rng.normal(0, rng.uniform(0.01, 10.0), (200, 2)),
+                rng.uniform(-150, 150, (100, 2)),
+                pts,
+                0.5 * (pts[:-1] + pts[1:]),
+            ]
+        )
+        dx, dy = pts[None, :, 0] - queries[:, None, 0], pts[None, :, 1] - queries[:, None, 1]
+        assert np.array_equal(nearest_points(np.ascontiguousarray(pts), queries), np.argmin(dx * dx + dy * dy, 1))
+
+
 def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_signals():
     """comfort_within rounds PDM's three filter products to 8 decimals and checks the six open intervals;
     it must agree with lilo_common.comfort.within_bounds on the separately rounded signals, also for
@@ -218,3 +241,25 @@ def test_planner_comfort_kernel_checks_what_within_bounds_checks_on_the_rounded_
         ok = within_bounds({k: np.round(v, 8) for k, v in signals.items()}, DEVKIT_BOUNDS)
         expected = np.logical_and.reduce([ok[name] for name in SIGNALS])
         assert np.array_equal(comfort_within(accel, jerks, yaw, bounds), expected)
+
+
+def test_planner_object_selection_kernel_picks_what_the_numpy_selection_picked():
+    """select_capped against the stable sorts, per-class caps and concatenation it replaced: many objects
+    per class (caps reached), distances with exact ties across classes, objects outside the radius."""
+    from lilo_planner.pdm.kernels import select_capped
+
+    def numpy_selection(dist, ok, types, caps):
+        idx = np.nonzero(ok)[0]
+        idx = idx[np.argsort(dist[idx], kind='stable')]
+        t = types[idx]
+        chosen = [idx[t == c][: caps[c]] for c in range(3)] + [idx[t > 2][: caps[3]]]
+        out = np.concatenate(chosen)
+        return out[np.argsort(dist[out], kind='stable')]
+
+    rng = np.random.default_rng(5)
+    caps = np.array([50, 25, 10, 50])
+    for n in (0, 1, 7, 60, 300):
+        types = rng.integers(0, 8, n).astype(np.int8)
+        dist = np.round(rng.uniform(0.0, 70.0, n), 0 if n > 50 else 3)  # integer distances tie often
+        ok = (dist <= 50.0) & (rng.uniform(size=n) > 0.1)
+        assert np.array_equal(select_capped(dist, ok, types, caps), numpy_selection(dist, ok, types, caps))
