@@ -8,9 +8,9 @@ the route and prepares the drivable-area raster, included), in wall-clock and in
 latter is what one core spends, also when other processes share the machine); the process is pinned to
 one CPU with BLAS threads limited to 1. Prints the per-stage breakdown (mean ms per step) and, last, one JSON line with
 ``median_ms`` and ``p95_ms`` (wall-clock) and ``cpu_median_ms`` / ``cpu_p95_ms`` (thread CPU, the figure to compare
-on a shared machine). Target (issue 26): thread-CPU median <= 2.5 ms, p95 <= 6 ms; measured 2.49-2.96 / 4.2-4.6 ms on
-test14-hard and 2.34-2.51 / 3.6-3.8 ms on val14 of a generated benchmark at load 4-5, where main gave 4.4-4.9 /
-6.7-7.5 ms (docs/planner.md, issue 26); upstream PDM-Closed: 91 ms.
+on a shared machine). Target (issue 26): thread-CPU median <= 2.5 ms, p95 <= 6 ms; measured 1.35 / 1.89 ms on
+test14-hard and 1.29 / 1.76 ms on val14 of a generated benchmark at load 1.6-1.8 (docs/planner.md, issue 26);
+upstream PDM-Closed: 91 ms.
 """
 
 from __future__ import annotations
