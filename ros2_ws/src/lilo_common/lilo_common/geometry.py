@@ -237,6 +237,28 @@ PROJECT_BLOCK = 16  # segments per bounding circle of _project
 
 
 @numba.njit(cache=True)
+def block_circles(pts, count, block, extra):
+    """Bounding circles (centre x, centre y, radius; one per block) of ``count`` items cut into blocks of
+    ``block`` consecutive ones, block k holding the points k·block .. min((k + 1)·block, count) + ``extra`` − 1
+    (``extra`` 1: a segment's end vertex). A nearest-item scan skips a block whose circle lies beyond the best
+    distance so far (:func:`_project`, ``lilo_planner.pdm.kernels.nearest_points``)."""
+    nb = (count + block - 1) // block
+    bx, by, br = np.empty(nb), np.empty(nb), np.empty(nb)
+    for k in range(nb):
+        v0, v1 = k * block, min(k * block + block, count) + extra
+        cx, cy = 0.0, 0.0
+        for v in range(v0, v1):
+            cx += pts[v, 0]
+            cy += pts[v, 1]
+        cx, cy = cx / (v1 - v0), cy / (v1 - v0)
+        r = 0.0
+        for v in range(v0, v1):
+            r = max(r, math.hypot(pts[v, 0] - cx, pts[v, 1] - cy))
+        bx[k], by[k], br[k] = cx, cy, r
+    return bx, by, br
+
+
+@numba.njit(cache=True)
 def _project(points, xy, s_cum):
     """:meth:`Polyline.project`, compiled: per point, the closest point a + t·ab (t clipped) of the segment
     with the smallest squared distance dx² + dy², the first of equal ones; the former numpy's arithmetic,
@@ -248,19 +270,8 @@ def _project(points, xy, s_cum):
     within the best distance so far (plus 1e-6 m for the rounding), ties going to the lower index, so the
     segment is the full scan's (a point with a NaN coordinate scans every segment, as the full scan did)."""
     n, m, B = points.shape[0], xy.shape[0] - 1, PROJECT_BLOCK
-    nb = (m + B - 1) // B
-    bx, by, br = np.empty(nb), np.empty(nb), np.empty(nb)
-    for k in range(nb):
-        v0, v1 = k * B, min(k * B + B, m) + 1  # the vertices of segments k·B .. (k + 1)·B − 1
-        cx, cy = 0.0, 0.0
-        for v in range(v0, v1):
-            cx += xy[v, 0]
-            cy += xy[v, 1]
-        cx, cy = cx / (v1 - v0), cy / (v1 - v0)
-        r = 0.0
-        for v in range(v0, v1):
-            r = max(r, math.hypot(xy[v, 0] - cx, xy[v, 1] - cy))
-        bx[k], by[k], br[k] = cx, cy, r
+    bx, by, br = block_circles(xy, m, B, 1)  # block k: the vertices of segments k·B .. (k + 1)·B − 1
+    nb = bx.shape[0]
     d2c = np.empty(nb)
     s_out, lateral = np.empty(n), np.empty(n)
     for k in range(n):

@@ -15,6 +15,8 @@ import math
 import numba
 import numpy as np
 
+from lilo_common.geometry import block_circles
+
 
 @numba.njit(cache=True)
 def _interp_row(s_row, v_row, n_valid, q, out):
@@ -209,19 +211,8 @@ def nearest_points(pts, queries):
     index, so the index is the full scan's. For the planner's few hundred centerline samples and forecast
     centres that is three times faster than the plain scan (itself three times faster than a KD-tree)."""
     G, B = pts.shape[0], NEAREST_BLOCK
-    nb = (G + B - 1) // B
-    bx, by, br = np.empty(nb), np.empty(nb), np.empty(nb)
-    for k in range(nb):
-        g0, g1 = k * B, min(k * B + B, G)
-        cx, cy = 0.0, 0.0
-        for g in range(g0, g1):
-            cx += pts[g, 0]
-            cy += pts[g, 1]
-        cx, cy = cx / (g1 - g0), cy / (g1 - g0)
-        r = 0.0
-        for g in range(g0, g1):
-            r = max(r, math.hypot(pts[g, 0] - cx, pts[g, 1] - cy))
-        bx[k], by[k], br[k] = cx, cy, r
+    bx, by, br = block_circles(pts, G, B, 0)
+    nb = bx.shape[0]
     d2c = np.empty(nb)
     out = np.zeros(queries.shape[0], dtype=np.int64)
     for q in range(queries.shape[0]):
