@@ -34,7 +34,7 @@ from lilo_bringup.regression_bags import REASONER, SPLIT, bag_graph, seeded_chec
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
-from lilo_common.runtime.replay import read_bag, replay
+from lilo_common.runtime.replay import in_publication_order, read_bag, replay
 
 REPO = Path(__file__).resolve().parents[1]
 #: sim_bridge drives them in this order (by type); their logs start at times that go forward, then back.
@@ -212,14 +212,15 @@ def test_the_dds_bag_decodes_with_both_readers(dds):
 
 
 def test_the_dds_bag_replays_through_the_planner_regression_check(dds, small_dataset):
-    """Every trajectory of the bag, reproduced by the planner fed the bag's inputs in recorded order, with the
-    lockstep parameters the DDS planner ran with: a decision the recorder received after the next frame (the
-    DDS planner waited for it there) drives the replay's next frame too."""
+    """Every trajectory of the bag, reproduced by the planner fed the bag's inputs in the order sim_bridge and the
+    reasoner published them (the recorder's order across writers is not that order under load:
+    ``in_publication_order``), with the lockstep parameters the DDS planner ran with: each decision frame waits
+    for its decision, as the DDS planner did."""
     from lilo_bringup.nodes import lockstep_parameters
     from lilo_planner.planner_node import PlannerNode
 
     _, bag = dds
-    messages = read_bag(bag)
+    messages = in_publication_order(read_bag(bag))
     inputs = {*topics.SIM_FRAME_TOPICS, topics.BEHAVIOR_COMMAND.name}
     graph = LockstepGraph()
     graph.add_node(PlannerNode, lockstep_parameters()['planner_node'])

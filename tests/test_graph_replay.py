@@ -35,7 +35,7 @@ from lilo_bringup.regression_bags import (
 from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
-from lilo_common.runtime.replay import read_bag, replay
+from lilo_common.runtime.replay import in_publication_order, read_bag, replay
 
 TRAJECTORY_ATOL = 1e-6
 EMBEDDING_ATOL = 1e-4
@@ -103,6 +103,36 @@ def test_planner_reproduces_its_recorded_trajectories(bag, small_dataset):
     overrides = planner_waits_for_decisions()[PlannerNode.NAME]
     out = run_node(PlannerNode, bag, inputs, {topics.TRAJECTORY.name}, small_dataset, overrides)
     assert_trajectories_match(out[topics.TRAJECTORY.name], recorded(bag, topics.TRAJECTORY.name))
+
+
+def as_a_busy_dds_recorder_took_it(messages):
+    """The bag's order as a recorder over DDS took it under load (each writer in order, not across writers): the
+    history frames before the route, and the traffic lights of a tick after the next tick's /clock and ego."""
+    first = next(i for i, m in enumerate(messages) if m.topic == topics.EGO_STATE.name)
+    route = next(i for i, m in enumerate(messages) if m.topic == topics.ROUTE.name)
+    out = [m for m in messages if m.topic != topics.ROUTE.name]
+    out.insert(first + 2, messages[route])  # after two history samples
+    lights = [i for i, m in enumerate(out) if m.topic == topics.TRAFFIC_LIGHTS.name]
+    k = lights[len(lights) // 2]
+    after = next(i for i in range(k + 1, len(out)) if out[i].topic == topics.EGO_STATE.name)
+    out.insert(after, out.pop(k))
+    return out
+
+
+def test_a_bag_in_the_order_a_dds_recorder_took_it_replays_in_publication_order(bag, small_dataset):
+    from lilo_bringup.nodes import planner_waits_for_decisions
+    from lilo_planner.planner_node import PlannerNode
+
+    inputs = FRAME_INPUTS | {topics.BEHAVIOR_COMMAND.name}
+    overrides = planner_waits_for_decisions()[PlannerNode.NAME]
+    shuffled = as_a_busy_dds_recorder_took_it(bag)
+    expected = recorded(bag, topics.TRAJECTORY.name)
+    with pytest.raises(AssertionError):  # as recorded, the planner misses the history and a frame
+        replayed = run_node(PlannerNode, shuffled, inputs, {topics.TRAJECTORY.name}, small_dataset, overrides)
+        assert_trajectories_match(replayed[topics.TRAJECTORY.name], expected)
+    restored = in_publication_order(shuffled)
+    out = run_node(PlannerNode, restored, inputs, {topics.TRAJECTORY.name}, small_dataset, overrides)
+    assert_trajectories_match(out[topics.TRAJECTORY.name], expected)
 
 
 def test_the_planner_check_fails_when_the_output_changes(bag, small_dataset):

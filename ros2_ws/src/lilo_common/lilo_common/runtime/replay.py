@@ -15,6 +15,7 @@ from typing import Any
 from rosbags.rosbag2 import Reader
 
 from lilo_common.errors import DataError
+from lilo_common.messages import codecs
 from lilo_common.messages.typestore import deserialize
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
@@ -77,3 +78,40 @@ def replay(
     if burst:
         graph.publish_burst(burst)
     return collected
+
+
+#: The topics sim_bridge publishes a scenario on, and behavior commands: what :func:`in_publication_order` orders.
+_ORDERED = (*topics.SIM_FRAME_TOPICS, topics.EGO_ODOMETRY.name, topics.BEHAVIOR_COMMAND.name)
+#: Before a scenario's first tick: its /clock, then its map and route, then its history frames (sim_bridge's order).
+_START_RANK = {topics.CLOCK.name: 0, topics.MAP.name: 1, topics.ROUTE.name: 2}
+
+
+def in_publication_order(messages: list[BagMessage]) -> list[BagMessage]:
+    """A bag recorded over DDS, its sim_bridge inputs and behavior commands in the order they were published.
+
+    A recorder subscribed over the middleware keeps each writer's samples in order, but not the order across
+    writers: under load it took a frame's traffic lights after the next tick's /clock, and a scenario's
+    history frames before its route. Replayed as recorded, the planner then drops that history (a route
+    resets its frames) or misses the frame (stale once the clock moved on). sim_bridge publishes each scenario
+    as its /clock, map and route, its history frames up to the first tick, then tick by tick /clock and frame;
+    a decision on a tick comes after that tick's frame (the planner waits for it there, in lockstep). Those
+    messages are put back in that order (every scenario in recorded order, found by its route: scenarios lie
+    days apart in sim time), the others keep their places."""
+    starts = [codecs.stamp_us(m.msg) for m in messages if m.topic == topics.ROUTE.name]
+    if not starts:
+        return list(messages)
+
+    def key(m: BagMessage):
+        stamp = codecs.time_us_of(m.msg.clock) if m.topic == topics.CLOCK.name else codecs.stamp_us(m.msg)
+        scenario = min(range(len(starts)), key=lambda i: abs(stamp - starts[i]))
+        if m.topic in _START_RANK and (m.topic != topics.CLOCK.name or stamp == starts[scenario]):
+            return (scenario, 0, _START_RANK[m.topic])
+        rank = {topics.CLOCK.name: 0, topics.BEHAVIOR_COMMAND.name: 2}.get(m.topic, 1)
+        return (scenario, 1, stamp, rank)
+
+    slots = [i for i, m in enumerate(messages) if m.topic in _ORDERED]
+    ordered = sorted((messages[i] for i in slots), key=key)
+    out = list(messages)
+    for i, m in zip(slots, ordered):
+        out[i] = m
+    return out
