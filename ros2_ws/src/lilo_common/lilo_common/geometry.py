@@ -259,6 +259,19 @@ def block_circles(pts, count, block, extra):
 
 
 @numba.njit(cache=True)
+def nearest_block(bx, by, px, py, d2c):
+    """The block whose circle centre is nearest to (px, py), the first on a tie; fills ``d2c`` with every
+    block's squared centre distance (a scan visits that block first, then only the ones it cannot rule out)."""
+    first = 0
+    for j in range(bx.shape[0]):
+        dx, dy = bx[j] - px, by[j] - py
+        d2c[j] = dx * dx + dy * dy
+        if d2c[j] < d2c[first]:
+            first = j
+    return first
+
+
+@numba.njit(cache=True)
 def _project(points, xy, s_cum):
     """:meth:`Polyline.project`, compiled: per point, the closest point a + t·ab (t clipped) of the segment
     with the smallest squared distance dx² + dy², the first of equal ones; the former numpy's arithmetic,
@@ -276,12 +289,7 @@ def _project(points, xy, s_cum):
     s_out, lateral = np.empty(n), np.empty(n)
     for k in range(n):
         px, py = points[k, 0], points[k, 1]
-        first = 0
-        for j in range(nb):
-            dx, dy = bx[j] - px, by[j] - py
-            d2c[j] = dx * dx + dy * dy
-            if d2c[j] < d2c[first]:
-                first = j
+        first = nearest_block(bx, by, px, py, d2c)
         full = math.isnan(px) or math.isnan(py)
         best, bi, bt, bcross, best_d = np.inf, -1, 0.0, 0.0, np.inf
         for j in range(-1, nb):

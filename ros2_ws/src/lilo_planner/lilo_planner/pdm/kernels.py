@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from lilo_common.geometry import block_circles
+from lilo_common.geometry import block_circles, nearest_block
 
 
 @numba.njit(cache=True)
@@ -217,12 +217,7 @@ def nearest_points(pts, queries):
     out = np.zeros(queries.shape[0], dtype=np.int64)
     for q in range(queries.shape[0]):
         qx, qy = queries[q, 0], queries[q, 1]
-        first = 0
-        for k in range(nb):
-            dx, dy = bx[k] - qx, by[k] - qy
-            d2c[k] = dx * dx + dy * dy
-            if d2c[k] < d2c[first]:
-                first = k
+        first = nearest_block(bx, by, qx, qy, d2c)
         best2, best, best_d = np.inf, 0, np.inf
         for k in range(-1, nb):
             if k == first:
