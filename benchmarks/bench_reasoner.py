@@ -8,8 +8,10 @@ Scenes: every scenario of the split at each ``--iterations`` frame (without ``--
 one scenario per type, is generated first: 14 x 4 = 56 scenes), each with its motion description and its
 retrieval from ``--memory`` (default: the stand-in memory of the reasoner's tests, built from train).
 ``cold_ms``: the first decision of a fresh reasoner (its static prefix not evaluated yet, no deadline; model
-load excluded, reported as ``load_ms``); then one decision per scene on the warm model: ``median_ms`` / ``p95_ms``
+load excluded, reported as ``load_ms``; the prefix is warmed after it); then one decision per scene on the warm model: ``median_ms`` / ``p95_ms``
 until the behavior is known (the id token with ``choice_first``), ``total_*`` until the rationale is in too.
+``asked``: the decisions that went to the model (with ``--llm-role ambiguous`` the evidence rule decides the
+clear ones itself, in a few ms), with their own ``asked_median_ms`` / ``asked_p95_ms``.
 ``valid_fraction``: decisions that came from the model inside the grammar and the deadline (no fallback).
 
 ``--scores S``: a ``lilo reasoner standin`` file of the same (held-out) split, which holds every preset's
@@ -172,6 +174,7 @@ def main(argv=None) -> int:
             raise LiloError(reasoner.missing)
         try:
             cold = reasoner.decide(scenes[0][0].description, scenes[0][1], deadline_s=600.0)
+            reasoner.warm()  # as the node does at start: a cold scene the evidence decided left the prefix cold
             planner_alone: list[float] = []
             planner_during: list[float] = []
             if args.with_planner:
@@ -201,6 +204,7 @@ def main(argv=None) -> int:
             reasoner.close()
 
     lat = np.array([d.latency_ms for d in decisions])
+    asked = np.array([d.latency_ms for d in decisions if d.backend != 'memory_vote' or d.fallback])
     total = np.array([d.total_ms for d in decisions])
     fallbacks: dict[str, int] = {}
     for d in decisions:
@@ -221,6 +225,9 @@ def main(argv=None) -> int:
         'cold_ms': round(cold.latency_ms, 1),
         'median_ms': round(float(np.median(lat)), 1),
         'p95_ms': round(float(np.percentile(lat, 95)), 1),
+        'asked': len(asked),
+        'asked_median_ms': round(float(np.median(asked)), 1) if len(asked) else None,
+        'asked_p95_ms': round(float(np.percentile(asked, 95)), 1) if len(asked) else None,
         'total_median_ms': round(float(np.median(total)), 1),
         'total_p95_ms': round(float(np.percentile(total, 95)), 1),
         'valid_fraction': round(sum(not d.fallback for d in decisions) / len(decisions), 4),
