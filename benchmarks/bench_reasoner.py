@@ -8,8 +8,9 @@ Scenes: every scenario of the split at each ``--iterations`` frame (without ``--
 one scenario per type, is generated first: 14 x 4 = 56 scenes), each with its motion description and its
 retrieval from ``--memory`` (default: the stand-in memory of the reasoner's tests, built from train).
 ``cold_ms``: the first decision of a fresh reasoner (its static prefix not evaluated yet, no deadline; model
-load excluded, reported as ``load_ms``; the prefix is warmed after it); then one decision per scene on the warm model: ``median_ms`` / ``p95_ms``
-until the behavior is known (the id token with ``choice_first``), ``total_*`` until the rationale is in too.
+load excluded, reported as ``load_ms``; the prefix is warmed after it); then one decision per scene on the warm
+model: ``median_ms`` / ``p95_ms`` until the behavior is known (the id token with ``choice_first``), ``total_*``
+until the rationale is in too.
 ``asked``: the decisions that went to the model (with ``--llm-role ambiguous`` the evidence rule decides the
 clear ones itself, in a few ms), with their own ``asked_median_ms`` / ``asked_p95_ms``.
 ``valid_fraction``: decisions that came from the model inside the grammar and the deadline (no fallback).
