@@ -21,7 +21,8 @@
 #     its regret, and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
 #     report with pictures; LiloDriver's shows every decision beside the drive.
 #
-# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1),
+# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1), LILO_DEMO_SEED (0: the
+# generator's base seed; another seed draws other scenarios, into another LILO_DEMO_DATA),
 # LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
 # called directly, the same scores), LILO_DEMO_LOCKSTEP (1; 0: the vehicle's 1 s wall-clock deadline, a late
 # answer becomes the memory vote).
@@ -31,6 +32,7 @@ LILO=.venv/bin/lilo
 DATA=${LILO_DEMO_DATA:-data/demo}
 OUT=${LILO_DEMO_OUT:-out/demo}
 PER_TYPE=${LILO_DEMO_PER_TYPE:-1}
+SEED=${LILO_DEMO_SEED:-0}
 GRID=${LILO_DEMO_GRID:-small}
 REASONER=${LILO_DEMO_REASONER:-llama_cpp}
 GRAPH=$([ "${LILO_DEMO_GRAPH:-1}" = 1 ] && echo --graph || true)
@@ -41,7 +43,7 @@ mkdir -p "$OUT"
 for split in learn14-hard test14-hard; do
   if [ ! -d "$DATA/splits/$split" ]; then
     echo "== generating $split ($PER_TYPE per type) into $DATA"
-    $LILO data generate --split "$split" --per-type "$PER_TYPE" --out "$DATA"
+    $LILO data generate --split "$split" --per-type "$PER_TYPE" --seed "$SEED" --out "$DATA"
   fi
 done
 $LILO data info "$DATA"

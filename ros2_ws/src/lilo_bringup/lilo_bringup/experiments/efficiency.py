@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from lilo_bringup.experiments import memory_steps
 from lilo_bringup.experiments.common import Experiment, markdown_table
@@ -62,7 +63,7 @@ def run(exp: Experiment, command: str) -> dict:
     scored = exp.refs('test14-hard')
     exp.scored |= {r.token for r in scored}
     timings: dict[str, list[float]] = {k: [] for k in STAGES.values()}
-    for ref in scored:
+    for ref in tqdm(scored, desc='efficiency', unit='scenario'):
         scenario = load_scenario(ref, exp.maps_root)
         planner = build_planner('lilodriver', scenario, options)
         run_simulation(scenario, planner)
