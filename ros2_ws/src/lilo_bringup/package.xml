@@ -22,6 +22,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): torch -->
   <test_depend>python3-pytest</test_depend>
   <export>
