@@ -38,10 +38,32 @@ REASONER=${LILO_DEMO_REASONER:-llama_cpp}
 GRAPH=$([ "${LILO_DEMO_GRAPH:-1}" = 1 ] && echo --graph || true)
 LOCKSTEP=$([ "${LILO_DEMO_LOCKSTEP:-1}" = 1 ] && echo --lockstep || true)
 MEMORY=$OUT/memory.db
+STAMP="per_type=$PER_TYPE seed=$SEED grid=$GRID data=$DATA"
+
+# A rerun reuses what an earlier one left, so that must be this demo's: a split of PER_TYPE logs a type drawn
+# with SEED (the log names carry the seed), and an OUT written with the same settings.
+check_split() {
+  local dir=$DATA/splits/$1 want=$((14 * PER_TYPE)) total ours
+  total=$(find "$dir" -maxdepth 1 -name '*.db' | wc -l)
+  ours=$(find "$dir" -maxdepth 1 -name "*-s$SEED-*.db" | wc -l)
+  if [ "$total" != "$want" ] || [ "$ours" != "$want" ]; then
+    echo "demo: $dir holds $total logs ($ours of seed $SEED), not the $want of seed $SEED at $PER_TYPE per type;" \
+      "remove it or set LILO_DEMO_DATA to another folder" >&2
+    exit 2
+  fi
+}
+if [ -e "$OUT" ] && [ "$(cat "$OUT/demo.stamp" 2>/dev/null)" != "$STAMP" ] && [ -n "$(ls -A "$OUT")" ]; then
+  echo "demo: $OUT holds another demo's results ($(cat "$OUT/demo.stamp" 2>/dev/null || echo 'no demo.stamp'))," \
+    "not those of $STAMP; remove it or set LILO_DEMO_OUT to another folder" >&2
+  exit 2
+fi
 mkdir -p "$OUT"
+echo "$STAMP" >"$OUT/demo.stamp"
 
 for split in learn14-hard test14-hard; do
-  if [ ! -d "$DATA/splits/$split" ]; then
+  if [ -d "$DATA/splits/$split" ]; then
+    check_split "$split"
+  else
     echo "== generating $split ($PER_TYPE per type) into $DATA"
     $LILO data generate --split "$split" --per-type "$PER_TYPE" --seed "$SEED" --out "$DATA"
   fi
