@@ -40,33 +40,9 @@ LOCKSTEP=$([ "${LILO_DEMO_LOCKSTEP:-1}" = 1 ] && echo --lockstep || true)
 MEMORY=$OUT/memory.db
 STAMP="per_type=$PER_TYPE seed=$SEED grid=$GRID data=$DATA"
 
-# A rerun reuses what an earlier one left, so that must be this demo's: a split whose generator record
-# (selection.json) says PER_TYPE a type drawn with SEED, and an OUT written with the same settings.
-# split_state SPLIT prints `generate` (absent, or an interrupted generation) or `reuse`; another draw fails.
-split_state() {
-  .venv/bin/python - "$DATA/splits/$1" "$PER_TYPE" "$SEED" <<'PY'
-import sys
-from pathlib import Path
-
-from lilo_common.dataset import is_incomplete
-from lilo_scenarios.selection import read_selection
-
-folder, per_type, seed = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-if not folder.is_dir() or is_incomplete(folder):
-    print('generate')
-    sys.exit()
-try:
-    record = read_selection(folder)
-except (OSError, ValueError) as e:
-    sys.exit(f'demo: {folder} has no readable generator record ({e}); remove it or set LILO_DEMO_DATA to another folder')
-if (record.get('per_type'), record.get('seed')) != (per_type, seed):
-    sys.exit(
-        f"demo: {folder} holds {record.get('per_type')} a type of seed {record.get('seed')}, not {per_type} of seed "
-        f'{seed}; remove it or set LILO_DEMO_DATA to another folder'
-    )
-print('reuse')
-PY
-}
+# A rerun reuses what an earlier one left, so that must be this demo's: a split that holds this draw (its
+# generator record, selection.json, says PER_TYPE a type drawn with SEED; `lilo data generate --reuse` refuses
+# another draw) and an OUT written with the same settings.
 if [ -e "$OUT" ] && [ "$(cat "$OUT/demo.stamp" 2>/dev/null)" != "$STAMP" ] && [ -n "$(ls -A "$OUT")" ]; then
   echo "demo: $OUT holds another demo's results ($(cat "$OUT/demo.stamp" 2>/dev/null || echo 'no demo.stamp'))," \
     "not those of $STAMP; remove it or set LILO_DEMO_OUT to another folder" >&2
@@ -76,11 +52,9 @@ mkdir -p "$OUT"
 echo "$STAMP" >"$OUT/demo.stamp"
 
 for split in learn14-hard test14-hard; do
-  state=$(split_state "$split") || exit 2
-  if [ "$state" = generate ]; then
-    echo "== generating $split ($PER_TYPE per type) into $DATA"
-    $LILO data generate --split "$split" --per-type "$PER_TYPE" --seed "$SEED" --out "$DATA"
-  fi
+  echo "== $split ($PER_TYPE per type, seed $SEED) in $DATA"
+  $LILO data generate --split "$split" --per-type "$PER_TYPE" --seed "$SEED" --out "$DATA" --reuse ||
+    { echo "demo: set LILO_DEMO_DATA to another folder for this draw" >&2; exit 2; }
 done
 $LILO data info "$DATA"
 

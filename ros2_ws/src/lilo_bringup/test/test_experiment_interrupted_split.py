@@ -1,5 +1,6 @@
 """An interrupted `lilo data generate` (issue 25): the split is refused by name until it is finished, and an
-experiment interrupted during a hard split's selection regenerates that split on its rerun."""
+experiment interrupted during a hard split's selection regenerates that split on its rerun; a split of another
+draw (seed, size) is refused rather than reused."""
 
 from __future__ import annotations
 
@@ -35,3 +36,16 @@ def test_a_split_cut_off_during_selection_is_refused_by_name_and_an_experiment_r
     assert not (folder / IN_PROGRESS).exists()
     (ref,) = exp.refs('test14-hard')
     assert ref.scenario_type == TYPE
+
+
+def test_an_experiment_keeps_its_own_draw_and_refuses_another_seeds_split(tmp_path):
+    data = tmp_path / 'data'
+    (log,) = generate_split('train', data, per_type=1, seed=3, types=(TYPE,))
+    stamp = log.stat().st_mtime_ns
+    same = Experiment('main', tmp_path / 'out', data, Sizes({'train': 1}, types=[TYPE]), seed=3, workers=1)
+    same.ensure_splits(['train'])
+    assert log.stat().st_mtime_ns == stamp and [r.log_name for r in same.refs('train')] == [log.stem]
+    other = Experiment('main', tmp_path / 'out', data, Sizes({'train': 1}, types=[TYPE]), seed=4, workers=1)
+    with pytest.raises(DataError, match=r'splits/train: holds another draw \(seed 3\), not 1 a type of seed 4'):
+        other.ensure_splits(['train'])
+    assert log.stat().st_mtime_ns == stamp

@@ -4,6 +4,7 @@
   writes DIR/maps and DIR/splits/<split>/*.db (each file to a temporary name first), with a progress bar;
   the hard splits are selected from F x N candidates per type scored by PDM-Closed (selection.json).
   ``--types`` regenerates only those types and leaves the others' logs (and selection records) alone.
+  ``--reuse`` keeps a split that already holds this draw (seed, size, pool, types) and refuses another one.
 - ``info DIR [--json]``: scenarios per split and type (``--json``: the last line is one JSON object).
 - ``render DIR --scenario TOKEN --out FILE.png``: draws one scenario.
 """
@@ -54,6 +55,12 @@ def register(subparsers) -> None:
         metavar='TYPE',
         help='only these scenario types (the others already in the split are kept; default: all 14)',
     )
+    g.add_argument(
+        '--reuse',
+        action='store_true',
+        help='keep the split if it already holds this draw (the same seed, size, pool and types); another draw '
+        'there is an error (exit 2)',
+    )
     g.set_defaults(func=_generate)
 
     i = sub.add_parser('info', help='count the scenarios per split and type of a dataset folder')
@@ -83,8 +90,9 @@ def _generate(args) -> int:
         progress=True,
         pool_factor=args.pool_factor,
         types=tuple(args.types),
+        reuse=args.reuse,
     )
-    print(f'wrote {len(paths)} scenarios of split {args.split} to {args.out / SPLITS_DIR / args.split}')
+    print(f'{len(paths)} scenarios of split {args.split} in {args.out / SPLITS_DIR / args.split}')
     return 0
 
 

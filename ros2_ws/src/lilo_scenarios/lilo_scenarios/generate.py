@@ -20,7 +20,7 @@ import numpy as np
 
 from lilo_common.atomic import remove_stale_temps, write_text_atomic
 from lilo_common.dataset import IN_PROGRESS, MAPS_DIR, SPLITS_DIR
-from lilo_common.errors import ConfigError
+from lilo_common.errors import ConfigError, DataError
 from lilo_common.maps.gpkg import write_maps_root
 from lilo_common.nuplan_db.log_data import LogData
 from lilo_common.nuplan_db.writer import write_log
@@ -28,7 +28,7 @@ from lilo_common.stopping import worker_pool
 from lilo_scenarios.log_builder import build_log, ego_columns
 from lilo_scenarios.map_export import network_to_map
 from lilo_scenarios.quality import expert_problems
-from lilo_scenarios.selection import POOL_FACTOR, pool_dir, select_split
+from lilo_scenarios.selection import POOL_FACTOR, pool_dir, read_selection, select_split
 from lilo_scenarios.situations import SCENARIO_TYPES, Situation, build_situation, simulate_situation
 from lilo_scenarios.towns import TOWNS, build_town
 from lilo_scenarios.traffic import Rollout
@@ -109,6 +109,63 @@ def jobs_for(split: str, out_dir, per_type: int, seed: int, types=SCENARIO_TYPES
     return [Job(split, seed, t, k, db_dir) for k in range(per_type) for t in types]
 
 
+def _log_pattern(split: str, types) -> re.Pattern:
+    kinds = '|'.join(re.escape(t) for t in types)
+    return re.compile(rf'^lilo-{re.escape(split)}-s(\d+)-({kinds})-(\d+)\.db$')
+
+
+def existing_draw(
+    split: str, out_dir, per_type: int, seed: int = 0, types=SCENARIO_TYPES, pool_factor: int = POOL_FACTOR
+) -> list[Path] | None:
+    """The split's logs when its folder already holds what :func:`generate_split` would write with these
+    arguments; None when it must be generated (absent, empty, or an interrupted generation).
+
+    A random split may hold more scenarios a type of the same seed: scenario ``k`` does not depend on the
+    count, and a loader's per-type limit keeps the first ones. A selected split must match its record
+    (selection.json) exactly, since the lowest ``n`` of a larger pool are other scenarios. A folder whose logs
+    this generator did not write (real nuPlan logs) is used as it is. Any other draw (another seed, size, pool
+    or set of types) raises :class:`DataError` naming the folder: its logs, and whatever was learned or scored
+    from them, are not silently mixed with this run's."""
+    jobs = jobs_for(split, out_dir, per_type, seed, types)
+    folder = Path(out_dir) / SPLITS_DIR / split
+    if not folder.is_dir() or (folder / IN_PROGRESS).is_file():
+        return None
+    logs = sorted(folder.glob('*.db'))
+    if not logs:
+        return None
+    pattern = _log_pattern(split, SCENARIO_TYPES)
+    if not any(pattern.match(p.name) for p in logs):
+        return logs
+    wanted = f'{per_type} a type of seed {seed}'
+    if SPLITS[split][3]:
+        try:
+            record = read_selection(folder)
+        except (OSError, ValueError) as e:
+            raise DataError(f'{folder}: no readable generator record ({e}); remove the folder to generate it') from e
+        found = (record.get('seed'), record.get('per_type'), record.get('pool_per_type'))
+        if found != (seed, per_type, per_type * pool_factor) or not set(types) <= set(record.get('cut', {})):
+            raise DataError(
+                f'{folder}: holds {found[1]} a type of seed {found[0]} (pool {found[2]}, '
+                f'{len(record.get("cut", {}))} types), not {wanted} (pool {per_type * pool_factor}, '
+                f'{len(types)} types); remove it or use another dataset folder'
+            )
+        kept = {c['log_name'] for c in record.get('candidates', []) if c.get('selected')}
+        missing = sorted(kept - {p.stem for p in logs})
+        if missing:
+            raise DataError(
+                f'{folder}: {len(missing)} selected log(s) missing ({missing[0]}.db, ...); remove the '
+                'folder to generate it again'
+            )
+        return logs
+    ours = {m.group(0): (int(m.group(1)), m.group(2)) for p in logs if (m := pattern.match(p.name))}
+    others = sorted({s for s, t in ours.values() if t in types and s != seed})
+    absent = sorted({f'{j.log_name}.db' for j in jobs} - set(ours))
+    if others or absent:
+        held = f'seed {others[0]}' if others else f'{len(absent)} of the {len(jobs)} scenarios missing'
+        raise DataError(f'{folder}: holds another draw ({held}), not {wanted}; remove it or use another dataset folder')
+    return logs
+
+
 def generate_split(
     split: str,
     out_dir,
@@ -119,16 +176,21 @@ def generate_split(
     progress: bool = False,
     pool_factor: int = POOL_FACTOR,
     scorer=None,
+    reuse: bool = False,
 ) -> list[Path]:
     """Write maps and the split's logs; returns the log paths. Earlier generated logs of the same split and
     types that this run does not write (another seed, a larger per-type count) are removed. A selected
     split first generates ``pool_factor`` x ``per_type`` candidates per type into its pool folder, then keeps
-    the ``per_type`` that ``scorer`` (default: the ``pdm_closed`` entry point) scores lowest.
+    the ``per_type`` that ``scorer`` (default: the ``pdm_closed`` entry point) scores lowest. ``reuse``: a
+    folder that already holds this draw is kept as it is, and another draw is an error
+    (:func:`existing_draw`).
 
     The split folder holds :data:`IN_PROGRESS` from the start until the last log is written (and selected),
     so a run that is interrupted leaves a split that ``lilo data info`` reports as incomplete, never as valid."""
     per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
     jobs = jobs_for(split, out_dir, per_type, seed, types)
+    if reuse and (logs := existing_draw(split, out_dir, per_type, seed, types, pool_factor)) is not None:
+        return logs
     if workers < 1:
         raise ConfigError(f'--workers must be at least 1, got {workers}')
     if pool_factor < 1:
@@ -147,8 +209,7 @@ def generate_split(
         pool.mkdir(parents=True)
         jobs = jobs_for(split, out_dir, per_type * pool_factor, seed, types, db_dir=pool)
     wanted = {f'{j.log_name}.db' for j in jobs}
-    kinds = '|'.join(re.escape(t) for t in types)
-    pattern = re.compile(rf'^lilo-{re.escape(split)}-s\d+-({kinds})-\d+\.db$')
+    pattern = _log_pattern(split, types)
     for old in db_dir.glob('*.db'):
         if pattern.match(old.name) and (selected or old.name not in wanted):
             old.unlink()

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lilo_common.atomic import atomic_path, write_text_atomic
-from lilo_common.dataset import SPLITS_DIR, is_incomplete, load_split, maps_root
+from lilo_common.dataset import load_split, maps_root
 from lilo_common.errors import ConfigError, LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef
 
@@ -79,23 +79,24 @@ class Experiment:
     started: float = field(default_factory=time.perf_counter)
 
     # -- data ---------------------------------------------------------------------------------------------
-    def ensure_splits(self, splits, types=None) -> None:
+    def ensure_splits(self, splits) -> None:
         """Generate the splits that ``self.data`` lacks or holds incomplete (an interrupted generation, e.g.
-        during a hard split's selection), deterministic for the seed, each at its size."""
+        during a hard split's selection), deterministic for the seed, each at its size. A split already there
+        must be this seed's draw at this size (or logs the generator did not write, such as nuPlan's); another
+        draw is a DataError naming the folder (:func:`lilo_scenarios.generate.existing_draw`)."""
         from lilo_scenarios.generate import generate_split
 
         for split in splits:
-            folder = self.data / SPLITS_DIR / split
-            if not folder.is_dir() or is_incomplete(folder):
-                generate_split(
-                    split,
-                    self.data,
-                    per_type=self.sizes.per_type[split],
-                    seed=self.seed,
-                    workers=self.workers or min(2, os.cpu_count() or 1),
-                    **({'types': tuple(types or self.sizes.types)} if (types or self.sizes.types) else {}),
-                    **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
-                )
+            generate_split(
+                split,
+                self.data,
+                per_type=self.sizes.per_type[split],
+                seed=self.seed,
+                workers=self.workers or min(2, os.cpu_count() or 1),
+                reuse=True,
+                **({'types': tuple(self.sizes.types)} if self.sizes.types else {}),
+                **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
+            )
 
     def refs(self, split: str, types=None) -> list[ScenarioRef]:
         types = list(types) if types is not None else self.sizes.types
