@@ -90,6 +90,16 @@ def test_tables(name, small_data, tmp_path):
         assert {k: again['chain'][k]['memory']['records'] for k in records} == records
     elif name == 'safety':
         assert {'collision_rate', 'ttc', 'total'} <= set(rows['LiloDriver (evolved)'])
+        _check_rivals(payload)
+        (fixed,) = [v for k, v in rows.items() if k.startswith('best fixed (')]
+        oracle = rows['oracle (per-scenario best in hindsight; not a planner)']
+        total = payload['rivals']['test14-hard']['rows']['total']
+        # driven again for their collisions and TTC, on the same rare scenarios as the library's table
+        assert fixed['n'] == oracle['n'] == rows['PDM-Closed']['n'] == total['n']
+        assert fixed['total'] == pytest.approx(total['best_fixed']) and oracle['total'] == pytest.approx(
+            total['oracle']
+        )
+        assert 0.0 <= oracle['collision_rate'] <= 1.0 and 0.0 <= fixed['ttc'] <= 1.0
     else:
         assert set(rows) >= {
             'full',

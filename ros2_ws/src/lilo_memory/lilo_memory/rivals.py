@@ -78,6 +78,11 @@ def oracle(scores: Scores) -> dict[str, float]:
     return {t: max(per.values()) for t, per in scores.items()}
 
 
+def oracle_behaviors(scores: Scores, order: Sequence[str]) -> dict[str, str]:
+    """Each scenario's best behavior (ties: the earlier in ``order``): the oracle's choices, to drive again."""
+    return {t: _argmax(per, order) for t, per in scores.items()}
+
+
 def headroom_share(chosen: float | None, fixed: float | None, ceiling: float | None) -> float | None:
     """(chosen − best fixed) / (oracle − best fixed): 1 captures the whole headroom, 0 none, < 0 loses to best
     fixed; None where there is no headroom (the oracle is not above best fixed) or a figure is missing."""

@@ -88,6 +88,19 @@ def table(exp: Experiment, choice: Choice, split: str, refs):
     return rival_table(scores, types, choice.order, choice.fixed, choice.per_type, ' + '.join(LEARN_SPLITS)), scores
 
 
+def drives(exp: Experiment, refs, behavior_of: dict[str, str]) -> list[dict]:
+    """Each scenario of ``refs`` driven again by its behavior (``behavior_of``: token -> identity), with every
+    metric of the run: the library keeps only the CLS-NR, and the safety table needs the collisions and TTC."""
+    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, evaluate_behaviors
+
+    by_identity = {b.identity: b for b in _behaviors(exp)}
+    tasks = [behaviors_task(r, exp.maps_root, [by_identity[behavior_of[r.token]]]) for r in refs]
+    results: list[dict] = []
+    ray_address = None if exp.ray in (None, 'local') else exp.ray
+    evaluate_behaviors(tasks, results.extend, exp.workers or 1, exp.ray is not None, ray_address)
+    return sorted(results, key=lambda r: r['token'])
+
+
 def versus(chosen: dict[str, float], rivals, scores, types: dict[str, str]) -> dict:
     """A chooser against the rivals on one split: its mean, the headroom share it captures, its regret per
     type. ``chosen``: its CLS-NR (0-100) per token."""
