@@ -723,9 +723,11 @@ class MemoryBank:
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]
-        reference = out.reference if skip is None else Reference.of(gains, out.anchor)
-        # first: the anchor (best fixed or default) where no other behavior's lead clears evidence_min_gain
-        chosen, est, observed, support = decide(out.gains[rows], dists, params, reference)
+        types = np.asarray(self.types, object)
+        reference = out.reference if skip is None else Reference.of(gains, out.anchor, np.delete(types, skip))
+        # first: the anchor (the voted type's or the memory's best fixed, or the default) where no other behavior's
+        # lead clears evidence_min_gain
+        chosen, est, observed, support = decide(out.gains[rows], dists, params, reference, types[rows])
         order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))
         return tuple(Estimate(out.behaviors[j], float(est[j]), float(observed[j]), int(support[j])) for j in order)
 
@@ -742,10 +744,12 @@ class MemoryBank:
     def digest(self) -> str:
         """A digest of the memory's content (meta, records, results, clusters): what an evaluation with this
         memory is keyed by, so that ``--resume`` never reuses a result of the same path with other content.
-        Cached until the next reload on a read-only bank (nothing else changes its view)."""
+        The effective config counts too: a setting that a memory's stored config predates takes its current
+        default, which changes the decisions without changing the file. Cached until the next reload on a
+        read-only bank (nothing else changes its view)."""
         if self.readonly and self._digest is not None:
             return self._digest
-        h = hashlib.sha256()
+        h = hashlib.sha256(json.dumps(self.config.to_dict(), sort_keys=True).encode())
         conn = self._conn
         conn.execute('BEGIN')
         try:

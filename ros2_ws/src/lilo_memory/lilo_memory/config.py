@@ -60,6 +60,12 @@ class MemoryConfig(Config):
     evidence_z: float = setting(
         2.0, low=0.0, high=10.0, doc="standard errors the lead must stand clear by (the winner's-curse guard)"
     )
+    evidence_vote: int = setting(
+        5,
+        low=0,
+        high=1000,
+        doc="nearest records electing the query's scenario type, whose best fixed behavior anchors; 0: the memory's",
+    )
     anchor_tolerance: float = setting(
         0.5,
         low=0.0,

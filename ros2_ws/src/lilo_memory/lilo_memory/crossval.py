@@ -37,6 +37,7 @@ GRID = {
     'prior': ('memory', 'default'),
     'min_gain': (0.0, 1.0, 2.0, 4.0),
     'z': (0.0, 0.5, 1.0, 2.0),
+    'vote': (0, 5),
 }
 
 
@@ -47,7 +48,8 @@ class Fold:
     row: int
     order: np.ndarray  # the other records' rows, nearest first
     distances: np.ndarray  # their distances
-    reference: Reference  # the memory-wide prior, anchor and spreads without the query
+    types: np.ndarray  # their scenario types
+    reference: Reference  # the memory-wide prior, anchors and spreads without the query
 
 
 def unit_rows(x: np.ndarray) -> np.ndarray:
@@ -66,22 +68,24 @@ def combine(embedding: np.ndarray, statistics: np.ndarray | None, features: str)
     return np.hstack([unit_rows(embedding), unit_rows(statistics)]) / np.sqrt(2.0)
 
 
-def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray) -> list[Fold]:
-    """The leave-one-out view of every query row (the memory-wide reference without it)."""
+def folds(features: np.ndarray, gains: np.ndarray, queries: np.ndarray, types) -> list[Fold]:
+    """The leave-one-out view of every query row (the memory-wide reference without it; ``types``: every
+    row's scenario type, of which the query's own is never read)."""
+    types = np.asarray(types, object)
     distances = 1.0 - features @ features.T
     out = []
     for i in queries:
         d = distances[i].copy()
         d[i] = np.inf
         order = np.argsort(d, kind='stable')[:-1]
-        reference = Reference.of(np.delete(gains, i, axis=0))
-        out.append(Fold(int(i), order, np.maximum(d[order], 0.0), reference))
+        reference = Reference.of(np.delete(gains, i, axis=0), types=np.delete(types, i))
+        out.append(Fold(int(i), order, np.maximum(d[order], 0.0), types[order], reference))
     return out
 
 
 def loo_choices(gains: np.ndarray, fold_list: list[Fold], params: EvidenceParams) -> np.ndarray:
     """The column the rule chooses for each fold's query, from the other records."""
-    return np.array([decide(gains[f.order], f.distances, params, f.reference)[0] for f in fold_list], int)
+    return np.array([decide(gains[f.order], f.distances, params, f.reference, f.types)[0] for f in fold_list], int)
 
 
 def regrets(scores: np.ndarray, rows: np.ndarray, chosen: np.ndarray) -> np.ndarray:
@@ -127,7 +131,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     stats = record_statistics(bank, data_dir) if data_dir is not None and set(features) - {'embedding'} else None
     types = np.array(bank.types)
     oracle = scores[queries].max(axis=1)
-    base_folds = folds(combine(bank.embeddings(), None, 'embedding'), gains, queries)
+    base_folds = folds(combine(bank.embeddings(), None, 'embedding'), gains, queries, types)
     fixed = np.array([f.reference.best for f in base_folds], int)  # best fixed without the query
     baselines = {
         'default': _summary(scores, queries, np.zeros(len(queries), int), oracle),
@@ -139,11 +143,11 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     keys = list(grid)
     table, per_query, choices = [], [], []
     for feature in features:
-        fold_list = folds(combine(bank.embeddings(), stats, feature), gains, queries)
+        fold_list = folds(combine(bank.embeddings(), stats, feature), gains, queries, types)
         for values in itertools.product(*(grid[k] for k in keys)):
             params = EvidenceParams(**dict(zip(keys, values, strict=True)))
-            if params.scale > 0 and params.k == 1:
-                continue  # one neighbour: the weighting changes nothing
+            if (params.scale > 0 and params.k == 1) or (params.vote and params.prior != 'memory'):
+                continue  # one neighbour: the weighting changes nothing; the default prior has no type anchor
             chosen = loo_choices(gains, fold_list, params)
             table.append({'features': feature, **params.__dict__, **_summary(scores, queries, chosen, oracle)})
             per_query.append(oracle - scores[queries, chosen])
@@ -157,7 +161,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     best = min(table, key=lambda r: r['regret'])
     best_params = EvidenceParams(**{k: best[k] for k in keys})
     best_chosen = loo_choices(
-        gains, folds(combine(bank.embeddings(), stats, best['features']), gains, queries), best_params
+        gains, folds(combine(bank.embeddings(), stats, best['features']), gains, queries, types), best_params
     )
     per_type = {}
     for t in sorted(set(types[queries])):

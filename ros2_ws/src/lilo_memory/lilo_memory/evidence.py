@@ -35,14 +35,26 @@ the scene type, which the neighbours share, so the neighbours' own estimate is t
 Leave-one-scenario-out on 112 learning records: 4.64 regret with the default undiscounted, 5.21 with it
 discounted, 8.62 for the best fixed behavior (docs/memory.md).
 
-With ``k = 0`` and equal weights every estimate is its memory-wide mean gain, so the rule chooses the best
-fixed behavior of the memory; with fewer neighbours it adapts to the query's neighbourhood. The parameters
+**The anchor of the query's type** (``vote > 0``, memory prior only). Every record keeps its scenario type
+(nuPlan's scenario tag of its log). The ``vote`` nearest records elect the query's type (the most of them;
+a tie goes to the type met first, nearest first), and the anchor is that type's best fixed behavior: the
+best mean gain over the memory's records of that type, among the behaviors all of them scored. The query's
+own type is never read, so a vehicle without scenario tags decides the same way. Why: a scene's best
+behavior follows its type more than its nearest few records (leave-one-scenario-out on the 560 learning
+records of ``main --seed 2612``: regret 6.15 with the memory-wide anchor, 4.83 with the voted type's, every
+other knob unchanged; docs/memory.md), and a phase of new records moves only its own types' anchors, so it
+cannot drag the others (the lifelong protocol's forgetting). ``sigma_j`` stays the spread of ``j``'s score
+minus the memory's best fixed behavior's, how much ``j``'s advantage depends on the scene (against the type
+anchor's instead, the same cross-validation gives 5.25 rather than 4.83).
+
+With ``k = 0``, ``vote = 0`` and equal weights every estimate is its memory-wide mean gain, so the rule
+chooses the best fixed behavior of the memory; with fewer neighbours it adapts to the query's neighbourhood. The parameters
 are chosen by leave-one-scenario-out cross-validation on the learning splits (:mod:`lilo_memory.crossval`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,12 +73,13 @@ class EvidenceParams:
     prior: str = 'default'
     min_gain: float = 0.0
     z: float = 0.0
+    vote: int = 0  # nearest records electing the query's type, whose best fixed behavior anchors (0: the memory's)
 
     def __post_init__(self) -> None:
         if self.prior not in PRIORS:
             raise ConfigError(f'evidence prior must be one of {", ".join(PRIORS)}, got {self.prior!r}')
-        if self.k < 0 or self.scale < 0 or self.shrinkage < 0 or self.z < 0:
-            raise ConfigError(f'evidence k, scale, shrinkage and z must be >= 0, got {self}')
+        if self.k < 0 or self.scale < 0 or self.shrinkage < 0 or self.z < 0 or self.vote < 0:
+            raise ConfigError(f'evidence k, scale, shrinkage, z and vote must be >= 0, got {self}')
 
     @classmethod
     def of(cls, cfg) -> EvidenceParams:
@@ -78,13 +91,15 @@ class EvidenceParams:
             cfg.evidence_prior,
             cfg.evidence_min_gain,
             cfg.evidence_z,
+            cfg.evidence_vote,
         )
 
     def label(self) -> str:
         k = 'all' if self.k == 0 else str(self.k)
         return (
             f'k {k}, scale {self.scale:g}, shrinkage {self.shrinkage:g}, prior {self.prior}, '
-            f'min gain {self.min_gain:g}, z {self.z:g}'
+            f'min gain {self.min_gain:g}, z {self.z:g}, anchor '
+            + (f'the type of the {self.vote} nearest' if self.vote and self.prior == 'memory' else self.prior)
         )
 
 
@@ -99,28 +114,49 @@ def memory_prior(gains: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Reference:
     """What the rule needs from the whole memory besides the neighbours: the prior gains, the best fixed
-    behavior's column and, per behavior, the spread over the records of its score minus the best fixed
-    behavior's and minus the default's (``sigma_j`` against either anchor)."""
+    behavior's column, each scenario type's best fixed column (``type_best``) and, per behavior, the spread
+    over the records of its score minus the best fixed behavior's and minus the default's (``sigma_j`` under
+    the memory prior, whichever anchor it is, and under the default prior)."""
 
     prior: np.ndarray
     best: int
     spread_best: np.ndarray
     spread_default: np.ndarray
+    type_best: dict[str, int] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, gains: np.ndarray, anchor: int | None = None) -> Reference:
+    def of(cls, gains: np.ndarray, anchor: int | None = None, types=None) -> Reference:
         """From the memory's gains (rows: records, NaN: not scored). ``anchor``: the column the memory settled on
-        (:func:`settle_anchor`), else the best fixed behavior (:func:`best_fixed`)."""
+        (:func:`settle_anchor`), else the best fixed behavior (:func:`best_fixed`); ``types``: each row's
+        scenario type (for the type anchors)."""
         gains = np.asarray(gains, float)
         best = best_fixed(gains) if anchor is None else int(anchor)
-        return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains))
+        type_best = {}
+        if types is not None:
+            types = np.asarray(types, object)
+            type_best = {str(t): best_fixed(gains[types == t]) for t in sorted(set(types.tolist()))}
+        return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains), type_best)
 
-    def anchor(self, params: EvidenceParams) -> int:
-        """The rule's anchor: the best fixed behavior under the memory prior, the default under the default."""
-        return self.best if params.prior == 'memory' else 0
+    def anchor(self, params: EvidenceParams, neighbour_types=None) -> int:
+        """The rule's anchor: under the memory prior the voted type's best fixed behavior (``params.vote`` and
+        the neighbours' types, nearest first, given), else the memory's best fixed behavior; the default under
+        the default prior."""
+        if params.prior != 'memory':
+            return 0
+        if params.vote and neighbour_types is not None and len(neighbour_types):
+            return self.type_best.get(vote_type(neighbour_types[: params.vote]), self.best)
+        return self.best
 
     def spread(self, params: EvidenceParams) -> np.ndarray:
         return self.spread_best if params.prior == 'memory' else self.spread_default
+
+
+def vote_type(types) -> str:
+    """The type most of ``types`` (nearest first) hold; a tie goes to the one met first."""
+    counts: dict[str, int] = {}
+    for t in types:
+        counts[str(t)] = counts.get(str(t), 0) + 1
+    return max(counts, key=counts.__getitem__)  # max keeps the first of equal counts, in the order met
 
 
 def best_fixed(gains: np.ndarray) -> int:
@@ -212,13 +248,14 @@ def _weighed(gains, distances, params, prior):
 
 
 def decide(
-    gains: np.ndarray, distances: np.ndarray, params: EvidenceParams, reference: Reference
+    gains: np.ndarray, distances: np.ndarray, params: EvidenceParams, reference: Reference, types=None
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """``(chosen column, estimate, observed, support)`` for one query (module doc): the anchor unless another
-    behavior's lower bound clears ``min_gain``. The anchor is the memory's best fixed behavior under the
-    memory prior, the default under the default prior."""
+    behavior's lower bound clears ``min_gain``. The anchor (:meth:`Reference.anchor`) is the best fixed
+    behavior of the type the ``params.vote`` nearest of the neighbours' ``types`` elect, or of the memory,
+    under the memory prior; the default under the default prior."""
     est, observed, support, effective = _weighed(gains, distances, params, reference.prior)
-    chosen = choose(est, params, reference.anchor(params), reference.spread(params), effective)
+    chosen = choose(est, params, reference.anchor(params, types), reference.spread(params), effective)
     return chosen, est, observed, support
 
 

@@ -35,6 +35,7 @@ class Outcomes:
     behaviors: tuple[BehaviorParameters, ...]
     scores: np.ndarray  # (records, behaviors) CLS-NR 0-100; NaN: not simulated
     anchor: int | None = None  # the column of the anchor the memory settled on (None: not settled yet)
+    types: tuple[str, ...] | None = None  # each record's scenario type (the type anchors of the evidence rule)
 
     @cached_property
     def gains(self) -> np.ndarray:
@@ -44,8 +45,8 @@ class Outcomes:
     @cached_property
     def reference(self) -> Reference:
         """The memory-wide prior gains, the anchor (the settled one, else the best fixed behavior among those
-        every record scored) and the spreads (:class:`lilo_memory.evidence.Reference`)."""
-        return Reference.of(self.gains, self.anchor)
+        every record scored), each type's best fixed behavior and the spreads (:class:`lilo_memory.evidence.Reference`)."""
+        return Reference.of(self.gains, self.anchor, self.types)
 
     @property
     def prior(self) -> np.ndarray:
@@ -79,7 +80,7 @@ def outcome_matrix(bank, library: tuple[BehaviorParameters, ...] | None = None) 
         for bhash, score in scores.get(token, {}).items():
             matrix[i, col[bhash]] = score
     anchor = col.get(bank.anchor['behavior']) if bank.anchor else None
-    return Outcomes(tuple(bank.tokens), behaviors, matrix, anchor)
+    return Outcomes(tuple(bank.tokens), behaviors, matrix, anchor, tuple(bank.types))
 
 
 def targets(

@@ -20,6 +20,7 @@ from lilo_memory.evidence import (
     estimate,
     memory_prior,
     settle_anchor,
+    vote_type,
 )
 from lilo_memory.library import behavior_library
 from lilo_memory.outcomes import fill_outcomes, outcome_matrix, settle, targets
@@ -324,3 +325,42 @@ def test_fill_outcomes_simulates_the_targets_once_and_resumes_from_the_cache(sma
         assert np.isfinite(out.scores[0, 1])  # the first record had no evidence: the library's order
         again = fill_outcomes(bank, small_dataset, grid='small', top=1, progress=False)
         assert again['simulated'] == 0 and again['records_simulated'] == 0
+
+
+def test_the_type_the_nearest_records_elect_anchors_and_a_tie_goes_to_the_type_met_first(tmp_path):
+    assert vote_type(['b', 'a', 'a', 'b']) == 'b' and vote_type(['a', 'b', 'b']) == 'b'
+    # type0: cautious best (+30); type1: wide offsets best (+15); over the memory wide offsets is best fixed
+    groups = [(0, 6, {DEFAULT: 60, CAUTIOUS: 90, WIDE: 70}), (1, 10, {DEFAULT: 80, CAUTIOUS: 70, WIDE: 95})]
+    strict = {'evidence_k': 4, 'evidence_z': 10.0}  # no challenger clears: the anchor decides
+    bank = _memory(tmp_path, groups, evidence_vote=5, **strict)
+    out = outcome_matrix(bank, LIBRARY)
+    assert out.reference.type_best == {'type0': 1, 'type1': 2} and out.reference.best == 2
+    near0 = _unit(np.eye(DIM)[0] + 0.2 * np.eye(DIM)[1])
+    assert bank.search(near0, 4).evidence[0].behavior == CAUTIOUS
+    assert bank.search(_unit(np.eye(DIM)[1]), 4).evidence[0].behavior == WIDE
+    # vote 0: the memory's anchor everywhere, the rule of a memory without types
+    flat = _memory(tmp_path / 'flat', groups, evidence_vote=0, **strict)
+    assert flat.search(near0, 4).evidence[0].behavior == WIDE
+    # the query's own type is never read: leaving a record out, its neighbours elect its type
+    params = EvidenceParams(k=4, prior='memory', z=10.0, vote=5)
+    gains = out.gains[1:]
+    reference = Reference.of(gains, types=out.types[1:])
+    d = 1.0 - bank.embeddings()[1:] @ bank.embeddings()[0]
+    order = np.argsort(d, kind='stable')
+    assert decide(gains[order], d[order], params, reference, np.asarray(out.types[1:])[order])[0] == 1
+
+
+def test_a_setting_the_stored_config_predates_changes_the_digest(tmp_path):
+    import json
+    import sqlite3
+
+    bank = _memory(tmp_path, [(0, 2, {DEFAULT: 60, CAUTIOUS: 90})], evidence_vote=0)
+    path, before = bank.path, bank.digest()
+    bank.close()
+    with sqlite3.connect(path) as conn:  # a memory written before evidence_vote existed
+        config = json.loads(conn.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()[0])
+        del config['evidence_vote']
+        conn.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config, sort_keys=True),))
+    with MemoryBank.open(path, readonly=True) as old:
+        assert old.config.evidence_vote == MemoryConfig().evidence_vote != 0
+        assert old.digest() != before
