@@ -234,12 +234,13 @@ def simulate_through_graph(
     model: str | None = None,
     lockstep: bool = False,
     memory_digest: str | None = None,
+    decision_code: str | None = None,
 ):
     """One scenario through the nodes (sim_bridge + ``nodes``): the SimulationHistory ``lilo eval --graph``
     scores exactly as it scores ``run_simulation``'s. ``lilodriver`` runs the five nodes of
     :data:`LILODRIVER_NODES` on ``memory`` with the ``reasoner`` backend; its decisions are in
-    ``history.decisions``; ``memory_digest``: the memory content the evaluation started with (refused if the
-    memory holds other content now)."""
+    ``history.decisions``; ``memory_digest`` and ``decision_code``: the memory content and the decision code
+    the evaluation started with (refused if they differ now)."""
     variant, behavior = graph_planner(planner_name)
     overrides = {
         'sim_bridge_node': {'maps_root': str(maps_root)},
@@ -249,9 +250,10 @@ def simulate_through_graph(
     if planner_name == LILODRIVER:
         if not memory:
             raise ConfigError('lilodriver through the graph needs --memory M')
-        if memory_digest is not None:
-            from lilo_bringup.lilodriver.factory import current_memory
+        from lilo_bringup.lilodriver.factory import check_decision_code, current_memory
 
+        check_decision_code(decision_code)
+        if memory_digest is not None:
             current_memory(str(memory), memory_digest)
         nodes = LILODRIVER_NODES
         overrides = merge_overrides(overrides, lilodriver_overrides(memory, reasoner, model, lockstep=lockstep))

@@ -38,8 +38,10 @@ discounted, 8.62 for the best fixed behavior (docs/memory.md).
 **The anchor of the query's type** (``vote > 0``, memory prior only). Every record keeps its scenario type
 (nuPlan's scenario tag of its log). The ``vote`` nearest records elect the query's type (the most of them;
 a tie goes to the type met first, nearest first), and the anchor is that type's best fixed behavior: the
-best mean gain over the memory's records of that type, among the behaviors all of them scored. The query's
-own type is never read, so a vehicle without scenario tags decides the same way. Why: a scene's best
+best mean gain over the memory's records of that type, among the behaviors all of them scored, where the
+memory holds at least ``vote`` records of it (fewer are no type-level evidence: one record's best behavior is
+its own argmax; the memory's anchor stands). The query's own type is never read, so a vehicle without
+scenario tags decides the same way. Why: a scene's best
 behavior follows its type more than its nearest few records (leave-one-scenario-out on the 560 learning
 records of ``main --seed 2612``: regret 6.15 with the memory-wide anchor, 4.83 with the voted type's, every
 other knob unchanged; docs/memory.md), and a phase of new records moves only its own types' anchors, so it
@@ -123,6 +125,7 @@ class Reference:
     spread_best: np.ndarray
     spread_default: np.ndarray
     type_best: dict[str, int] = field(default_factory=dict)
+    type_records: dict[str, int] = field(default_factory=dict)  # how many records each type's anchor rests on
 
     @classmethod
     def of(cls, gains: np.ndarray, anchor: int | None = None, types=None) -> Reference:
@@ -131,20 +134,25 @@ class Reference:
         scenario type (for the type anchors)."""
         gains = np.asarray(gains, float)
         best = best_fixed(gains) if anchor is None else int(anchor)
-        type_best = {}
+        type_best, type_records = {}, {}
         if types is not None:
             types = np.asarray(types, object)
-            type_best = {str(t): best_fixed(gains[types == t]) for t in sorted(set(types.tolist()))}
-        return cls(memory_prior(gains), best, _spread(gains - gains[:, best : best + 1]), _spread(gains), type_best)
+            for t in sorted(set(types.tolist())):
+                type_best[str(t)] = best_fixed(gains[types == t])
+                type_records[str(t)] = int(np.sum(types == t))
+        spreads = (_spread(gains - gains[:, best : best + 1]), _spread(gains))
+        return cls(memory_prior(gains), best, *spreads, type_best, type_records)
 
     def anchor(self, params: EvidenceParams, neighbour_types=None) -> int:
         """The rule's anchor: under the memory prior the voted type's best fixed behavior (``params.vote`` and
-        the neighbours' types, nearest first, given), else the memory's best fixed behavior; the default under
-        the default prior."""
+        the neighbours' types, nearest first, given) where the memory holds at least ``params.vote`` records of
+        that type, else the memory's best fixed behavior; the default under the default prior."""
         if params.prior != 'memory':
             return 0
         if params.vote and neighbour_types is not None and len(neighbour_types):
-            return self.type_best.get(vote_type(neighbour_types[: params.vote]), self.best)
+            voted = vote_type(neighbour_types[: params.vote])
+            if self.type_records.get(voted, 0) >= params.vote:
+                return self.type_best[voted]
         return self.best
 
     def spread(self, params: EvidenceParams) -> np.ndarray:

@@ -338,6 +338,9 @@ def test_the_type_the_nearest_records_elect_anchors_and_a_tie_goes_to_the_type_m
     near0 = _unit(np.eye(DIM)[0] + 0.2 * np.eye(DIM)[1])
     assert bank.search(near0, 4).evidence[0].behavior == CAUTIOUS
     assert bank.search(_unit(np.eye(DIM)[1]), 4).evidence[0].behavior == WIDE
+    # a type with fewer records than the vote is no type-level evidence: the memory's anchor stands
+    sparse = _memory(tmp_path / 'sparse', [(0, 4, groups[0][2]), groups[1]], evidence_vote=5, **strict)
+    assert sparse.search(near0, 4).evidence[0].behavior == WIDE
     # vote 0: the memory's anchor everywhere, the rule of a memory without types
     flat = _memory(tmp_path / 'flat', groups, evidence_vote=0, **strict)
     assert flat.search(near0, 4).evidence[0].behavior == WIDE

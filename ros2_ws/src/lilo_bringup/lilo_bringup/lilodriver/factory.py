@@ -63,12 +63,14 @@ def open_reasoner(backend: str, model: str | None, lockstep: bool = False, llm_r
 
 
 def planner_identity(options: dict) -> dict:
-    """``options`` with ``memory_digest``, the content digest of the memory (lilo_sim_bridge's
-    ``planner_identity`` hook): results made with a memory that changed since are never reused. Run before
+    """``options`` with ``memory_digest``, the content digest of the memory, and ``decision_code``, the version of
+    the code that decides with it (lilo_sim_bridge's ``planner_identity`` hook): results made with a memory or a
+    decision rule that changed since are never reused. Run before
     any scenario, it also refuses (LiloError naming the file) a memory that is missing or corrupt or whose
     encoder checkpoint is missing or changed, which would fail every scenario of a run that exits 0."""
     from lilo_bringup.lilodriver.statistics import is_statistics_memory
     from lilo_memory.bank import MemoryBank
+    from lilo_memory.code_version import decision_version
     from lilo_memory.operations import check_encoder
 
     memory = options.get('memory')
@@ -78,7 +80,20 @@ def planner_identity(options: dict) -> dict:
     with MemoryBank.open(str(memory), readonly=True) as bank:
         if not is_statistics_memory(bank):
             check_encoder(bank)  # the file only, not loaded: the workers are forked after this
-        return {**options, 'memory_digest': bank.digest()}
+        return {**options, 'memory_digest': bank.digest(), 'decision_code': decision_version()}
+
+
+def check_decision_code(code: str | None) -> None:
+    """ConfigError unless ``code`` (:func:`planner_identity`'s ``decision_code``, None: not recorded) is the
+    decision code this process runs: a worker on other code (a Ray node not updated) would record its
+    decisions under the identity of the code the evaluation started with."""
+    from lilo_memory.code_version import decision_version
+
+    if code is not None and code != decision_version():
+        raise ConfigError(
+            f'this worker runs LiloDriver decision code {decision_version()}, the evaluation started with {code}: '
+            'update the worker, or rerun the evaluation'
+        )
 
 
 def current_memory(path: str, digest: str | None = None):
@@ -103,11 +118,13 @@ def build(
     lockstep: bool = False,
     memory_digest: str | None = None,
     llm_role: str | None = None,
+    decision_code: str | None = None,
 ) -> LiloDriverPlanner:
     """A LiloDriver planner on memory ``memory`` with the ``reasoner`` backend (and its ``model``); ``lockstep``:
-    see :func:`open_reasoner`; ``memory_digest`` (:func:`planner_identity`): the memory content the
-    evaluation started with, refused if the memory holds other content now; ``llm_role``: see
+    see :func:`open_reasoner`; ``memory_digest`` and ``decision_code`` (:func:`planner_identity`): the memory
+    content and the decision code the evaluation started with, refused if they differ now; ``llm_role``: see
     :func:`open_reasoner`."""
+    check_decision_code(decision_code)
     if not memory:
         raise ConfigError(
             f'planner lilodriver needs a memory: lilo eval --planner lilodriver --memory M (or {NO_MEMORY!r})'
