@@ -723,11 +723,14 @@ class MemoryBank:
         if skip is not None:
             keep = rows != skip
             rows, dists = rows[keep], dists[keep]
-        types = np.asarray(self.types, object)
-        reference = out.reference if skip is None else Reference.of(gains, out.anchor, np.delete(types, skip))
+        if skip is None:
+            reference = out.reference
+        else:
+            reference = Reference.of(gains, out.anchor, np.delete(np.asarray(out.types, object), skip))
         # first: the anchor (the voted type's or the memory's best fixed, or the default) where no other behavior's
         # lead clears evidence_min_gain
-        chosen, est, observed, support = decide(out.gains[rows], dists, params, reference, types[rows])
+        neighbour_types = [self.types[r] for r in rows]
+        chosen, est, observed, support = decide(out.gains[rows], dists, params, reference, neighbour_types)
         order = sorted(np.flatnonzero(scored | (np.arange(len(est)) == 0)), key=lambda j: (j != chosen, -est[j], j))
         return tuple(Estimate(out.behaviors[j], float(est[j]), float(observed[j]), int(support[j])) for j in order)
 

@@ -56,6 +56,7 @@ are chosen by leave-one-scenario-out cross-validation on the learning splits (:m
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -138,8 +139,8 @@ class Reference:
         if types is not None:
             types = np.asarray(types, object)
             for t in sorted(set(types.tolist())):
-                type_best[str(t)] = best_fixed(gains[types == t])
-                type_records[str(t)] = int(np.sum(types == t))
+                rows = types == t
+                type_best[str(t)], type_records[str(t)] = best_fixed(gains[rows]), int(rows.sum())
         spreads = (_spread(gains - gains[:, best : best + 1]), _spread(gains))
         return cls(memory_prior(gains), best, *spreads, type_best, type_records)
 
@@ -161,10 +162,7 @@ class Reference:
 
 def vote_type(types) -> str:
     """The type most of ``types`` (nearest first) hold; a tie goes to the one met first."""
-    counts: dict[str, int] = {}
-    for t in types:
-        counts[str(t)] = counts.get(str(t), 0) + 1
-    return max(counts, key=counts.__getitem__)  # max keeps the first of equal counts, in the order met
+    return Counter(map(str, types)).most_common(1)[0][0]  # a stable sort: equal counts keep the order met
 
 
 def best_fixed(gains: np.ndarray) -> int:

@@ -158,7 +158,7 @@ def existing_draw(
             )
         return logs
     ours = {m.group(0): (int(m.group(1)), m.group(2)) for p in logs if (m := pattern.match(p.name))}
-    others = sorted({s for s, t in ours.values() if t in types and s != seed})
+    others = sorted({s for s, t in ours.values() if t in types and s != seed})  # (seed, type) of each log
     absent = sorted({f'{j.log_name}.db' for j in jobs} - set(ours))
     if others or absent:
         held = f'seed {others[0]}' if others else f'{len(absent)} of the {len(jobs)} scenarios missing'
@@ -188,9 +188,9 @@ def generate_split(
     The split folder holds :data:`IN_PROGRESS` from the start until the last log is written (and selected),
     so a run that is interrupted leaves a split that ``lilo data info`` reports as incomplete, never as valid."""
     per_type = SPLITS[split][2] if split in SPLITS and per_type is None else per_type
-    jobs = jobs_for(split, out_dir, per_type, seed, types)
     if reuse and (logs := existing_draw(split, out_dir, per_type, seed, types, pool_factor)) is not None:
         return logs
+    jobs = jobs_for(split, out_dir, per_type, seed, types)
     if workers < 1:
         raise ConfigError(f'--workers must be at least 1, got {workers}')
     if pool_factor < 1:

@@ -73,14 +73,15 @@ def planner_identity(options: dict) -> dict:
     from lilo_memory.code_version import decision_version
     from lilo_memory.operations import check_encoder
 
+    options = {**options, 'decision_code': decision_version()}
     memory = options.get('memory')
     if not memory or memory == NO_MEMORY:
-        return dict(options)
+        return options
     # opened afresh, not through the cache: an SQLite connection must not be inherited by forked workers
     with MemoryBank.open(str(memory), readonly=True) as bank:
         if not is_statistics_memory(bank):
             check_encoder(bank)  # the file only, not loaded: the workers are forked after this
-        return {**options, 'memory_digest': bank.digest(), 'decision_code': decision_version()}
+        return {**options, 'memory_digest': bank.digest()}
 
 
 def check_decision_code(code: str | None) -> None:
