@@ -45,6 +45,10 @@ def test_lifelong_phases(small_data, tmp_path):
     assert fixed['name'].startswith('best fixed') and oracle['name'].startswith('oracle')
     assert oracle['Total'] >= max(fixed['Total'], payload['baseline']['Total']) - 1e-6
     assert all('headroom_share' in p and 'regret' in p for p in payload['phases'])
+    for phase in payload['phases']:  # the paired difference is the phase's total minus best fixed's
+        diff = phase['vs_best_fixed']
+        assert diff['mean'] == pytest.approx(phase['Total'] - fixed['Total'], abs=1e-4)
+        assert diff['low'] <= diff['mean'] <= diff['high']
 
 
 def _check_rivals(payload: dict) -> None:
@@ -76,7 +80,12 @@ def test_tables(name, small_data, tmp_path):
         oracle = rows['oracle (per-scenario best in hindsight; not a planner)']
         # the library's default is PDM-Closed's own run: the oracle is never below it
         assert all(oracle[s] >= rows['PDM-Closed'][s] - 1e-6 for s in oracle)
-        assert any(k.startswith('best fixed (') for k in rows)
+        (fixed,) = [v for k, v in rows.items() if k.startswith('best fixed (')]
+        for label in ('LiloDriver (initial)', 'LiloDriver (evolved)'):  # paired on the same scenarios
+            for s, diff in ((s, payload['against_rivals'][label][s]['vs_best_fixed']) for s in fixed):
+                assert diff['mean'] == pytest.approx(rows[label][s] - fixed[s], abs=1e-4)  # rows: 6 decimals
+                assert diff['low'] <= diff['mean'] <= diff['high']
+                assert diff['n'] == payload['rivals'][s]['rows']['total']['n']
         records = {
             k: payload['chain'][k]['memory']['records'] for k in ('LiloDriver (initial)', 'LiloDriver (evolved)')
         }

@@ -13,10 +13,18 @@ embedding, the label-free scene statistics, or both, each cosine distance averag
 behavior, the best fixed behavior (chosen on the other records by mean score: the rule with k = all) and the
 oracle, and the paper's rule: the record's cluster's proven behavior P_k*, in sample (the cluster was
 evolved with the record among its members, so it flatters that rule).
+
+Beside it, **leave one split kind out** (:func:`transfer`): the records of one learning split are the memory
+and those of the other the queries (``train`` -> ``learn14-hard`` and the reverse), for the memory's own
+parameters, the same with the memory-wide anchor, best fixed and the default. A left-out record's neighbours
+are the same mixture of random and hard scenes as the record, so leave-one-scenario-out cannot say how a
+choice carries over to scenes unlike the memory's; the scored splits (a random val14, a hard test14-hard) ask
+exactly that.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -175,6 +183,7 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
     return {
         'records': len(bank),
         'queries': int(len(queries)),
+        'transfer': transfer(bank, out, width),
         'library': width,
         'best_fixed_behavior': out.behaviors[Reference.of(gains).best].identity,
         'baselines': baselines,
@@ -184,6 +193,45 @@ def crossval(bank, data_dir=None, features=('embedding',), grid: dict | None = N
         'chosen': {out.tokens[r]: out.behaviors[c].identity for r, c in zip(queries, best_chosen, strict=True)},
         'table': table,
     }
+
+
+def transfer(bank, out: Outcomes, width: int) -> list[dict]:
+    """Leave one split kind out (module doc), on the encoder's embedding: one row per (memory split, query
+    split) with both present, each rule's mean regret over the query split's records with complete vectors."""
+    scores, gains = out.scores[:, :width], out.gains[:, :width]
+    splits, types = np.array(bank.splits, object), np.array(bank.types, object)
+    features = combine(bank.embeddings(), None, 'embedding')
+    params = EvidenceParams.of(bank.config)
+    rules = {
+        "evidence, this memory's parameters": params,
+        'evidence, memory-wide anchor (vote 0)': dataclasses.replace(params, vote=0),
+    }
+    rows = []
+    for memory_split, query_split in itertools.permutations(LEARNING_SPLITS, 2):
+        memory = np.flatnonzero(splits == memory_split)
+        queries = np.flatnonzero((splits == query_split) & out.complete(width))
+        if not len(memory) or not len(queries):
+            continue
+        reference = Reference.of(gains[memory], types=types[memory])
+        row = {
+            'memory': memory_split,
+            'queries': query_split,
+            'records': int(len(memory)),
+            'scored': int(len(queries)),
+            'default': float(regrets(scores, queries, np.zeros(len(queries), int)).mean()),
+            'best fixed': float(regrets(scores, queries, np.full(len(queries), reference.best)).mean()),
+        }
+        distances = 1.0 - features[queries] @ features[memory].T
+        for name, rule in rules.items():
+            chosen = []
+            for d in distances:
+                order = np.argsort(d, kind='stable')
+                chosen.append(
+                    decide(gains[memory[order]], np.maximum(d[order], 0.0), rule, reference, types[memory[order]])[0]
+                )
+            row[name] = float(regrets(scores, queries, np.array(chosen, int)).mean())
+        rows.append(row)
+    return rows
 
 
 def _summary(scores: np.ndarray, rows: np.ndarray, chosen: np.ndarray, oracle: np.ndarray) -> dict:
@@ -238,4 +286,12 @@ def format_table(result: dict) -> str:
         lines.append(
             f'  {t:38s} {row["records"]:3d} {row["default"]:8.2f} {row["best fixed"]:8.2f} {row["evidence"]:8.2f}'
         )
+    if result.get('transfer'):
+        lines.append('leave one split kind out (the memory: one learning split, the queries: the other), mean regret:')
+        for row in result['transfer']:
+            rules = [k for k in row if k not in ('memory', 'queries', 'records', 'scored')]
+            lines.append(
+                f'  {row["memory"]} ({row["records"]}) -> {row["queries"]} ({row["scored"]}): '
+                + '; '.join(f'{r} {row[r]:.2f}' for r in rules)
+            )
     return '\n'.join(lines)

@@ -13,7 +13,9 @@ on plain numbers:
 - **oracle**: the best behavior of each scenario in hindsight, the ceiling of any chooser among the
   library's behaviors, not a planner;
 - **headroom share**: how much of the oracle's gain over best fixed a chooser captures, and its **regret**
-  (oracle − chosen) per type.
+  (oracle − chosen) per type;
+- **paired difference**: a chooser's mean lead over a rival on the same scenarios with a bootstrap interval,
+  so that a gain of a few points, which a handful of crashes or passes make, is read with its uncertainty.
 
 Ties go to the earlier behavior in library order (the default first), as the grid search breaks them, so
 a behavior that only equals the default never displaces it. A failed simulation scores 0, as it does in
@@ -104,6 +106,37 @@ def regret(chosen: Mapping[str, float], scores: Scores, types: Mapping[str, str]
     if chosen:
         out['total'] = float(np.mean([best[t] - s for t, s in chosen.items()]))
     return out
+
+
+#: bootstrap draws and the interval's level of :func:`paired_difference`
+DRAWS, LEVEL = 4000, 0.95
+
+
+def paired_difference(
+    chosen: Mapping[str, float], rival: Mapping[str, float], draws: int = DRAWS, level: float = LEVEL, seed: int = 0
+) -> dict:
+    """``chosen`` − ``rival`` over the scenarios both score (token -> score): the mean, and the percentile
+    bootstrap interval of the mean at ``level`` (scenarios drawn with replacement, ``draws`` times, seeded, so
+    one result gives one interval). Why paired: both drive the same scenarios, and most of a split's variance
+    is between scenarios, which the difference cancels. ``n``: the scenarios compared, ``changed``: those
+    whose scores differ."""
+    tokens = sorted(set(chosen) & set(rival))
+    if not tokens:
+        raise ConfigError('paired difference: no scenario scored by both')
+    if draws < 1 or not 0.0 < level < 1.0:
+        raise ConfigError(f'paired difference: draws must be >= 1 and level in (0, 1), got {draws}, {level}')
+    d = np.array([chosen[t] - rival[t] for t in tokens], float)
+    rng = np.random.default_rng(seed)
+    boot = d[rng.integers(0, len(d), size=(draws, len(d)))].mean(axis=1)
+    low, high = np.quantile(boot, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    return {
+        'mean': float(d.mean()),
+        'low': float(low),
+        'high': float(high),
+        'level': level,
+        'n': len(tokens),
+        'changed': int(np.count_nonzero(np.abs(d) > 1e-9)),
+    }
 
 
 @dataclass(frozen=True)

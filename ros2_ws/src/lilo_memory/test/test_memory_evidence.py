@@ -39,16 +39,19 @@ def _unit(v):
 
 
 def _memory(tmp_path, groups, split='learn14-hard', **cfg):
-    """A memory of ``groups``: (axis, count, {behavior: score}) -> count records near basis vector ``axis``."""
+    """A memory of ``groups``: (axis, count, {behavior: score}[, split]) -> count records near basis vector
+    ``axis``, of ``split`` unless the group names its own."""
     bank = MemoryBank.create(tmp_path / 'm.db', ENC, DIM, MemoryConfig(**cfg))
     rng = np.random.default_rng(0)
     i = 0
     results = []
-    for axis, count, scores in groups:
+    for axis, count, scores, *own in groups:
         for _ in range(count):
             v = np.eye(DIM)[axis] + 0.05 * rng.standard_normal(DIM)
             token = f'tok{i:04d}'
-            bank.add(Experience(token, 'log', f'l{i}.db', 'map', f'type{axis}', split, _unit(v), ''), ENC)
+            bank.add(
+                Experience(token, 'log', f'l{i}.db', 'map', f'type{axis}', own[0] if own else split, _unit(v), ''), ENC
+            )
             for b, s in scores.items():
                 results.append(SimResult(token, b, bank.code_version, 'ok', float(s), {}))
             i += 1
@@ -308,6 +311,27 @@ def test_crossval_picks_a_local_rule_where_neighbourhoods_disagree_and_refuses_s
     other = _memory(tmp_path / 'v', [(0, 3, a)], split='val14')
     with pytest.raises(DataError, match='val14'):
         crossval(other, grid=grid, library=library)
+
+
+def test_leaving_one_split_kind_out_shows_a_choice_that_does_not_carry_over_from_random_to_hard_scenes(tmp_path):
+    # the same place and type in both learning splits: cautious wins the random scenes, wide offsets the hard
+    # ones. Leave-one-scenario-out finds each record's kind among its neighbours; one split kind out does not.
+    easy = {DEFAULT: 80, CAUTIOUS: 90, WIDE: 70, CRAWL: 60}
+    hard = {DEFAULT: 40, CAUTIOUS: 50, WIDE: 100, CRAWL: 60}
+    bank = _memory(tmp_path, [(0, 6, easy, 'train'), (0, 6, hard, 'learn14-hard')])
+    grid = {'k': (2,), 'scale': (0.0,), 'shrinkage': (0.0,), 'prior': ('memory',), 'min_gain': (0.0,)}
+    result = crossval(bank, features=('embedding',), grid=grid, library=LIBRARY)
+    rows = {(r['memory'], r['queries']): r for r in result['transfer']}
+    assert set(rows) == {('train', 'learn14-hard'), ('learn14-hard', 'train')}
+    rule, vote0 = "evidence, this memory's parameters", 'evidence, memory-wide anchor (vote 0)'
+    to_hard, to_easy = rows['train', 'learn14-hard'], rows['learn14-hard', 'train']
+    assert to_hard['records'] == to_hard['scored'] == 6
+    assert to_hard['default'] == 60.0 and to_hard['best fixed'] == 50.0  # cautious, the random scenes' best
+    assert to_hard[rule] == to_hard[vote0] == 50.0
+    assert to_easy['default'] == 10.0 and to_easy['best fixed'] == 20.0 and to_easy[rule] == 20.0
+    assert 'train (6) -> learn14-hard (6)' in format_table(result)
+    # a memory of one split has nothing to carry over
+    assert crossval(_memory(tmp_path / 'one', [(0, 4, easy)]), grid=grid, library=LIBRARY)['transfer'] == []
 
 
 def test_fill_outcomes_simulates_the_targets_once_and_resumes_from_the_cache(small_dataset, tmp_path):

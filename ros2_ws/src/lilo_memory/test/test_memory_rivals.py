@@ -1,9 +1,18 @@
 """The rivals' arithmetic on hand-made scores: best fixed, best per type, oracle, headroom and regret."""
 
+import numpy as np
 import pytest
 
 from lilo_common.errors import ConfigError
-from lilo_memory.rivals import best_fixed, best_per_type, headroom_share, oracle, regret, rival_table
+from lilo_memory.rivals import (
+    best_fixed,
+    best_per_type,
+    headroom_share,
+    oracle,
+    paired_difference,
+    regret,
+    rival_table,
+)
 
 ORDER = ('default', 'slow', 'wide')
 # two types; 'slow' wins type a, 'wide' wins type b, 'slow' has the best mean overall
@@ -67,3 +76,28 @@ def test_gaps_are_named():
         regret({'zz': 1.0}, SCORES, TYPES)
     with pytest.raises(ConfigError, match='not in the library'):
         rival_table(SCORES, TYPES, ORDER, fixed='other')
+
+
+def test_the_paired_difference_is_the_mean_lead_on_shared_scenarios_with_a_seeded_bootstrap_interval():
+    rng = np.random.default_rng(1)
+    rival = {f't{i}': float(s) for i, s in enumerate(rng.uniform(40, 100, 200))}
+    chosen = {t: s + (30.0 if i % 10 == 0 else 0.0) for i, (t, s) in enumerate(rival.items())}  # 20 scenes +30
+    chosen['only-here'] = 0.0  # a scenario the rival did not drive is not compared
+    diff = paired_difference(chosen, rival)
+    assert diff['n'] == 200 and diff['changed'] == 20
+    assert diff['mean'] == pytest.approx(3.0)
+    # the interval holds the mean, excludes 0 here, and is about +-1.96 standard errors of the mean wide
+    d = np.array([chosen[t] - rival[t] for t in rival])
+    se = d.std(ddof=1) / np.sqrt(len(d))
+    assert diff['low'] < 3.0 < diff['high'] and diff['low'] > 0.0
+    assert diff['high'] - diff['low'] == pytest.approx(2 * 1.96 * se, rel=0.15)
+    assert paired_difference(chosen, rival) == diff  # seeded: one result, one interval
+    swapped = paired_difference(rival, chosen)
+    assert swapped['mean'] == pytest.approx(-3.0)
+    assert (swapped['low'], swapped['high']) == pytest.approx((-diff['high'], -diff['low']))
+    same = paired_difference(rival, rival)
+    assert (same['mean'], same['low'], same['high'], same['changed']) == (0.0, 0.0, 0.0, 0)
+    with pytest.raises(ConfigError, match='no scenario'):
+        paired_difference({'a': 1.0}, {'b': 1.0})
+    with pytest.raises(ConfigError, match='level'):
+        paired_difference(chosen, rival, level=1.5)

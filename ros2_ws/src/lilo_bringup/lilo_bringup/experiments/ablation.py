@@ -81,6 +81,7 @@ def run(exp: Experiment, command: str) -> dict:
             'variant',
             *SCORED_SPLITS,
             *(f'{s} cost vs full' for s in SCORED_SPLITS),
+            *(f'{s} − best fixed [95 % CI]' for s in SCORED_SPLITS),
             *(f'{s} headroom share' for s in SCORED_SPLITS),
             'decisions (test14-hard)',
         ],
@@ -89,20 +90,22 @@ def run(exp: Experiment, command: str) -> dict:
                 k,
                 *(v[s] for s in SCORED_SPLITS),
                 *(cost(v, s) for s in SCORED_SPLITS),
+                *(rivals.difference_text(against[k][s]['vs_best_fixed']) for s in SCORED_SPLITS),
                 *(rivals.share_text(against[k][s]['headroom_share']) for s in SCORED_SPLITS),
                 chain[k]['test14-hard']['summary'],
             ]
             for k, v in rows.items()
         ]
         + [
-            [k, *(v[s] for s in SCORED_SPLITS), *(cost(v, s) for s in SCORED_SPLITS), '', '', '']
+            [k, *(v[s] for s in SCORED_SPLITS), *(cost(v, s) for s in SCORED_SPLITS), '', '', '', '', '']
             for k, v in references.items()
         ],
     )
     lines += [
         '',
         'Target: removing any one component costs ≥ 1 point. Headroom share: (variant − best fixed) / '
-        '(oracle − best fixed).',
+        '(oracle − best fixed); − best fixed: the paired difference on the same scenarios with its 95 % '
+        'bootstrap interval.',
     ]
     payload = {
         'rows': rows,

@@ -86,15 +86,24 @@ def run(exp: Experiment, command: str) -> dict:
     for p, phase_chosen in zip(phases, chosen, strict=True):
         versus = rivals.versus(phase_chosen, table, library, types_of)
         p['headroom_share'], p['regret'] = versus['headroom_share'], versus['regret'].get('total')
+        p['vs_best_fixed'] = versus['vs_best_fixed']
 
     lines = ['## CLS-NR (0-100) on test14-hard after each phase', '']
     lines += markdown_table(['phase', *COLUMNS], [[p['name'], *(p[c] for c in COLUMNS)] for p in phases])
     lines += markdown_table(['baseline', *COLUMNS], [[baseline['name'], *(baseline[c] for c in COLUMNS)]])[2:]
     lines += markdown_table(['rival', *COLUMNS], [[r['name'], *(r[c] for c in COLUMNS)] for r in references])[2:]
-    lines += ['', "Each phase against best fixed: the share of the oracle's headroom it captures, its mean regret.", '']
+    lines += [
+        '',
+        'Each phase against best fixed: the paired difference on the same scenarios with its 95 % bootstrap '
+        "interval, the share of the oracle's headroom it captures, its mean regret.",
+        '',
+    ]
     lines += markdown_table(
-        ['phase', 'headroom share', 'regret (oracle − LiloDriver)'],
-        [[p['name'], rivals.share_text(p['headroom_share']), p['regret']] for p in phases],
+        ['phase', '− best fixed [95 % CI]', 'headroom share', 'regret (oracle − LiloDriver)'],
+        [
+            [p['name'], rivals.difference_text(p['vs_best_fixed']), rivals.share_text(p['headroom_share']), p['regret']]
+            for p in phases
+        ],
     )
     lines += ['', f'![per-type scores by phase]({_figure(exp, phases, baseline)})', '', '## Targets', '']
     lines += _targets(phases)

@@ -77,13 +77,20 @@ def run(exp: Experiment, command: str) -> dict:
         '',
         f'Best fixed is `{choice.fixed}` (mean {choice.learning_mean:.2f} on train + learn14-hard, '
         f"{len(choice.order)} library behaviors); the oracle is each scenario's best of the same behaviors. "
-        'Headroom share: (LiloDriver − best fixed) / (oracle − best fixed); regret: oracle − LiloDriver.',
+        'Headroom share: (LiloDriver − best fixed) / (oracle − best fixed); regret: oracle − LiloDriver; '
+        '− best fixed: the paired difference on the same scenarios with its 95 % bootstrap interval.',
         '',
     ]
     lines += markdown_table(
-        ['planner', *(f'{s} headroom share' for s in SCORED_SPLITS), *(f'{s} regret' for s in SCORED_SPLITS)],
         [
-            [label, *(rivals.share_text(v[s]['headroom_share']) for s in SCORED_SPLITS)]
+            'planner',
+            *(f'{s} − best fixed [95 % CI]' for s in SCORED_SPLITS),
+            *(f'{s} headroom share' for s in SCORED_SPLITS),
+            *(f'{s} regret' for s in SCORED_SPLITS),
+        ],
+        [
+            [label, *(rivals.difference_text(v[s]['vs_best_fixed']) for s in SCORED_SPLITS)]
+            + [rivals.share_text(v[s]['headroom_share']) for s in SCORED_SPLITS]
             + [v[s]['regret'].get('total') for s in SCORED_SPLITS]
             for label, v in against.items()
         ],
@@ -103,8 +110,10 @@ def run(exp: Experiment, command: str) -> dict:
         '',
         f'- evolved ≥ PDM-Closed + 3 on test14-hard: {_delta(evo, pdm, "test14-hard")}',
         f'- evolved not below PDM-Closed on val14: {_delta(evo, pdm, "val14")}',
-        f'- evolved ≥ best fixed + 3 on test14-hard: {_delta(evo, fixed, "test14-hard")}',
-        f'- evolved ≥ best fixed on val14: {_delta(evo, fixed, "val14")}',
+        f'- evolved ≥ best fixed + 3 on test14-hard: {_delta(evo, fixed, "test14-hard")}; paired, 95 % CI: '
+        + rivals.difference_text(against['LiloDriver (evolved)']['test14-hard']['vs_best_fixed']),
+        f'- evolved ≥ best fixed on val14: {_delta(evo, fixed, "val14")}; paired, 95 % CI: '
+        + rivals.difference_text(against['LiloDriver (evolved)']['val14']['vs_best_fixed']),
         '- evolved captures ≥ 50 % of the headroom on test14-hard: '
         + rivals.share_text(against['LiloDriver (evolved)']['test14-hard']['headroom_share']),
         '',

@@ -103,15 +103,18 @@ def drives(exp: Experiment, refs, behavior_of: dict[str, str]) -> list[dict]:
 
 def versus(chosen: dict[str, float], rivals, scores, types: dict[str, str]) -> dict:
     """A chooser against the rivals on one split: its mean, the headroom share it captures, its regret per
-    type. ``chosen``: its CLS-NR (0-100) per token."""
-    from lilo_memory.rivals import headroom_share, regret
+    type, and its paired difference from best fixed on the same scenarios with a 95 % bootstrap interval
+    (``vs_best_fixed``; None without scenarios). ``chosen``: its CLS-NR (0-100) per token."""
+    from lilo_memory.rivals import headroom_share, paired_difference, regret
 
     total = rivals.rows['total']
     mean = sum(chosen.values()) / len(chosen) if chosen else None
+    fixed = {t: per[rivals.fixed_behavior] for t, per in scores.items()}
     return {
         'score': mean,
         'headroom_share': headroom_share(mean, total.best_fixed, total.oracle),
         'regret': regret(chosen, scores, types),
+        'vs_best_fixed': paired_difference(chosen, fixed) if chosen else None,
     }
 
 
@@ -122,3 +125,10 @@ def percent(token_scores: dict[str, float]) -> dict[str, float]:
 
 def share_text(share: float | None) -> str:
     return '–' if share is None else f'{100.0 * share:.0f} %'
+
+
+def difference_text(diff: dict | None) -> str:
+    """A paired difference as ``+2.27 [+0.08, +4.44]`` (mean [interval]); ``–`` where nothing was compared."""
+    if not diff:
+        return '–'
+    return f'{diff["mean"]:+.2f} [{diff["low"]:+.2f}, {diff["high"]:+.2f}]'
