@@ -91,7 +91,8 @@ import json, sys
 from pathlib import Path
 from lilo_sim_bridge.evaluation.results import scenario_dir
 out = Path(sys.argv[1])
-from lilo_memory.rivals import headroom_share
+from lilo_memory.library_runs import stored_scores
+from lilo_memory.rivals import headroom_share, paired_difference
 names = {'log_replay': 'expert', 'pdm_closed': 'PDM-Closed', 'lilodriver': 'LiloDriver'}
 runs = {n: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p, n in names.items()}
 per_type = {n: dict(r['per_type']) for n, r in runs.items()}
@@ -112,6 +113,13 @@ print(f"\nbest fixed: `{fixed}`, the library's best mean on {rivals['chosen_on']
 print(f"LiloDriver captures {'-' if share is None else f'{100 * share:.0f} %'} of the oracle's headroom over"
       f" best fixed ({total['oracle'] - total['best fixed']:.1f} points); mean regret (oracle - LiloDriver)"
       f" {total['oracle'] - total['LiloDriver']:.1f}.")
+library = stored_scores(out / 'library' / 'test14-hard')
+fixed_scores = {t: per[rivals['fixed_behavior']] for t, per in library.items()}
+lilo = {t: 100.0 * s['score'] for t, s in runs['LiloDriver']['scenarios'].items()}
+diff = paired_difference(lilo, fixed_scores)
+print(f"LiloDriver - best fixed on the same {diff['n']} scenes: {diff['mean']:+.1f} points, 95 % bootstrap interval"
+      f" [{diff['low']:+.1f}, {diff['high']:+.1f}] ({diff['changed']} scenes differ): an interval that holds 0"
+      " is no win either way at this size.")
 print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
 for path in sorted(scenario_dir(out / 'eval_lilodriver', 'lilodriver').glob('*.json')):
     result = json.loads(path.read_text())

@@ -141,6 +141,20 @@ def _score(result: dict) -> float:
     return float(result['score']) if result['status'] == 'ok' and result['score'] is not None else 0.0
 
 
+def stored_scores(folder: Path) -> dict[str, dict[str, float]]:
+    """{token: {behavior identity: CLS-NR 0-100}} of the result files in ``folder`` (one split's, as
+    :func:`library_scores` keeps them) that this code wrote; a failed simulation scores 0."""
+    code, out = code_version(), {}
+    for path in sorted(Path(folder).glob('*.json')):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise DataError(f'{path}: not a library result file ({exc})') from None
+        if isinstance(data, dict) and data.get('code_version') == code and isinstance(data.get('results'), dict):
+            out[data.get('token', path.stem)] = {r['identity']: _score(r) for r in data['results'].values()}
+    return out
+
+
 def library_table(
     data_dir,
     split: str,

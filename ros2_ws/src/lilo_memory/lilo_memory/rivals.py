@@ -108,8 +108,9 @@ def regret(chosen: Mapping[str, float], scores: Scores, types: Mapping[str, str]
     return out
 
 
-#: bootstrap draws and the interval's level of :func:`paired_difference`
-DRAWS, LEVEL = 4000, 0.95
+#: bootstrap draws and the interval's level of :func:`paired_difference`, and the CLS-NR difference below
+#: which it counts two scores of a scenario as the same
+DRAWS, LEVEL, SAME = 4000, 0.95, 0.01
 
 
 def paired_difference(
@@ -119,7 +120,7 @@ def paired_difference(
     bootstrap interval of the mean at ``level`` (scenarios drawn with replacement, ``draws`` times, seeded, so
     one result gives one interval). Why paired: both drive the same scenarios, and most of a split's variance
     is between scenarios, which the difference cancels. ``n``: the scenarios compared, ``changed``: those
-    whose scores differ."""
+    whose scores differ by more than ``SAME`` (two runs of one behavior can differ in the last digits)."""
     tokens = sorted(set(chosen) & set(rival))
     if not tokens:
         raise ConfigError('paired difference: no scenario scored by both')
@@ -135,7 +136,7 @@ def paired_difference(
         'high': float(high),
         'level': level,
         'n': len(tokens),
-        'changed': int(np.count_nonzero(np.abs(d) > 1e-9)),
+        'changed': int(np.count_nonzero(np.abs(d) > SAME)),
     }
 
 

@@ -33,6 +33,7 @@ def test_every_behavior_once_then_resumed_without_simulating(refs, small_dataset
         assert all(0.0 <= s <= 100.0 for s in per.values())
     stored = json.loads((tmp_path / f'{refs[0].token}.json').read_text())
     assert stored['code_version'] == code_version() and len(stored['results']) == len(behaviors)
+    assert library_runs.stored_scores(tmp_path) == scores  # what a report reads back from the folder
 
     def no_simulation(*args, **kwargs):
         raise AssertionError('a rerun simulated again')
@@ -64,6 +65,7 @@ def test_results_of_other_code_are_simulated_again(refs, small_dataset, tmp_path
     library_runs._save(
         tmp_path / f'{ref.token}.json', ref, 'older', {behaviors[0].value_hash: {'status': 'ok', 'score': 1.0}}
     )
+    assert library_runs.stored_scores(tmp_path) == {}  # nor read back
     scores = library_scores([ref], small_dataset, behaviors, tmp_path, progress=False)
     assert json.loads((tmp_path / f'{ref.token}.json').read_text())['code_version'] == code_version()
     assert scores[ref.token][behaviors[0].identity] != 1.0
@@ -83,12 +85,7 @@ def test_the_command_chooses_best_fixed_on_the_learning_split_and_scores_it_on_t
     table = json.loads((out / 'table-val14.json').read_text())
     assert table['chosen_on'] == 'train'
     order = table['order']
-    train = {
-        json.loads(p.read_text())['token']: {
-            r['identity']: r['score'] for r in json.loads(p.read_text())['results'].values()
-        }
-        for p in (out / 'train').glob('*.json')
-    }
+    train = library_runs.stored_scores(out / 'train')
     assert len(train) == len(TYPES) and table['fixed_behavior'] == best_fixed(train, order)
     assert set(table['rows']) == {*TYPES, 'total'}
     total = table['rows']['total']
