@@ -17,8 +17,9 @@
 #     best mean on learn14-hard (the demo's learning split), scored on test14-hard; the oracle is each
 #     test14-hard scenario's best behavior in hindsight (a ceiling, not a planner). The grid search's
 #     simulations are reused from the memory (--cache-from);
-#  6. print the five side by side per type, LiloDriver's share of the oracle's headroom over best fixed and
-#     its regret, and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
+#  6. print the five side by side per type, LiloDriver's share of the oracle's headroom over best fixed, its
+#     regret, its paired difference from best fixed with a 95 % bootstrap interval (a demo's dozen scenes
+#     rarely separate the two), and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
 #     report with pictures; LiloDriver's shows every decision beside the drive.
 #
 # Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1), LILO_DEMO_SEED (0: the
@@ -117,9 +118,10 @@ library = stored_scores(out / 'library' / 'test14-hard')
 fixed_scores = {t: per[rivals['fixed_behavior']] for t, per in library.items()}
 lilo = {t: 100.0 * s['score'] for t, s in runs['LiloDriver']['scenarios'].items()}
 diff = paired_difference(lilo, fixed_scores)
+verdict = ('a win beyond the scene-to-scene noise' if diff['low'] > 0 else
+           'a loss beyond the scene-to-scene noise' if diff['high'] < 0 else 'it holds 0: no win either way')
 print(f"LiloDriver - best fixed on the same {diff['n']} scenes: {diff['mean']:+.1f} points, 95 % bootstrap interval"
-      f" [{diff['low']:+.1f}, {diff['high']:+.1f}] ({diff['changed']} scenes differ): an interval that holds 0"
-      " is no win either way at this size.")
+      f" [{diff['low']:+.1f}, {diff['high']:+.1f}] ({diff['changed']} scenes differ); {verdict} at this size.")
 print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
 for path in sorted(scenario_dir(out / 'eval_lilodriver', 'lilodriver').glob('*.json')):
     result = json.loads(path.read_text())
