@@ -118,6 +118,11 @@ def test_tables(name, small_data, tmp_path):
         }
         assert all(set(v) == {'val14', 'test14-hard'} for v in rows.values())  # the ablation's val14 column
         _check_rivals(payload)
+        assert set(payload['costs']) == set(rows) - {'full'}
+        for label, per_split in payload['costs'].items():  # full − the variant, paired on the same scenes
+            for s, diff in per_split.items():
+                assert diff['mean'] == pytest.approx(rows['full'][s] - rows[label][s], abs=1e-4)
+                assert diff['low'] <= diff['mean'] <= diff['high']
 
 
 def test_efficiency_with_the_default_llm(small_data, tmp_path):

@@ -21,6 +21,7 @@ from lilo_bringup.experiments.common import SCORED_SPLITS, Experiment, markdown_
 from lilo_bringup.experiments.diagnostics import decision_stats
 from lilo_bringup.lilodriver.factory import NO_MEMORY
 from lilo_bringup.lilodriver.statistics import build_statistics_memory
+from lilo_memory.rivals import paired_difference
 
 
 def _memory(exp: Experiment, name: str, encoder: str | None) -> str:
@@ -52,16 +53,22 @@ def run(exp: Experiment, command: str) -> dict:
     for s, refs in scored.items():
         tables[s], library[s] = rivals.table(exp, choice, s, refs)
     types = {r.token: r.scenario_type for refs in scored.values() for r in refs}
-    rows, chain, against = {}, {}, {}
+    rows, chain, against, chosen = {}, {}, {}, {}
     for i, (label, options) in enumerate(variants.items()):
-        rows[label], chain[label], against[label] = {}, {}, {}
+        rows[label], chain[label], against[label], chosen[label] = {}, {}, {}, {}
         for s, refs in scored.items():
             summary = exp.evaluate(f'ablation{i}', 'lilodriver', s, refs, options)
             rows[label][s] = summary['final_score']
             chain[label][s] = decision_stats(summary['results'], token_scores(pdm[s]))
-            chosen = rivals.percent(token_scores(summary))
-            against[label][s] = rivals.versus(chosen, tables[s], library[s], types)
+            chosen[label][s] = rivals.percent(token_scores(summary))
+            against[label][s] = rivals.versus(chosen[label][s], tables[s], library[s], types)
     full_row = rows['full']
+    # each component's cost, paired on the same scenes: full minus the variant, with its bootstrap interval
+    costs = {
+        label: {s: paired_difference(chosen['full'][s], chosen[label][s]) if chosen[label][s] else None for s in scored}
+        for label in variants
+        if label != 'full'
+    }
 
     def cost(row: dict, s: str):
         return (full_row[s] - row[s]) if None not in (row[s], full_row[s]) else None
@@ -80,7 +87,7 @@ def run(exp: Experiment, command: str) -> dict:
         [
             'variant',
             *SCORED_SPLITS,
-            *(f'{s} cost vs full' for s in SCORED_SPLITS),
+            *(f'{s} cost vs full [95 % CI]' for s in SCORED_SPLITS),
             *(f'{s} − best fixed [95 % CI]' for s in SCORED_SPLITS),
             *(f'{s} headroom share' for s in SCORED_SPLITS),
             'decisions (test14-hard)',
@@ -89,7 +96,7 @@ def run(exp: Experiment, command: str) -> dict:
             [
                 k,
                 *(v[s] for s in SCORED_SPLITS),
-                *(cost(v, s) for s in SCORED_SPLITS),
+                *(rivals.difference_text(costs[k][s]) if k in costs else '' for s in SCORED_SPLITS),
                 *(rivals.difference_text(against[k][s]['vs_best_fixed']) for s in SCORED_SPLITS),
                 *(rivals.share_text(against[k][s]['headroom_share']) for s in SCORED_SPLITS),
                 chain[k]['test14-hard']['summary'],
@@ -103,9 +110,9 @@ def run(exp: Experiment, command: str) -> dict:
     )
     lines += [
         '',
-        'Target: removing any one component costs ≥ 1 point. Headroom share: (variant − best fixed) / '
-        '(oracle − best fixed); − best fixed: the paired difference on the same scenarios with its 95 % '
-        'bootstrap interval.',
+        'Target: removing any one component costs ≥ 1 point. Cost: full − the variant, paired on the same '
+        'scenarios; − best fixed: the variant − best fixed, paired the same way; each with its 95 % bootstrap '
+        'interval. Headroom share: (variant − best fixed) / (oracle − best fixed).',
     ]
     payload = {
         'rows': rows,
@@ -114,5 +121,6 @@ def run(exp: Experiment, command: str) -> dict:
         'chain': chain,
         'rivals': {s: tables[s].to_dict() for s in SCORED_SPLITS},
         'against_rivals': against,
+        'costs': costs,
     }
     return exp.finish(payload, lines, command)
