@@ -93,7 +93,9 @@ from pathlib import Path
 from lilo_sim_bridge.evaluation.results import scenario_dir
 out = Path(sys.argv[1])
 from lilo_memory.library_runs import stored_scores
-from lilo_memory.rivals import headroom_share, paired_difference
+from math import comb
+
+from lilo_memory.rivals import SAME, headroom_share, paired_difference
 names = {'log_replay': 'expert', 'pdm_closed': 'PDM-Closed', 'lilodriver': 'LiloDriver'}
 runs = {n: json.loads((out / f'eval_{p}' / 'summary.json').read_text()) for p, n in names.items()}
 per_type = {n: dict(r['per_type']) for n, r in runs.items()}
@@ -118,10 +120,21 @@ library = stored_scores(out / 'library' / 'test14-hard')
 fixed_scores = {t: per[rivals['fixed_behavior']] for t, per in library.items()}
 lilo = {t: 100.0 * s['score'] for t, s in runs['LiloDriver']['scenarios'].items()}
 diff = paired_difference(lilo, fixed_scores)
-verdict = ('a win beyond the scene-to-scene noise' if diff['low'] > 0 else
-           'a loss beyond the scene-to-scene noise' if diff['high'] < 0 else 'it holds 0: no win either way')
+# a bootstrap of a dozen scenes, few of which differ, is too narrow (it never draws a loss it has not seen):
+# the verdict also asks the exact sign test over the scenes that differ (two-sided, p < 0.05)
+gaps = [lilo[t] - fixed_scores[t] for t in lilo if abs(lilo[t] - fixed_scores[t]) > SAME]
+wins = sum(g > 0 for g in gaps)
+k, n = min(wins, len(gaps) - wins), len(gaps)
+sign_p = min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2**n) if n else 1.0
+if diff['low'] > 0 and sign_p < 0.05:
+    verdict = 'a win beyond the scene-to-scene noise'
+elif diff['high'] < 0 and sign_p < 0.05:
+    verdict = 'a loss beyond the scene-to-scene noise'
+else:
+    verdict = 'no win either way at this size: read the default-size tables (docs/experiments/results.md)'
 print(f"LiloDriver - best fixed on the same {diff['n']} scenes: {diff['mean']:+.1f} points, 95 % bootstrap interval"
-      f" [{diff['low']:+.1f}, {diff['high']:+.1f}] ({diff['changed']} scenes differ); {verdict} at this size.")
+      f" [{diff['low']:+.1f}, {diff['high']:+.1f}]; {wins} of the {n} scenes that differ are wins (sign test"
+      f" p = {sign_p:.2f}); {verdict}.")
 print('\nLiloDriver decisions (scenario type: chosen behavior [backend] - rationale)')
 for path in sorted(scenario_dir(out / 'eval_lilodriver', 'lilodriver').glob('*.json')):
     result = json.loads(path.read_text())
