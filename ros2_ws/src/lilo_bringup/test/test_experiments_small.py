@@ -109,6 +109,10 @@ def test_tables(name, small_data, tmp_path):
             total['oracle']
         )
         assert 0.0 <= oracle['collision_rate'] <= 1.0 and 0.0 <= fixed['ttc'] <= 1.0
+        for label in ('LiloDriver (initial)', 'LiloDriver (evolved)'):  # paired on the same rare scenes
+            diff = rows[label]['vs_best_fixed']
+            assert diff['n'] == fixed['n'] and diff['low'] <= diff['mean'] <= diff['high']
+            assert diff['mean'] == pytest.approx(rows[label]['total'] - fixed['total'], abs=1e-4)
     else:
         assert set(rows) >= {
             'full',

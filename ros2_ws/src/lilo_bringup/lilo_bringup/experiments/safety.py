@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from lilo_bringup.experiments import memory_steps, rivals
-from lilo_bringup.experiments.common import RARE_TYPES, Experiment, common_types, markdown_table
+from lilo_bringup.experiments.common import RARE_TYPES, Experiment, common_types, markdown_table, token_scores
 from lilo_bringup.experiments.lifelong import common_encoder_path
+from lilo_memory.rivals import paired_difference
 
 
 def safety_row(results: list[dict], total: float | None) -> dict[str, float | None]:
@@ -43,17 +44,20 @@ def run(exp: Experiment, command: str) -> dict:
     rare = [t for t in RARE_TYPES.values() if t in types]
     scored = exp.refs('test14-hard', rare)
     rows = {'PDM-Closed': _summary_row(exp.evaluate('pdm_closed', 'pdm_closed', 'test14-hard', scored))}
-    path = None
+    path, lilo = None, {}
     for label, add_types in (('initial', [t for t in common_types() if t in types]), ('evolved', rare)):
         path = memory_steps.phase(exp, exp.out / f'memory_safety_{label}.db', path, common_encoder_path())
         options = exp.lilodriver_options(path)
         memory_steps.add(exp, path, 'learn14-hard', add_types)
         memory_steps.evolve(exp, path)
-        rows[f'LiloDriver ({label})'] = _summary_row(
-            exp.evaluate(f'safety_{label}', 'lilodriver', 'test14-hard', scored, options)
-        )
+        summary = exp.evaluate(f'safety_{label}', 'lilodriver', 'test14-hard', scored, options)
+        rows[f'LiloDriver ({label})'] = _summary_row(summary)
+        lilo[f'LiloDriver ({label})'] = rivals.percent(token_scores(summary))
     choice = rivals.choose(exp)
     table, library = rivals.table(exp, choice, 'test14-hard', scored)
+    fixed_scores = {t: per[choice.fixed] for t, per in library.items()}
+    for label, chosen_scores in lilo.items():  # CLS-NR − best fixed, paired on the same rare scenes
+        rows[label]['vs_best_fixed'] = paired_difference(chosen_scores, fixed_scores) if chosen_scores else None
     chosen = {
         f'best fixed (`{choice.name}`, chosen on train + learn14-hard)': dict.fromkeys(library, choice.fixed),
         'oracle (per-scenario best in hindsight; not a planner)': oracle_behaviors(library, choice.order),
@@ -63,13 +67,19 @@ def run(exp: Experiment, command: str) -> dict:
         rows[label] = safety_row(rivals.drives(exp, scored, behavior_of), total)
     lines = [f'## Rare types of test14-hard ({", ".join(rare)})', '']
     lines += markdown_table(
-        ['planner', 'scenarios', 'collision rate', 'TTC score', 'CLS-NR total'],
-        [[k, v['n'], v['collision_rate'], v['ttc'], v['total']] for k, v in rows.items()],
+        ['planner', 'scenarios', 'collision rate', 'TTC score', 'CLS-NR total', 'CLS-NR − best fixed [95 % CI]'],
+        [
+            [k, v['n'], v['collision_rate'], v['ttc'], v['total'], rivals.difference_text(v['vs_best_fixed'])]
+            if 'vs_best_fixed' in v
+            else [k, v['n'], v['collision_rate'], v['ttc'], v['total'], '']
+            for k, v in rows.items()
+        ],
     )
     lines += [
         '',
         'Collision rate: share of scenarios with an at-fault collision; TTC score in [0, 1]. Best fixed and the '
         "oracle: each scenario driven again with its library behavior (the oracle's is its best CLS-NR, ties to "
-        'the earlier behavior, so it is not the lowest collision rate possible).',
+        'the earlier behavior, so it is not the lowest collision rate possible). CLS-NR − best fixed: paired on '
+        'the same scenarios, with its 95 % bootstrap interval.',
     ]
     return exp.finish({'rows': rows, 'rivals': {'test14-hard': table.to_dict()}}, lines, command)
