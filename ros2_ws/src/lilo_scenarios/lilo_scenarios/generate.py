@@ -157,8 +157,9 @@ def existing_draw(
                 'folder to generate it again'
             )
         return logs
+    # each log this generator wrote: its (seed, type)
     ours = {m.group(0): (int(m.group(1)), m.group(2)) for p in logs if (m := pattern.match(p.name))}
-    others = sorted({s for s, t in ours.values() if t in types and s != seed})  # (seed, type) of each log
+    others = sorted({s for s, t in ours.values() if t in types and s != seed})
     absent = sorted({f'{j.log_name}.db' for j in jobs} - set(ours))
     if others or absent:
         held = f'seed {others[0]}' if others else f'{len(absent)} of the {len(jobs)} scenarios missing'

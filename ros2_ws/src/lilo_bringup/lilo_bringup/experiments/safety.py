@@ -16,7 +16,6 @@ import numpy as np
 from lilo_bringup.experiments import memory_steps, rivals
 from lilo_bringup.experiments.common import RARE_TYPES, Experiment, common_types, markdown_table, token_scores
 from lilo_bringup.experiments.lifelong import common_encoder_path
-from lilo_memory.rivals import paired_difference
 
 
 def safety_row(results: list[dict], total: float | None) -> dict[str, float | None]:
@@ -55,9 +54,9 @@ def run(exp: Experiment, command: str) -> dict:
         lilo[f'LiloDriver ({label})'] = rivals.percent(token_scores(summary))
     choice = rivals.choose(exp)
     table, library = rivals.table(exp, choice, 'test14-hard', scored)
-    fixed_scores = {t: per[choice.fixed] for t, per in library.items()}
+    types_of = {r.token: r.scenario_type for r in scored}
     for label, chosen_scores in lilo.items():  # CLS-NR − best fixed, paired on the same rare scenes
-        rows[label]['vs_best_fixed'] = paired_difference(chosen_scores, fixed_scores) if chosen_scores else None
+        rows[label]['vs_best_fixed'] = rivals.versus(chosen_scores, table, library, types_of)['vs_best_fixed']
     chosen = {
         f'best fixed (`{choice.name}`, chosen on train + learn14-hard)': dict.fromkeys(library, choice.fixed),
         'oracle (per-scenario best in hindsight; not a planner)': oracle_behaviors(library, choice.order),
@@ -69,9 +68,8 @@ def run(exp: Experiment, command: str) -> dict:
     lines += markdown_table(
         ['planner', 'scenarios', 'collision rate', 'TTC score', 'CLS-NR total', 'CLS-NR − best fixed [95 % CI]'],
         [
-            [k, v['n'], v['collision_rate'], v['ttc'], v['total'], rivals.difference_text(v['vs_best_fixed'])]
-            if 'vs_best_fixed' in v
-            else [k, v['n'], v['collision_rate'], v['ttc'], v['total'], '']
+            [k, v['n'], v['collision_rate'], v['ttc'], v['total']]
+            + [rivals.difference_text(v['vs_best_fixed']) if 'vs_best_fixed' in v else '']
             for k, v in rows.items()
         ],
     )
