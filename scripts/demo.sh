@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `make demo`: LiloDriver itself, end to end, on the embedded default data (about ten minutes on two cores).
+# `make demo`: LiloDriver itself, end to end, on the embedded default data (about eight minutes on two cores).
 #
 #  1. generate a small long-tail benchmark in nuPlan's formats: `learn14-hard` (what the memory may learn
 #     from) and `test14-hard` (scored only), PER_TYPE scenarios of each of the 14 types, unless present;
@@ -18,11 +18,12 @@
 #     test14-hard scenario's best behavior in hindsight (a ceiling, not a planner). The grid search's
 #     simulations are reused from the memory (--cache-from);
 #  6. print the five side by side per type, LiloDriver's share of the oracle's headroom over best fixed, its
-#     regret, its paired difference from best fixed with a 95 % bootstrap interval (a demo's dozen scenes
+#     regret, its paired difference from best fixed with a 95 % bootstrap interval (a demo's few dozen scenes
 #     rarely separate the two), and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
 #     report with pictures; LiloDriver's shows every decision beside the drive.
 #
-# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (1), LILO_DEMO_SEED (0: the
+# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (2: the most
+# scenes that fit in about ten minutes, 28 a split), LILO_DEMO_SEED (0: the
 # generator's base seed; another seed draws other scenarios, into another LILO_DEMO_DATA),
 # LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
 # called directly, the same scores), LILO_DEMO_LOCKSTEP (1; 0: the vehicle's 1 s wall-clock deadline, a late
@@ -32,7 +33,7 @@ cd "$(dirname "$0")/.."
 LILO=.venv/bin/lilo
 DATA=${LILO_DEMO_DATA:-data/demo}
 OUT=${LILO_DEMO_OUT:-out/demo}
-PER_TYPE=${LILO_DEMO_PER_TYPE:-1}
+PER_TYPE=${LILO_DEMO_PER_TYPE:-2}
 SEED=${LILO_DEMO_SEED:-0}
 GRID=${LILO_DEMO_GRID:-small}
 REASONER=${LILO_DEMO_REASONER:-llama_cpp}
@@ -120,7 +121,7 @@ library = stored_scores(out / 'library' / 'test14-hard')
 fixed_scores = {t: per[rivals['fixed_behavior']] for t, per in library.items()}
 lilo = {t: 100.0 * s['score'] for t, s in runs['LiloDriver']['scenarios'].items()}
 diff = paired_difference(lilo, fixed_scores)
-# a bootstrap of a dozen scenes, few of which differ, is too narrow (it never draws a loss it has not seen):
+# a bootstrap of a few dozen scenes, few of which differ, is too narrow (it never draws a loss it has not seen):
 # the verdict also asks the exact sign test over the scenes that differ (two-sided, p < 0.05)
 gaps = [lilo[t] - fixed_scores[t] for t in lilo if abs(lilo[t] - fixed_scores[t]) > SAME]
 wins = sum(g > 0 for g in gaps)

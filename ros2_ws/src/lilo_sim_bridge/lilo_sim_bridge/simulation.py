@@ -154,11 +154,23 @@ def run_simulation(
     scenario: Scenario, planner: AbstractPlanner, *, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S
 ) -> SimulationHistory:
     """Closed-loop run of ``planner`` on ``scenario``; raises SimulationFailure naming what went wrong."""
+    return finish_simulation(start_simulation(scenario, planner, min_horizon_s=min_horizon_s), planner)
+
+
+def start_simulation(
+    scenario: Scenario, planner: AbstractPlanner, *, min_horizon_s: float = MIN_TRAJECTORY_HORIZON_S
+) -> ClosedLoop:
+    """The closed loop of ``scenario`` with ``planner`` initialised, before its first tick."""
     loop = ClosedLoop(scenario, min_horizon_s=min_horizon_s)
     try:
         planner.initialize(loop.planner_initialization())
     except Exception as exc:
         raise SimulationFailure(f'planner {planner.name} failed to initialise: {type(exc).__name__}: {exc}') from exc
+    return loop
+
+
+def finish_simulation(loop: ClosedLoop, planner: AbstractPlanner) -> SimulationHistory:
+    """Run the loop from its current tick to the end; raises SimulationFailure naming the iteration."""
     planner_s = sim_s = 0.0
     while not loop.done:
         t0 = time.perf_counter()
@@ -166,11 +178,14 @@ def run_simulation(
             trajectory = planner.compute_trajectory(loop.planner_input())
             loop.check(trajectory)
         except Exception as exc:
-            raise SimulationFailure(
-                f'iteration {loop.iteration}: planner {planner.name}: {type(exc).__name__}: {exc}'
-            ) from exc
+            raise planner_failure(loop, planner, exc) from exc
         t1 = time.perf_counter()
         loop.step(trajectory)
         sim_s += time.perf_counter() - t1
         planner_s += t1 - t0
     return loop.history(planner.name, timing={'planner_s': planner_s, 'sim_s': sim_s, 'steps': loop.iteration})
+
+
+def planner_failure(loop: ClosedLoop, planner: AbstractPlanner, exc: Exception) -> SimulationFailure:
+    """The failure of ``planner`` at the loop's current iteration."""
+    return SimulationFailure(f'iteration {loop.iteration}: planner {planner.name}: {type(exc).__name__}: {exc}')

@@ -168,6 +168,18 @@ class LiloDriverPlanner(AbstractPlanner):
         self.timings['planner_step'].append(time.perf_counter() - t0)
         return trajectory
 
+    def fixed_drive(self, planner_input: PlannerInput, last_time_us: int) -> str | None:
+        """Make the first tick's decision now (before :meth:`compute_trajectory` plans it); the key of the drive
+        (the PDM-Closed variant, the behavior, this package's source) when no other decision falls before
+        ``last_time_us``, the run's last planning tick, else None (lilo_sim_bridge.evaluation.drives)."""
+        from lilo_common.code_version import source_hash
+
+        self._start_us = self._last_decision_us = planner_input.time_us
+        record = self.decide(planner_input)
+        if last_time_us - planner_input.time_us >= self.decision_period_us:
+            return None
+        return f'{self.pdm.options.name}|{record.behavior}|{source_hash((__package__,))}'
+
     def decide(self, planner_input: PlannerInput) -> DecisionRecord:
         """Perceive, embed, retrieve and reason once; switch PDM-Closed to the chosen behavior."""
         from lilo_encoder.inference import stack_tensors

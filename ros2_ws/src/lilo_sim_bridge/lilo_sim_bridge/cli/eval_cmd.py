@@ -46,6 +46,13 @@ def register(subparsers) -> None:
         help="the simulation waits for the model instead of the reasoner's wall-clock deadline (scores then do "
         'not depend on the load)',
     )
+    lilo.add_argument(
+        '--drive-cache',
+        default=None,
+        metavar='DIR',
+        help='keep each drive in DIR and reuse it where another evaluation chose the same behavior for the whole '
+        'scenario (one decision a run; not with --graph)',
+    )
     p.set_defaults(func=_run)
 
 

@@ -56,6 +56,7 @@ def _evaluate_and_report(args, refs, roots, out: Path) -> int:
         split=args.split,
         graph=getattr(args, 'graph', False),
         planner_options=options,
+        drive_cache=getattr(args, 'drive_cache', None),
     )
     results = list(load_finished(out, args.planner, options).values())
     wanted = {r.token for r in refs}

@@ -75,14 +75,29 @@ def identity(planner: str, token: str, scenario_type: str, log_name: str, map_na
 def ok_record(planner: str, scenario, history, metrics: dict, **extra) -> dict:
     """The record of a finished scenario: ``metrics`` is ``compute_metrics``' dict; ``extra`` adds fields
     (timing, behavior, iterations, fallback ticks)."""
+    return drive_record(planner, scenario, drive_fields(history, metrics), **extra)
+
+
+def drive_fields(history, metrics: dict) -> dict:
+    """What the drive itself decides in a record: the score, the sub-scores, the statistics and the ego path."""
     return {
-        **identity(planner, scenario.token, scenario.scenario_type, scenario.log_name, scenario.map_name),
-        'status': 'ok',
         'score': float(metrics['score']),
         'metrics': metrics['scores'],
         'statistics': metrics['statistics'],
-        'expert_path': _path((s.x, s.y) for s in scenario.expert_trajectory),
         'ego_path': _path(history.ego_states[:, :2]),
+    }
+
+
+def drive_record(planner: str, scenario, drive: dict, **extra) -> dict:
+    """The record of a finished scenario from its :func:`drive_fields` (a drive simulated now or reused)."""
+    return {
+        **identity(planner, scenario.token, scenario.scenario_type, scenario.log_name, scenario.map_name),
+        'status': 'ok',
+        'score': drive['score'],
+        'metrics': drive['metrics'],
+        'statistics': drive['statistics'],
+        'expert_path': _path((s.x, s.y) for s in scenario.expert_trajectory),
+        'ego_path': drive['ego_path'],
         **extra,
     }
 

@@ -36,6 +36,7 @@ from lilo_sim_bridge.evaluation.results import (
     OutputLock,
     build_summary,
     check_one_planner,
+    drive_record,
     failed_record,
     load_finished,
     ok_record,
@@ -64,10 +65,16 @@ def graph_runner():
 
 
 def scenario_task(
-    planner: str, ref: ScenarioRef, maps_root, graph: bool = False, planner_options: dict | None = None
+    planner: str,
+    ref: ScenarioRef,
+    maps_root,
+    graph: bool = False,
+    planner_options: dict | None = None,
+    drive_cache=None,
 ) -> dict:
     """A plain-dict task (picklable for any worker kind); ``graph``: run it through the node graph;
-    ``planner_options``: keyword options of an entry-point planner (LiloDriver's memory, reasoner, model)."""
+    ``planner_options``: keyword options of an entry-point planner (LiloDriver's memory, reasoner, model);
+    ``drive_cache``: a folder of reusable drives (:mod:`~lilo_sim_bridge.evaluation.drives`)."""
     return {
         'planner': planner,
         'planner_options': dict(planner_options or {}),
@@ -79,6 +86,7 @@ def scenario_task(
         'map_name': ref.map_name,
         'timestamp_us': ref.timestamp_us,
         'graph': graph,
+        'drive_cache': str(drive_cache) if drive_cache is not None else None,
     }
 
 
@@ -95,9 +103,7 @@ def run_task(task: dict) -> dict:
 
 
 def _run_task(task: dict) -> dict:
-    from lilo_sim_bridge.metrics import compute_metrics
     from lilo_sim_bridge.planner_registry import build_planner
-    from lilo_sim_bridge.simulation import run_simulation
 
     base = {k: task[k] for k in ('planner', 'token', 'scenario_type', 'log_name', 'map_name')}
     t0 = time.perf_counter()
@@ -112,27 +118,63 @@ def _run_task(task: dict) -> dict:
         )
         scenario = load_scenario(ref, task['maps_root'])
         options = task.get('planner_options') or {}
-        decisions = None
         if task.get('graph'):
             history = graph_runner().simulate_through_graph(
                 task['db_path'], task['token'], task['maps_root'], task['planner'], **options
             )
-            decisions = getattr(history, 'decisions', None)
-        else:
-            planner = build_planner(task['planner'], scenario, options)
-            history = run_simulation(scenario, planner)
-            decisions = getattr(planner, 'decisions', None)
-        t1 = time.perf_counter()
-        metrics = compute_metrics(history, scenario)
-        t2 = time.perf_counter()
+            return _record(task, scenario, history, getattr(history, 'decisions', None), t0)
+        planner = build_planner(task['planner'], scenario, options)
+        return _drive(task, scenario, planner, t0)
     except LiloError as exc:
         return failed_record(base, str(exc))
     except Exception as exc:
         return failed_record(base, f'{type(exc).__name__}: {exc}')
+
+
+def _drive(task: dict, scenario, planner, t0: float) -> dict:
+    """Simulate ``planner`` on ``scenario``, or reuse the drive of a planner that fixes its behavior on the first
+    tick (``fixed_drive``) from the task's drive cache."""
+    from lilo_sim_bridge.evaluation.drives import DriveCache
+    from lilo_sim_bridge.simulation import finish_simulation, planner_failure, start_simulation
+
+    loop = start_simulation(scenario, planner)
+    cache = DriveCache(task['drive_cache']) if task.get('drive_cache') and hasattr(planner, 'fixed_drive') else None
+    key = None
+    if cache is not None:
+        last_us = scenario.time_us_at(scenario.num_iterations - 2)  # the run's last planning tick
+        try:
+            key = planner.fixed_drive(loop.planner_input(), last_us)
+        except Exception as exc:
+            raise planner_failure(loop, planner, exc) from exc
+    decisions = getattr(planner, 'decisions', None)
+    drive = cache.get(scenario.token, scenario.log_name, key) if key is not None else None
+    if drive is not None:
+        timing = {'simulation_s': time.perf_counter() - t0, 'metrics_s': 0.0, 'drive': 'reused'}
+        return drive_record(task['planner'], scenario, drive, timing=timing, **_extra(task, decisions))
+    history = finish_simulation(loop, planner)
+    record = _record(task, scenario, history, decisions, t0)
+    if key is not None:
+        try:
+            cache.put(scenario.token, scenario.log_name, key, record)
+        except OSError as err:  # the drive is still this run's result; only its reuse is lost
+            log.warning('scenario %s: cannot keep its drive: %s', scenario.token, describe_os_error(err))
+    return record
+
+
+def _record(task: dict, scenario, history, decisions, t0: float) -> dict:
+    from lilo_sim_bridge.metrics import compute_metrics
+
+    t1 = time.perf_counter()
+    metrics = compute_metrics(history, scenario)
+    t2 = time.perf_counter()
     timing = {'simulation_s': t1 - t0, 'metrics_s': t2 - t1, **history.timing}
+    return ok_record(task['planner'], scenario, history, metrics, timing=timing, **_extra(task, decisions))
+
+
+def _extra(task: dict, decisions) -> dict:
     # a planner that reasons (LiloDriver) keeps its decisions in ``decisions``; recorded with the result
     extra = {'decisions': [d.to_dict() for d in decisions]} if decisions is not None else {}
-    return ok_record(task['planner'], scenario, history, metrics, timing=timing, planner_options=options, **extra)
+    return {'planner_options': task.get('planner_options') or {}, **extra}
 
 
 def run_local(tasks, workers, on_result, fn=run_task):
@@ -240,6 +282,7 @@ def evaluate(
     progress: bool = True,
     graph: bool = False,
     planner_options: dict | None = None,
+    drive_cache=None,
 ) -> dict:
     """Simulate ``planner_name`` on every scenario of ``refs`` and return the summary dict.
 
@@ -249,7 +292,9 @@ def evaluate(
     (None or 'local' = a local 2-CPU cluster); ``graph``: drive each scenario through the node graph on the
     lockstep host (lilo_bringup's graph runner, see :func:`graph_runner`) instead of calling the planner directly;
     ``planner_options``: passed to an entry-point planner's factory (and to the graph runner) in every task,
-    with what names its inputs by content (:func:`~lilo_sim_bridge.planner_registry.planner_identity`).
+    with what names its inputs by content (:func:`~lilo_sim_bridge.planner_registry.planner_identity`);
+    ``drive_cache``: a folder where the drives of a planner that fixes its behavior on the first tick are kept
+    and reused (:mod:`~lilo_sim_bridge.evaluation.drives`; the direct run only, not ``graph``).
     """
     from lilo_sim_bridge.planner_registry import check_planner, planner_identity
 
@@ -277,11 +322,24 @@ def evaluate(
             progress,
             graph,
             planner_options,
+            drive_cache,
         )
 
 
 def _evaluate(
-    planner_name, refs, maps_root, workers, out, ray_address, use_ray, resume, split, progress, graph, planner_options
+    planner_name,
+    refs,
+    maps_root,
+    workers,
+    out,
+    ray_address,
+    use_ray,
+    resume,
+    split,
+    progress,
+    graph,
+    planner_options,
+    drive_cache,
 ):
     """The body of :func:`evaluate`, run while OUT is locked."""
     results: dict[str, dict] = {}
@@ -289,7 +347,11 @@ def _evaluate(
         wanted = {r.token for r in refs}
         finished = load_finished(out, planner_name, dict(planner_options or {})).items()
         results = {t: r for t, r in finished if t in wanted and r['status'] == 'ok'}
-    tasks = [scenario_task(planner_name, r, maps_root, graph, planner_options) for r in refs if r.token not in results]
+    tasks = [
+        scenario_task(planner_name, r, maps_root, graph, planner_options, drive_cache)
+        for r in refs
+        if r.token not in results
+    ]
     bar = tqdm(
         total=len(refs),
         initial=len(results),
