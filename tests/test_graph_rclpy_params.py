@@ -251,3 +251,38 @@ def test_a_finished_run_exits_zero(fake_rclpy):
     from lilo_common.runtime.rclpy_host import run_node
 
     assert run_node(Done, ['done_node']) == 0
+
+
+class Idle(LiloNode):
+    NAME = 'idle_node'
+
+
+class LateSignalExecutor(FakeExecutor):
+    """SIGINT's handler shuts the context down after run_node's rclpy.ok() and before the wait set is built;
+    rcl then refuses the dead context (ros2/rclpy#398), as the DDS SIGINT test once hit."""
+
+    def spin_once(self, timeout_sec=None):
+        super().spin_once(timeout_sec)
+        sys.modules['rclpy'].ok = lambda: False
+        raise RuntimeError('failed to initialize wait set: the given context is not valid')
+
+
+def test_a_sigint_landing_inside_the_wait_is_the_shutdown_asked_for(fake_rclpy, monkeypatch):
+    from lilo_common.runtime.rclpy_host import run_node
+
+    monkeypatch.setattr(sys.modules['rclpy.executors'], 'SingleThreadedExecutor', LateSignalExecutor)
+    assert run_node(Idle, ['idle_node']) == 0
+    assert [e[0] for e in FakeNode.events][-4:] == ['spin_once', 'executor_shutdown', 'destroy_node', 'try_shutdown']
+
+
+def test_an_executor_error_on_a_live_context_still_raises(fake_rclpy, monkeypatch):
+    from lilo_common.runtime.rclpy_host import run_node
+
+    class Broken(FakeExecutor):
+        def spin_once(self, timeout_sec=None):
+            raise RuntimeError('wait set broken')
+
+    monkeypatch.setattr(sys.modules['rclpy.executors'], 'SingleThreadedExecutor', Broken)
+    with pytest.raises(RuntimeError, match='wait set broken'):
+        run_node(Idle, ['idle_node'])
+    assert FakeNode.events[-1] == ('try_shutdown',)

@@ -41,6 +41,7 @@ TRAJECTORY_ATOL = 1e-6
 EMBEDDING_ATOL = 1e-4
 DISTANCE_ATOL = 1e-6
 SCORE_ATOL = 1e-6
+GAIN_ATOL = 1e-4  # CLS-NR points; one CPU's float32 kernels against another's moved them by 2e-6
 
 FRAME_INPUTS = set(topics.SIM_FRAME_TOPICS)
 BAGS = [BAGS_DIR / bag_name(t) for t in SCENARIO_TYPES]
@@ -169,7 +170,8 @@ def test_perception_and_encoder_reproduce_their_recorded_descriptions_and_embedd
 
 
 def retrieval_fields(msg) -> dict:
-    """Everything the memory decides from its stored records but the distances (compared within tolerance)."""
+    """Everything the memory decides from its stored records but the distances and the evidence gains (compared
+    within tolerance: they are float32 sums, whose last bits the CPU's vector kernels decide)."""
     proven = codecs.msg_to_behavior_command(msg.proven_behavior) if msg.proven_behavior.name else None
     return {
         'stamp_us': codecs.stamp_us(msg),
@@ -193,8 +195,7 @@ def retrieval_fields(msg) -> dict:
             for n in msg.neighbors
         ],
         'evidence': [
-            (b.name, b.hash, float(g), int(n))
-            for b, g, n in zip(msg.evidence_behaviors, msg.evidence_gains, msg.evidence_support, strict=True)
+            (b.name, b.hash, int(n)) for b, n in zip(msg.evidence_behaviors, msg.evidence_support, strict=True)
         ],
     }
 
@@ -206,6 +207,7 @@ def assert_retrievals_match(replayed, expected):
         np.testing.assert_allclose(
             [n.distance for n in got.neighbors], [n.distance for n in want.neighbors], rtol=0, atol=DISTANCE_ATOL
         )
+        np.testing.assert_allclose(got.evidence_gains, want.evidence_gains, rtol=0, atol=GAIN_ATOL)
 
 
 def test_the_memory_reproduces_its_recorded_retrievals(bag, memory, checkpoint, small_dataset):
@@ -229,6 +231,10 @@ def test_the_retrieval_check_fails_when_a_neighbour_changes(bag):
     stale = [replace(msg.neighbors[0], default_score=msg.neighbors[0].score + 1.0), *msg.neighbors[1:]]
     with pytest.raises(AssertionError):
         assert_retrievals_match([replace(msg, neighbors=stale), *expected[1:]], expected)
+    gains = np.array(msg.evidence_gains, dtype=np.float32)
+    gains[0] += 1e-3
+    with pytest.raises(AssertionError):
+        assert_retrievals_match([replace(msg, evidence_gains=gains), *expected[1:]], expected)
 
 
 def commands(msgs) -> list[codecs.BehaviorCommandData]:

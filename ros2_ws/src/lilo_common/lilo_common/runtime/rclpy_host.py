@@ -274,7 +274,14 @@ def run_node(node_cls: type[LiloNode], args: list[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(host.ros_node)
         while rclpy.ok() and host.shutdown_reason is None:
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError:
+                # SIGINT's handler shuts the context down from another thread: between the executor's check and
+                # its wait set, rcl then refuses the dead context (RCLError; ros2/rclpy#398, ros2/ros2cli#854).
+                # That is the shutdown asked for, not a failure.
+                if rclpy.ok():
+                    raise
         if host.failed:
             print(f'{node_cls.NAME}: error: {host.shutdown_reason}', file=sys.stderr)
             code = 1

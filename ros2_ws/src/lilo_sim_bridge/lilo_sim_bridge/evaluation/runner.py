@@ -309,49 +309,28 @@ def evaluate(
             check_one_planner(out, planner_name)
             for folder in (out, scenario_dir(out, planner_name)):
                 remove_stale_temps(folder)
-        return _evaluate(
-            planner_name,
-            refs,
-            maps_root,
-            workers,
-            out,
-            ray_address,
-            use_ray,
-            resume,
-            split,
-            progress,
-            graph,
-            planner_options,
-            drive_cache,
-        )
+
+        def make_task(ref: ScenarioRef) -> dict:
+            return scenario_task(planner_name, ref, maps_root, graph, planner_options, drive_cache)
+
+        def run(tasks: list[dict], on_result) -> None:
+            if use_ray:
+                run_on_ray(tasks, ray_address, on_result)
+            else:
+                run_local(tasks, workers or os.cpu_count() or 1, on_result)
+
+        return _evaluate(planner_name, refs, out, resume, split, progress, planner_options, make_task, run)
 
 
-def _evaluate(
-    planner_name,
-    refs,
-    maps_root,
-    workers,
-    out,
-    ray_address,
-    use_ray,
-    resume,
-    split,
-    progress,
-    graph,
-    planner_options,
-    drive_cache,
-):
-    """The body of :func:`evaluate`, run while OUT is locked."""
+def _evaluate(planner_name, refs, out, resume, split, progress, planner_options, make_task, run):
+    """The body of :func:`evaluate`, run while OUT is locked: ``make_task`` makes a scenario's task, ``run``
+    runs tasks on the chosen workers."""
     results: dict[str, dict] = {}
     if resume and out is not None:
         wanted = {r.token for r in refs}
         finished = load_finished(out, planner_name, dict(planner_options or {})).items()
         results = {t: r for t, r in finished if t in wanted and r['status'] == 'ok'}
-    tasks = [
-        scenario_task(planner_name, r, maps_root, graph, planner_options, drive_cache)
-        for r in refs
-        if r.token not in results
-    ]
+    tasks = [make_task(r) for r in refs if r.token not in results]
     bar = tqdm(
         total=len(refs),
         initial=len(results),
@@ -377,10 +356,7 @@ def _evaluate(
     try:
         if tasks:
             with terminate_as_interrupt():
-                if use_ray:
-                    run_on_ray(tasks, ray_address, on_result)
-                else:
-                    run_local(tasks, workers or os.cpu_count() or 1, on_result)
+                run(tasks, on_result)
     finally:
         bar.close()
     summary = build_summary(planner_name, split, list(results.values()))
