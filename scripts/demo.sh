@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# `make demo`: LiloDriver itself, end to end, on the embedded default data (about eight minutes on two cores).
+# `make demo`: LiloDriver itself, end to end, on the embedded default data (4 to 8 minutes on two cores once
+# the venv is built).
 #
 #  1. generate a small long-tail benchmark in nuPlan's formats: `learn14-hard` (what the memory may learn
 #     from) and `test14-hard` (scored only), PER_TYPE scenarios of each of the 14 types, unless present;
