@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `make demo`: LiloDriver itself, end to end, on the embedded default data (4 to 8 minutes on two cores once
+# `make demo`: LiloDriver itself, end to end, on the embedded default data (8 to 10 minutes on two cores once
 # the venv is built).
 #
 #  1. generate a small long-tail benchmark in nuPlan's formats: `learn14-hard` (what the memory may learn
@@ -19,12 +19,12 @@
 #     test14-hard scenario's best behavior in hindsight (a ceiling, not a planner). The grid search's
 #     simulations are reused from the memory (--cache-from);
 #  6. print the five side by side per type, LiloDriver's share of the oracle's headroom over best fixed, its
-#     regret, its paired difference from best fixed with a 95 % bootstrap interval (a demo's few dozen scenes
-#     rarely separate the two), and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
+#     regret, its paired difference from best fixed with a 95 % bootstrap interval and a sign test (a win only
+#     where both agree), and the reasoner's decisions with their rationales. Each `lilo eval` writes a markdown
 #     report with pictures; LiloDriver's shows every decision beside the drive.
 #
-# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (2: the most
-# scenes that fit in about ten minutes, 28 a split), LILO_DEMO_SEED (0: the
+# Environment: LILO_DEMO_DATA (data/demo), LILO_DEMO_OUT (out/demo), LILO_DEMO_PER_TYPE (4, 56 a split: the
+# size at which three seeds each showed a win beyond the noise, in about ten minutes), LILO_DEMO_SEED (0: the
 # generator's base seed; another seed draws other scenarios, into another LILO_DEMO_DATA),
 # LILO_DEMO_GRID (small), LILO_DEMO_REASONER (llama_cpp), LILO_DEMO_GRAPH (1: through the six nodes; 0: LiloDriver
 # called directly, the same scores), LILO_DEMO_LOCKSTEP (1; 0: the vehicle's 1 s wall-clock deadline, a late
@@ -34,7 +34,7 @@ cd "$(dirname "$0")/.."
 LILO=.venv/bin/lilo
 DATA=${LILO_DEMO_DATA:-data/demo}
 OUT=${LILO_DEMO_OUT:-out/demo}
-PER_TYPE=${LILO_DEMO_PER_TYPE:-2}
+PER_TYPE=${LILO_DEMO_PER_TYPE:-4}
 SEED=${LILO_DEMO_SEED:-0}
 GRID=${LILO_DEMO_GRID:-small}
 REASONER=${LILO_DEMO_REASONER:-llama_cpp}
