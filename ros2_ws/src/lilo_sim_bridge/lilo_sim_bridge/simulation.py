@@ -99,6 +99,11 @@ class ClosedLoop:
         return self.iteration >= self.scenario.num_iterations - 1
 
     @property
+    def last_planning_us(self) -> int:
+        """The time of the run's last planning tick (the one before :attr:`done`)."""
+        return self.scenario.time_us_at(self.scenario.num_iterations - 2)
+
+    @property
     def now_us(self) -> int:
         return self.scenario.time_us_at(self.iteration)
 

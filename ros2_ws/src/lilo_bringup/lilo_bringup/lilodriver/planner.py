@@ -155,14 +155,7 @@ class LiloDriverPlanner(AbstractPlanner):
         self._last_decision_us: int | None = None
 
     def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
-        now = planner_input.time_us
-        if self._start_us is None:
-            self._start_us = now
-        # A decision on this tick's scene drives this tick on, as in the node graph, where the planner waits
-        # for the reasoner's command on a decision frame before planning it.
-        if self._last_decision_us is None or now - self._last_decision_us >= self.decision_period_us:
-            self._last_decision_us = now
-            self.decide(planner_input)
+        self._decide_if_due(planner_input)
         t0 = time.perf_counter()
         trajectory = self.pdm.compute_trajectory(planner_input)
         self.timings['planner_step'].append(time.perf_counter() - t0)
@@ -174,11 +167,22 @@ class LiloDriverPlanner(AbstractPlanner):
         ``last_time_us``, the run's last planning tick, else None (lilo_sim_bridge.evaluation.drives)."""
         from lilo_common.code_version import source_hash
 
-        self._start_us = self._last_decision_us = planner_input.time_us
-        record = self.decide(planner_input)
-        if last_time_us - planner_input.time_us >= self.decision_period_us:
+        record = self._decide_if_due(planner_input)
+        if record is None or last_time_us - planner_input.time_us >= self.decision_period_us:
             return None
         return f'{self.pdm.options.name}|{record.behavior}|{source_hash((__package__,))}'
+
+    def _decide_if_due(self, planner_input: PlannerInput) -> DecisionRecord | None:
+        """Decide on this tick when the period has passed since the last decision (or none was made); the record."""
+        now = planner_input.time_us
+        if self._start_us is None:
+            self._start_us = now
+        # A decision on this tick's scene drives this tick on, as in the node graph, where the planner waits
+        # for the reasoner's command on a decision frame before planning it.
+        if self._last_decision_us is not None and now - self._last_decision_us < self.decision_period_us:
+            return None
+        self._last_decision_us = now
+        return self.decide(planner_input)
 
     def decide(self, planner_input: PlannerInput) -> DecisionRecord:
         """Perceive, embed, retrieve and reason once; switch PDM-Closed to the chosen behavior."""

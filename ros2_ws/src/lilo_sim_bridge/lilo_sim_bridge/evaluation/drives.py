@@ -29,9 +29,9 @@ from pathlib import Path
 from lilo_common.atomic import write_text_atomic
 from lilo_common.code_version import code_version
 from lilo_common.errors import DataError
+from lilo_sim_bridge.evaluation.results import DRIVE_FIELDS
 
 FORMAT = 1
-FIELDS = ('score', 'metrics', 'statistics', 'ego_path')
 
 
 class DriveCache:
@@ -45,13 +45,15 @@ class DriveCache:
         """The stored drive fields of ``key`` on the scenario, or None."""
         path = self.folder / f'{token}.json'
         drive = self._drives(path, log_name).get(key)
-        if drive is not None and (not isinstance(drive, dict) or any(f not in drive for f in FIELDS)):
-            raise DataError(f'{path}: drive {key!r} lacks one of {", ".join(FIELDS)}; delete the file to drive again')
+        if drive is not None and (not isinstance(drive, dict) or any(f not in drive for f in DRIVE_FIELDS)):
+            raise DataError(
+                f'{path}: drive {key!r} lacks one of {", ".join(DRIVE_FIELDS)}; delete the file to drive again'
+            )
         return drive
 
     def put(self, token: str, log_name: str, key: str, drive: dict) -> None:
         path = self.folder / f'{token}.json'
-        drives = {**self._drives(path, log_name), key: {f: drive[f] for f in FIELDS}}
+        drives = {**self._drives(path, log_name), key: {f: drive[f] for f in DRIVE_FIELDS}}
         payload = {'format': FORMAT, 'token': token, 'log_name': log_name, 'code_version': self.code, 'drives': drives}
         self.folder.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(payload, sort_keys=True))

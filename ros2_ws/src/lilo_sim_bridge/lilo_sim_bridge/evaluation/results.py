@@ -78,6 +78,10 @@ def ok_record(planner: str, scenario, history, metrics: dict, **extra) -> dict:
     return drive_record(planner, scenario, drive_fields(history, metrics), **extra)
 
 
+#: the fields of a record that its drive decides (:func:`drive_fields`), all a kept drive holds
+DRIVE_FIELDS = ('score', 'metrics', 'statistics', 'ego_path')
+
+
 def drive_fields(history, metrics: dict) -> dict:
     """What the drive itself decides in a record: the score, the sub-scores, the statistics and the ego path."""
     return {
@@ -93,11 +97,8 @@ def drive_record(planner: str, scenario, drive: dict, **extra) -> dict:
     return {
         **identity(planner, scenario.token, scenario.scenario_type, scenario.log_name, scenario.map_name),
         'status': 'ok',
-        'score': drive['score'],
-        'metrics': drive['metrics'],
-        'statistics': drive['statistics'],
+        **{f: drive[f] for f in DRIVE_FIELDS},
         'expert_path': _path((s.x, s.y) for s in scenario.expert_trajectory),
-        'ego_path': drive['ego_path'],
         **extra,
     }
 

@@ -141,18 +141,17 @@ def _drive(task: dict, scenario, planner, t0: float) -> dict:
     cache = DriveCache(task['drive_cache']) if task.get('drive_cache') and hasattr(planner, 'fixed_drive') else None
     key = None
     if cache is not None:
-        last_us = scenario.time_us_at(scenario.num_iterations - 2)  # the run's last planning tick
         try:
-            key = planner.fixed_drive(loop.planner_input(), last_us)
+            key = planner.fixed_drive(loop.planner_input(), loop.last_planning_us)
         except Exception as exc:
             raise planner_failure(loop, planner, exc) from exc
-    decisions = getattr(planner, 'decisions', None)
     drive = cache.get(scenario.token, scenario.log_name, key) if key is not None else None
     if drive is not None:
         timing = {'simulation_s': time.perf_counter() - t0, 'metrics_s': 0.0, 'drive': 'reused'}
-        return drive_record(task['planner'], scenario, drive, timing=timing, **_extra(task, decisions))
+        extra = _extra(task, getattr(planner, 'decisions', None))
+        return drive_record(task['planner'], scenario, drive, timing=timing, **extra)
     history = finish_simulation(loop, planner)
-    record = _record(task, scenario, history, decisions, t0)
+    record = _record(task, scenario, history, getattr(planner, 'decisions', None), t0)
     if key is not None:
         try:
             cache.put(scenario.token, scenario.log_name, key, record)
