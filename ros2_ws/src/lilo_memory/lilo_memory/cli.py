@@ -188,6 +188,7 @@ def _library(args) -> int:
         args.per_type,
         args.workers or 1,
         tuple(args.cache_from),
+        drives=args.drive_cache,
     )
     data = {'split': args.split, **table.to_dict()}
     write_text_atomic(Path(args.out) / f'table-{args.split}.json', json.dumps(data, indent=1, sort_keys=True))
@@ -311,6 +312,11 @@ def register(subparsers) -> None:
     q.add_argument('--types', nargs='*', metavar='TYPE', help='only these scenario types')
     q.add_argument('--per-type', type=int, help='at most this many scenarios per type (every split)')
     q.add_argument('--workers', type=int, help='local simulation processes (default 1)')
+    q.add_argument(
+        '--drive-cache',
+        metavar='DIR',
+        help="share the scored split's drives with `lilo eval --drive-cache DIR`: take theirs, keep every one simulated",
+    )
     cache_from(q)
     q.set_defaults(func=_library)
 

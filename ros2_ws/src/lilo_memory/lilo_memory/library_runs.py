@@ -11,6 +11,11 @@ simulated again.
 ``cache_from``: memory files whose simulation caches are read (never written) first, for the same
 scenario (token and log name) and code version, as ``lilo memory evolve --cache-from`` does: an experiment
 that has evolved its memories on a learning split pays only for the behaviors the grid search skipped.
+
+``drives``: a drive folder (:mod:`lilo_sim_bridge.evaluation.drives`, ``lilo eval --drive-cache``) read
+before simulating and filled with every drive simulated here. An experiment's evaluations of PDM-Closed and
+LiloDriver on a scored split keep their drives there, so the library takes those behaviors from them, and an
+evaluation after the library (a LiloDriver rerun) simulates none of the library's behaviors again.
 """
 
 from __future__ import annotations
@@ -81,13 +86,15 @@ def library_scores(
     progress: bool = True,
     use_ray: bool = False,
     ray_address: str | None = None,
+    drives=None,
 ) -> dict[str, dict[str, float]]:
     """{token: {behavior identity: CLS-NR 0-100}} for every ref and behavior (a failed simulation scores 0),
-    simulating only what ``out`` and ``cache_from`` lack."""
+    simulating only what ``out``, ``cache_from`` and ``drives`` lack."""
     from tqdm import tqdm
 
     from lilo_memory.bank import MemoryBank
-    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, evaluate_behaviors
+    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, evaluate_behaviors, task_drive_key
+    from lilo_sim_bridge.evaluation.drives import DriveCache
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -96,15 +103,18 @@ def library_scores(
     todo: dict[str, list[BehaviorParameters]] = {}
     by_token = {r.token: r for r in refs}
     banks = [MemoryBank.open(p, readonly=True) for p in cache_from]
+    cache = DriveCache(drives) if drives is not None else None
     try:
         for ref in refs:
             results = _load(out / f'{ref.token}.json', ref, code)
             missing = [b for b in behaviors if b.value_hash not in results]
+            before = len(missing)
             if missing and banks:
-                before = len(missing)
                 _borrow(banks, ref, missing, code, results)
-                if len(missing) < before:
-                    _save(out / f'{ref.token}.json', ref, code, results)
+            if missing and cache is not None:
+                _reuse_drives(cache, ref, missing, results)
+            if len(missing) < before:
+                _save(out / f'{ref.token}.json', ref, code, results)
             stored[ref.token] = results
             if missing:
                 todo[ref.token] = missing
@@ -112,7 +122,7 @@ def library_scores(
         for bank in banks:
             bank.close()
     root = maps_root(data_dir)
-    tasks = [behaviors_task(by_token[t], root, bs) for t, bs in todo.items()]
+    tasks = [behaviors_task(by_token[t], root, bs, drives=cache is not None) for t, bs in todo.items()]
     bar = tqdm(total=len(tasks), desc=f'library x{len(behaviors)}', unit='scenario', disable=not progress)
 
     def on_result(results: list[dict]) -> None:
@@ -127,6 +137,11 @@ def library_scores(
                 **({} if ok else {'reason': r.get('reason', '')}),
             }
         _save(out / f'{token}.json', by_token[token], code, stored[token])
+        if cache is not None:
+            kept = {
+                task_drive_key(BehaviorParameters.from_dict(r['behavior'])): r['drive'] for r in results if 'drive' in r
+            }
+            cache.put(token, by_token[token].log_name, kept)
         bar.update(1)
 
     try:
@@ -135,6 +150,17 @@ def library_scores(
     finally:
         bar.close()
     return {ref.token: {b.identity: _score(stored[ref.token][b.value_hash]) for b in behaviors} for ref in refs}
+
+
+def _reuse_drives(cache, ref: ScenarioRef, todo: list[BehaviorParameters], results: dict) -> None:
+    """Move the behaviors whose drive of ``ref`` the drive folder holds from ``todo`` into ``results``."""
+    from lilo_sim_bridge.evaluation.behaviors import task_drive_key
+
+    for b in list(todo):
+        drive = cache.get(ref.token, ref.log_name, task_drive_key(b))
+        if drive is not None:
+            results[b.value_hash] = {'identity': b.identity, 'status': 'ok', 'score': to_percent(drive['score'])}
+            todo.remove(b)
 
 
 def _score(result: dict) -> float:
@@ -166,10 +192,12 @@ def library_table(
     workers: int = 1,
     cache_from: tuple[str, ...] = (),
     progress: bool = True,
+    drives=None,
 ):
     """The rivals' table of ``split`` (:func:`lilo_memory.rivals.rival_table`), every split's scores kept
     under ``out/<split>/``. ``fixed_from``: the splits best fixed and the best per type are chosen on (their
-    scenarios pooled); empty, they are chosen on ``split`` itself, in hindsight."""
+    scenarios pooled); empty, they are chosen on ``split`` itself, in hindsight. ``drives``: the drive folder
+    ``split``'s runs share (:func:`library_scores`)."""
     from lilo_common.dataset import load_split
     from lilo_memory.library import behavior_library
     from lilo_memory.rivals import best_fixed, best_per_type, rival_table
@@ -177,13 +205,15 @@ def library_table(
     behaviors = behavior_library(grid)
     order = [b.identity for b in behaviors]
 
-    def scores_of(name: str):
+    def scores_of(name: str, drive_folder=None):
         refs = load_split(data_dir, name, types=types, per_type=per_type)
         if not refs:
             raise DataError(
                 f'{data_dir}: split {name!r} holds no scenarios' + (f' of {", ".join(types)}' if types else '')
             )
-        scores = library_scores(refs, data_dir, behaviors, Path(out) / name, workers, cache_from, progress)
+        scores = library_scores(
+            refs, data_dir, behaviors, Path(out) / name, workers, cache_from, progress, drives=drive_folder
+        )
         return scores, {r.token: r.scenario_type for r in refs}
 
     fixed = per_type_choice = None
@@ -195,6 +225,6 @@ def library_table(
             pooled_types |= t
         fixed = best_fixed(pooled, order)
         per_type_choice = best_per_type(pooled, pooled_types, order)
-    scores, scenario_types = scores_of(split)
+    scores, scenario_types = scores_of(split, drives)
     chosen_on = ' + '.join(fixed_from) if fixed_from else 'hindsight'
     return rival_table(scores, scenario_types, order, fixed, per_type_choice, chosen_on)

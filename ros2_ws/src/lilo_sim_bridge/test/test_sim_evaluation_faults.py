@@ -389,3 +389,10 @@ def test_sigterm_interrupts_a_hanging_ray_init():
         runner._ray_init(HangingRay(), '127.0.0.1:6379', 600)
     assert time.monotonic() - t0 < 60  # the SIGTERM, not the timeout, ended it
     assert signal.getsignal(signal.SIGTERM) is not signal.default_int_handler
+
+
+def test_a_drive_cache_through_the_node_graph_is_refused_before_anything_runs(sim_dataset, tmp_path, capsys):
+    argv = eval_args(sim_dataset, tmp_path / 'out', 'pdm_closed', '--graph', '--drive-cache', str(tmp_path / 'd'))
+    assert lilo_main(argv) == 2
+    assert '--drive-cache' in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists() and not (tmp_path / 'd').exists()

@@ -27,7 +27,8 @@ from lilo_common.nuplan_db.scenario_builder import ScenarioRef
 
 LEARN_SPLITS = ('train', 'learn14-hard')
 SCORED_SPLITS = ('val14', 'test14-hard')
-#: OUT/drives: LiloDriver's drives by scenario and behavior (lilo_sim_bridge.evaluation.drives)
+#: OUT/drives: the drives of PDM-Closed, LiloDriver and the scored splits' library, by scenario and behavior
+#: (lilo_sim_bridge.evaluation.drives)
 DRIVES_DIR = 'drives'
 
 #: The lifelong protocol's rare types, in the order the memory meets them (DESIGN.md, Table II).
@@ -134,8 +135,9 @@ class Experiment:
         self.scored |= {r.token for r in refs}
 
     def evaluate(self, tag: str, planner: str, split: str, refs, options: dict | None = None) -> dict:
-        """The runner's summary of ``planner`` on ``refs`` (results kept in OUT/evals/<tag>/<split>; LiloDriver's
-        drives in OUT/drives, reused by every evaluation that chooses the same behavior on a scenario)."""
+        """The runner's summary of ``planner`` on ``refs`` (results kept in OUT/evals/<tag>/<split>; the drives of
+        PDM-Closed and LiloDriver in OUT/drives, reused by every evaluation and library run of the same behavior
+        on a scenario)."""
         from lilo_sim_bridge.evaluation.results import load_finished
         from lilo_sim_bridge.evaluation.runner import evaluate
         from lilo_sim_bridge.planner_registry import planner_identity

@@ -11,7 +11,11 @@
 
 Every (scenario, behavior) simulation is kept under ``OUT/library/<split>/`` (resumed on a rerun) and is
 first looked up in the experiment's memories (``lilo memory evolve --cache-from``), so the grid search's
-simulations of the learning splits are not run twice. The arithmetic is :mod:`lilo_memory.rivals`.
+simulations of the learning splits are not run twice. On a scored split the library also shares the drives
+of ``OUT/drives`` (:mod:`lilo_sim_bridge.evaluation.drives`) with the evaluations: it takes the behaviors
+PDM-Closed and LiloDriver drove, and keeps every drive it simulates, so that a later LiloDriver evaluation
+and the safety table's runs of best fixed and the oracle simulate nothing the library has. The arithmetic is
+:mod:`lilo_memory.rivals`.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lilo_bringup.experiments import memory_steps
-from lilo_bringup.experiments.common import LEARN_SPLITS, Experiment
+from lilo_bringup.experiments.common import DRIVES_DIR, LEARN_SPLITS, Experiment
 from lilo_common.errors import ConfigError
 
 
@@ -43,7 +47,7 @@ def _behaviors(exp: Experiment):
     return behavior_library(exp.sizes.grid)
 
 
-def _scores(exp: Experiment, split: str, refs) -> dict[str, dict[str, float]]:
+def _scores(exp: Experiment, split: str, refs, drives=None) -> dict[str, dict[str, float]]:
     from lilo_memory.library_runs import library_scores
 
     caches = tuple(memory_steps.other_memories(exp, exp.out / 'library'))
@@ -57,6 +61,7 @@ def _scores(exp: Experiment, split: str, refs) -> dict[str, dict[str, float]]:
         progress=False,
         use_ray=exp.ray is not None,
         ray_address=None if exp.ray in (None, 'local') else exp.ray,
+        drives=drives,
     )
 
 
@@ -83,21 +88,41 @@ def table(exp: Experiment, choice: Choice, split: str, refs):
     from lilo_memory.rivals import rival_table
 
     exp.scoring(split, refs)
-    scores = _scores(exp, split, refs)
+    scores = _scores(exp, split, refs, exp.out / DRIVES_DIR)
     types = {r.token: r.scenario_type for r in refs}
     return rival_table(scores, types, choice.order, choice.fixed, choice.per_type, ' + '.join(LEARN_SPLITS)), scores
 
 
 def drives(exp: Experiment, refs, behavior_of: dict[str, str]) -> list[dict]:
-    """Each scenario of ``refs`` driven again by its behavior (``behavior_of``: token -> identity), with every
-    metric of the run: the library keeps only the CLS-NR, and the safety table needs the collisions and TTC."""
-    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, evaluate_behaviors
+    """Each scenario of ``refs`` with its behavior's run (``behavior_of``: token -> identity), with every sub-score
+    of the run (the library's scores are CLS-NR alone, and the safety table needs the collisions and TTC):
+    from ``OUT/drives``, where the library of a scored split keeps them, else driven again and kept there."""
+    from lilo_sim_bridge.evaluation.behaviors import behaviors_task, evaluate_behaviors, task_drive_key
+    from lilo_sim_bridge.evaluation.drives import DriveCache
 
+    cache = DriveCache(exp.out / DRIVES_DIR)
     by_identity = {b.identity: b for b in _behaviors(exp)}
-    tasks = [behaviors_task(r, exp.maps_root, [by_identity[behavior_of[r.token]]]) for r in refs]
     results: list[dict] = []
+    tasks = []
+    for r in refs:
+        behavior = by_identity[behavior_of[r.token]]
+        drive = cache.get(r.token, r.log_name, task_drive_key(behavior))
+        if drive is None:
+            tasks.append(behaviors_task(r, exp.maps_root, [behavior], drives=True))
+        else:
+            results.append({'token': r.token, 'behavior': behavior.to_dict(), 'status': 'ok', **drive})
+    log_names = {r.token: r.log_name for r in refs}
+
+    def keep(runs: list[dict]) -> None:
+        for run in runs:
+            if 'drive' in run:
+                key = task_drive_key(by_identity[behavior_of[run['token']]])
+                cache.put(run['token'], log_names[run['token']], {key: run['drive']})
+        results.extend(runs)
+
     ray_address = None if exp.ray in (None, 'local') else exp.ray
-    evaluate_behaviors(tasks, results.extend, exp.workers or 1, exp.ray is not None, ray_address)
+    if tasks:
+        evaluate_behaviors(tasks, keep, exp.workers or 1, exp.ray is not None, ray_address)
     return sorted(results, key=lambda r: r['token'])
 
 

@@ -162,15 +162,14 @@ class LiloDriverPlanner(AbstractPlanner):
         return trajectory
 
     def fixed_drive(self, planner_input: PlannerInput, last_time_us: int) -> str | None:
-        """Make the first tick's decision now (before :meth:`compute_trajectory` plans it); the key of the drive
-        (the PDM-Closed variant, the behavior, this package's source) when no other decision falls before
-        ``last_time_us``, the run's last planning tick, else None (lilo_sim_bridge.evaluation.drives)."""
-        from lilo_common.code_version import source_hash
-
+        """Make the first tick's decision now (before :meth:`compute_trajectory` plans it); when no other
+        decision falls before ``last_time_us``, the run's last planning tick, the rest is PDM-Closed with the
+        chosen behavior, so the key is that planner's (:func:`~lilo_planner.pdm.planner.drive_key`), else None
+        (lilo_sim_bridge.evaluation.drives; ``test_drive_cache.py`` checks that the two drive alike)."""
         record = self._decide_if_due(planner_input)
         if record is None or last_time_us - planner_input.time_us >= self.decision_period_us:
             return None
-        return f'{self.pdm.options.name}|{record.behavior}|{source_hash((__package__,))}'
+        return self.pdm.fixed_drive(planner_input, last_time_us)
 
     def _decide_if_due(self, planner_input: PlannerInput) -> DecisionRecord | None:
         """Decide on this tick when the period has passed since the last decision (or none was made); the record."""

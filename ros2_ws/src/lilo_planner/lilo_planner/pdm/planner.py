@@ -13,6 +13,7 @@ fixed behaviour (the default) or the fixed behaviour that also observes objects 
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -79,6 +80,14 @@ class PDMOptions:
         if variant == PDM_CLOSED_FAITHFUL:
             return cls.faithful()
         return cls.lookahead_variant() if variant == PDM_CLOSED_LOOKAHEAD else cls()
+
+
+def drive_key(options: PDMOptions, behavior: BehaviorParameters) -> str:
+    """What decides a whole PDM-Closed drive besides the scenario and the scored code: the variant (every
+    option, hashed) and the behavior's values. Drives under the same key are the same drive, whoever planned
+    them (lilo_sim_bridge.evaluation.drives)."""
+    digest = hashlib.sha256(repr(options).encode()).hexdigest()[:8]
+    return f'{options.name}@{digest}|{behavior.value_hash}'
 
 
 @dataclass
@@ -155,6 +164,10 @@ class PDMClosedPlanner(AbstractPlanner):
         if behavior.lateral_offsets != self.behavior.lateral_offsets:
             self._paths = None
         self.behavior = behavior
+
+    def fixed_drive(self, planner_input: PlannerInput, last_time_us: int) -> str:
+        """The key of this run's drive (:func:`drive_key`): one behavior drives it from the first tick to the last."""
+        return drive_key(self.options, self.behavior)
 
     def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
         if self._init is None:

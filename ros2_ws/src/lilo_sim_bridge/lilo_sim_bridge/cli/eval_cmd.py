@@ -34,6 +34,14 @@ def register(subparsers) -> None:
         action='store_true',
         help='drive each scenario through the node graph (sim_bridge + planner nodes, lockstep host)',
     )
+    p.add_argument(
+        '--drive-cache',
+        default=None,
+        metavar='DIR',
+        help='keep each drive of a planner that drives one behavior throughout (PDM-Closed; LiloDriver with one '
+        "decision a run) in DIR, and reuse the drives there of the same behavior: other evaluations', "
+        "`lilo memory library --drive-cache`'s (not with --graph)",
+    )
     lilo = p.add_argument_group('LiloDriver', 'options of --planner lilodriver (passed to its factory)')
     lilo.add_argument('--memory', default=None, metavar='M', help='memory bank (lilo memory init/add/evolve)')
     lilo.add_argument('--reasoner', default=None, metavar='B', help='reasoner backend (default: llama_cpp)')
@@ -45,13 +53,6 @@ def register(subparsers) -> None:
         default=None,
         help="the simulation waits for the model instead of the reasoner's wall-clock deadline (scores then do "
         'not depend on the load)',
-    )
-    lilo.add_argument(
-        '--drive-cache',
-        default=None,
-        metavar='DIR',
-        help='keep each drive in DIR and reuse it where another evaluation chose the same behavior for the whole '
-        'scenario (one decision a run; not with --graph)',
     )
     p.set_defaults(func=_run)
 

@@ -8,7 +8,9 @@ geometry, the drivable-area raster and the forecast of every object of every rep
 ``tests/test_pdm_pinned_scores.py``); a process keeps the last scenario it ran with that work, so
 one-behavior tasks on the same scenario share it too. Each candidate then
 runs the same closed loop and metrics as :func:`lilo_sim_bridge.evaluation.runner.run_task`, and returns the
-same result fields plus the behavior.
+same result fields plus the behavior; a task that asks for ``drives`` also returns each drive's record fields
+(:func:`~lilo_sim_bridge.evaluation.results.drive_fields`), which an evaluation of any planner that drives
+the whole scenario with that behavior can reuse (:mod:`lilo_sim_bridge.evaluation.drives`).
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ from lilo_sim_bridge.evaluation.runner import run_local, run_on_ray
 _LAST: list = [None, None]
 
 
-def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True) -> dict:
-    """A plain-dict task; ``share=False`` rebuilds the behavior-independent work per candidate (to measure)."""
+def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True, drives: bool = False) -> dict:
+    """A plain-dict task; ``share=False`` rebuilds the behavior-independent work per candidate (to measure);
+    ``drives``: each result also carries its drive's record fields under ``drive``."""
     return {
         'maps_root': str(maps_root),
         'db_path': str(ref.db_path),
@@ -37,7 +40,16 @@ def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True) -
         'timestamp_us': ref.timestamp_us,
         'behaviors': [b.to_dict() for b in behaviors],
         'share': share,
+        'drives': drives,
     }
+
+
+def task_drive_key(behavior) -> str:
+    """The drive key of ``behavior``'s run in a task (:func:`lilo_planner.pdm.planner.drive_key`): the tasks
+    drive PDM-Closed's default variant."""
+    from lilo_planner.pdm.planner import PDMOptions, drive_key
+
+    return drive_key(PDMOptions(), behavior)
 
 
 def run_behaviors_task(task: dict) -> list[dict]:
@@ -51,6 +63,7 @@ def run_behaviors_task(task: dict) -> list[dict]:
 def _run(task: dict) -> list[dict]:
     from lilo_planner.behavior import BehaviorParameters
     from lilo_planner.pdm.planner import PDMClosedPlanner, PDMShared
+    from lilo_sim_bridge.evaluation.results import drive_fields
     from lilo_sim_bridge.metrics import compute_metrics
     from lilo_sim_bridge.simulation import run_simulation
 
@@ -93,6 +106,7 @@ def _run(task: dict) -> list[dict]:
                 'score': metrics['score'],
                 'metrics': metrics['scores'],
                 'timing': {'load_s': load_s, 'run_s': time.perf_counter() - t1},
+                **({'drive': drive_fields(history, metrics)} if task.get('drives') else {}),
             }
         )
         load_s = 0.0  # paid once per task

@@ -29,6 +29,8 @@ def run_eval_command(args: argparse.Namespace) -> int:
         raise ConfigError(f'--workers must be >= 1, got {args.workers}')
     if args.per_type is not None and args.per_type < 1:
         raise ConfigError(f'--per-type must be >= 1, got {args.per_type}')
+    if args.drive_cache is not None and args.graph:
+        raise ConfigError('--drive-cache drives in this process; the node graph (--graph) drives every scenario anew')
     refs = load_split(args.data, args.split, types=args.types, per_type=args.per_type)
     if not refs:
         raise DataError(
@@ -54,9 +56,9 @@ def _evaluate_and_report(args, refs, roots, out: Path) -> int:
         ray_address=args.ray,
         resume=args.resume,
         split=args.split,
-        graph=getattr(args, 'graph', False),
+        graph=args.graph,
         planner_options=options,
-        drive_cache=getattr(args, 'drive_cache', None),
+        drive_cache=args.drive_cache,
     )
     results = list(load_finished(out, args.planner, options).values())
     wanted = {r.token for r in refs}

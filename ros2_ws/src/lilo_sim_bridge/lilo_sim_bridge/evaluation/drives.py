@@ -1,19 +1,22 @@
 """Drives that one behavior decides alone, kept so that another evaluation choosing the same behavior reuses them.
 
-LiloDriver decides every 15 s, and a scenario lasts 15 s: its one decision falls on the first tick, before
-it plans, and from there the run is PDM-Closed with the chosen behavior. Two evaluations (the initial and the
-evolved memory, an ablation variant, a rerun after a change to the rule) that choose the same behavior on a
-scenario drive it identically. A planner says so through
+A PDM-Closed run drives one behavior from the first tick to the last. So does LiloDriver: it decides every
+15 s, a scenario lasts 15 s, and its one decision falls on the first tick, before it plans; from there the
+run is PDM-Closed with the chosen behavior. Every evaluation that drives a scenario with the same behavior
+drives it identically: PDM-Closed itself, LiloDriver's initial and evolved memories, an ablation variant, a
+rerun after a change to the rule, and the library of every behavior on every scored scenario (the rivals'
+best fixed and oracle, :mod:`lilo_memory.library_runs`). A planner says so through
 
     fixed_drive(planner_input, last_time_us) -> key | None
 
-called on the first tick instead of its first :meth:`compute_trajectory` step: it makes its decision there,
-and the key names what decides the rest of the run besides the scenario and the scored code (for LiloDriver
-the PDM-Closed variant, the behavior's identity and its own source); None where the run holds more than one
-decision. The runner then takes the drive from the folder when it holds it, and simulates (and stores) it
-otherwise: the record is the same, score, sub-scores, statistics and ego path (``test_drive_cache.py``), and
-only its timing says ``drive: reused``. The decisions, the planner's options and the identity are always
-this run's own.
+called on the first tick instead of its first :meth:`compute_trajectory` step: LiloDriver makes its
+decision there. The key (:func:`lilo_planner.pdm.planner.drive_key`) names what decides the rest of the run
+besides the scenario and the scored code: the PDM-Closed variant and the behavior's values; None where the
+run holds more than one decision. The runner then takes the drive from the folder when it holds it, and
+simulates (and stores) it otherwise: the record is the same, score, sub-scores, statistics and ego path
+(``test_drive_cache.py``, which also checks a LiloDriver drive against the library's run of its behavior),
+and only its timing says ``drive: reused``. The decisions, the planner's options and the identity are
+always this run's own.
 
 A folder holds ``<token>.json`` per scenario, ``{format, token, log_name, code_version, drives: {key:
 fields}}``, written atomically. A file is trusted only for the same log and the same code version
@@ -51,9 +54,10 @@ class DriveCache:
             )
         return drive
 
-    def put(self, token: str, log_name: str, key: str, drive: dict) -> None:
+    def put(self, token: str, log_name: str, drives: dict[str, dict]) -> None:
+        """Keep ``drives`` ({key: a record or its drive fields}) of the scenario beside those the file holds."""
         path = self.folder / f'{token}.json'
-        drives = {**self._drives(path, log_name), key: {f: drive[f] for f in DRIVE_FIELDS}}
+        drives = {**self._drives(path, log_name), **{k: {f: d[f] for f in DRIVE_FIELDS} for k, d in drives.items()}}
         payload = {'format': FORMAT, 'token': token, 'log_name': log_name, 'code_version': self.code, 'drives': drives}
         self.folder.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(payload, sort_keys=True))

@@ -154,7 +154,7 @@ def _drive(task: dict, scenario, planner, t0: float) -> dict:
     record = _record(task, scenario, history, getattr(planner, 'decisions', None), t0)
     if key is not None:
         try:
-            cache.put(scenario.token, scenario.log_name, key, record)
+            cache.put(scenario.token, scenario.log_name, {key: record})
         except OSError as err:  # the drive is still this run's result; only its reuse is lost
             log.warning('scenario %s: cannot keep its drive: %s', scenario.token, describe_os_error(err))
     return record
