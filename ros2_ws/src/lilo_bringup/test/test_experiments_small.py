@@ -90,6 +90,10 @@ def test_tables(name, small_data, tmp_path):
             k: payload['chain'][k]['memory']['records'] for k in ('LiloDriver (initial)', 'LiloDriver (evolved)')
         }
         assert 0 < records['LiloDriver (initial)'] < records['LiloDriver (evolved)']
+        phases = payload['wall_s_by_phase']  # where the time went, summing to the wall time
+        assert {'data', 'evaluate pdm_closed', 'evaluate lilodriver', 'memory evolve', 'library'} <= set(phases)
+        assert sum(phases.values()) == pytest.approx(payload['wall_s'], abs=0.5)
+        assert all(v >= 0 for k, v in phases.items() if k != 'other') and phases['evaluate lilodriver'] > 0
         # LiloDriver is scored in lockstep (the simulation waits for the model), as each record says
         saved = list((tmp_path / 'evals' / 'lilodriver_initial' / 'val14').glob('scenarios/lilodriver/*.json'))
         assert saved and all(json.loads(f.read_text())['planner_options']['lockstep'] is True for f in saved)

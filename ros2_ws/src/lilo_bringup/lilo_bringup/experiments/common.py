@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,6 +81,16 @@ class Experiment:
     tuned: set[str] = field(default_factory=set)
     scored: set[str] = field(default_factory=set)
     started: float = field(default_factory=time.perf_counter)
+    wall: dict[str, float] = field(default_factory=dict)  # seconds by phase (:meth:`timed`)
+
+    @contextmanager
+    def timed(self, phase: str):
+        """Add the block's wall time to ``phase``: the report says where the experiment's time went."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.wall[phase] = self.wall.get(phase, 0.0) + time.perf_counter() - t0
 
     # -- data ---------------------------------------------------------------------------------------------
     def ensure_splits(self, splits) -> None:
@@ -90,16 +101,17 @@ class Experiment:
         from lilo_scenarios.generate import generate_split
 
         for split in splits:
-            generate_split(
-                split,
-                self.data,
-                per_type=self.sizes.per_type[split],
-                seed=self.seed,
-                workers=self.workers or min(2, os.cpu_count() or 1),
-                reuse=True,
-                **({'types': tuple(self.sizes.types)} if self.sizes.types else {}),
-                **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
-            )
+            with self.timed('data'):
+                generate_split(
+                    split,
+                    self.data,
+                    per_type=self.sizes.per_type[split],
+                    seed=self.seed,
+                    workers=self.workers or min(2, os.cpu_count() or 1),
+                    reuse=True,
+                    **({'types': tuple(self.sizes.types)} if self.sizes.types else {}),
+                    **({'pool_factor': self.sizes.pool_factor} if self.sizes.pool_factor else {}),
+                )
 
     def refs(self, split: str, types=None) -> list[ScenarioRef]:
         types = list(types) if types is not None else self.sizes.types
@@ -145,20 +157,21 @@ class Experiment:
         self.scoring(split, refs)
         options = planner_identity(planner, options)  # LiloDriver: its memory by content, not by path
         out = self.out / 'evals' / tag / split
-        summary = evaluate(
-            planner,
-            refs,
-            self.maps_root,
-            workers=self.workers,
-            out=out,
-            use_ray=self.ray is not None,
-            ray_address=self.ray,
-            resume=True,
-            split=split,
-            progress=False,
-            planner_options=options,
-            drive_cache=self.out / DRIVES_DIR,
-        )
+        with self.timed(f'evaluate {planner}'):
+            summary = evaluate(
+                planner,
+                refs,
+                self.maps_root,
+                workers=self.workers,
+                out=out,
+                use_ray=self.ray is not None,
+                ray_address=self.ray,
+                resume=True,
+                split=split,
+                progress=False,
+                planner_options=options,
+                drive_cache=self.out / DRIVES_DIR,
+            )
         wanted = {r.token for r in refs}
         finished = load_finished(out, planner, options)
         summary['results'] = [r for t, r in sorted(finished.items()) if t in wanted]
@@ -197,6 +210,8 @@ class Experiment:
             'scored_tokens': sorted(self.scored),
             'wall_s': round(time.perf_counter() - self.started, 1),
         }
+        phases = {k: round(v, 1) for k, v in self.wall.items()}
+        payload['wall_s_by_phase'] = {**phases, 'other': round(payload['wall_s'] - sum(phases.values()), 1)}
         write_text_atomic(self.out / f'{self.name}.json', json.dumps(payload, indent=1, sort_keys=True))
         head = [
             f'# lilo experiment {self.name}',
@@ -204,7 +219,9 @@ class Experiment:
             f'Command: `{command}` (seed {self.seed}); sizes per type: '
             + ', '.join(f'{k} {v}' for k, v in self.sizes.per_type.items())
             + f'; grid `{self.sizes.grid}`{" (successive halving)" if self.sizes.halving else ""}; '
-            f'wall time {payload["wall_s"]:.0f} s.',
+            f'wall time {payload["wall_s"]:.0f} s ('
+            + ', '.join(f'{k} {v:.0f} s' for k, v in payload['wall_s_by_phase'].items())
+            + ').',
             '',
         ]
         tail = [

@@ -98,20 +98,21 @@ def add(exp: Experiment, path: Path, split: str, types=None) -> int:
     refs = exp.learned(split, exp.refs(split, types))
     if refs:
         per_type = exp.sizes.per_type.get(split)
-        lilo(
-            'memory',
-            'add',
-            '--memory',
-            path,
-            '--data',
-            exp.data,
-            '--split',
-            split,
-            *(['--types', *types] if types else []),
-            *(['--per-type', str(per_type)] if per_type else []),
-            *_workers(exp),
-            *_cache_from(exp, path),
-        )
+        with exp.timed('memory add'):
+            lilo(
+                'memory',
+                'add',
+                '--memory',
+                path,
+                '--data',
+                exp.data,
+                '--split',
+                split,
+                *(['--types', *types] if types else []),
+                *(['--per-type', str(per_type)] if per_type else []),
+                *_workers(exp),
+                *_cache_from(exp, path),
+            )
     return len(refs)
 
 
@@ -122,33 +123,35 @@ def evolve(exp: Experiment, path: Path) -> None:
     same simulations (they read the memory's cache), so the full vectors cost the experiment nothing extra.
     Filling is deterministic: a rerun finds every pair in the cache and simulates nothing."""
     halving = ['--halving'] if exp.sizes.halving else []
-    lilo(
-        'memory',
-        'evolve',
-        '--memory',
-        path,
-        '--data',
-        exp.data,
-        '--grid',
-        exp.sizes.grid,
-        *halving,
-        *_parallel(exp),
-        *_cache_from(exp, path),
-    )
-    lilo(
-        'memory',
-        'outcomes',
-        '--memory',
-        path,
-        '--data',
-        exp.data,
-        '--grid',
-        exp.sizes.grid,
-        '--top',
-        'all',
-        *_workers(exp),
-        *_cache_from(exp, path),
-    )
+    with exp.timed('memory evolve'):
+        lilo(
+            'memory',
+            'evolve',
+            '--memory',
+            path,
+            '--data',
+            exp.data,
+            '--grid',
+            exp.sizes.grid,
+            *halving,
+            *_parallel(exp),
+            *_cache_from(exp, path),
+        )
+    with exp.timed('memory outcomes'):
+        lilo(
+            'memory',
+            'outcomes',
+            '--memory',
+            path,
+            '--data',
+            exp.data,
+            '--grid',
+            exp.sizes.grid,
+            '--top',
+            'all',
+            *_workers(exp),
+            *_cache_from(exp, path),
+        )
 
 
 def info(path: Path) -> dict:

@@ -51,18 +51,19 @@ def _scores(exp: Experiment, split: str, refs, drives=None) -> dict[str, dict[st
     from lilo_memory.library_runs import library_scores
 
     caches = tuple(memory_steps.other_memories(exp, exp.out / 'library'))
-    return library_scores(
-        refs,
-        exp.data,
-        _behaviors(exp),
-        exp.out / 'library' / split,
-        workers=exp.workers or 1,
-        cache_from=caches,
-        progress=False,
-        use_ray=exp.ray is not None,
-        ray_address=None if exp.ray in (None, 'local') else exp.ray,
-        drives=drives,
-    )
+    with exp.timed('library'):
+        return library_scores(
+            refs,
+            exp.data,
+            _behaviors(exp),
+            exp.out / 'library' / split,
+            workers=exp.workers or 1,
+            cache_from=caches,
+            progress=False,
+            use_ray=exp.ray is not None,
+            ray_address=None if exp.ray in (None, 'local') else exp.ray,
+            drives=drives,
+        )
 
 
 def choose(exp: Experiment) -> Choice:
@@ -122,7 +123,8 @@ def drives(exp: Experiment, refs, behavior_of: dict[str, str]) -> list[dict]:
 
     ray_address = None if exp.ray in (None, 'local') else exp.ray
     if tasks:
-        evaluate_behaviors(tasks, keep, exp.workers or 1, exp.ray is not None, ray_address)
+        with exp.timed('library'):
+            evaluate_behaviors(tasks, keep, exp.workers or 1, exp.ray is not None, ray_address)
     return sorted(results, key=lambda r: r['token'])
 
 
