@@ -32,6 +32,32 @@ def test_planner_raster_matches_shapely_away_from_boundaries():
     assert np.all(raster.lookup(np.array([[500.0, 500.0]])) == -1)
 
 
+def test_planner_rasters_of_other_origins_share_the_outlines_and_equal_fresh_builds(monkeypatch):
+    """A re-centred raster reuses each polygon's simplified outline (raster._OUTLINES) and is the raster a build
+    with no outline kept gives, cell for cell: the outline does not depend on the origin."""
+    from lilo_planner.pdm import raster as module
+
+    polys = [
+        shapely.Point(0, 0).buffer(10),
+        shapely.box(5, -2, 60, 2),
+        shapely.LineString([(0, 20), (50, 40)]).buffer(1.8),
+    ]
+    monkeypatch.setattr(module, '_OUTLINES', {})
+    first = PolygonSetRaster(polys, (-20, -20, 70, 50), 0.2)
+    kept = dict(module._OUTLINES)
+    assert len(kept) == len(polys)
+    shifted = PolygonSetRaster(polys, (-13.37, -21.01, 77.7, 48.9), 0.2)
+    assert module._OUTLINES.keys() == kept.keys() and all(module._OUTLINES[k] is kept[k] for k in kept)
+    for bounds, built in (((-20, -20, 70, 50), first), ((-13.37, -21.01, 77.7, 48.9), shifted)):
+        module._OUTLINES.clear()
+        fresh = PolygonSetRaster(polys, bounds, 0.2)
+        assert np.array_equal(fresh.cells, built.cells) and np.array_equal(fresh.set_members, built.set_members)
+    other = shapely.box(5, -2, 60, 2.5)  # an entry under its address that holds another polygon is not its outline
+    module._OUTLINES[id(other), 0.05] = (polys[1], *kept[id(polys[1]), 0.05][1:])
+    edges, bounds = module._outline(other, 0.05)
+    assert bounds == other.bounds and module._OUTLINES[id(other), 0.05][0] is other
+
+
 def test_planner_boxes_overlap_matches_shapely():
     rng = np.random.default_rng(1)
     a = box_corners(*rng.uniform(-5, 5, (2, 400)), rng.uniform(-3, 3, 400), 4.5, 2.0)

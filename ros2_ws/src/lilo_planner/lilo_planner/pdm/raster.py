@@ -16,6 +16,13 @@ from lilo_planner.pdm.kernels import cell_sets
 
 _NO_SET = 0  # set index of "no polygon"
 
+#: (id(polygon), tolerance) -> (polygon, edges (E, 2, 2), bounds) of its simplified outline. The outline does not
+#: depend on a raster's origin, so every raster of a map (each behavior's in a grid search, each re-centring, each
+#: scenario of the map in this process) shares it; simplifying was about half of a raster's build. The polygon is
+#: held, so its id cannot be reused while the entry lives.
+_OUTLINES: dict[tuple[int, float], tuple] = {}
+_OUTLINES_MAX = 50_000
+
 
 class PolygonSetRaster:
     """Rasterised polygons over a bounding box; :meth:`lookup` returns the containing polygon indices."""
@@ -87,22 +94,13 @@ class PolygonSetRaster:
         if poly is None or poly.is_empty:
             return None
         r = self.resolution
-        poly = shapely.simplify(poly, 0.25 * r)
-        minx, miny, maxx, maxy = poly.bounds
+        edges, (minx, miny, maxx, maxy) = _outline(poly, 0.25 * r)
         c0 = max(0, int(np.floor((minx - self.origin[0]) / r)))
         c1 = min(self.shape[1], int(np.ceil((maxx - self.origin[0]) / r)) + 1)
         r0 = max(0, int(np.floor((miny - self.origin[1]) / r)))
         r1 = min(self.shape[0], int(np.ceil((maxy - self.origin[1]) / r)) + 1)
         if c1 <= c0 or r1 <= r0:
             return None
-        rings = (
-            [poly.exterior, *poly.interiors]
-            if isinstance(poly, shapely.Polygon)
-            else [ring for g in poly.geoms for ring in (g.exterior, *g.interiors)]
-        )
-        edges = np.concatenate(
-            [np.stack([np.asarray(ring.coords)[:-1], np.asarray(ring.coords)[1:]], 1) for ring in rings]
-        )  # (E, 2, 2)
         ys = self.origin[1] + (np.arange(r0, r1) + 0.5) * r  # row centres
         xa, ya, xb, yb = edges[:, 0, 0], edges[:, 0, 1], edges[:, 1, 0], edges[:, 1, 1]
         # only the (row, edge) pairs that cross: rows within each edge's y-range
@@ -135,3 +133,24 @@ class PolygonSetRaster:
         base = np.repeat(span_row * self.shape[1] + cs, length)
         offset = np.arange(total) - np.repeat(np.cumsum(length) - length, length)
         return base + offset  # spans of a row are disjoint under the even-odd pairing
+
+
+def _outline(poly, tolerance: float) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """The edges (E, 2, 2) and bounds of ``poly`` simplified to ``tolerance``, built once per polygon (_OUTLINES)."""
+    key = (id(poly), tolerance)
+    hit = _OUTLINES.get(key)
+    if hit is None or hit[0] is not poly:
+        if len(_OUTLINES) >= _OUTLINES_MAX:
+            _OUTLINES.clear()
+        simple = shapely.simplify(poly, tolerance)
+        rings = (
+            [simple.exterior, *simple.interiors]
+            if isinstance(simple, shapely.Polygon)
+            else [ring for g in simple.geoms for ring in (g.exterior, *g.interiors)]
+        )
+        edges = np.concatenate(
+            [np.stack([np.asarray(ring.coords)[:-1], np.asarray(ring.coords)[1:]], 1) for ring in rings]
+        )
+        edges.flags.writeable = False  # shared by every raster of the map
+        hit = _OUTLINES[key] = (poly, edges, simple.bounds)
+    return hit[1], hit[2]
