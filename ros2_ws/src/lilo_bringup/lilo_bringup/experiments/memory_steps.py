@@ -123,35 +123,17 @@ def evolve(exp: Experiment, path: Path) -> None:
     same simulations (they read the memory's cache), so the full vectors cost the experiment nothing extra.
     Filling is deterministic: a rerun finds every pair in the cache and simulates nothing."""
     halving = ['--halving'] if exp.sizes.halving else []
-    with exp.timed('memory evolve'):
+    _grid_step(exp, 'evolve', path, *halving, *_parallel(exp))
+    _grid_step(exp, 'outcomes', path, '--top', 'all', *_workers(exp))
+
+
+def _grid_step(exp: Experiment, command: str, path: Path, *extra: str) -> None:
+    """``lilo memory COMMAND`` on the memory with the experiment's data, grid and the other memories' caches."""
+    with exp.timed(f'memory {command}'):
         lilo(
-            'memory',
-            'evolve',
-            '--memory',
-            path,
-            '--data',
-            exp.data,
-            '--grid',
-            exp.sizes.grid,
-            *halving,
-            *_parallel(exp),
+            'memory', command, '--memory', path, '--data', exp.data, '--grid', exp.sizes.grid, *extra,
             *_cache_from(exp, path),
-        )
-    with exp.timed('memory outcomes'):
-        lilo(
-            'memory',
-            'outcomes',
-            '--memory',
-            path,
-            '--data',
-            exp.data,
-            '--grid',
-            exp.sizes.grid,
-            '--top',
-            'all',
-            *_workers(exp),
-            *_cache_from(exp, path),
-        )
+        )  # fmt: skip
 
 
 def info(path: Path) -> dict:
