@@ -103,22 +103,22 @@ def drives(exp: Experiment, refs, behavior_of: dict[str, str]) -> list[dict]:
 
     cache = DriveCache(exp.out / DRIVES_DIR)
     by_identity = {b.identity: b for b in _behaviors(exp)}
+    chosen = {r.token: by_identity[behavior_of[r.token]] for r in refs}
+    keys = {token: task_drive_key(b) for token, b in chosen.items()}
+    log_names = {r.token: r.log_name for r in refs}
     results: list[dict] = []
     tasks = []
     for r in refs:
-        behavior = by_identity[behavior_of[r.token]]
-        drive = cache.get(r.token, r.log_name, task_drive_key(behavior))
+        drive = cache.get(r.token, r.log_name, keys[r.token])
         if drive is None:
-            tasks.append(behaviors_task(r, exp.maps_root, [behavior], drives=True))
+            tasks.append(behaviors_task(r, exp.maps_root, [chosen[r.token]], drives=True))
         else:
-            results.append({'token': r.token, 'behavior': behavior.to_dict(), 'status': 'ok', **drive})
-    log_names = {r.token: r.log_name for r in refs}
+            results.append({'token': r.token, 'behavior': chosen[r.token].to_dict(), 'status': 'ok', **drive})
 
     def keep(runs: list[dict]) -> None:
         for run in runs:
             if 'drive' in run:
-                key = task_drive_key(by_identity[behavior_of[run['token']]])
-                cache.put(run['token'], log_names[run['token']], {key: run['drive']})
+                cache.put(run['token'], log_names[run['token']], {keys[run['token']]: run['drive']})
         results.extend(runs)
 
     ray_address = None if exp.ray in (None, 'local') else exp.ray

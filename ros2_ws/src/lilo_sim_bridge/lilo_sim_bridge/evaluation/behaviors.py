@@ -44,12 +44,18 @@ def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True, d
     }
 
 
-def task_drive_key(behavior) -> str:
-    """The drive key of ``behavior``'s run in a task (:func:`lilo_planner.pdm.planner.drive_key`): the tasks
-    drive PDM-Closed's default variant."""
-    from lilo_planner.pdm.planner import PDMOptions, drive_key
+def _task_options():
+    """The PDM-Closed variant every task drives: the default one."""
+    from lilo_planner.pdm.planner import PDMOptions
 
-    return drive_key(PDMOptions(), behavior)
+    return PDMOptions()
+
+
+def task_drive_key(behavior) -> str:
+    """The drive key of ``behavior``'s run in a task (:func:`lilo_planner.pdm.planner.drive_key`)."""
+    from lilo_planner.pdm.planner import drive_key
+
+    return drive_key(_task_options(), behavior)
 
 
 def run_behaviors_task(task: dict) -> list[dict]:
@@ -89,7 +95,9 @@ def _run(task: dict) -> list[dict]:
     for data in task['behaviors']:
         t1 = time.perf_counter()
         try:
-            planner = PDMClosedPlanner(BehaviorParameters.from_dict(data), shared=shared or PDMShared())
+            planner = PDMClosedPlanner(
+                BehaviorParameters.from_dict(data), _task_options(), shared=shared or PDMShared()
+            )
             history = run_simulation(scenario, planner)
             metrics = compute_metrics(history, scenario)
         except LiloError as exc:
