@@ -12,6 +12,7 @@
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip part (no Ubuntu package at the pinned version; requirements.txt, docs/deploy.md): numba -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

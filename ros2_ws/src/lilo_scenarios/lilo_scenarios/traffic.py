@@ -17,7 +17,6 @@ Its reference point is the rear axle, the agents' is the box centre.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +25,7 @@ from lilo_common.geometry import Polyline
 from lilo_common.vehicle import PACIFICA
 from lilo_scenarios.network import Network
 from lilo_scenarios.paths import Path
+from lilo_scenarios.traffic_kernel import GREEN, RED, YELLOW, FrameInputs, brake_ahead, run_frames
 
 DT = 0.05
 
@@ -127,8 +127,7 @@ def speed_cap(net: Network, path: Path, driver: Driver, step: float = 1.0) -> tu
     cap = np.minimum(limit * driver.speed_factor, np.sqrt(driver.lat_acc / np.maximum(kappa, 1e-6)))
     cap = np.minimum(cap, driver.yaw_rate / np.maximum(kappa, 1e-6))
     cap = np.minimum(cap, np.sqrt(0.9 / np.maximum(dkappa, 1e-9)))  # bounds yaw acceleration
-    for i in range(len(s) - 2, -1, -1):  # brake ahead of slow stretches
-        cap[i] = min(cap[i], np.sqrt(cap[i + 1] ** 2 + 2 * driver.plan_decel * step))
+    brake_ahead(cap, 2 * driver.plan_decel * step)  # slow down ahead of slow stretches
     return s, cap
 
 
@@ -140,114 +139,117 @@ def simulate(
     light_status: dict[tuple[int, int], np.ndarray],
     num_frames: int,
 ) -> Rollout:
-    """Run all vehicles for ``num_frames`` frames; ``light_status[(intersection, slot)]`` is (F,) str."""
-    n = len(vehicles)
-    s = np.array([v.s for v in vehicles], dtype=float)
-    vel = np.array([0.0 if v.parked else v.v for v in vehicles], dtype=float)
-    acc = np.zeros(n)
-    caps = [speed_cap(net, v.path, v.driver)[1] for v in vehicles]  # on a 1 m grid
-    lights = [_lights_on_path(net, v.path) for v in vehicles]
-    ped_tracks = [_project_pedestrians(v, pedestrians) for v in vehicles]
-    blockers = [_project_statics(v, vehicles, statics) for v in vehicles]
-    out_s = np.zeros((n, num_frames))
-    out_v = np.zeros((n, num_frames))
-    out_a = np.zeros((n, num_frames))
-    for k in range(num_frames):
-        out_s[:, k], out_v[:, k], out_a[:, k] = s, vel, acc
-        t = k * DT
-        s_k, v_k = s.tolist(), vel.tolist()  # plain floats: the same values, read faster than numpy scalars
-        registry = _register(vehicles, s_k)
-        new_acc = np.zeros(n)
-        for i, veh in enumerate(vehicles):
-            if veh.parked:
-                continue
-            d = veh.driver
-            front = s_k[i] + veh.front
-            gap, v_lead = _leader(i, veh, s_k, v_k, registry, vehicles)
-            for stop_s in _stops(veh, s_k[i], v_k[i], t, k, lights[i], light_status, ped_tracks[i], blockers[i]):
-                g = stop_s - front
-                if g < gap:
-                    gap, v_lead = g, 0.0
-            cap = caps[i]
-            v0 = v_cap = float(cap[min(max(int(s_k[i]), 0), len(cap) - 1)])
-            for t_sched, v_sched in veh.v0_schedule:
-                if t >= t_sched:
-                    v0 = min(v_cap, v_sched)
-            if d.speed_wobble is not None:
-                amp, period, phase = d.speed_wobble
-                v0 *= 1.0 + amp * np.sin(2.0 * np.pi * t / period + phase)
-            new_acc[i] = _idm(v_k[i], max(v0, 0.1), gap, v_lead, d)
-            for t0, t1, decel in veh.brake_events:
-                if t0 <= t < t1:
-                    new_acc[i] = min(new_acc[i], -decel)
-        for i, veh in enumerate(vehicles):
-            if veh.parked:
-                continue
-            d = veh.driver
-            a = min(max(float(new_acc[i]), -d.brake_max), d.a_max)
-            if d.jerk_max is not None:
-                step = d.jerk_max * DT
-                a = float(acc[i]) + min(max(a - float(acc[i]), -step), step)
-            if vel[i] + a * DT < 0.0:
-                a = -vel[i] / DT
-            acc[i] = a
-        s = s + vel * DT + 0.5 * acc * DT**2
-        vel = np.maximum(vel + acc * DT, 0.0)
-    pose = np.zeros((n, num_frames, 3))
+    """Run all vehicles for ``num_frames`` frames; ``light_status[(intersection, slot)]`` is (F,) str.
+
+    Each frame every vehicle takes the nearest of its leader and its stops (a red light, or a yellow one it
+    can stop for; a walker in its corridor within its look-ahead; a parked vehicle or object in its
+    corridor; the end of the ego's known path; a scripted stop), its IDM acceleration towards its desired
+    speed (curve and limit caps, the scripted speeds, the wobble), then its brake events and its braking and
+    jerk limits. The loop runs compiled (:mod:`lilo_scenarios.traffic_kernel`)."""
+    inputs = _frame_inputs(net, vehicles, pedestrians, statics, light_status, num_frames)
+    s, vel, acc = run_frames(inputs, num_frames, DT)
+    pose = np.zeros((len(vehicles), num_frames, 3))
     for i, veh in enumerate(vehicles):
-        pose[i] = veh.path.line.interpolate(out_s[i])
+        pose[i] = veh.path.line.interpolate(s[i])
         lateral = np.full(num_frames, veh.lateral)
         if veh.drift is not None:
             amp, wavelength, phase = veh.drift
-            lateral += amp * np.sin(2.0 * np.pi * out_s[i] / wavelength + phase)
+            lateral += amp * np.sin(2.0 * np.pi * s[i] / wavelength + phase)
         if lateral.any():
             h = pose[i, :, 2]
             pose[i, :, 0] -= lateral * np.sin(h)
             pose[i, :, 1] += lateral * np.cos(h)
-    return Rollout(pose, out_v, out_a, out_s)
+    return Rollout(pose, vel, acc, s)
 
 
-def _idm(v: float, v0: float, gap: float, v_lead: float, d: Driver) -> float:
-    free = 1.0 - (v / v0) ** 4
-    if not math.isfinite(gap):
-        return d.a_max * free
-    s_star = d.s0 + max(0.0, v * d.headway + v * (v - v_lead) / (2.0 * math.sqrt(d.a_max * d.b)))
-    return d.a_max * (free - (s_star / max(gap, 0.1)) ** 2)
+def _frame_inputs(net, vehicles, pedestrians, statics, light_status, num_frames: int) -> FrameInputs:
+    """The vehicles as the flat tables of :class:`~lilo_scenarios.traffic_kernel.FrameInputs`."""
+    light_rows = {key: r for r, key in enumerate(sorted(light_status))}
+    codes = np.zeros((max(len(light_rows), 1), num_frames), dtype=np.int8)
+    for key, r in light_rows.items():
+        status = np.asarray(light_status[key])[:num_frames]
+        codes[r, : len(status)] = np.where(status == 'red', RED, np.where(status == 'yellow', YELLOW, GREEN))
+    drivers = [veh.driver for veh in vehicles]
+    t = np.arange(num_frames) * DT
+    wobble = np.ones((len(vehicles), num_frames))
+    for i, d in enumerate(drivers):
+        if d.speed_wobble is not None:
+            amp, period, phase = d.speed_wobble
+            wobble[i] = 1.0 + amp * np.sin(2.0 * np.pi * t / period + phase)
+    lights = [
+        [(s_stop, light_rows[(inter, slot)]) for s_stop, inter, slot in _lights_on_path(net, veh.path)]
+        for veh in vehicles
+    ]
+    tracks = [_project_pedestrians(veh, pedestrians) for veh in vehicles]
+    walkers = [track for rows in tracks for track in rows]
+    frames = max((len(inside) for _, inside, _ in walkers), default=0)
+    ped_s = np.zeros((len(walkers), frames))
+    ped_inside = np.zeros((len(walkers), frames), dtype=bool)
+    ped_count = np.zeros((len(walkers), frames + 1), dtype=np.int64)
+    for w, (s_ped, inside, count) in enumerate(walkers):
+        ped_s[w, : len(s_ped)], ped_inside[w, : len(inside)], ped_count[w, : len(count)] = s_ped, inside, count
+    blocks = [_project_statics(veh, vehicles, statics) for veh in vehicles]
+    caps = [speed_cap(net, veh.path, veh.driver)[1] for veh in vehicles]
+    return FrameInputs(
+        s=np.array([veh.s for veh in vehicles], dtype=float),
+        v=np.array([0.0 if veh.parked else veh.v for veh in vehicles], dtype=float),
+        parked=np.array([veh.parked for veh in vehicles], dtype=bool),
+        expert=np.array([veh.expert for veh in vehicles], dtype=bool),
+        front=np.array([veh.front for veh in vehicles], dtype=float),
+        rear=np.array([veh.rear for veh in vehicles], dtype=float),
+        length=np.array([veh.length for veh in vehicles], dtype=float),
+        path_length=np.array([veh.path.length for veh in vehicles], dtype=float),
+        driver=np.array(
+            [
+                (
+                    d.a_max,
+                    d.b,
+                    d.headway,
+                    d.s0,
+                    d.brake_max,
+                    np.nan if d.jerk_max is None else d.jerk_max,
+                    d.ignores_lights,
+                )
+                for d in drivers
+            ],
+            dtype=float,
+        ).reshape(-1, 7),
+        ped_horizon=np.array([int(d.ped_horizon_s / DT) for d in drivers], dtype=np.int64),
+        span_off=_offsets([veh.path.spans for veh in vehicles]),
+        span_edge=np.array([span[0] for veh in vehicles for span in veh.path.spans], dtype=np.int64),
+        spans=_table([[span[1:] for span in veh.path.spans] for veh in vehicles], 5),
+        cap_off=_offsets(caps),
+        caps=np.concatenate(caps) if caps else np.zeros(0),
+        light_off=_offsets(lights),
+        light_s=np.array([s_stop for rows in lights for s_stop, _ in rows], dtype=float),
+        light_row=np.array([r for rows in lights for _, r in rows], dtype=np.int64),
+        light_codes=codes,
+        ped_off=_offsets(tracks),
+        ped_len=np.array([len(inside) for _, inside, _ in walkers], dtype=np.int64),
+        ped_s=ped_s,
+        ped_inside=ped_inside,
+        ped_count=ped_count,
+        block_off=_offsets(blocks),
+        blocks=np.array([b for rows in blocks for b in rows], dtype=float),
+        vstop_off=_offsets([veh.virtual_stops for veh in vehicles]),
+        vstops=_table([veh.virtual_stops for veh in vehicles], 3),
+        brake_off=_offsets([veh.brake_events for veh in vehicles]),
+        brakes=_table([veh.brake_events for veh in vehicles], 3),
+        sched_off=_offsets([veh.v0_schedule for veh in vehicles]),
+        sched=_table([veh.v0_schedule for veh in vehicles], 2),
+        wobble=wobble,
+        has_wobble=np.array([d.speed_wobble is not None for d in drivers], dtype=bool),
+    )
 
 
-def _register(vehicles: list[Vehicle], s: list[float]) -> dict[int, list[tuple[float, int]]]:
-    """edge -> [(edge arc length of the vehicle's rear, vehicle index)] for every edge a vehicle covers."""
-    reg: dict[int, list[tuple[float, int]]] = {}
-    for j, veh in enumerate(vehicles):
-        if veh.parked:
-            continue
-        rear = s[j] - veh.rear
-        seen = set()
-        for pos in (s[j], rear, s[j] + veh.front):
-            for edge, edge_s in veh.path.edge_positions(pos):
-                if edge in seen:
-                    continue
-                seen.add(edge)
-                reg.setdefault(edge, []).append((edge_s - (pos - rear), j))
-    return reg
+def _offsets(rows: list) -> np.ndarray:
+    """(N + 1,) int64 start of each vehicle's rows in the flat table of ``rows`` (one list per vehicle)."""
+    return np.concatenate([[0], np.cumsum([len(r) for r in rows], dtype=np.int64)]).astype(np.int64)
 
 
-def _leader(i: int, veh: Vehicle, s: list[float], vel: list[float], reg, vehicles) -> tuple[float, float]:
-    front = s[i] + veh.front
-    best, v_lead = np.inf, 0.0
-    for edge, s0, s1, edge_s0, lo, hi in veh.path.spans:
-        if hi < s[i] - veh.rear or s0 > front + 120.0:
-            continue
-        for edge_rear, j in reg.get(edge, ()):
-            if j == i:
-                continue
-            pos = s0 + (edge_rear - edge_s0)
-            if pos < min(lo, s0 - vehicles[j].length) or pos > s1 + 1.0:
-                continue
-            gap = pos - front
-            if -0.5 * veh.length < gap < best and pos > s[i]:
-                best, v_lead = max(gap, 0.05), vel[j]
-    return best, v_lead
+def _table(rows: list, width: int) -> np.ndarray:
+    """Every vehicle's rows stacked into one (R, width) float table."""
+    return np.array([tuple(row) for group in rows for row in group], dtype=float).reshape(-1, width)
 
 
 def _lights_on_path(net: Network, path: Path) -> list[tuple[float, int, int]]:
@@ -303,32 +305,3 @@ def _project_statics(veh: Vehicle, vehicles: list[Vehicle], statics: list[Static
     sp, lat = veh.path.line.project(arr[:, :2])
     block = np.abs(lat) < arr[:, 2] + veh.width / 2 + 0.3
     return list(sp[block] - arr[block, 2])
-
-
-def _stops(veh: Vehicle, s_i: float, v_i: float, t: float, k: int, lights, light_status, peds, blockers):
-    """Arc lengths on the path where the vehicle must stop now (beyond its front bumper)."""
-    front = s_i + veh.front
-    d = veh.driver
-    for s_stop, inter, slot in lights:
-        if d.ignores_lights or s_stop < front - 0.5 or s_stop > front + 150.0:
-            continue
-        status = light_status[(inter, slot)][k]
-        if status == 'red' or (status == 'yellow' and s_stop - front > v_i**2 / (2 * 3.0) + 1.0):
-            yield s_stop - 0.5
-    horizon = int(d.ped_horizon_s / DT)
-    for s_ped, inside, count in peds:
-        last = min(k + horizon + 1, len(inside))
-        if count[last] > count[min(k, len(inside))]:
-            window = slice(k, last)
-            s_hit = s_ped[window][inside[window]]
-            s_hit = s_hit[s_hit > front - 1.0]
-            if len(s_hit) and s_hit.min() < front + 60.0:
-                yield float(s_hit.min()) - 1.5
-    for s_b in blockers:
-        if s_b > front - 0.5:
-            yield s_b - 0.5
-    if veh.expert:
-        yield veh.path.length - 0.5  # the end of the ego's known path
-    for t0, t1, s_v in veh.virtual_stops:
-        if t0 <= t < t1 and s_v > front - 0.5:
-            yield s_v
