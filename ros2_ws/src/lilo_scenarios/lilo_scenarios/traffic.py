@@ -190,6 +190,10 @@ def _frame_inputs(net, vehicles, pedestrians, statics, light_status, num_frames:
         ped_s[w, : len(s_ped)], ped_inside[w, : len(inside)], ped_count[w, : len(count)] = s_ped, inside, count
     blocks = [_project_statics(veh, vehicles, statics) for veh in vehicles]
     caps = [speed_cap(net, veh.path, veh.driver)[1] for veh in vehicles]
+    span_off, spans = _flat([[span[1:] for span in veh.path.spans] for veh in vehicles], 5)
+    vstop_off, vstops = _flat([veh.virtual_stops for veh in vehicles], 3)
+    brake_off, brakes = _flat([veh.brake_events for veh in vehicles], 3)
+    sched_off, sched = _flat([veh.v0_schedule for veh in vehicles], 2)
     return FrameInputs(
         s=np.array([veh.s for veh in vehicles], dtype=float),
         v=np.array([0.0 if veh.parked else veh.v for veh in vehicles], dtype=float),
@@ -215,9 +219,9 @@ def _frame_inputs(net, vehicles, pedestrians, statics, light_status, num_frames:
             dtype=float,
         ).reshape(-1, 7),
         ped_horizon=np.array([int(d.ped_horizon_s / DT) for d in drivers], dtype=np.int64),
-        span_off=_offsets([veh.path.spans for veh in vehicles]),
+        span_off=span_off,
         span_edge=np.array([span[0] for veh in vehicles for span in veh.path.spans], dtype=np.int64),
-        spans=_table([[span[1:] for span in veh.path.spans] for veh in vehicles], 5),
+        spans=spans,
         cap_off=_offsets(caps),
         caps=np.concatenate(caps) if caps else np.zeros(0),
         light_off=_offsets(lights),
@@ -231,12 +235,12 @@ def _frame_inputs(net, vehicles, pedestrians, statics, light_status, num_frames:
         ped_count=ped_count,
         block_off=_offsets(blocks),
         blocks=np.array([b for rows in blocks for b in rows], dtype=float),
-        vstop_off=_offsets([veh.virtual_stops for veh in vehicles]),
-        vstops=_table([veh.virtual_stops for veh in vehicles], 3),
-        brake_off=_offsets([veh.brake_events for veh in vehicles]),
-        brakes=_table([veh.brake_events for veh in vehicles], 3),
-        sched_off=_offsets([veh.v0_schedule for veh in vehicles]),
-        sched=_table([veh.v0_schedule for veh in vehicles], 2),
+        vstop_off=vstop_off,
+        vstops=vstops,
+        brake_off=brake_off,
+        brakes=brakes,
+        sched_off=sched_off,
+        sched=sched,
         wobble=wobble,
         has_wobble=np.array([d.speed_wobble is not None for d in drivers], dtype=bool),
     )
@@ -247,9 +251,10 @@ def _offsets(rows: list) -> np.ndarray:
     return np.concatenate([[0], np.cumsum([len(r) for r in rows], dtype=np.int64)]).astype(np.int64)
 
 
-def _table(rows: list, width: int) -> np.ndarray:
-    """Every vehicle's rows stacked into one (R, width) float table."""
-    return np.array([tuple(row) for group in rows for row in group], dtype=float).reshape(-1, width)
+def _flat(rows: list, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every vehicle's rows stacked into one (R, width) float table, with their offsets (:func:`_offsets`)."""
+    table = np.array([tuple(row) for group in rows for row in group], dtype=float).reshape(-1, width)
+    return _offsets(rows), table
 
 
 def _lights_on_path(net: Network, path: Path) -> list[tuple[float, int, int]]:

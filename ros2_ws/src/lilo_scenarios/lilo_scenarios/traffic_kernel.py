@@ -93,6 +93,13 @@ def _brake_ahead(cap, decel_step, two):
 
 
 @numba.njit(cache=True, inline='always')
+def _nearer(stop_s, front, gap, v_lead):
+    """The leader (gap, speed) after a stop at path position ``stop_s``: the stop where it is strictly nearer."""
+    g = stop_s - front
+    return (g, 0.0) if g < gap else (gap, v_lead)
+
+
+@numba.njit(cache=True, inline='always')
 def _pymax(a, b):
     return b if b > a else a
 
@@ -192,8 +199,7 @@ def _frames(
                     continue
                 status = light_codes[light_row[q], k]
                 if status == RED or (status == YELLOW and s_stop - fr > math.pow(vel[i], two) / (2 * 3.0) + 1.0):
-                    if s_stop - 0.5 - fr < gap:
-                        gap, v_lead = s_stop - 0.5 - fr, 0.0
+                    gap, v_lead = _nearer(s_stop - 0.5, fr, gap, v_lead)
             for w in range(ped_off[i], ped_off[i + 1]):  # walkers in the corridor within the look-ahead
                 f = ped_len[w]
                 last = min(k + ped_horizon[i] + 1, f)
@@ -202,16 +208,16 @@ def _frames(
                     for q in range(k, last):
                         if ped_inside[w, q] and ped_s[w, q] > fr - 1.0 and ped_s[w, q] < hit:
                             hit = ped_s[w, q]
-                    if hit < fr + 60.0 and hit - 1.5 - fr < gap:
-                        gap, v_lead = hit - 1.5 - fr, 0.0
+                    if hit < fr + 60.0:
+                        gap, v_lead = _nearer(hit - 1.5, fr, gap, v_lead)
             for q in range(block_off[i], block_off[i + 1]):
-                if blocks[q] > fr - 0.5 and blocks[q] - 0.5 - fr < gap:
-                    gap, v_lead = blocks[q] - 0.5 - fr, 0.0
-            if expert[i] and path_length[i] - 0.5 - fr < gap:  # the end of the ego's known path
-                gap, v_lead = path_length[i] - 0.5 - fr, 0.0
+                if blocks[q] > fr - 0.5:
+                    gap, v_lead = _nearer(blocks[q] - 0.5, fr, gap, v_lead)
+            if expert[i]:  # the end of the ego's known path
+                gap, v_lead = _nearer(path_length[i] - 0.5, fr, gap, v_lead)
             for q in range(vstop_off[i], vstop_off[i + 1]):
-                if vstops[q, 0] <= t < vstops[q, 1] and vstops[q, 2] > fr - 0.5 and vstops[q, 2] - fr < gap:
-                    gap, v_lead = vstops[q, 2] - fr, 0.0
+                if vstops[q, 0] <= t < vstops[q, 1] and vstops[q, 2] > fr - 0.5:
+                    gap, v_lead = _nearer(vstops[q, 2], fr, gap, v_lead)
             n_cap = cap_off[i + 1] - cap_off[i]
             v0 = v_cap = caps[cap_off[i] + min(max(int(s[i]), 0), n_cap - 1)]
             for q in range(sched_off[i], sched_off[i + 1]):
