@@ -9,7 +9,8 @@ gone, even by SIGKILL, which no handler sees. Every output goes through :mod:`li
 rename), so a killed worker leaves at most a temp file, which the next run removes. Once the interrupted
 command has unwound (every ``with`` and ``finally`` run), the program ends at once (:func:`end_interrupted`)
 instead of waiting for helper threads that nothing can interrupt, such as the reasoner's model evaluating a
-prompt in C.
+prompt in C. An interrupt that arrives while numba compiles or types a call waits until numba returns
+(:func:`_interrupt`): raised inside it, it would be lost.
 """
 
 from __future__ import annotations
@@ -42,18 +43,53 @@ def watch_parent() -> None:
     threading.Thread(target=watch, name='parent-watch', daemon=True).start()
 
 
+#: How soon an interrupt that arrived inside numba is raised again (:func:`_interrupt`).
+REDELIVER_S = 0.05
+
+
+def _inside_numba(frame) -> bool:
+    """Whether numba's own Python code is on the stack of ``frame``: its compiler and its dispatcher's typing
+    of a call. An exception raised there does not reach the command: type inference catches what a callee's
+    compilation raises and tries again, and the dispatcher, called from C, reports "returned a result with an
+    exception set" (SystemError). An interrupt that lands there is lost, or ends the run with a traceback,
+    and the program then waits for its helper threads; CI saw both while a kernel compiled."""
+    numba = sys.modules.get('numba')
+    if numba is None:
+        return False
+    root = os.path.dirname(numba.__file__) + os.sep
+    while frame is not None:
+        if frame.f_code.co_filename.startswith(root):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _interrupt(signum: int, frame) -> None:
+    """The handler :func:`terminate_as_interrupt` installs: KeyboardInterrupt, except inside numba, where the
+    same signal is sent again in :data:`REDELIVER_S` until it arrives in code that lets it through."""
+    if _inside_numba(frame):
+        again = threading.Timer(REDELIVER_S, signal.pthread_kill, (threading.main_thread().ident, signum))
+        again.daemon = True
+        again.start()
+        return
+    raise KeyboardInterrupt
+
+
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt in the main thread while the block lasts (a ``kill`` stops a run as
-    Ctrl-C does: the pool shut down, every finished result already on disk). Off the main thread a no-op."""
+    """SIGTERM, and SIGINT unless it is ignored (a script's background job), raise KeyboardInterrupt in the
+    main thread while the block lasts (:func:`_interrupt`): a ``kill`` stops a run as Ctrl-C does, the pool
+    shut down, every finished result already on disk. Off the main thread a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    signums = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    previous = {signum: signal.signal(signum, _interrupt) for signum in signums}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def end_interrupted(code: int) -> NoReturn:
