@@ -31,6 +31,7 @@ from lilo_common.messages import codecs
 from lilo_common.runtime import topics
 from lilo_common.runtime.lockstep import LockstepGraph
 from lilo_common.runtime.recorder import BagRecorder
+from lilo_common.stopping import raise_interrupt
 
 
 def merge_overrides(base: dict[str, dict], more: dict[str, dict]) -> dict[str, dict]:
@@ -303,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     # Ctrl-C, `kill` and a hang-up stop the graph cleanly (bag closed, nodes closed), even when a script started
     # us in the background, where SIGINT arrives ignored.
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, signal.default_int_handler)
+        signal.signal(sig, raise_interrupt)  # KeyboardInterrupt, held while numba compiles
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format='[%(name)s] %(levelname)s: %(message)s'
     )

@@ -10,7 +10,7 @@ rename), so a killed worker leaves at most a temp file, which the next run remov
 command has unwound (every ``with`` and ``finally`` run), the program ends at once (:func:`end_interrupted`)
 instead of waiting for helper threads that nothing can interrupt, such as the reasoner's model evaluating a
 prompt in C. An interrupt that arrives while numba compiles or types a call waits until numba returns
-(:func:`_interrupt`): raised inside it, it would be lost.
+(:func:`raise_interrupt`): raised inside it, it would be lost.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def watch_parent() -> None:
     threading.Thread(target=watch, name='parent-watch', daemon=True).start()
 
 
-#: How soon an interrupt that arrived inside numba is raised again (:func:`_interrupt`).
+#: How soon an interrupt that arrived inside numba is raised again (:func:`raise_interrupt`).
 REDELIVER_S = 0.05
 
 
@@ -64,7 +64,7 @@ def _inside_numba(frame) -> bool:
     return False
 
 
-def _interrupt(signum: int, frame) -> None:
+def raise_interrupt(signum: int, frame) -> None:
     """The handler :func:`terminate_as_interrupt` installs: KeyboardInterrupt, except inside numba, where the
     same signal is sent again in :data:`REDELIVER_S` until it arrives in code that lets it through."""
     if _inside_numba(frame):
@@ -78,13 +78,13 @@ def _interrupt(signum: int, frame) -> None:
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
     """SIGTERM, and SIGINT unless it is ignored (a script's background job), raise KeyboardInterrupt in the
-    main thread while the block lasts (:func:`_interrupt`): a ``kill`` stops a run as Ctrl-C does, the pool
+    main thread while the block lasts (:func:`raise_interrupt`): a ``kill`` stops a run as Ctrl-C does, the pool
     shut down, every finished result already on disk. Off the main thread a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     signums = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) is signal.default_int_handler)
-    previous = {signum: signal.signal(signum, _interrupt) for signum in signums}
+    previous = {signum: signal.signal(signum, raise_interrupt) for signum in signums}
     try:
         yield
     finally:
