@@ -48,11 +48,16 @@ def test_an_interrupt_during_numba_compilation_arrives_once_the_kernel_is_compil
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_either_signal_interrupts_and_the_handlers_come_back(signum):
-    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
-        os.kill(os.getpid(), signum)
-        time.sleep(60)
-    assert {s: signal.getsignal(s) for s in before} == before
+    # Python's own SIGINT handler, as in a terminal (a background job of a script starts with SIGINT ignored)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        with pytest.raises(KeyboardInterrupt), terminate_as_interrupt():
+            os.kill(os.getpid(), signum)
+            time.sleep(60)
+        assert {s: signal.getsignal(s) for s in before} == before
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_an_ignored_sigint_stays_ignored():
