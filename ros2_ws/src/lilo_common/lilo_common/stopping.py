@@ -83,7 +83,9 @@ def terminate_as_interrupt() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    signums = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    signums = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where it starts ignored
+        signums.append(signal.SIGINT)
     previous = {signum: signal.signal(signum, raise_interrupt) for signum in signums}
     try:
         yield
