@@ -59,7 +59,31 @@ def _check_rivals(payload: dict) -> None:
         total = table['rows']['total']
         assert table['chosen_on'] == 'train + learn14-hard'
         assert total['oracle'] >= max(total['best_fixed'], total['default'], total['best_per_type']) - 1e-9
-        assert max(table['means'].values()) <= total['oracle'] + 1e-9
+        # every behavior's mean, where the split's search drove them all (it is resolved to its oracles only)
+        assert table['means'] is None or max(table['means'].values()) <= total['oracle'] + 1e-9
+
+
+def _check_the_whole_library_gives_the_same_table(payload: dict, data, split: str) -> None:
+    """The scored split's library was driven only as far as its oracles and the rivals needed: filled in with
+    every behavior, it gives the table of the report, to the digit."""
+    from pathlib import Path
+
+    from lilo_bringup.experiments.cli import SMALL_GRID
+    from lilo_common.dataset import load_split
+    from lilo_memory.library import behavior_library
+    from lilo_memory.library_runs import library_scores
+    from lilo_memory.rivals import rival_table
+
+    scored = set(payload['scored_tokens'])
+    refs = [r for r in load_split(data, split) if r.token in scored]
+    folder = Path(payload['out']) / 'library' / split
+    kept = sum(len(json.loads(p.read_text())['results']) for p in folder.glob('*.json'))
+    full = library_scores(refs, data, behavior_library(SMALL_GRID), folder, workers=2, progress=False)
+    assert kept < sum(map(len, full.values()))  # some scenario's search ended before the end of the library
+    table = payload['rivals'][split]
+    types = {r.token: r.scenario_type for r in refs}
+    again = rival_table(full, types, table['order'], table['fixed_behavior'], table['per_type_behaviors'])
+    assert again.to_dict()['rows'] == table['rows'] and again.means is not None
 
 
 def _library_files(payload: dict, splits):
@@ -77,6 +101,8 @@ def test_tables(name, small_data, tmp_path):
         assert set(rows) >= {'PDM-Closed', 'LiloDriver (initial)', 'LiloDriver (evolved)'}
         assert set(rows['PDM-Closed']) == {'val14', 'test14-hard'}
         _check_rivals(payload)
+        for s in ('val14', 'test14-hard'):
+            _check_the_whole_library_gives_the_same_table(payload, small_data, s)
         oracle = rows['oracle (per-scenario best in hindsight; not a planner)']
         # the library's default is PDM-Closed's own run: the oracle is never below it
         assert all(oracle[s] >= rows['PDM-Closed'][s] - 1e-6 for s in oracle)

@@ -16,11 +16,18 @@ that has evolved its memories on a learning split pays only for the behaviors th
 before simulating and filled with every drive simulated here. An experiment's evaluations of PDM-Closed and
 LiloDriver on a scored split keep their drives there, so the library takes those behaviors from them, and an
 evaluation after the library (a LiloDriver rerun) simulates none of the library's behaviors again.
+
+``rivals``: resolve each scenario only to its oracle (:mod:`lilo_memory.rivals`) plus the behaviors the
+rivals' table scores there (best fixed, the type's best per type): the library order is searched until the
+first behavior at the ceiling (CLS-NR 100), inside the scenario's task, so the behaviors after it are never
+driven. The scores returned then hold those behaviors only; the oracle, the oracle's behavior and the rivals'
+scores are those of the full library, to the digit. A later call without ``rivals`` fills in the rest.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Collection, Mapping
 from pathlib import Path
 
 from lilo_common.atomic import write_text_atomic
@@ -28,8 +35,9 @@ from lilo_common.dataset import maps_root
 from lilo_common.errors import DataError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef
 from lilo_memory.code_version import code_version
+from lilo_memory.rivals import CEILING, needed_behaviors
 from lilo_planner.behavior import BehaviorParameters
-from lilo_sim_bridge.evaluation.results import to_percent
+from lilo_sim_bridge.evaluation.results import SCORE_SCALE, to_percent
 
 FORMAT = 1
 
@@ -87,9 +95,11 @@ def library_scores(
     use_ray: bool = False,
     ray_address: str | None = None,
     drives=None,
+    rivals: Mapping[str, Collection[str]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """{token: {behavior identity: CLS-NR 0-100}} for every ref and behavior (a failed simulation scores 0),
-    simulating only what ``out``, ``cache_from`` and ``drives`` lack."""
+    simulating only what ``out``, ``cache_from`` and ``drives`` lack; with ``rivals`` ({token: identities}),
+    only as far as each scenario's oracle and those behaviors need (module doc)."""
     from tqdm import tqdm
 
     from lilo_memory.bank import MemoryBank
@@ -121,8 +131,23 @@ def library_scores(
     finally:
         for bank in banks:
             bank.close()
+    always: dict[str, list[int]] = {}
+    if rivals is not None:
+        for token in list(todo):
+            todo[token], always[token] = _to_oracle(behaviors, stored[token], todo[token], rivals.get(token, ()))
+            if not todo[token]:
+                del todo[token]
     root = maps_root(data_dir)
-    tasks = [behaviors_task(by_token[t], root, bs, drives=cache is not None) for t, bs in todo.items()]
+    tasks = [
+        behaviors_task(
+            by_token[t],
+            root,
+            bs,
+            drives=cache is not None,
+            until=(CEILING / SCORE_SCALE, always[t]) if t in always else None,
+        )
+        for t, bs in todo.items()
+    ]
     bar = tqdm(total=len(tasks), desc=f'library x{len(behaviors)}', unit='scenario', disable=not progress)
 
     def on_result(results: list[dict]) -> None:
@@ -149,7 +174,22 @@ def library_scores(
             evaluate_behaviors(tasks, on_result, workers, use_ray, ray_address)
     finally:
         bar.close()
-    return {ref.token: {b.identity: _score(stored[ref.token][b.value_hash]) for b in behaviors} for ref in refs}
+    return {
+        ref.token: {
+            b.identity: _score(stored[ref.token][b.value_hash]) for b in behaviors if b.value_hash in stored[ref.token]
+        }
+        for ref in refs
+    }
+
+
+def _to_oracle(behaviors, results: dict, missing: list, required) -> tuple[list, list[int]]:
+    """(the behaviors to drive, in library order; the positions among them of the ``required`` ones): the
+    missing ones before the first known score at the ceiling, which the task searches in order until one is
+    at the ceiling, and the required ones still missing, which it drives whatever it finds."""
+    known = {r['identity']: _score(r) for r in results.values()}
+    search = set(needed_behaviors(known, [b.identity for b in behaviors]))
+    todo = [b for b in missing if b.identity in search or b.identity in required]
+    return todo, [i for i, b in enumerate(todo) if b.identity in required]
 
 
 def _reuse_drives(cache, ref: ScenarioRef, todo: list[BehaviorParameters], results: dict) -> None:

@@ -20,6 +20,13 @@ on plain numbers:
 Ties go to the earlier behavior in library order (the default first), as the grid search breaks them, so
 a behavior that only equals the default never displaces it. A failed simulation scores 0, as it does in
 the memory's grid search.
+
+**Resolved to the oracle.** Nothing scores above :data:`CEILING`, so a scenario's oracle and its oracle
+behavior are known once the behaviors are scored in library order up to the first that reaches the ceiling
+(all of them where none does): the later ones cannot beat it, nor tie it and come first. A table of
+behaviors chosen elsewhere (best fixed, best per type) needs only those scenarios' scores plus the chosen
+behaviors' (:func:`needed_behaviors`, :func:`check_resolved`); on the scored splits most scenarios have a
+behavior at the ceiling early in the order, so most of the library need not be driven there.
 """
 
 from __future__ import annotations
@@ -35,6 +42,9 @@ from lilo_common.errors import ConfigError
 #: another behavior does, *unfixed* when none does
 PASS = 90.0
 
+#: the highest CLS-NR (0-100) a drive can score
+CEILING = 100.0
+
 Scores = Mapping[str, Mapping[str, float]]  # token -> behavior identity -> CLS-NR (0-100)
 
 
@@ -46,6 +56,37 @@ def check_complete(scores: Scores, order: Sequence[str], source: str = 'library 
             raise ConfigError(f'{source}: scenario {token} has no score for {missing[0]} ({len(missing)} missing)')
 
 
+def is_complete(scores: Scores, order: Sequence[str]) -> bool:
+    return all(b in per for per in scores.values() for b in order)
+
+
+def needed_behaviors(known: Mapping[str, float], order: Sequence[str]) -> list[str]:
+    """The behaviors of ``order`` still to score for a scenario's oracle, given its ``known`` scores: those
+    before the first known one at the :data:`CEILING`, in library order (all the unknown ones if none is).
+    Scored in that order, the first to reach the ceiling ends the search (module doc)."""
+    out = []
+    for b in order:
+        if b in known:
+            if known[b] >= CEILING:
+                break
+        else:
+            out.append(b)
+    return out
+
+
+def check_resolved(
+    scores: Scores, order: Sequence[str], required: Mapping[str, Sequence[str]], source: str = 'library scores'
+) -> None:
+    """Every scenario must hold its scores in library order up to its first at the ceiling (all of them where
+    none is), and a score for each of its ``required`` behaviors (token -> identities); the first gap is named."""
+    for token, per in scores.items():
+        gap = next(iter(needed_behaviors(per, order)), None)
+        if gap is None:
+            gap = next((b for b in required.get(token, ()) if b not in per), None)
+        if gap is not None:
+            raise ConfigError(f'{source}: scenario {token} has no score for {gap}')
+
+
 def means(scores: Scores, order: Sequence[str], tokens=None) -> dict[str, float]:
     """Mean score of each behavior over ``tokens`` (default: every scenario)."""
     tokens = sorted(scores) if tokens is None else list(tokens)
@@ -55,8 +96,11 @@ def means(scores: Scores, order: Sequence[str], tokens=None) -> dict[str, float]
 
 
 def _argmax(values: Mapping[str, float], order: Sequence[str]) -> str:
-    best = order[0]
-    for b in order[1:]:
+    """The first behavior of ``order`` with the highest value; behaviors without a value are passed over (a
+    scenario resolved to its oracle, module doc)."""
+    present = [b for b in order if b in values]
+    best = present[0]
+    for b in present[1:]:
         if values[b] > values[best]:
             best = b
     return best
@@ -168,7 +212,7 @@ class RivalTable:
     per_type_behaviors: dict[str, str]
     chosen_on: str
     rows: dict[str, RivalRow]  # type -> row, then 'total'
-    means: dict[str, float]  # every behavior's mean on this split
+    means: dict[str, float] | None  # every behavior's mean on this split; None when resolved to the oracle
 
     @property
     def headroom(self) -> float:
@@ -196,17 +240,20 @@ def rival_table(
     chosen_on: str = 'hindsight',
 ) -> RivalTable:
     """The rivals' table of one split. ``fixed`` / ``per_type``: the behaviors chosen elsewhere (the
-    learning splits); left out, they are chosen on ``scores`` themselves (hindsight). A type that the other
-    split lacks falls back to ``fixed``."""
+    learning splits); left out, they are chosen on ``scores`` themselves (hindsight), which needs every
+    behavior's score. With them given, ``scores`` may be resolved to the oracle (module doc), and the table
+    then has no per-behavior ``means``. A type that the other split lacks falls back to ``fixed``."""
     order = tuple(order)
     if not scores:
         raise ConfigError('no scenarios in the library scores')
-    check_complete(scores, order)
+    if fixed is None:
+        check_complete(scores, order)
     fixed = fixed or best_fixed(scores, order)
     chosen_types = dict(per_type) if per_type is not None else best_per_type(scores, types, order)
     for b in (fixed, *chosen_types.values()):
         if b not in order:
             raise ConfigError(f'behavior {b} is not in the library')
+    check_resolved(scores, order, {t: (fixed, chosen_types.get(types[t], fixed)) for t in scores})
     best = oracle(scores)
     default = order[0]
     by_type: dict[str, list[str]] = {}
@@ -237,7 +284,7 @@ def rival_table(
         {t: chosen_types.get(t, fixed) for t in by_type},
         chosen_on,
         rows,
-        means(scores, order),
+        means(scores, order) if is_complete(scores, order) else None,
     )
 
 

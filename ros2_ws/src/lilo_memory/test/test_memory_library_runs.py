@@ -91,3 +91,25 @@ def test_the_command_chooses_best_fixed_on_the_learning_split_and_scores_it_on_t
     total = table['rows']['total']
     assert total['default'] <= total['oracle'] and total['best_fixed'] <= total['oracle']
     assert main(argv + ['--types', 'no_such_type']) == 2
+
+
+def test_resolved_to_the_oracle_it_drives_less_and_gives_the_full_library_s_answers(refs, small_dataset, tmp_path):
+    """Each scenario searched in library order up to its first drive at the ceiling, plus its rivals' behaviors:
+    the oracle, the oracle's behavior and every score it holds are the full library's; the rest is not driven,
+    and a later call without ``rivals`` fills it in."""
+    from lilo_memory.library import behavior_library
+    from lilo_memory.rivals import CEILING, check_resolved, oracle, oracle_behaviors
+
+    behaviors = behavior_library('small')
+    order = [b.identity for b in behaviors]
+    rival = {r.token: (order[-1],) for r in refs}  # a preset, last in the order: driven whatever the search finds
+    resolved = library_scores(refs, small_dataset, behaviors, tmp_path / 'r', rivals=rival, progress=False)
+    full = library_scores(refs, small_dataset, behaviors, tmp_path / 'f', progress=False)
+    check_resolved(resolved, order, rival)
+    assert oracle(resolved) == oracle(full) and oracle_behaviors(resolved, order) == oracle_behaviors(full, order)
+    for token, per in resolved.items():
+        assert per == {b: full[token][b] for b in per} and order[-1] in per
+        first = next((i for i, b in enumerate(order) if full[token][b] >= CEILING), len(order) - 1)
+        assert set(per) == {*order[: first + 1], order[-1]}  # nothing after the first at the ceiling
+    assert sum(map(len, resolved.values())) < sum(map(len, full.values()))  # the data has a search that ended early
+    assert library_scores(refs, small_dataset, behaviors, tmp_path / 'r', progress=False) == full

@@ -101,3 +101,34 @@ def test_the_paired_difference_is_the_mean_lead_on_shared_scenarios_with_a_seede
         paired_difference({'a': 1.0}, {'b': 1.0})
     with pytest.raises(ConfigError, match='level'):
         paired_difference(chosen, rival, level=1.5)
+
+
+def test_a_split_resolved_to_its_oracles_gives_the_complete_table():
+    from lilo_memory.rivals import check_resolved, needed_behaviors, oracle_behaviors
+
+    # each scenario's scores up to its first at the ceiling, and best fixed ('slow') and its type's best:
+    # b2's default is at the ceiling, so its 'wide' is not needed
+    per_type = {'a': 'slow', 'b': 'default'}
+    resolved = {t: dict(SCORES[t]) for t in ('a1', 'b1')} | {'b2': {'default': 100.0, 'slow': 70.0}}
+    full = {t: SCORES[t] for t in resolved}
+    table = rival_table(resolved, TYPES, ORDER, fixed='slow', per_type=per_type, chosen_on='train')
+    complete = rival_table(full, TYPES, ORDER, fixed='slow', per_type=per_type, chosen_on='train')
+    assert table.rows == complete.rows and table.means is None and complete.means is not None
+    assert (
+        oracle_behaviors(resolved, ORDER)
+        == oracle_behaviors(full, ORDER)
+        == {
+            'a1': 'slow',
+            'b1': 'wide',
+            'b2': 'default',
+        }
+    )
+    assert needed_behaviors({'default': 100.0}, ORDER) == []  # the default at the ceiling ends the search
+    assert needed_behaviors({'slow': 100.0}, ORDER) == ['default']
+    assert needed_behaviors({'default': 70.0}, ORDER) == ['slow', 'wide']
+    with pytest.raises(ConfigError, match='b2 has no score for slow'):  # best fixed is required
+        rival_table({'b2': {'default': 100.0}}, TYPES, ORDER, fixed='slow', per_type=per_type, chosen_on='train')
+    with pytest.raises(ConfigError, match='a1 has no score for wide'):  # before any at the ceiling: a gap
+        check_resolved({'a1': {'default': 50.0, 'slow': 90.0}}, ORDER, {})
+    with pytest.raises(ConfigError, match='b2 has no score for wide'):  # in hindsight every behavior is needed
+        rival_table(resolved, TYPES, ORDER)

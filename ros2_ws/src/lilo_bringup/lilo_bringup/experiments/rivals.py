@@ -11,7 +11,11 @@
 
 Every (scenario, behavior) simulation is kept under ``OUT/library/<split>/`` (resumed on a rerun) and is
 first looked up in the experiment's memories (``lilo memory evolve --cache-from``), so the grid search's
-simulations of the learning splits are not run twice. On a scored split the library also shares the drives
+simulations of the learning splits are not run twice. The learning splits need every behavior (best fixed is
+the best mean); a scored split only its scenarios' oracles and the behaviors chosen on the learning splits,
+so there each scenario is resolved to its oracle (:mod:`lilo_memory.rivals`): the library order is driven
+until the first behavior at the ceiling, and best fixed and the type's best per type beside it, which on
+test14-hard at default size drives about half of the library and on val14 a fifth, with the same table. On a scored split the library also shares the drives
 of ``OUT/drives`` (:mod:`lilo_sim_bridge.evaluation.drives`) with the evaluations: it takes the behaviors
 PDM-Closed and LiloDriver drove, and keeps every drive it simulates, so that a later LiloDriver evaluation
 and the safety table's runs of best fixed and the oracle simulate nothing the library has. The arithmetic is
@@ -47,7 +51,7 @@ def _behaviors(exp: Experiment):
     return behavior_library(exp.sizes.grid)
 
 
-def _scores(exp: Experiment, split: str, refs, drives=None) -> dict[str, dict[str, float]]:
+def _scores(exp: Experiment, split: str, refs, drives=None, needed=None) -> dict[str, dict[str, float]]:
     from lilo_memory.library_runs import library_scores
 
     caches = tuple(memory_steps.other_memories(exp, exp.out / 'library'))
@@ -63,6 +67,7 @@ def _scores(exp: Experiment, split: str, refs, drives=None) -> dict[str, dict[st
             use_ray=exp.ray is not None,
             ray_address=None if exp.ray in (None, 'local') else exp.ray,
             drives=drives,
+            rivals=needed,
         )
 
 
@@ -89,8 +94,9 @@ def table(exp: Experiment, choice: Choice, split: str, refs):
     from lilo_memory.rivals import rival_table
 
     exp.scoring(split, refs)
-    scores = _scores(exp, split, refs, exp.out / DRIVES_DIR)
     types = {r.token: r.scenario_type for r in refs}
+    needed = {t: (choice.fixed, choice.per_type.get(kind, choice.fixed)) for t, kind in types.items()}
+    scores = _scores(exp, split, refs, exp.out / DRIVES_DIR, needed)
     return rival_table(scores, types, choice.order, choice.fixed, choice.per_type, ' + '.join(LEARN_SPLITS)), scores
 
 

@@ -11,11 +11,16 @@ runs the same closed loop and metrics as :func:`lilo_sim_bridge.evaluation.runne
 same result fields plus the behavior; a task that asks for ``drives`` also returns each drive's record fields
 (:func:`~lilo_sim_bridge.evaluation.results.drive_fields`), which an evaluation of any planner that drives
 the whole scenario with that behavior can reuse (:mod:`lilo_sim_bridge.evaluation.drives`).
+
+A task may also be an ordered search (``until``): its behaviors run in order only until one scores at least
+a threshold, and those after it are skipped (no result), except the ones it names to run anyway. That is how the library resolves a scenario to its oracle (:mod:`lilo_memory.rivals`): nothing
+scores above a perfect drive, so the behaviors after the first perfect one cannot change it.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 
 from lilo_common.errors import LiloError
 from lilo_common.nuplan_db.scenario_builder import ScenarioRef, load_scenario
@@ -27,9 +32,20 @@ from lilo_sim_bridge.evaluation.runner import run_local, run_on_ray
 _LAST: list = [None, None]
 
 
-def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True, drives: bool = False) -> dict:
+def behaviors_task(
+    ref: ScenarioRef,
+    maps_root,
+    behaviors,
+    share: bool = True,
+    drives: bool = False,
+    until: tuple[float, Collection[int]] | None = None,
+) -> dict:
     """A plain-dict task; ``share=False`` rebuilds the behavior-independent work per candidate (to measure);
-    ``drives``: each result also carries its drive's record fields under ``drive``."""
+    ``drives``: each result also carries its drive's record fields under ``drive``; ``until`` (score 0-1,
+    indices): once a behavior has scored at least ``score``, the later ones are skipped but those at
+    ``indices`` (of ``behaviors``)."""
+    if until is not None and any(not 0 <= i < len(behaviors) for i in until[1]):
+        raise ValueError(f'until: indices {sorted(until[1])} outside the {len(behaviors)} behaviors')
     return {
         'maps_root': str(maps_root),
         'db_path': str(ref.db_path),
@@ -41,6 +57,7 @@ def behaviors_task(ref: ScenarioRef, maps_root, behaviors, share: bool = True, d
         'behaviors': [b.to_dict() for b in behaviors],
         'share': share,
         'drives': drives,
+        'until': None if until is None else {'score': float(until[0]), 'always': sorted(int(i) for i in until[1])},
     }
 
 
@@ -92,7 +109,12 @@ def _run(task: dict) -> list[dict]:
             _LAST[:] = [key, (scenario, shared)]
     load_s = time.perf_counter() - t0
     out = []
-    for data in task['behaviors']:
+    until = task.get('until')
+    always = set(until['always']) if until else set()
+    found = False
+    for i, data in enumerate(task['behaviors']):
+        if found and i not in always:
+            continue  # the ordered search has its result
         t1 = time.perf_counter()
         try:
             planner = PDMClosedPlanner(
@@ -117,6 +139,7 @@ def _run(task: dict) -> list[dict]:
                 **({'drive': drive_fields(history, metrics)} if task.get('drives') else {}),
             }
         )
+        found = found or (until is not None and metrics['score'] >= until['score'])
         load_s = 0.0  # paid once per task
     return out
 
