@@ -48,20 +48,23 @@ def run(exp: Experiment, command: str) -> dict:
         'without scene encoder (statistics)': exp.lilodriver_options(stats),
     }
     pdm = {s: exp.evaluate('pdm_closed', 'pdm_closed', s, refs) for s, refs in scored.items()}
-    choice = rivals.choose(exp)
-    tables, library = {}, {}
-    for s, refs in scored.items():
-        tables[s], library[s] = rivals.table(exp, choice, s, refs)
-    types = {r.token: r.scenario_type for refs in scored.values() for r in refs}
-    rows, chain, against, chosen = {}, {}, {}, {}
+    rows, chain, chosen = {}, {}, {}
     for i, (label, options) in enumerate(variants.items()):
-        rows[label], chain[label], against[label], chosen[label] = {}, {}, {}, {}
+        rows[label], chain[label], chosen[label] = {}, {}, {}
         for s, refs in scored.items():
             summary = exp.evaluate(f'ablation{i}', 'lilodriver', s, refs, options)
             rows[label][s] = summary['final_score']
             chain[label][s] = decision_stats(summary['results'], token_scores(pdm[s]))
             chosen[label][s] = rivals.percent(token_scores(summary))
-            against[label][s] = rivals.versus(chosen[label][s], tables[s], library[s], types)
+    # the rivals after the variants: the library of a scored split takes the drives they made
+    choice = rivals.choose(exp)
+    tables, library = {}, {}
+    for s, refs in scored.items():
+        tables[s], library[s] = rivals.table(exp, choice, s, refs)
+    types = {r.token: r.scenario_type for refs in scored.values() for r in refs}
+    against = {
+        label: {s: rivals.versus(chosen[label][s], tables[s], library[s], types) for s in scored} for label in variants
+    }
     full_row = rows['full']
     # each component's cost, paired on the same scenes: full minus the variant, with its bootstrap interval
     costs = {

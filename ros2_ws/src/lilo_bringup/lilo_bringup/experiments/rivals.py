@@ -14,8 +14,9 @@ first looked up in the experiment's memories (``lilo memory evolve --cache-from`
 simulations of the learning splits are not run twice. The learning splits need every behavior (best fixed is
 the best mean); a scored split only its scenarios' oracles and the behaviors chosen on the learning splits,
 so there each scenario is resolved to its oracle (:mod:`lilo_memory.rivals`): the library order is driven
-until the first behavior at the ceiling, and best fixed and the type's best per type beside it, which on
-test14-hard at default size drives about half of the library and on val14 a fifth, with the same table. On a scored split the library also shares the drives
+until the first behavior at the ceiling, and best fixed and the type's best per type beside it: at the
+default size of seed 1225, 4,044 of test14-hard's 7,840 (scenario, behavior) pairs and 1,768 of val14's,
+with every table the same to the digit. On a scored split the library also shares the drives
 of ``OUT/drives`` (:mod:`lilo_sim_bridge.evaluation.drives`) with the evaluations: it takes the behaviors
 PDM-Closed and LiloDriver drove, and keeps every drive it simulates, so that a later LiloDriver evaluation
 and the safety table's runs of best fixed and the oracle simulate nothing the library has. The arithmetic is
