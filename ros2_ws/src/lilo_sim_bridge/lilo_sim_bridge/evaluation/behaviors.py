@@ -13,8 +13,9 @@ same result fields plus the behavior; a task that asks for ``drives`` also retur
 the whole scenario with that behavior can reuse (:mod:`lilo_sim_bridge.evaluation.drives`).
 
 A task may also be an ordered search (``until``): its behaviors run in order only until one scores at least
-a threshold, and those after it are skipped (no result), except the ones it names to run anyway. That is how the library resolves a scenario to its oracle (:mod:`lilo_memory.rivals`): nothing
-scores above a perfect drive, so the behaviors after the first perfect one cannot change it.
+a threshold, and those after it are skipped (no result), except the ones it names to run anyway. That is how
+the library resolves a scenario to its oracle (:mod:`lilo_memory.rivals`): nothing scores above a perfect
+drive, so the behaviors after the first perfect one cannot change it.
 """
 
 from __future__ import annotations
