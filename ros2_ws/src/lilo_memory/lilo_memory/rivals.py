@@ -87,6 +87,12 @@ def check_resolved(
             raise ConfigError(f'{source}: scenario {token} has no score for {gap}')
 
 
+def rival_behaviors(types: Mapping[str, str], fixed: str, per_type: Mapping[str, str]) -> dict[str, tuple[str, str]]:
+    """{token: (best fixed, its type's best per type)}: the behaviors the table scores on each scenario of a
+    split beside its oracle (a type the choice lacks falls back to best fixed)."""
+    return {t: (fixed, per_type.get(kind, fixed)) for t, kind in types.items()}
+
+
 def means(scores: Scores, order: Sequence[str], tokens=None) -> dict[str, float]:
     """Mean score of each behavior over ``tokens`` (default: every scenario)."""
     tokens = sorted(scores) if tokens is None else list(tokens)
@@ -253,7 +259,7 @@ def rival_table(
     for b in (fixed, *chosen_types.values()):
         if b not in order:
             raise ConfigError(f'behavior {b} is not in the library')
-    check_resolved(scores, order, {t: (fixed, chosen_types.get(types[t], fixed)) for t in scores})
+    check_resolved(scores, order, rival_behaviors({t: types[t] for t in scores}, fixed, chosen_types))
     best = oracle(scores)
     default = order[0]
     by_type: dict[str, list[str]] = {}

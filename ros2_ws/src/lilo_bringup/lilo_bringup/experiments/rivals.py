@@ -92,12 +92,11 @@ def choose(exp: Experiment) -> Choice:
 def table(exp: Experiment, choice: Choice, split: str, refs):
     """(the rivals' table of a scored split, its library scores {token: {behavior: CLS-NR}}): the learning
     splits' choices scored there, and the oracle; the split's tokens go into the ledger as scored."""
-    from lilo_memory.rivals import rival_table
+    from lilo_memory.rivals import rival_behaviors, rival_table
 
     exp.scoring(split, refs)
     types = {r.token: r.scenario_type for r in refs}
-    needed = {t: (choice.fixed, choice.per_type.get(kind, choice.fixed)) for t, kind in types.items()}
-    scores = _scores(exp, split, refs, exp.out / DRIVES_DIR, needed)
+    scores = _scores(exp, split, refs, exp.out / DRIVES_DIR, rival_behaviors(types, choice.fixed, choice.per_type))
     return rival_table(scores, types, choice.order, choice.fixed, choice.per_type, ' + '.join(LEARN_SPLITS)), scores
 
 
